@@ -1,0 +1,25 @@
+"""Exceptions raised by spherectl; each subclasses the built-in a user would catch."""
+
+from __future__ import annotations
+
+import difflib
+
+__all__ = ["ParameterError", "ModelSpecError", "SimulationError", "did_you_mean"]
+
+
+class ParameterError(ValueError):
+    """A robot parameter (or a parameter file) is missing, mistyped or out of range."""
+
+
+class ModelSpecError(ValueError):
+    """A model specification (chart, joint mode, errata switch) is not one that exists."""
+
+
+class SimulationError(RuntimeError):
+    """The integrator failed; the message says where and why."""
+
+
+def did_you_mean(word: str, choices) -> str:
+    """Return ``" (did you mean 'x'?)"`` for the closest of *choices*, or ``""``."""
+    close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.5)
+    return f" (did you mean {close[0]!r}?)" if close else ""

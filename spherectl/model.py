@@ -1,0 +1,336 @@
+"""The symbolic model: chart + joint modes + formulation -> compiled CasADi Functions.
+
+Build once with :func:`build_model` (cached); the robot parameters are a symbolic input ``p``,
+so a parameter sweep never rebuilds anything. Every Function takes the same named inputs:
+
+=====  ===================================================================================
+``x``  state, as listed by :attr:`SphereModel.state` (coordinates, then speeds)
+``u``  inputs by joint mode: ``drive_torque``/``tilt_torque`` [N m] for a ``torque`` joint,
+       ``drive_reference``/``tilt_reference`` [rad] for a ``servo`` joint, nothing otherwise
+``p``  robot parameters, :meth:`RobotParams.to_vector` (PARAM_NAMES order)
+``c``  joint constants: ``<joint>_lock_angle`` [rad] for a ``locked`` joint,
+       ``<joint>_servo_kp`` [N m/rad] and ``<joint>_servo_kd`` [N m s/rad] for a ``servo`` joint
+=====  ===================================================================================
+
+Functions: ``dynamics`` (``xdot``), ``energy`` (``energy``, ``kinetic``, ``potential``),
+``power`` (``input_power``, ``dissipated_power``, ``power_balance`` = input minus dissipation,
+which equals d(energy)/dt), ``constraint`` (``contact_velocity``: velocity of the shell's
+material point at the contact, zero when rolling without slip; ``centre_height_rate``),
+``geometry`` (``shell_rotation``, ``pendulum_rotation``, ``centre``, ``pendulum_com``,
+``contact_point``) and ``kinematics`` (``shell_omega``, ``pendulum_omega``, ``centre_velocity``,
+``drive_angle``, ``tilt``, ``drive_rate``, ``tilt_rate``).
+
+Joint modes (DESIGN.md section 4, for the drive and the tilt joint alike): ``torque`` (the
+motor torque is an input), ``passive`` (no motor torque, damping only), ``servo`` (motor torque
+``-kp (angle - reference) - kd rate``), ``locked`` (the angle held by an ideal servo: a holonomic
+constraint that removes the joint from the state).
+
+Errata switches (thesis chart only, DESIGN.md section 2): ``"pendulum_inertia"`` weights the
+shell-frame components of the pendulum's angular velocity with its principal inertias (appendix
+B); ``"spin_damping"`` puts the spin-damping force ``-f4 omega_Z`` on the psi equation alone.
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+from dataclasses import dataclass, field
+from typing import Literal
+
+import casadi as ca
+import numpy as np
+
+from .charts import CHARTS, PhysicalState, Variable
+from .exceptions import ModelSpecError, did_you_mean
+from .mechanics import Body, kane_equations, lagrange_equations
+from .params import RobotParams
+from .physics import SymbolicParams, derive_kinematics
+
+__all__ = ["ModelSpec", "SphereModel", "build_model", "JOINT_MODES", "ERRATA"]
+
+JointMode = Literal["torque", "passive", "servo", "locked"]
+JOINT_MODES: tuple[str, ...] = ("torque", "passive", "servo", "locked")
+ERRATA: dict[str, str] = {
+    "pendulum_inertia": "appendix B's pendulum rotational energy in shell-frame components",
+    "spin_damping": "thesis 4.28: spin damping -f4*omega_Z on the psi equation only",
+}
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """Which model to build.
+
+    Parameters
+    ----------
+    chart : {"simulation", "analysis", "thesis"}
+        The coordinates (see :mod:`spherectl.charts`).
+    drive, tilt : {"torque", "passive", "servo", "locked"}
+        Joint modes.
+    errata : tuple of str
+        Thesis errata to switch on (thesis chart only): ``"pendulum_inertia"``,
+        ``"spin_damping"``. Empty (the default) is the physically correct model.
+    """
+
+    chart: str = "simulation"
+    drive: str = "torque"
+    tilt: str = "torque"
+    errata: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.chart not in CHARTS:
+            raise ModelSpecError(
+                f"chart = {self.chart!r} is not a chart{did_you_mean(self.chart, CHARTS)}; "
+                f"charts: {', '.join(CHARTS)}"
+            )
+        for joint in ("drive", "tilt"):
+            mode = getattr(self, joint)
+            if mode not in JOINT_MODES:
+                raise ModelSpecError(
+                    f"{joint} = {mode!r} is not a joint mode{did_you_mean(mode, JOINT_MODES)}; "
+                    f"modes: {', '.join(JOINT_MODES)}"
+                )
+        errata = tuple(sorted(set(self.errata)))
+        object.__setattr__(self, "errata", errata)
+        for name in errata:
+            if name not in ERRATA:
+                raise ModelSpecError(
+                    f"errata entry {name!r} is unknown{did_you_mean(name, ERRATA)}; "
+                    f"known errata: {', '.join(ERRATA)}"
+                )
+        if errata and self.chart != "thesis":
+            raise ModelSpecError(
+                f"errata {list(errata)} apply to the thesis formulation only; use chart='thesis'"
+            )
+
+
+@dataclass(eq=False)
+class SphereModel:
+    """A built model: its variables and its CasADi Functions (see the module docstring)."""
+
+    spec: ModelSpec
+    state: list[Variable]
+    inputs: list[Variable]
+    constants: list[Variable]
+    dynamics: ca.Function
+    energy: ca.Function
+    power: ca.Function
+    constraint: ca.Function
+    geometry: ca.Function
+    kinematics: ca.Function
+    build_seconds: float = 0.0
+    _from_physical: object = field(default=None, repr=False)
+
+    # -------------------------------------------------------------- names
+    @property
+    def state_names(self) -> list[str]:
+        return [v.name for v in self.state]
+
+    @property
+    def input_names(self) -> list[str]:
+        return [v.name for v in self.inputs]
+
+    @property
+    def constant_names(self) -> list[str]:
+        return [v.name for v in self.constants]
+
+    @property
+    def nx(self) -> int:
+        return len(self.state)
+
+    def index(self, name: str) -> int:
+        """Position of the state variable *name*."""
+        names = self.state_names
+        if name not in names:
+            raise KeyError(f"{name!r} is not a state of this model{did_you_mean(name, names)}; states: {names}")
+        return names.index(name)
+
+    def describe(self) -> str:
+        """A plain-text table of the state, input and constant vectors."""
+        lines = [f"model: chart={self.spec.chart} drive={self.spec.drive} tilt={self.spec.tilt}"
+                 + (f" errata={list(self.spec.errata)}" if self.spec.errata else "")]
+        for title, variables in (("state x", self.state), ("input u", self.inputs), ("constant c", self.constants)):
+            lines.append(f"{title}:")
+            if not variables:
+                lines.append("  (none)")
+            for i, v in enumerate(variables):
+                lines.append(f"  [{i:2d}] {v.name:<22s} [{v.unit}]  {v.description}")
+        return "\n".join(lines)
+
+    # -------------------------------------------------------------- numeric helpers
+    def check_vectors(self, x, u, c) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Coerce and check the sizes of x, u and c, with a message that names them."""
+        out = []
+        for label, value, variables in (("x", x, self.state), ("u", u, self.inputs), ("c", c, self.constants)):
+            arr = np.zeros(0) if value is None else np.atleast_1d(np.asarray(value, dtype=float)).ravel()
+            if arr.size != len(variables):
+                raise ValueError(
+                    f"{label} has {arr.size} entries; this model ({self.spec.chart}, drive="
+                    f"{self.spec.drive}, tilt={self.spec.tilt}) takes {len(variables)}: "
+                    f"{[v.name for v in variables]}"
+                )
+            out.append(arr)
+        return out[0], out[1], out[2]
+
+    def xdot(self, x, params: RobotParams, u=None, c=None) -> np.ndarray:
+        """Numeric state derivative."""
+        x, u, c = self.check_vectors(x, u, c)
+        return np.asarray(self.dynamics(x, u, params.to_vector(), c)).ravel()
+
+    def from_physical(self, state: PhysicalState, params: RobotParams) -> np.ndarray:
+        """The state vector of this chart for a chart-free :class:`PhysicalState`."""
+        return self._from_physical(state, params)
+
+    def to_physical(self, x, params: RobotParams, c=None) -> PhysicalState:
+        """The chart-free state of a state vector of this model."""
+        x, _, c = self.check_vectors(x, np.zeros(len(self.inputs)), c)
+        out = self.kinematics(x=x, p=params.to_vector(), c=c)
+        geo = self.geometry(x=x, p=params.to_vector(), c=c)
+        return PhysicalState(
+            centre=np.asarray(geo["centre"]).ravel()[:2],
+            shell_rotation=np.asarray(geo["shell_rotation"]),
+            shell_omega=np.asarray(out["shell_omega"]).ravel(),
+            alpha=float(out["drive_angle"]),
+            beta=float(out["tilt"]),
+            alpha_dot=float(out["drive_rate"]),
+            beta_dot=float(out["tilt_rate"]),
+        )
+
+
+def _joint_io(joint: str, mode: str, angle_name: str):
+    """Input and constant variables of one joint, and the symbols that go with them."""
+    inputs, constants = [], []
+    torque_sym = ref_sym = kp = kd = lock = None
+    if mode == "torque":
+        torque_sym = ca.SX.sym(f"{joint}_torque")
+        inputs.append(Variable(f"{joint}_torque", "N m", f"{joint} motor torque (on the pendulum; its reaction on the shell)"))
+    elif mode == "servo":
+        ref_sym = ca.SX.sym(f"{joint}_reference")
+        kp, kd = ca.SX.sym(f"{joint}_servo_kp"), ca.SX.sym(f"{joint}_servo_kd")
+        inputs.append(Variable(f"{joint}_reference", "rad", f"servo reference for the {angle_name}"))
+        constants.append(Variable(f"{joint}_servo_kp", "N m/rad", f"{joint} servo stiffness"))
+        constants.append(Variable(f"{joint}_servo_kd", "N m s/rad", f"{joint} servo damping (besides the joint's own)"))
+    elif mode == "locked":
+        lock = ca.SX.sym(f"{joint}_lock_angle")
+        constants.append(Variable(f"{joint}_lock_angle", "rad", f"{angle_name} held by the lock"))
+    return inputs, constants, torque_sym, ref_sym, kp, kd, lock
+
+
+def _motor_torque(mode, torque_sym, ref_sym, kp, kd, angle, rate):
+    if mode == "torque":
+        return torque_sym
+    if mode == "servo":
+        return -kp * (angle - ref_sym) - kd * rate
+    return ca.SX(0)
+
+
+@functools.lru_cache(maxsize=None)
+def build_model(spec: ModelSpec = ModelSpec()) -> SphereModel:
+    """Derive and compile the model for *spec* (cached: building twice returns the same object).
+
+    Examples
+    --------
+    >>> import spherectl as sc
+    >>> model = sc.build_model(sc.ModelSpec(chart="analysis", tilt="locked"))
+    >>> model.state_names[:5]
+    ['x', 'y', 'heading', 'lean', 'spin']
+    """
+    if not isinstance(spec, ModelSpec):
+        raise TypeError(f"spec must be a ModelSpec, got {type(spec).__name__}")
+    start = time.perf_counter()
+    chart = CHARTS[spec.chart]
+    P = SymbolicParams.create()
+    drive_free = spec.drive != "locked"
+    tilt_free = spec.tilt != "locked"
+    d_in, d_const, d_tau, d_ref, d_kp, d_kd, d_lock = _joint_io("drive", spec.drive, "drive angle alpha")
+    t_in, t_const, t_tau, t_ref, t_kp, t_kd, t_lock = _joint_io("tilt", spec.tilt, "tilt angle beta")
+    sym = chart.symbols(P, drive_free, tilt_free, d_lock, t_lock)
+    kin = derive_kinematics(P, sym.q, sym.qdot, sym.shell_rotation, sym.centre, sym.alpha, sym.beta)
+
+    u_syms = [s for s in (d_tau, d_ref, t_tau, t_ref) if s is not None]
+    # a joint has either servo gains or a lock angle, so this follows the Variable lists
+    c_syms = [s for s in (d_kp, d_kd, d_lock, t_kp, t_kd, t_lock) if s is not None]
+    u = ca.vertcat(*u_syms) if u_syms else ca.SX(0, 1)
+    c = ca.vertcat(*c_syms) if c_syms else ca.SX(0, 1)
+
+    drive_motor = _motor_torque(spec.drive, d_tau, d_ref, d_kp, d_kd, kin.alpha, kin.alpha_dot)
+    tilt_motor = _motor_torque(spec.tilt, t_tau, t_ref, t_kp, t_kd, kin.beta, kin.beta_dot)
+
+    thesis_pendulum = "pendulum_inertia" in spec.errata
+    kinetic = kin.kinetic_energy(P, thesis_pendulum_inertia=thesis_pendulum)
+    potential = kin.potential_energy(P)
+
+    spin_term = None
+    if chart.method == "kane":
+        bodies = [
+            Body(P.ms, kin.centre_velocity, kin.shell_omega,
+                 kin.shell_rotation @ P.shell_inertia @ kin.shell_rotation.T),
+            Body(P.mp, kin.pendulum_velocity, kin.pendulum_omega,
+                 kin.pendulum_rotation @ P.pendulum_inertia @ kin.pendulum_rotation.T),
+        ]
+        q_gen = kin.generalized_forces(P, sym.u, drive_motor, tilt_motor, gravity=True,
+                                       drive_free=drive_free, tilt_free=tilt_free)
+        mass, rhs = kane_equations(sym.q, sym.u, sym.qdot, bodies, q_gen)
+        udot = ca.solve(mass, rhs)
+        x = ca.vertcat(sym.q, sym.u)
+        xdot = ca.vertcat(sym.qdot, udot)
+    else:
+        if "spin_damping" in spec.errata:
+            spin_term = ca.SX.zeros(sym.u.numel(), 1)
+            spin_term[0] = -P.f4 * kin.shell_omega[2]  # psi is the first coordinate
+        q_gen = kin.generalized_forces(P, sym.u, drive_motor, tilt_motor, gravity=False,
+                                       drive_free=drive_free, tilt_free=tilt_free,
+                                       thesis_spin_damping=spin_term)
+        v_rolling = P.r * ca.cross(kin.shell_omega, ca.vertcat(0, 0, 1))
+        rolling = kin.centre_velocity[:2] - v_rolling[:2]
+        kkt, rhs = lagrange_equations(sym.q, sym.u, kinetic - potential, q_gen, rolling)
+        sol = ca.solve(kkt, rhs)
+        x = ca.vertcat(sym.q, sym.u)
+        xdot = ca.vertcat(sym.u, sol[: sym.q.numel()])
+
+    state = sym.coordinates + sym.speeds
+    names_in = ["x", "u", "p", "c"]
+    energy_total = kinetic + potential
+    p_in = kin.input_power(drive_motor, tilt_motor, drive_free=drive_free, tilt_free=tilt_free)
+    # The power of all non-conservative generalized forces (gravity excluded) along the motion.
+    q_nc = kin.generalized_forces(P, sym.u, drive_motor, tilt_motor, gravity=False,
+                                  drive_free=drive_free, tilt_free=tilt_free,
+                                  thesis_spin_damping=spin_term)
+    p_nc = ca.dot(q_nc, sym.u)
+    dynamics = ca.Function("dynamics", [x, u, P.p, c], [xdot], names_in, ["xdot"])
+    energy = ca.Function("energy", [x, P.p, c], [energy_total, kinetic, potential],
+                         ["x", "p", "c"], ["energy", "kinetic", "potential"])
+    power = ca.Function("power", [x, u, P.p, c], [p_in, p_in - p_nc, p_nc], names_in,
+                        ["input_power", "dissipated_power", "power_balance"])
+    constraint = ca.Function("constraint", [x, P.p, c],
+                             [kin.contact_velocity(P.r), kin.centre_velocity[2]],
+                             ["x", "p", "c"], ["contact_velocity", "centre_height_rate"])
+    geometry = ca.Function("geometry", [x, P.p, c],
+                           [kin.shell_rotation, kin.pendulum_rotation, kin.centre, kin.pendulum_com,
+                            kin.contact_point],
+                           ["x", "p", "c"],
+                           ["shell_rotation", "pendulum_rotation", "centre", "pendulum_com", "contact_point"])
+    kinematics = ca.Function("kinematics", [x, P.p, c],
+                             [kin.shell_omega, kin.pendulum_omega, kin.centre_velocity, kin.alpha,
+                              kin.beta, kin.alpha_dot, kin.beta_dot],
+                             ["x", "p", "c"],
+                             ["shell_omega", "pendulum_omega", "centre_velocity", "drive_angle", "tilt",
+                              "drive_rate", "tilt_rate"])
+
+    def from_physical(s: PhysicalState, params: RobotParams) -> np.ndarray:
+        args = (s, drive_free, tilt_free) + ((params.shell_radius,) if chart.needs_radius else ())
+        return chart.from_physical(*args)
+
+    return SphereModel(
+        spec=spec,
+        state=state,
+        inputs=d_in + t_in,
+        constants=d_const + t_const,
+        dynamics=dynamics,
+        energy=energy,
+        power=power,
+        constraint=constraint,
+        geometry=geometry,
+        kinematics=kinematics,
+        build_seconds=time.perf_counter() - start,
+        _from_physical=from_physical,
+    )

@@ -1,0 +1,209 @@
+"""The one statement of the physics (DESIGN.md section 1), shared by every chart.
+
+Two rigid bodies on flat, horizontal ground, world frame O with Z up:
+
+* the **shell**: mass ``Ms``, centre of mass at its centre ``c`` (height ``r``), principal
+  inertias ``Is`` in the shell frame S whose y axis is the drive shaft;
+* the **pendulum**: joined at the shell centre by a drive joint (angle ``alpha`` about the shell
+  y axis) followed by a tilt joint (angle ``beta`` about the resulting x axis), so its attitude is
+  ``R_P = R_S Ry(alpha) Rx(beta)``; its centre of mass lies at ``c + R_P (0, 0, -d)``; principal
+  inertias ``Ip`` about that centre of mass in the pendulum frame P.
+
+A chart supplies the attitude ``R_S(q)``, the centre ``c(q)``, the joint angles ``alpha(q)``,
+``beta(q)`` and the kinematic map ``qdot(q, u)``. Everything else is derived here *by
+differentiation along the motion*, not typed in: angular velocities from
+``skew(w) = Rdot R^T``, point velocities from ``pdot = dp/dq qdot``. Hence no chart can carry
+its own, possibly wrong, velocity formula into the energy.
+
+Loads (thesis 4.2.4, corrected as DESIGN.md section 2 says), each entered through its virtual
+power, so that its generalized force on speed ``u_r`` is ``F . dv/du_r`` or ``M . dw/du_r``:
+
+==============  ==================================================  ===========================
+load            force / torque                                      acts on (velocity)
+==============  ==================================================  ===========================
+gravity         ``-m g e_Z`` on each centre of mass                  ``v_c``, ``v_P``
+drive motor     ``(M1 - f1 alpha_dot) e_yS`` on P, minus it on S     ``w_P - w_S``
+tilt motor      ``(M2 - f2 beta_dot) e_xP`` on P, minus it on S      ``w_P - w_S``
+rolling         ``-f3 v_c`` at the shell centre                      ``v_c``
+spin            ``-f4 (w_S . e_Z) e_Z`` on the shell                 ``w_S``
+==============  ==================================================  ===========================
+
+The contact force does no work (the contact point has zero velocity) and never appears.
+Energy: ``T = 1/2 Ms |v_c|^2 + 1/2 w_S.J_S w_S + 1/2 Mp |v_P|^2 + 1/2 w_P.J_P w_P`` with the
+world-frame inertia tensors ``J = R I R^T``; ``V = g (Ms c_Z + Mp p_Z)`` (heights above the
+ground).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+
+from .rotations import rot_x, rot_y, vee
+
+__all__ = ["SymbolicParams", "Kinematics", "derive_kinematics", "time_derivative", "E_Z"]
+
+E_Z = ca.DM([0.0, 0.0, 1.0])
+
+
+@dataclass(frozen=True)
+class SymbolicParams:
+    """The robot parameters as CasADi symbols (one SX vector ``p`` in PARAM_NAMES order)."""
+
+    p: ca.SX
+
+    @classmethod
+    def create(cls) -> "SymbolicParams":
+        return cls(ca.SX.sym("p", 15))
+
+    ms = property(lambda self: self.p[0])
+    r = property(lambda self: self.p[1])
+    shell_inertia = property(lambda self: ca.diag(self.p[2:5]))
+    mp = property(lambda self: self.p[5])
+    d = property(lambda self: self.p[6])
+    pendulum_inertia = property(lambda self: ca.diag(self.p[7:10]))
+    g = property(lambda self: self.p[10])
+    f1 = property(lambda self: self.p[11])
+    f2 = property(lambda self: self.p[12])
+    f3 = property(lambda self: self.p[13])
+    f4 = property(lambda self: self.p[14])
+
+
+@dataclass(frozen=True)
+class Kinematics:
+    """Positions, attitudes and velocities of both bodies as expressions of ``(q, u)``."""
+
+    shell_rotation: ca.SX
+    pendulum_rotation: ca.SX
+    centre: ca.SX  # 3-vector, world
+    pendulum_com: ca.SX  # 3-vector, world
+    centre_velocity: ca.SX
+    pendulum_velocity: ca.SX
+    shell_omega: ca.SX  # angular velocity, world components
+    pendulum_omega: ca.SX
+    alpha: ca.SX
+    beta: ca.SX
+    alpha_dot: ca.SX
+    beta_dot: ca.SX
+
+    @property
+    def contact_point(self) -> ca.SX:
+        """Lowest point of the shell (world), where it touches the ground."""
+        return self.centre - ca.vertcat(0, 0, self.centre[2])
+
+    def contact_velocity(self, r) -> ca.SX:
+        """Velocity of the shell's material point at the contact: zero when rolling without slip."""
+        return self.centre_velocity + ca.cross(self.shell_omega, -r * E_Z)
+
+    # -------------------------------------------------------------- energy
+    def kinetic_energy(self, P: SymbolicParams, *, thesis_pendulum_inertia: bool = False):
+        """Total kinetic energy.
+
+        With ``thesis_pendulum_inertia`` (erratum 1 of DESIGN.md) the pendulum's principal
+        inertias weight the *shell-frame* components of its angular velocity, as appendix B does.
+        """
+        r_s, r_p = self.shell_rotation, self.pendulum_rotation
+        w_s_body = r_s.T @ self.shell_omega
+        r_weight = r_s if thesis_pendulum_inertia else r_p
+        w_p_body = r_weight.T @ self.pendulum_omega
+        t_shell = 0.5 * P.ms * ca.dot(self.centre_velocity, self.centre_velocity)
+        t_shell += 0.5 * ca.dot(w_s_body, P.shell_inertia @ w_s_body)
+        t_pend = 0.5 * P.mp * ca.dot(self.pendulum_velocity, self.pendulum_velocity)
+        t_pend += 0.5 * ca.dot(w_p_body, P.pendulum_inertia @ w_p_body)
+        return t_shell + t_pend
+
+    def potential_energy(self, P: SymbolicParams):
+        """Gravitational potential energy, heights measured from the ground."""
+        return P.g * (P.ms * self.centre[2] + P.mp * self.pendulum_com[2])
+
+    # -------------------------------------------------------------- loads
+    def joint_torques(self, P: SymbolicParams, drive_torque, tilt_torque):
+        """Net torques about the drive and tilt axes: motor torque minus viscous damping."""
+        return drive_torque - P.f1 * self.alpha_dot, tilt_torque - P.f2 * self.beta_dot
+
+    def generalized_forces(
+        self,
+        P: SymbolicParams,
+        speeds: ca.SX,
+        drive_torque,
+        tilt_torque,
+        *,
+        gravity: bool,
+        drive_free: bool,
+        tilt_free: bool,
+        thesis_spin_damping=None,
+    ) -> ca.SX:
+        """Generalized active forces on *speeds* from their virtual power.
+
+        ``gravity=False`` leaves gravity out (a Lagrangian method carries it in ``V``). A locked
+        joint's torque is a constraint torque and does no work, so it is left out. The optional
+        ``thesis_spin_damping`` is a vector that replaces the spin-damping term (erratum 2).
+        """
+        jac = lambda v: ca.jacobian(v, speeds)  # noqa: E731 - partial velocities
+        relative_omega = self.pendulum_omega - self.shell_omega
+        tau_drive, tau_tilt = self.joint_torques(P, drive_torque, tilt_torque)
+        q_gen = ca.SX.zeros(speeds.numel(), 1)
+        if gravity:
+            q_gen += jac(self.centre_velocity).T @ (-P.ms * P.g * E_Z)
+            q_gen += jac(self.pendulum_velocity).T @ (-P.mp * P.g * E_Z)
+        if drive_free:
+            axis = self.shell_rotation[:, 1]
+            q_gen += jac(relative_omega).T @ (tau_drive * axis)
+        if tilt_free:
+            axis = self.pendulum_rotation[:, 0]
+            q_gen += jac(relative_omega).T @ (tau_tilt * axis)
+        q_gen += jac(self.centre_velocity).T @ (-P.f3 * self.centre_velocity)
+        if thesis_spin_damping is None:
+            omega_z = self.shell_omega[2]
+            q_gen += jac(self.shell_omega).T @ (-P.f4 * omega_z * E_Z)
+        else:
+            q_gen += thesis_spin_damping
+        return q_gen
+
+    def input_power(self, drive_torque, tilt_torque, *, drive_free: bool, tilt_free: bool):
+        """Power delivered by the motors [W]."""
+        power = 0
+        if drive_free:
+            power += drive_torque * self.alpha_dot
+        if tilt_free:
+            power += tilt_torque * self.beta_dot
+        return power
+
+    def dissipated_power(self, P: SymbolicParams):
+        """Power dissipated by the four dampers [W] (always >= 0)."""
+        omega_z = self.shell_omega[2]
+        return (
+            P.f1 * self.alpha_dot**2
+            + P.f2 * self.beta_dot**2
+            + P.f3 * ca.dot(self.centre_velocity, self.centre_velocity)
+            + P.f4 * omega_z**2
+        )
+
+
+def time_derivative(expr, q, qdot):
+    """``d expr / dt = (d expr / dq) qdot`` for an expression of the coordinates *q*."""
+    shape = expr.shape
+    return ca.reshape(ca.jtimes(ca.vec(expr), q, qdot), shape[0], shape[1])
+
+
+def derive_kinematics(P: SymbolicParams, q, qdot, shell_rotation, centre, alpha, beta) -> Kinematics:
+    """Derive both bodies' kinematics from a chart's coordinates (see the module docstring)."""
+    pendulum_rotation = shell_rotation @ rot_y(alpha) @ rot_x(beta)
+    pendulum_com = centre + pendulum_rotation @ ca.vertcat(0, 0, -P.d)
+    omega_s = vee(time_derivative(shell_rotation, q, qdot) @ shell_rotation.T)
+    omega_p = vee(time_derivative(pendulum_rotation, q, qdot) @ pendulum_rotation.T)
+    return Kinematics(
+        shell_rotation=shell_rotation,
+        pendulum_rotation=pendulum_rotation,
+        centre=centre,
+        pendulum_com=pendulum_com,
+        centre_velocity=time_derivative(centre, q, qdot),
+        pendulum_velocity=time_derivative(pendulum_com, q, qdot),
+        shell_omega=omega_s,
+        pendulum_omega=omega_p,
+        alpha=alpha,
+        beta=beta,
+        alpha_dot=time_derivative(ca.SX(alpha), q, qdot),
+        beta_dot=time_derivative(ca.SX(beta), q, qdot),
+    )
