@@ -51,10 +51,12 @@ class Solution:
         if "u" in f.name_in():
             kwargs["u"] = np.tile(self.u[:, None], len(self.t))
         out = np.asarray(mapped(**kwargs)[output])
-        rows = f.size1_out(output) * f.size2_out(output)
-        if rows == 1:
+        rows, cols = f.size1_out(output), f.size2_out(output)
+        if rows * cols == 1:
             return out.ravel()
-        return out.T.reshape(len(self.t), f.size2_out(output), f.size1_out(output)).transpose(0, 2, 1)
+        if cols == 1:
+            return out.T
+        return out.T.reshape(len(self.t), cols, rows).transpose(0, 2, 1)
 
 
 def integrate(
