@@ -29,18 +29,20 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-__all__ = ["Body", "kane_equations", "lagrange_equations"]
+__all__ = ["Body", "kane_equations", "lagrange_equations", "ldl_solve"]
 
 
 @dataclass(frozen=True)
 class Body:
-    """A rigid body for Kane's method: mass, centre-of-mass velocity, angular velocity and
-    world-frame inertia tensor about the centre of mass, all as expressions of ``(q, u)``."""
+    """A rigid body for Kane's method, as expressions of ``(q, u)``: mass, centre-of-mass
+    velocity and angular velocity (world components), attitude ``R`` (body to world) and the
+    principal inertias about the centre of mass (body frame, a 3-vector)."""
 
     mass: ca.SX
     velocity: ca.SX
     omega: ca.SX
-    inertia_world: ca.SX
+    rotation: ca.SX
+    principal_inertia: ca.SX
 
 
 def kane_equations(q, u, qdot, bodies, generalized_forces):
@@ -61,13 +63,18 @@ def kane_equations(q, u, qdot, bodies, generalized_forces):
     bias = ca.SX.zeros(n, 1)
     for body in bodies:
         v_partial = ca.jacobian(body.velocity, u)
-        w_partial = ca.jacobian(body.omega, u)
         a_rest = ca.jtimes(body.velocity, q, qdot)
-        alpha_rest = ca.jtimes(body.omega, q, qdot)
-        j, w = body.inertia_world, body.omega
-        mass_matrix += body.mass * v_partial.T @ v_partial + w_partial.T @ j @ w_partial
+        mass_matrix += body.mass * v_partial.T @ v_partial
         bias += body.mass * v_partial.T @ a_rest
-        bias += w_partial.T @ (j @ alpha_rest + ca.cross(w, j @ w))
+        # Rotational terms in the body frame, where the inertia is diagonal:
+        # W^T (J alpha + w x J w) = (R^T W)^T (I R^T alpha + w_b x I w_b), J = R I R^T.
+        rot_t = body.rotation.T
+        w_partial = rot_t @ ca.jacobian(body.omega, u)
+        alpha_rest = rot_t @ ca.jtimes(body.omega, q, qdot)
+        w_body = rot_t @ body.omega
+        inertia = body.principal_inertia
+        mass_matrix += w_partial.T @ (inertia * w_partial)  # inertia broadcasts over the columns
+        bias += w_partial.T @ (inertia * alpha_rest + ca.cross(w_body, inertia * w_body))
     return mass_matrix, generalized_forces - bias
 
 
@@ -85,3 +92,28 @@ def lagrange_equations(q, qd, lagrangian, generalized_forces, constraint):
         ca.horzcat(mass_matrix, -a_matrix.T), ca.horzcat(a_matrix, ca.SX.zeros(m, m))
     )
     return kkt, ca.vertcat(b, -a_dot_qd)
+
+
+def ldl_solve(a, b):
+    """Solve ``a x = b`` for a symmetric positive definite *a* by a symbolic ``L D L^T``
+    factorisation without pivoting.
+
+    Kane's generalized mass matrix is symmetric positive definite (it is the kinetic energy's
+    Hessian in the speeds), so no pivoting is needed. Only the lower triangle of *a* is read,
+    so the upper one is never evaluated; the expression is about a fifth shorter than CasADi's
+    general symbolic QR.
+    """
+    n = a.shape[0]
+    lower = [[None] * n for _ in range(n)]
+    diag = [None] * n
+    for j in range(n):
+        diag[j] = a[j, j] - sum((lower[j][k] ** 2 * diag[k] for k in range(j)), ca.SX(0))
+        for i in range(j + 1, n):
+            lower[i][j] = (a[i, j] - sum((lower[i][k] * lower[j][k] * diag[k] for k in range(j)), ca.SX(0))) / diag[j]
+    y = [None] * n
+    for i in range(n):
+        y[i] = b[i] - sum((lower[i][k] * y[k] for k in range(i)), ca.SX(0))
+    x = [None] * n
+    for i in reversed(range(n)):
+        x[i] = y[i] / diag[i] - sum((lower[k][i] * x[k] for k in range(i + 1, n)), ca.SX(0))
+    return ca.vertcat(*x)

@@ -42,7 +42,7 @@ import numpy as np
 
 from .charts import CHARTS, PhysicalState, Variable
 from .exceptions import ModelSpecError, did_you_mean
-from .mechanics import Body, kane_equations, lagrange_equations
+from .mechanics import Body, kane_equations, lagrange_equations, ldl_solve
 from .params import RobotParams
 from .physics import SymbolicParams, derive_kinematics
 
@@ -112,6 +112,7 @@ class SphereModel:
     inputs: list[Variable]
     constants: list[Variable]
     dynamics: ca.Function
+    dynamics_jacobian: ca.Function
     energy: ca.Function
     power: ca.Function
     constraint: ca.Function
@@ -223,6 +224,28 @@ def _motor_torque(mode, torque_sym, ref_sym, kp, kd, angle, rate):
     return ca.SX(0)
 
 
+def _dynamics_functions(lhs, rhs, coordinate_rates, x, u, p, c, n_speeds, *, spd: bool):
+    """The ``dynamics`` and ``dynamics_jacobian`` Functions of the implicit form
+    ``lhs(x) w = rhs(x, u)``, ``xdot = [coordinate_rates; w[:n_speeds]]``.
+
+    The small linear system is solved symbolically (an ``L D L^T`` factorisation when *spd*,
+    i.e. Kane's mass matrix, else CasADi's symbolic QR) so that both Functions
+    are pure SX, which evaluates fastest in CasADi's virtual machine and generates plain C;
+    the Jacobians ``A = dxdot/dx`` and ``B = dxdot/du`` are exact (algorithmic
+    differentiation). Common subexpressions are merged with ``casadi.cse``. (Measured on the
+    analysis chart: an MX variant with a numeric QR at run time and implicit differentiation
+    for the Jacobian was slower in both, 10 vs 8 us and 152 vs 91 us per call.)
+    """
+    solution = ldl_solve(lhs, rhs) if spd else ca.solve(lhs, rhs)
+    xdot = ca.cse(ca.vertcat(coordinate_rates, solution[:n_speeds]))
+    names = ["x", "u", "p", "c"]
+    dynamics = ca.Function("dynamics", [x, u, p, c], [xdot], names, ["xdot"])
+    jac_x = ca.cse(ca.densify(ca.jacobian(xdot, x)))
+    jac_u = ca.cse(ca.densify(ca.jacobian(xdot, u)))
+    jacobian = ca.Function("dynamics_jacobian", [x, u, p, c], [jac_x, jac_u], names, ["A", "B"])
+    return dynamics, jacobian
+
+
 @functools.lru_cache(maxsize=None)
 def build_model(spec: ModelSpec = ModelSpec()) -> SphereModel:
     """Derive and compile the model for *spec* (cached: building twice returns the same object).
@@ -262,17 +285,13 @@ def build_model(spec: ModelSpec = ModelSpec()) -> SphereModel:
     spin_term = None
     if chart.method == "kane":
         bodies = [
-            Body(P.ms, kin.centre_velocity, kin.shell_omega,
-                 kin.shell_rotation @ P.shell_inertia @ kin.shell_rotation.T),
-            Body(P.mp, kin.pendulum_velocity, kin.pendulum_omega,
-                 kin.pendulum_rotation @ P.pendulum_inertia @ kin.pendulum_rotation.T),
+            Body(P.ms, kin.centre_velocity, kin.shell_omega, kin.shell_rotation, P.p[2:5]),
+            Body(P.mp, kin.pendulum_velocity, kin.pendulum_omega, kin.pendulum_rotation, P.p[7:10]),
         ]
         q_gen = kin.generalized_forces(P, sym.u, drive_motor, tilt_motor, gravity=True,
                                        drive_free=drive_free, tilt_free=tilt_free)
-        mass, rhs = kane_equations(sym.q, sym.u, sym.qdot, bodies, q_gen)
-        udot = ca.solve(mass, rhs)
-        x = ca.vertcat(sym.q, sym.u)
-        xdot = ca.vertcat(sym.qdot, udot)
+        lhs, rhs = kane_equations(sym.q, sym.u, sym.qdot, bodies, q_gen)
+        coordinate_rates = sym.qdot
     else:
         if "spin_damping" in spec.errata:
             spin_term = ca.SX.zeros(sym.u.numel(), 1)
@@ -282,10 +301,11 @@ def build_model(spec: ModelSpec = ModelSpec()) -> SphereModel:
                                        thesis_spin_damping=spin_term)
         v_rolling = P.r * ca.cross(kin.shell_omega, ca.vertcat(0, 0, 1))
         rolling = kin.centre_velocity[:2] - v_rolling[:2]
-        kkt, rhs = lagrange_equations(sym.q, sym.u, kinetic - potential, q_gen, rolling)
-        sol = ca.solve(kkt, rhs)
-        x = ca.vertcat(sym.q, sym.u)
-        xdot = ca.vertcat(sym.u, sol[: sym.q.numel()])
+        lhs, rhs = lagrange_equations(sym.q, sym.u, kinetic - potential, q_gen, rolling)
+        coordinate_rates = sym.u
+    x = ca.vertcat(sym.q, sym.u)
+    dynamics, jacobian = _dynamics_functions(lhs, rhs, coordinate_rates, x, u, P.p, c, sym.u.numel(),
+                                             spd=chart.method == "kane")
 
     state = sym.coordinates + sym.speeds
     names_in = ["x", "u", "p", "c"]
@@ -296,7 +316,6 @@ def build_model(spec: ModelSpec = ModelSpec()) -> SphereModel:
                                   drive_free=drive_free, tilt_free=tilt_free,
                                   thesis_spin_damping=spin_term)
     p_nc = ca.dot(q_nc, sym.u)
-    dynamics = ca.Function("dynamics", [x, u, P.p, c], [xdot], names_in, ["xdot"])
     energy = ca.Function("energy", [x, P.p, c], [energy_total, kinetic, potential],
                          ["x", "p", "c"], ["energy", "kinetic", "potential"])
     power = ca.Function("power", [x, u, P.p, c], [p_in, p_in - p_nc, p_nc], names_in,
@@ -326,6 +345,7 @@ def build_model(spec: ModelSpec = ModelSpec()) -> SphereModel:
         inputs=d_in + t_in,
         constants=d_const + t_const,
         dynamics=dynamics,
+        dynamics_jacobian=jacobian,
         energy=energy,
         power=power,
         constraint=constraint,
