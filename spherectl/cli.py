@@ -9,6 +9,7 @@ traceback.
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 from pathlib import Path
 
@@ -18,6 +19,12 @@ from .model import ERRATA, JOINT_MODES, ModelSpec, build_model
 from .params import PRESETS, RobotParams, apply_assignments, load_params, preset, save_params
 
 __all__ = ["main", "build_parser", "add_robot_arguments", "robot_from_arguments"]
+
+# Subcommands that live in their own modules: each module exposes ``register(subparsers)``,
+# which adds its parser and sets ``func`` (a callable taking the parsed arguments, returning the
+# exit status).
+COMMAND_MODULES: tuple[str, ...] = (
+)
 
 
 def add_robot_arguments(parser: argparse.ArgumentParser) -> None:
@@ -102,6 +109,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--errata", nargs="*", default=[], metavar="NAME",
                    help=f"thesis errata to switch on (thesis chart): {', '.join(ERRATA)}")
     p.set_defaults(func=_cmd_model)
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(sub)
     return parser
 
 
