@@ -197,31 +197,55 @@ class SphereModel:
         )
 
 
-def _joint_io(joint: str, mode: str, angle_name: str):
-    """Input and constant variables of one joint, and the symbols that go with them."""
-    inputs, constants = [], []
-    torque_sym = ref_sym = kp = kd = lock = None
-    if mode == "torque":
-        torque_sym = ca.SX.sym(f"{joint}_torque")
-        inputs.append(Variable(f"{joint}_torque", "N m", f"{joint} motor torque (on the pendulum; its reaction on the shell)"))
-    elif mode == "servo":
-        ref_sym = ca.SX.sym(f"{joint}_reference")
-        kp, kd = ca.SX.sym(f"{joint}_servo_kp"), ca.SX.sym(f"{joint}_servo_kd")
-        inputs.append(Variable(f"{joint}_reference", "rad", f"servo reference for the {angle_name}"))
-        constants.append(Variable(f"{joint}_servo_kp", "N m/rad", f"{joint} servo stiffness"))
-        constants.append(Variable(f"{joint}_servo_kd", "N m s/rad", f"{joint} servo damping (besides the joint's own)"))
-    elif mode == "locked":
-        lock = ca.SX.sym(f"{joint}_lock_angle")
-        constants.append(Variable(f"{joint}_lock_angle", "rad", f"{angle_name} held by the lock"))
-    return inputs, constants, torque_sym, ref_sym, kp, kd, lock
+@dataclass
+class _Joint:
+    """The input and constant variables of one joint in its mode, their symbols, and the motor
+    torque they define."""
 
+    joint: str
+    mode: str
+    inputs: list[Variable] = field(default_factory=list)
+    constants: list[Variable] = field(default_factory=list)
+    input_symbols: list = field(default_factory=list)
+    constant_symbols: list = field(default_factory=list)
 
-def _motor_torque(mode, torque_sym, ref_sym, kp, kd, angle, rate):
-    if mode == "torque":
-        return torque_sym
-    if mode == "servo":
-        return -kp * (angle - ref_sym) - kd * rate
-    return ca.SX(0)
+    @classmethod
+    def create(cls, joint: str, mode: str, angle_name: str) -> "_Joint":
+        j = cls(joint, mode)
+        if mode == "torque":
+            j._input(f"{joint}_torque", "N m", f"{joint} motor torque (on the pendulum; its reaction on the shell)")
+        elif mode == "servo":
+            j._input(f"{joint}_reference", "rad", f"servo reference for the {angle_name}")
+            j._constant(f"{joint}_servo_kp", "N m/rad", f"{joint} servo stiffness")
+            j._constant(f"{joint}_servo_kd", "N m s/rad", f"{joint} servo damping (besides the joint's own)")
+        elif mode == "locked":
+            j._constant(f"{joint}_lock_angle", "rad", f"{angle_name} held by the lock")
+        return j
+
+    def _input(self, name, unit, text):
+        self.inputs.append(Variable(name, unit, text))
+        self.input_symbols.append(ca.SX.sym(name))
+
+    def _constant(self, name, unit, text):
+        self.constants.append(Variable(name, unit, text))
+        self.constant_symbols.append(ca.SX.sym(name))
+
+    @property
+    def free(self) -> bool:
+        return self.mode != "locked"
+
+    @property
+    def lock_angle(self):
+        return self.constant_symbols[0] if self.mode == "locked" else None
+
+    def motor_torque(self, angle, rate):
+        """Motor torque of the joint: the input, the servo law, or zero (passive, locked)."""
+        if self.mode == "torque":
+            return self.input_symbols[0]
+        if self.mode == "servo":
+            kp, kd = self.constant_symbols
+            return -kp * (angle - self.input_symbols[0]) - kd * rate
+        return ca.SX(0)
 
 
 def _dynamics_functions(lhs, rhs, coordinate_rates, x, u, p, c, n_speeds, *, spd: bool):
@@ -262,21 +286,18 @@ def build_model(spec: ModelSpec = ModelSpec()) -> SphereModel:
     start = time.perf_counter()
     chart = CHARTS[spec.chart]
     P = SymbolicParams.create()
-    drive_free = spec.drive != "locked"
-    tilt_free = spec.tilt != "locked"
-    d_in, d_const, d_tau, d_ref, d_kp, d_kd, d_lock = _joint_io("drive", spec.drive, "drive angle alpha")
-    t_in, t_const, t_tau, t_ref, t_kp, t_kd, t_lock = _joint_io("tilt", spec.tilt, "tilt angle beta")
-    sym = chart.symbols(P, drive_free, tilt_free, d_lock, t_lock)
+    drive = _Joint.create("drive", spec.drive, "drive angle alpha")
+    tilt = _Joint.create("tilt", spec.tilt, "tilt angle beta")
+    drive_free, tilt_free = drive.free, tilt.free
+    sym = chart.symbols(P, drive_free, tilt_free, drive.lock_angle, tilt.lock_angle)
     kin = derive_kinematics(P, sym.q, sym.qdot, sym.shell_rotation, sym.centre, sym.alpha, sym.beta)
 
-    u_syms = [s for s in (d_tau, d_ref, t_tau, t_ref) if s is not None]
-    # a joint has either servo gains or a lock angle, so this follows the Variable lists
-    c_syms = [s for s in (d_kp, d_kd, d_lock, t_kp, t_kd, t_lock) if s is not None]
+    u_syms = drive.input_symbols + tilt.input_symbols
+    c_syms = drive.constant_symbols + tilt.constant_symbols
     u = ca.vertcat(*u_syms) if u_syms else ca.SX(0, 1)
     c = ca.vertcat(*c_syms) if c_syms else ca.SX(0, 1)
-
-    drive_motor = _motor_torque(spec.drive, d_tau, d_ref, d_kp, d_kd, kin.alpha, kin.alpha_dot)
-    tilt_motor = _motor_torque(spec.tilt, t_tau, t_ref, t_kp, t_kd, kin.beta, kin.beta_dot)
+    drive_motor = drive.motor_torque(kin.alpha, kin.alpha_dot)
+    tilt_motor = tilt.motor_torque(kin.beta, kin.beta_dot)
 
     thesis_pendulum = "pendulum_inertia" in spec.errata
     kinetic = kin.kinetic_energy(P, thesis_pendulum_inertia=thesis_pendulum)
@@ -285,8 +306,8 @@ def build_model(spec: ModelSpec = ModelSpec()) -> SphereModel:
     spin_term = None
     if chart.method == "kane":
         bodies = [
-            Body(P.ms, kin.centre_velocity, kin.shell_omega, kin.shell_rotation, P.p[2:5]),
-            Body(P.mp, kin.pendulum_velocity, kin.pendulum_omega, kin.pendulum_rotation, P.p[7:10]),
+            Body(P.ms, kin.centre_velocity, kin.shell_omega, kin.shell_rotation, P.shell_inertia),
+            Body(P.mp, kin.pendulum_velocity, kin.pendulum_omega, kin.pendulum_rotation, P.pendulum_inertia),
         ]
         q_gen = kin.generalized_forces(P, sym.u, drive_motor, tilt_motor, gravity=True,
                                        drive_free=drive_free, tilt_free=tilt_free)
@@ -342,8 +363,8 @@ def build_model(spec: ModelSpec = ModelSpec()) -> SphereModel:
     return SphereModel(
         spec=spec,
         state=state,
-        inputs=d_in + t_in,
-        constants=d_const + t_const,
+        inputs=drive.inputs + tilt.inputs,
+        constants=drive.constants + tilt.constants,
         dynamics=dynamics,
         dynamics_jacobian=jacobian,
         energy=energy,

@@ -59,10 +59,10 @@ class SymbolicParams:
 
     ms = property(lambda self: self.p[0])
     r = property(lambda self: self.p[1])
-    shell_inertia = property(lambda self: ca.diag(self.p[2:5]))
+    shell_inertia = property(lambda self: self.p[2:5])  # principal, shell frame
     mp = property(lambda self: self.p[5])
     d = property(lambda self: self.p[6])
-    pendulum_inertia = property(lambda self: ca.diag(self.p[7:10]))
+    pendulum_inertia = property(lambda self: self.p[7:10])  # principal, pendulum frame
     g = property(lambda self: self.p[10])
     f1 = property(lambda self: self.p[11])
     f2 = property(lambda self: self.p[12])
@@ -108,9 +108,9 @@ class Kinematics:
         r_weight = r_s if thesis_pendulum_inertia else r_p
         w_p_body = r_weight.T @ self.pendulum_omega
         t_shell = 0.5 * P.ms * ca.dot(self.centre_velocity, self.centre_velocity)
-        t_shell += 0.5 * ca.dot(w_s_body, P.shell_inertia @ w_s_body)
+        t_shell += 0.5 * ca.dot(w_s_body, P.shell_inertia * w_s_body)
         t_pend = 0.5 * P.mp * ca.dot(self.pendulum_velocity, self.pendulum_velocity)
-        t_pend += 0.5 * ca.dot(w_p_body, P.pendulum_inertia @ w_p_body)
+        t_pend += 0.5 * ca.dot(w_p_body, P.pendulum_inertia * w_p_body)
         return t_shell + t_pend
 
     def potential_energy(self, P: SymbolicParams):
