@@ -49,6 +49,7 @@ class CheckResult:
     series: dict = field(default_factory=dict, repr=False)  # time series for plots, not saved
 
     def to_dict(self) -> dict:
+        """The result without its time series, for JSON."""
         d = asdict(self)
         d.pop("series")
         return d

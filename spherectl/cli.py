@@ -87,6 +87,7 @@ def _flatten(figures: dict, prefix: str = ""):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``spherectl`` command, with every subcommand."""
     parser = argparse.ArgumentParser(prog="spherectl", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"spherectl {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")

@@ -124,18 +124,22 @@ class SphereModel:
     # -------------------------------------------------------------- names
     @property
     def state_names(self) -> list[str]:
+        """Names of the state entries, in order."""
         return [v.name for v in self.state]
 
     @property
     def input_names(self) -> list[str]:
+        """Names of the input entries, in order."""
         return [v.name for v in self.inputs]
 
     @property
     def constant_names(self) -> list[str]:
+        """Names of the joint constants, in order."""
         return [v.name for v in self.constants]
 
     @property
     def nx(self) -> int:
+        """Length of the state vector."""
         return len(self.state)
 
     def index(self, name: str) -> int:

@@ -57,17 +57,17 @@ class SymbolicParams:
     def create(cls) -> "SymbolicParams":
         return cls(ca.SX.sym("p", 15))
 
-    ms = property(lambda self: self.p[0])
-    r = property(lambda self: self.p[1])
-    shell_inertia = property(lambda self: self.p[2:5])  # principal, shell frame
-    mp = property(lambda self: self.p[5])
-    d = property(lambda self: self.p[6])
-    pendulum_inertia = property(lambda self: self.p[7:10])  # principal, pendulum frame
-    g = property(lambda self: self.p[10])
-    f1 = property(lambda self: self.p[11])
-    f2 = property(lambda self: self.p[12])
-    f3 = property(lambda self: self.p[13])
-    f4 = property(lambda self: self.p[14])
+    ms = property(lambda self: self.p[0], doc="shell mass Ms [kg]")
+    r = property(lambda self: self.p[1], doc="shell radius r [m]")
+    shell_inertia = property(lambda self: self.p[2:5], doc="shell principal inertias [kg m^2], shell frame")
+    mp = property(lambda self: self.p[5], doc="pendulum mass Mp [kg]")
+    d = property(lambda self: self.p[6], doc="pendulum offset d [m]")
+    pendulum_inertia = property(lambda self: self.p[7:10], doc="pendulum principal inertias [kg m^2], pendulum frame")
+    g = property(lambda self: self.p[10], doc="gravity g [m/s^2]")
+    f1 = property(lambda self: self.p[11], doc="drive damping f1 [N m s]")
+    f2 = property(lambda self: self.p[12], doc="tilt damping f2 [N m s]")
+    f3 = property(lambda self: self.p[13], doc="rolling damping f3 [N s/m]")
+    f4 = property(lambda self: self.p[14], doc="spin damping f4 [N m s]")
 
 
 @dataclass(frozen=True)

@@ -85,21 +85,25 @@ def quat_multiply(p, q):
 
 # ---------------------------------------------------------------------- numpy
 def np_rot_x(a: float) -> np.ndarray:
+    """Numeric rotation by *a* about x."""
     c, s = np.cos(a), np.sin(a)
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
 def np_rot_y(a: float) -> np.ndarray:
+    """Numeric rotation by *a* about y."""
     c, s = np.cos(a), np.sin(a)
     return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
 def np_rot_z(a: float) -> np.ndarray:
+    """Numeric rotation by *a* about z."""
     c, s = np.cos(a), np.sin(a)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def np_quat_to_matrix(q) -> np.ndarray:
+    """Rotation matrix of the (normalised) quaternion ``q = (w, x, y, z)``."""
     w, x, y, z = np.asarray(q, dtype=float) / np.linalg.norm(q)
     return np.array(
         [
