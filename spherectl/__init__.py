@@ -5,6 +5,29 @@ from .exceptions import ModelSpecError, ParameterError, SimulationError
 from .model import ERRATA, JOINT_MODES, ModelSpec, SphereModel, build_model
 from .params import PARAM_NAMES, PRESETS, RobotParams, load_params, preset, save_params
 
+# steady motions, linearisation and eigenvalue sweeps (issue 4)
+from .linearise import CYCLIC_STATES, LinearModel, linearise
+from .steady import (
+    TILT_MODES,
+    NotAnEquilibriumError,
+    OperatingPoint,
+    SteadyMotionError,
+    max_straight_speed,
+    steady_turn,
+    straight_rolling,
+)
+from .sweep import (
+    NEUTRAL_TOL,
+    PARAMETER_AXES,
+    Onset,
+    ParameterSweep,
+    SpeedSweep,
+    apply_parameter,
+    growth_rate,
+    parameter_sweep,
+    speed_sweep,
+)
+
 __version__ = "0.1.0"
 
 __all__ = [
@@ -25,4 +48,24 @@ __all__ = [
     "load_params",
     "preset",
     "save_params",
+    # steady motions, linearisation and eigenvalue sweeps (issue 4)
+    "CYCLIC_STATES",
+    "NEUTRAL_TOL",
+    "PARAMETER_AXES",
+    "TILT_MODES",
+    "LinearModel",
+    "NotAnEquilibriumError",
+    "Onset",
+    "OperatingPoint",
+    "ParameterSweep",
+    "SpeedSweep",
+    "SteadyMotionError",
+    "apply_parameter",
+    "growth_rate",
+    "linearise",
+    "max_straight_speed",
+    "parameter_sweep",
+    "speed_sweep",
+    "steady_turn",
+    "straight_rolling",
 ]

@@ -24,6 +24,7 @@ __all__ = ["main", "build_parser", "add_robot_arguments", "robot_from_arguments"
 # which adds its parser and sets ``func`` (a callable taking the parsed arguments, returning the
 # exit status).
 COMMAND_MODULES: tuple[str, ...] = (
+    "spherectl.sweep_cli",
 )
 
 
