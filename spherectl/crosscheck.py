@@ -35,7 +35,16 @@ from typing import Any, Callable
 
 import numpy as np
 
-__all__ = ["SympyRoute", "build_sympy_route", "STATE_NAMES", "N_STATE", "N_PARAMS"]
+__all__ = [
+    "SympyRoute",
+    "build_sympy_route",
+    "STATE_NAMES",
+    "N_STATE",
+    "N_PARAMS",
+    "route_state_from_analysis",
+    "route_reduced_jacobian",
+    "ROUTE_REDUCED_NAMES",
+]
 
 #: Names of the entries of the state vector used by :class:`SympyRoute`.
 STATE_NAMES = (
@@ -321,3 +330,50 @@ def build_sympy_route(symbolic_jacobian: bool = True, jacobian_budget_s: float =
         _jac_udep=f_jac_udep,
         _jac_residual=f_jac_res,
     )
+
+
+# ---------------------------------------------------------------------- steady-motion helpers
+#: The non-cyclic variables of this route's state about a steady motion: ``sigma = theta +
+#: alpha`` is the pendulum's absolute pitch (the spin ``theta`` alone is cyclic for an
+#: axisymmetric shell, ``alpha`` is not).
+ROUTE_REDUCED_NAMES = ("phi", "sigma", "beta", "psi_dot", "phi_dot", "theta_dot", "sigma_dot", "beta_dot")
+
+
+def route_state_from_analysis(x_analysis) -> np.ndarray:
+    """This route's 12-entry state for a full analysis-chart state (torque drive and tilt).
+
+    ``[x, y, heading, lean, spin, pendulum_pitch, tilt, lean_rate, axle_rate, normal_rate,
+    pendulum_pitch_rate, tilt_rate]`` -> ``[x, y, psi, phi, theta, alpha, beta, psi_dot,
+    phi_dot, theta_dot, alpha_dot, beta_dot]`` with ``alpha = gamma - theta``, ``psi_dot =
+    normal_rate / cos(phi)``, ``theta_dot = axle_rate - normal_rate tan(phi)``.
+    """
+    xa = np.asarray(x_analysis, dtype=float).reshape(-1)
+    if xa.size != 12:
+        raise ValueError(f"expected a 12-entry analysis-chart state, got {xa.size} entries")
+    x, y, psi, phi, theta, gamma, beta, w1, w2, w3, gamma_dot, beta_dot = xa
+    psi_dot = w3 / np.cos(phi)
+    theta_dot = w2 - w3 * np.tan(phi)
+    return np.array([x, y, psi, phi, theta, gamma - theta, beta, psi_dot, w1, theta_dot,
+                     gamma_dot - theta_dot, beta_dot])
+
+
+def route_reduced_jacobian(jacobian) -> tuple[np.ndarray, float]:
+    """The Jacobian of this route restricted to :data:`ROUTE_REDUCED_NAMES`.
+
+    The state is changed linearly to ``(x, y, psi, theta | phi, sigma, beta, rates with
+    sigma_dot = theta_dot + alpha_dot)``; about a steady motion the rows of the reduced
+    variables do not depend on ``x, y, psi, theta``. Returns the 8 x 8 block and the largest
+    entry of the reduced rows in the cyclic columns (zero up to rounding).
+    """
+    jac = np.asarray(jacobian, dtype=float)
+    t = np.zeros((12, 12))
+    # new order: x, y, psi, theta, phi, sigma, beta, psi_dot, phi_dot, theta_dot, sigma_dot, beta_dot
+    for new, old in enumerate([0, 1, 2, 4, 3]):
+        t[new, old] = 1.0
+    t[5, 4] = t[5, 5] = 1.0  # sigma = theta + alpha
+    t[6, 6] = 1.0
+    t[7, 7] = t[8, 8] = t[9, 9] = 1.0
+    t[10, 9] = t[10, 10] = 1.0  # sigma_dot = theta_dot + alpha_dot
+    t[11, 11] = 1.0
+    jz = t @ jac @ np.linalg.inv(t)
+    return jz[4:, 4:], float(np.max(np.abs(jz[4:, :4])))
