@@ -78,18 +78,22 @@ class LinearModel:
 
     @property
     def A(self) -> np.ndarray:
+        """State matrix [1/s] (rows and columns in :attr:`state_names`)."""
         return np.asarray(self.system.A)
 
     @property
     def B(self) -> np.ndarray:
+        """Input matrix (columns in :attr:`input_names`)."""
         return np.asarray(self.system.B)
 
     @property
     def state_names(self) -> list[str]:
+        """Names of the (reduced, optionally navigation) states."""
         return list(self.system.state_labels)
 
     @property
     def input_names(self) -> list[str]:
+        """Names of the inputs (deviations from the operating values)."""
         return list(self.system.input_labels)
 
     def eigenvalues(self) -> np.ndarray:
@@ -98,6 +102,7 @@ class LinearModel:
         return ev[np.lexsort((-ev.imag, -ev.real))]
 
     def to_dict(self) -> dict:
+        """Plain dict: matrices, names, eigenvalues and the operating point."""
         ev = self.eigenvalues()
         return {
             "tilt_mode": self.tilt_mode,

@@ -127,6 +127,7 @@ class Onset:
     shape: dict
 
     def to_dict(self) -> dict:
+        """Plain dict (the eigenvalue as ``[real, imag]``)."""
         return {"speed": self.speed, "direction": self.direction, "mode": self.mode, "label": self.label,
                 "eigenvalue": [self.eigenvalue.real, self.eigenvalue.imag],
                 "frequency_rad_s": abs(self.eigenvalue.imag), "shape": self.shape}
@@ -198,6 +199,7 @@ class SpeedSweep:
 
     # ------------------------------------------------------------------ output
     def to_dict(self) -> dict:
+        """Everything ``sweep.json`` holds (module docstring of :mod:`spherectl.sweep_cli`)."""
         return {
             "kind": "speed_sweep",
             "motion": "straight rolling",
@@ -218,6 +220,7 @@ class SpeedSweep:
         }
 
     def csv_text(self) -> str:
+        """CSV: one row per speed, growth rate, residual, real and imaginary part per mode."""
         buf = io.StringIO()
         writer = csv.writer(buf)
         labels = self.mode_labels
@@ -313,6 +316,7 @@ class ParameterSweep:
     growth_at_top: np.ndarray
 
     def to_dict(self) -> dict:
+        """Plain dict: axes, speeds, onset-speed grid (None where there is none), status, modes."""
         def grid(a, fmt=float):
             return np.vectorize(lambda v: None if isinstance(v, float) and math.isnan(v) else fmt(v),
                                 otypes=[object])(a).tolist()
@@ -332,6 +336,7 @@ class ParameterSweep:
         }
 
     def csv_text(self) -> str:
+        """CSV: one row per grid point."""
         buf = io.StringIO()
         writer = csv.writer(buf)
         writer.writerow(list(self.axes) + ["onset_speed_m_s", "status", "crossing_mode", "growth_at_top_1_s"])
