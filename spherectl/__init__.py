@@ -28,6 +28,22 @@ from .sweep import (
     speed_sweep,
 )
 
+# nonlinear simulation, trajectories, animation and the thesis scenarios (issue 3)
+from .animation import animate
+from .controller import Controller, SpeedHoldPD
+from .initial import InitialCondition
+from .scenarios import (
+    BUILTIN as BUILTIN_SCENARIOS,
+    Figure,
+    Scenario,
+    ScenarioError,
+    ScenarioResult,
+    load_scenario,
+    run_scenario,
+)
+from .simulate import SimulationOptions, Simulator
+from .trajectory import SIGNALS, Event, Trajectory, load_trajectory
+
 __version__ = "0.1.0"
 
 __all__ = [
@@ -68,4 +84,22 @@ __all__ = [
     "speed_sweep",
     "steady_turn",
     "straight_rolling",
+    # nonlinear simulation, trajectories, animation and the thesis scenarios (issue 3)
+    "BUILTIN_SCENARIOS",
+    "SIGNALS",
+    "Controller",
+    "Event",
+    "Figure",
+    "InitialCondition",
+    "Scenario",
+    "ScenarioError",
+    "ScenarioResult",
+    "SimulationOptions",
+    "Simulator",
+    "SpeedHoldPD",
+    "Trajectory",
+    "animate",
+    "load_scenario",
+    "load_trajectory",
+    "run_scenario",
 ]
