@@ -72,7 +72,9 @@ class PhysicalState:
     shell-frame to world components; ``shell_omega`` is the shell's angular velocity in world
     components [rad/s]; the joint angles [rad] and rates [rad/s] are relative (alpha about the
     shell's y axis, beta about the pendulum's x axis). The centre velocity follows from the
-    rolling constraint and is not part of the state.
+    rolling constraint and is not part of the state. For a model with the CMG pair,
+    ``gimbal_angle`` [rad], ``gimbal_rate`` [rad/s] and the rotors' absolute spin rates
+    ``flywheel_spin`` [rad/s] (counter-rotating: ``(W, -W)``) complete the state.
     """
 
     centre: np.ndarray
@@ -82,6 +84,9 @@ class PhysicalState:
     beta: float
     alpha_dot: float
     beta_dot: float
+    gimbal_angle: float = 0.0
+    gimbal_rate: float = 0.0
+    flywheel_spin: tuple[float, float] = (0.0, 0.0)
 
 
 @dataclass

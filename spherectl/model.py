@@ -25,6 +25,12 @@ motor torque is an input), ``passive`` (no motor torque, damping only), ``servo`
 ``-kp (angle - reference) - kd rate``), ``locked`` (the angle held by an ideal servo: a holonomic
 constraint that removes the joint from the state).
 
+Options: ``cmg`` adds the dual counter-rotating CMG pair (:mod:`spherectl.flywheels`) with its
+gimbal in a joint mode (states ``gimbal_angle``, ``gimbal_rate``, ``flywheel_1_spin``,
+``flywheel_2_spin``; input ``gimbal_torque`` in torque mode; a ``cmg`` Function with the rotors'
+``angular_momentum``, ``rotor_energy`` and ``spin_energy``); ``incline`` tilts gravity in the
+ground frame by the constant ``incline`` (:func:`spherectl.physics.gravity_vector`).
+
 Errata switches (thesis chart only, DESIGN.md section 2): ``"pendulum_inertia"`` weights the
 shell-frame components of the pendulum's angular velocity with its principal inertias (appendix
 B); ``"spin_damping"`` puts the spin-damping force ``-f4 omega_Z`` on the psi equation alone.
@@ -44,7 +50,8 @@ from .charts import CHARTS, PhysicalState, Variable
 from .exceptions import ModelSpecError, did_you_mean
 from .mechanics import Body, kane_equations, lagrange_equations, ldl_solve
 from .params import RobotParams
-from .physics import SymbolicParams, derive_kinematics
+from .flywheels import rotor_pair
+from .physics import SymbolicParams, derive_kinematics, gravity_vector
 
 __all__ = ["ModelSpec", "SphereModel", "build_model", "JOINT_MODES", "ERRATA"]
 
@@ -69,12 +76,22 @@ class ModelSpec:
     errata : tuple of str
         Thesis errata to switch on (thesis chart only): ``"pendulum_inertia"``,
         ``"spin_damping"``. Empty (the default) is the physically correct model.
+    cmg : {"none", "torque", "passive", "servo", "locked"}
+        The dual counter-rotating CMG pair on the pendulum (:mod:`spherectl.flywheels`), with its
+        gimbal in the given joint mode; ``"none"`` (the default) leaves it out. Simulation and
+        analysis charts only. Adds the constants ``cmg_spin_inertia`` and
+        ``cmg_transverse_inertia`` [kg m^2] (per rotor).
+    incline : bool
+        Ground inclined by the constant ``incline`` [rad] (X up the slope; see
+        :func:`spherectl.physics.gravity_vector`). Off: flat ground.
     """
 
     chart: str = "simulation"
     drive: str = "torque"
     tilt: str = "torque"
     errata: tuple[str, ...] = ()
+    cmg: str = "none"
+    incline: bool = False
 
     def __post_init__(self) -> None:
         if self.chart not in CHARTS:
@@ -101,6 +118,18 @@ class ModelSpec:
             raise ModelSpecError(
                 f"errata {list(errata)} apply to the thesis formulation only; use chart='thesis'"
             )
+        cmg_modes = ("none",) + JOINT_MODES
+        if self.cmg not in cmg_modes:
+            raise ModelSpecError(
+                f"cmg = {self.cmg!r} is not a gimbal mode{did_you_mean(self.cmg, cmg_modes)}; "
+                f"modes: {', '.join(cmg_modes)}"
+            )
+        if self.cmg != "none" and self.chart == "thesis":
+            raise ModelSpecError("cmg: the CMG pair is modelled in the simulation and analysis charts "
+                                 "(Kane's method), not in the thesis chart; use chart='simulation'")
+        if not isinstance(self.incline, bool):
+            raise ModelSpecError(f"incline = {self.incline!r} must be True or False (the angle is the "
+                                 "model constant 'incline')")
 
 
 @dataclass(eq=False)
@@ -118,6 +147,7 @@ class SphereModel:
     constraint: ca.Function
     geometry: ca.Function
     kinematics: ca.Function
+    cmg: ca.Function | None = None  # rotor angular momentum and energies, for models with the CMG pair
     build_seconds: float = 0.0
     _from_physical: object = field(default=None, repr=False)
 
@@ -190,6 +220,8 @@ class SphereModel:
         x, _, c = self.check_vectors(x, np.zeros(len(self.inputs)), c)
         out = self.kinematics(x=x, p=params.to_vector(), c=c)
         geo = self.geometry(x=x, p=params.to_vector(), c=c)
+        names = self.state_names
+        value = lambda name, default=0.0: float(x[names.index(name)]) if name in names else default  # noqa: E731
         return PhysicalState(
             centre=np.asarray(geo["centre"]).ravel()[:2],
             shell_rotation=np.asarray(geo["shell_rotation"]),
@@ -198,6 +230,10 @@ class SphereModel:
             beta=float(out["tilt"]),
             alpha_dot=float(out["drive_rate"]),
             beta_dot=float(out["tilt_rate"]),
+            gimbal_angle=value("gimbal_angle", float(c[self.constant_names.index("gimbal_lock_angle")])
+                               if "gimbal_lock_angle" in self.constant_names else 0.0),
+            gimbal_rate=value("gimbal_rate"),
+            flywheel_spin=(value("flywheel_1_spin"), value("flywheel_2_spin")),
         )
 
 
@@ -292,19 +328,61 @@ def build_model(spec: ModelSpec = ModelSpec()) -> SphereModel:
     P = SymbolicParams.create()
     drive = _Joint.create("drive", spec.drive, "drive angle alpha")
     tilt = _Joint.create("tilt", spec.tilt, "tilt angle beta")
+    gimbal = _Joint.create("gimbal", spec.cmg, "gimbal angle delta") if spec.cmg != "none" else None
     drive_free, tilt_free = drive.free, tilt.free
     sym = chart.symbols(P, drive_free, tilt_free, drive.lock_angle, tilt.lock_angle)
-    kin = derive_kinematics(P, sym.q, sym.qdot, sym.shell_rotation, sym.centre, sym.alpha, sym.beta)
+    coordinates, speeds = list(sym.coordinates), list(sym.speeds)
+    q, u_speeds, qdot = sym.q, sym.u, sym.qdot
+    extra_constants, extra_constant_symbols = [], []
 
-    u_syms = drive.input_symbols + tilt.input_symbols
-    c_syms = drive.constant_symbols + tilt.constant_symbols
+    def constant(name, unit, text):
+        extra_constants.append(Variable(name, unit, text))
+        extra_constant_symbols.append(ca.SX.sym(name))
+        return extra_constant_symbols[-1]
+
+    if gimbal is not None:
+        if gimbal.free:
+            delta, delta_dot = ca.SX.sym("gimbal_angle"), ca.SX.sym("gimbal_rate")
+            q, qdot, u_speeds = ca.vertcat(q, delta), ca.vertcat(qdot, delta_dot), ca.vertcat(u_speeds, delta_dot)
+            coordinates.append(Variable("gimbal_angle", "rad", "CMG gimbal angle delta (rotor 1 at +delta, rotor 2 at -delta about the pendulum z axis)"))
+            speeds.append(Variable("gimbal_rate", "rad/s", "CMG gimbal rate delta-dot"))
+        else:
+            delta, delta_dot = gimbal.lock_angle, ca.SX(0)
+        spins = ca.SX.sym("flywheel_spin", 2)
+        u_speeds = ca.vertcat(u_speeds, spins)
+        speeds += [Variable(f"flywheel_{i}_spin", "rad/s", f"absolute spin rate of CMG rotor {i} about its axis")
+                   for i in (1, 2)]
+        spin_inertia = constant("cmg_spin_inertia", "kg m^2", "CMG rotor inertia about its spin axis (each rotor)")
+        transverse_inertia = constant("cmg_transverse_inertia", "kg m^2",
+                                      "CMG rotor (and gimbal) inertia about a transverse axis (each rotor)")
+    incline = constant("incline", "rad", "inclination of the ground plane; X points up the slope") if spec.incline else None
+
+    kin = derive_kinematics(P, q, qdot, sym.shell_rotation, sym.centre, sym.alpha, sym.beta,
+                            gravity=gravity_vector(P, incline))
+    rotors = None
+    if gimbal is not None:
+        rotors = rotor_pair(q, qdot, kin.pendulum_rotation, delta, (spins[0], spins[1]), spin_inertia,
+                            transverse_inertia)
+
+    u_syms = drive.input_symbols + tilt.input_symbols + (gimbal.input_symbols if gimbal else [])
+    c_syms = (drive.constant_symbols + tilt.constant_symbols + (gimbal.constant_symbols if gimbal else [])
+              + extra_constant_symbols)
     u = ca.vertcat(*u_syms) if u_syms else ca.SX(0, 1)
     c = ca.vertcat(*c_syms) if c_syms else ca.SX(0, 1)
     drive_motor = drive.motor_torque(kin.alpha, kin.alpha_dot)
     tilt_motor = tilt.motor_torque(kin.beta, kin.beta_dot)
+    # the gimbal motor's generalized force and power (virtual power gimbal_torque * delta_dot)
+    gimbal_forces = ca.SX.zeros(u_speeds.numel(), 1)
+    gimbal_power = ca.SX(0)
+    if gimbal is not None and gimbal.free:
+        gimbal_motor = gimbal.motor_torque(delta, delta_dot)
+        gimbal_forces = ca.jacobian(delta_dot, u_speeds).T * gimbal_motor
+        gimbal_power = gimbal_motor * delta_dot
 
     thesis_pendulum = "pendulum_inertia" in spec.errata
     kinetic = kin.kinetic_energy(P, thesis_pendulum_inertia=thesis_pendulum)
+    if rotors is not None:
+        kinetic += rotors.kinetic_energy()
     potential = kin.potential_energy(P)
 
     spin_term = None
@@ -312,11 +390,11 @@ def build_model(spec: ModelSpec = ModelSpec()) -> SphereModel:
         bodies = [
             Body(P.ms, kin.centre_velocity, kin.shell_omega, kin.shell_rotation, P.shell_inertia),
             Body(P.mp, kin.pendulum_velocity, kin.pendulum_omega, kin.pendulum_rotation, P.pendulum_inertia),
-        ]
-        q_gen = kin.generalized_forces(P, sym.u, drive_motor, tilt_motor, gravity=True,
-                                       drive_free=drive_free, tilt_free=tilt_free)
-        lhs, rhs = kane_equations(sym.q, sym.u, sym.qdot, bodies, q_gen)
-        coordinate_rates = sym.qdot
+        ] + (rotors.bodies() if rotors is not None else [])
+        q_gen = kin.generalized_forces(P, u_speeds, drive_motor, tilt_motor, gravity=True,
+                                       drive_free=drive_free, tilt_free=tilt_free) + gimbal_forces
+        lhs, rhs = kane_equations(q, u_speeds, qdot, bodies, q_gen)
+        coordinate_rates = qdot
     else:
         if "spin_damping" in spec.errata:
             spin_term = ca.SX.zeros(sym.u.numel(), 1)
@@ -328,19 +406,19 @@ def build_model(spec: ModelSpec = ModelSpec()) -> SphereModel:
         rolling = kin.centre_velocity[:2] - v_rolling[:2]
         lhs, rhs = lagrange_equations(sym.q, sym.u, kinetic - potential, q_gen, rolling)
         coordinate_rates = sym.u
-    x = ca.vertcat(sym.q, sym.u)
-    dynamics, jacobian = _dynamics_functions(lhs, rhs, coordinate_rates, x, u, P.p, c, sym.u.numel(),
+    x = ca.vertcat(q, u_speeds)
+    dynamics, jacobian = _dynamics_functions(lhs, rhs, coordinate_rates, x, u, P.p, c, u_speeds.numel(),
                                              spd=chart.method == "kane")
 
-    state = sym.coordinates + sym.speeds
+    state = coordinates + speeds
     names_in = ["x", "u", "p", "c"]
     energy_total = kinetic + potential
-    p_in = kin.input_power(drive_motor, tilt_motor, drive_free=drive_free, tilt_free=tilt_free)
+    p_in = kin.input_power(drive_motor, tilt_motor, drive_free=drive_free, tilt_free=tilt_free) + gimbal_power
     # The power of all non-conservative generalized forces (gravity excluded) along the motion.
-    q_nc = kin.generalized_forces(P, sym.u, drive_motor, tilt_motor, gravity=False,
+    q_nc = kin.generalized_forces(P, u_speeds, drive_motor, tilt_motor, gravity=False,
                                   drive_free=drive_free, tilt_free=tilt_free,
-                                  thesis_spin_damping=spin_term)
-    p_nc = ca.dot(q_nc, sym.u)
+                                  thesis_spin_damping=spin_term) + gimbal_forces
+    p_nc = ca.dot(q_nc, u_speeds)
     energy = ca.Function("energy", [x, P.p, c], [energy_total, kinetic, potential],
                          ["x", "p", "c"], ["energy", "kinetic", "potential"])
     power = ca.Function("power", [x, u, P.p, c], [p_in, p_in - p_nc, p_nc], names_in,
@@ -360,15 +438,30 @@ def build_model(spec: ModelSpec = ModelSpec()) -> SphereModel:
                              ["shell_omega", "pendulum_omega", "centre_velocity", "drive_angle", "tilt",
                               "drive_rate", "tilt_rate"])
 
+    n_chart_q = len(sym.coordinates)
+
     def from_physical(s: PhysicalState, params: RobotParams) -> np.ndarray:
         args = (s, drive_free, tilt_free) + ((params.shell_radius,) if chart.needs_radius else ())
-        return chart.from_physical(*args)
+        x_chart = chart.from_physical(*args)
+        if gimbal is None:
+            return x_chart
+        q_part, u_part = list(x_chart[:n_chart_q]), list(x_chart[n_chart_q:])
+        if gimbal.free:
+            q_part.append(s.gimbal_angle)
+            u_part.append(s.gimbal_rate)
+        return np.array(q_part + u_part + list(s.flywheel_spin), dtype=float)
+
+    cmg_function = None
+    if rotors is not None:
+        cmg_function = ca.Function("cmg", [x, P.p, c],
+                                   [rotors.angular_momentum(), rotors.kinetic_energy(), rotors.spin_energy()],
+                                   ["x", "p", "c"], ["angular_momentum", "rotor_energy", "spin_energy"])
 
     return SphereModel(
         spec=spec,
         state=state,
-        inputs=drive.inputs + tilt.inputs,
-        constants=drive.constants + tilt.constants,
+        inputs=drive.inputs + tilt.inputs + (gimbal.inputs if gimbal else []),
+        constants=drive.constants + tilt.constants + (gimbal.constants if gimbal else []) + extra_constants,
         dynamics=dynamics,
         dynamics_jacobian=jacobian,
         energy=energy,
@@ -376,6 +469,7 @@ def build_model(spec: ModelSpec = ModelSpec()) -> SphereModel:
         constraint=constraint,
         geometry=geometry,
         kinematics=kinematics,
+        cmg=cmg_function,
         build_seconds=time.perf_counter() - start,
         _from_physical=from_physical,
     )

@@ -21,7 +21,7 @@ power, so that its generalized force on speed ``u_r`` is ``F . dv/du_r`` or ``M 
 ==============  ==================================================  ===========================
 load            force / torque                                      acts on (velocity)
 ==============  ==================================================  ===========================
-gravity         ``-m g e_Z`` on each centre of mass                  ``v_c``, ``v_P``
+gravity         ``m g_vec`` on each centre of mass (``-g e_Z`` flat) ``v_c``, ``v_P``
 drive motor     ``(M1 - f1 alpha_dot) e_yS`` on P, minus it on S     ``w_P - w_S``
 tilt motor      ``(M2 - f2 beta_dot) e_xP`` on P, minus it on S      ``w_P - w_S``
 rolling         ``-f3 v_c`` at the shell centre                      ``v_c``
@@ -42,7 +42,7 @@ import casadi as ca
 
 from .rotations import rot_x, rot_y, vee
 
-__all__ = ["SymbolicParams", "Kinematics", "derive_kinematics", "time_derivative", "E_Z"]
+__all__ = ["SymbolicParams", "Kinematics", "derive_kinematics", "gravity_vector", "time_derivative", "E_Z"]
 
 E_Z = ca.DM([0.0, 0.0, 1.0])
 
@@ -86,6 +86,7 @@ class Kinematics:
     beta: ca.SX
     alpha_dot: ca.SX
     beta_dot: ca.SX
+    gravity: ca.SX  # gravitational acceleration vector, ground-frame components
 
     @property
     def contact_point(self) -> ca.SX:
@@ -114,8 +115,9 @@ class Kinematics:
         return t_shell + t_pend
 
     def potential_energy(self, P: SymbolicParams):
-        """Gravitational potential energy, heights measured from the ground."""
-        return P.g * (P.ms * self.centre[2] + P.mp * self.pendulum_com[2])
+        """Gravitational potential energy ``-(Ms c + Mp p_P) . g`` (on flat ground: the heights
+        above the ground times the weights)."""
+        return -ca.dot(P.ms * self.centre + P.mp * self.pendulum_com, self.gravity)
 
     # -------------------------------------------------------------- loads
     def joint_torques(self, P: SymbolicParams, drive_torque, tilt_torque):
@@ -145,8 +147,8 @@ class Kinematics:
         tau_drive, tau_tilt = self.joint_torques(P, drive_torque, tilt_torque)
         q_gen = ca.SX.zeros(speeds.numel(), 1)
         if gravity:
-            q_gen += jac(self.centre_velocity).T @ (-P.ms * P.g * E_Z)
-            q_gen += jac(self.pendulum_velocity).T @ (-P.mp * P.g * E_Z)
+            q_gen += jac(self.centre_velocity).T @ (P.ms * self.gravity)
+            q_gen += jac(self.pendulum_velocity).T @ (P.mp * self.gravity)
         if drive_free:
             axis = self.shell_rotation[:, 1]
             q_gen += jac(relative_omega).T @ (tau_drive * axis)
@@ -187,8 +189,22 @@ def time_derivative(expr, q, qdot):
     return ca.reshape(ca.jtimes(ca.vec(expr), q, qdot), shape[0], shape[1])
 
 
-def derive_kinematics(P: SymbolicParams, q, qdot, shell_rotation, centre, alpha, beta) -> Kinematics:
-    """Derive both bodies' kinematics from a chart's coordinates (see the module docstring)."""
+def gravity_vector(P: SymbolicParams, incline=None):
+    """Gravitational acceleration in ground-frame components.
+
+    On flat ground ``(0, 0, -g)``. On a plane inclined by *incline* [rad] the ground frame is
+    the plane's: X up the slope, Z normal to the plane, so ``g (-sin(incline), 0,
+    -cos(incline))``: a robot rolling towards +X climbs.
+    """
+    if incline is None:
+        return -P.g * E_Z
+    return -P.g * ca.vertcat(ca.sin(incline), 0, ca.cos(incline))
+
+
+def derive_kinematics(P: SymbolicParams, q, qdot, shell_rotation, centre, alpha, beta,
+                      gravity=None) -> Kinematics:
+    """Derive both bodies' kinematics from a chart's coordinates (see the module docstring);
+    *gravity* is the vector of :func:`gravity_vector` (flat ground by default)."""
     pendulum_rotation = shell_rotation @ rot_y(alpha) @ rot_x(beta)
     pendulum_com = centre + pendulum_rotation @ ca.vertcat(0, 0, -P.d)
     omega_s = vee(time_derivative(shell_rotation, q, qdot) @ shell_rotation.T)
@@ -206,4 +222,5 @@ def derive_kinematics(P: SymbolicParams, q, qdot, shell_rotation, centre, alpha,
         beta=beta,
         alpha_dot=time_derivative(ca.SX(alpha), q, qdot),
         beta_dot=time_derivative(ca.SX(beta), q, qdot),
+        gravity=-P.g * E_Z if gravity is None else gravity,
     )
