@@ -1,0 +1,148 @@
+"""Benchmark: a 1000-speed eigenvalue sweep and a 50 x 50 onset map, beside the same sweep through
+the sympy.physics.mechanics route with finite differences, in one process.
+
+Run:  python benchmarks/bench_sweep.py [--out benchmarks/results/sweep.json] [--baseline-speeds 1000]
+
+Per speed, both routes do the same work: steady straight rolling (the closed-form guess, then
+Newton's method), the linearisation and the eigenvalues of the reduced system, with the tilt
+joint passive (the tilt mode the sympy route has without adding a constraint). spherectl uses
+the compiled model's exact Jacobians mapped over all speeds at once; the baseline uses the
+lambdified sympy equations, central finite differences for every Jacobian (Newton's and the
+linearisation's) and numpy's eigvals per speed. The compiled code is cached on disk; the
+one-time compilation is reported apart. Goals (issue 4): 1000 speeds in under 0.2 s and at
+least 50 times faster than the baseline.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+import spherectl as sc
+from spherectl.crosscheck import (
+    build_sympy_route,
+    finite_difference_jacobian,
+    route_reduced_jacobian,
+    route_state_from_analysis,
+)
+from spherectl.steady import straight_guess
+from spherectl.sweep import _growth, _reduced_jacobians, _straight_batch
+
+
+def _best(fn, repeat=5):
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return min(times)
+
+
+def spherectl_core(params, speeds):
+    """Steady motion + linearisation + eigenvalues at every speed (the baseline's work)."""
+    pv = np.broadcast_to(params.to_vector(), (speeds.size, 15))
+    x, u, c, _ = _straight_batch(pv, speeds, "passive", None, None)
+    return np.linalg.eigvals(_reduced_jacobians(x, u, c, pv, "passive"))
+
+
+def sympy_route_sweep(route, params, speeds):
+    """The same sweep through the sympy route with finite differences (passive tilt: the
+    route's tilt torque M2 = 0, its tilt damping f2 acting)."""
+    pv = params.to_vector()
+    out = []
+    for v in speeds:
+        pitch, torque = straight_guess(params, v)
+        w2 = v / params.shell_radius
+        state = route_state_from_analysis([0, 0, 0, 0, 0, pitch, 0, 0, w2, 0, 0, 0])
+        z = np.array([state[5], torque])  # alpha and the drive torque
+
+        def residual(zz):
+            s = state.copy()
+            s[5] = zz[0]
+            return route.rhs(s, pv, [zz[1], 0.0])[[9, 10]]  # theta and alpha accelerations
+
+        for _ in range(8):
+            f = residual(z)
+            if np.max(np.abs(f)) < 1e-12:
+                break
+            jac = np.column_stack([(residual(z + h) - residual(z - h)) / 2e-6 for h in np.eye(2) * 1e-6])
+            z = z - np.linalg.solve(jac, f)
+        state[5] = z[0]
+        full = finite_difference_jacobian(route.rhs, state, pv, [z[1], 0.0])
+        block, _ = route_reduced_jacobian(full)
+        out.append(np.linalg.eigvals(block))
+    return np.array(out)
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=Path("benchmarks/results/sweep.json"))
+    parser.add_argument("--baseline-speeds", type=int, default=1000,
+                        help="speeds the baseline runs (its time is scaled to 1000 if fewer)")
+    args = parser.parse_args(argv)
+    params = sc.preset()
+    speeds = np.linspace(0.0, 10.0, 1000)
+
+    start = time.perf_counter()
+    from spherectl.batch import batch_model
+
+    batch_model("passive")
+    setup = time.perf_counter() - start  # derivation + compilation (or loading the cached library)
+    spherectl_core(params, speeds[:10])
+
+    core = _best(lambda: spherectl_core(params, speeds))
+    full = _best(lambda: sc.speed_sweep(params, speeds, "passive"))
+    sweep = sc.speed_sweep(params, speeds, "passive")
+
+    route = build_sympy_route()
+    n_base = max(2, min(1000, args.baseline_speeds))
+    base_speeds = np.linspace(0.0, 10.0, n_base)
+    start = time.perf_counter()
+    base_ev = sympy_route_sweep(route, params, base_speeds)
+    baseline = (time.perf_counter() - start) * 1000 / n_base
+    ours_ev = spherectl_core(params, base_speeds)
+    agreement = float(max(np.max(np.abs(np.sort_complex(a) - np.sort_complex(b))) for a, b in zip(base_ev, ours_ev)))
+    growth_gap = float(np.max(np.abs(_growth(base_ev) - _growth(ours_ev))))
+
+    axes = {"pendulum_offset": np.linspace(0.025, 0.2, 50), "mass_ratio": np.linspace(2.0, 30.0, 50)}
+    map_speeds = np.linspace(0.0, 10.0, 40)
+    start = time.perf_counter()
+    result = sc.parameter_sweep(params, axes, map_speeds, "passive")
+    map_seconds = time.perf_counter() - start
+
+    report = {
+        "machine": {"python": platform.python_version(), "processor": platform.processor() or platform.machine(),
+                    "casadi": ca.__version__, "numpy": np.__version__},
+        "seconds": {
+            "setup_derive_and_compile_or_load": setup,
+            "spherectl_1000_speeds_steady_linearise_eig": core,
+            "spherectl_1000_speeds_full_speed_sweep": full,
+            "sympy_fd_route_1000_speeds": baseline,
+            "spherectl_map_50x50_onset_speeds": map_seconds,
+        },
+        "baseline_speeds_run": n_base,
+        "ratios": {"sympy_fd_over_spherectl_same_work": baseline / core,
+                   "sympy_fd_over_spherectl_full_sweep": baseline / full},
+        "agreement": {"max_eigenvalue_difference_1_s": agreement, "max_growth_rate_difference_1_s": growth_gap},
+        "results": {"onset_speeds_m_s": sweep.onset_speeds,
+                    "map_points_with_onset": int(np.isfinite(result.onset_speed).sum())},
+        "goals": {"1000_speeds_under_0.2_s": full < 0.2,
+                  "at_least_50x_faster_same_work": baseline / core >= 50,
+                  "at_least_50x_faster_full_sweep": baseline / full >= 50},
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = args.out.with_name(args.out.name + ".tmp")
+    tmp.write_text(json.dumps(report, indent=2))
+    tmp.replace(args.out)
+    print(json.dumps(report, indent=2))
+    return report
+
+
+if __name__ == "__main__":
+    main()
