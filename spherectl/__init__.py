@@ -44,6 +44,18 @@ from .scenarios import (
 from .simulate import SimulationOptions, Simulator
 from .trajectory import SIGNALS, Event, Trajectory, load_trajectory
 
+# mobility limits, CMG theory and planar step climbing (issue 8, part)
+from .climbanim import animate_climb, draw_climb_frame, plot_climb_snapshots
+from .cmg import (CMGPair, CMGPower, THESIS_CMG_FIGURES, flywheel_energy, flywheel_momentum, pair_gimbal_rate_for_torque,
+                  pair_momentum, pair_output_torque, pair_power, precession_torque, prototype_cmg,
+                  prototype_cmg_figures, rpm_to_rad_per_s, tilt_rate_for_torque)
+from .mobility import (MobilityLimits, cap_centroid_depth, cap_height_for_displacement, max_incline,
+                       max_step_from_rest, mobility_limits, plot_limit_geometry, plot_mobility_limits,
+                       usable_volume_fraction, write_json_atomic)
+from .mobility_cli import THESIS_MOBILITY_FIGURES, MobilityReport, mobility_report, write_mobility_outputs
+from .stepclimb import (OUTCOMES, StepClimbResult, StepClimbSetup, cmg_climb_setup, max_climbable_step,
+                        simulate_step_climb, static_friction_bound)
+
 __version__ = "0.1.0"
 
 __all__ = [
@@ -102,4 +114,43 @@ __all__ = [
     "load_scenario",
     "load_trajectory",
     "run_scenario",
+    # mobility limits, CMG theory and planar step climbing (issue 8, part)
+    "CMGPair",
+    "CMGPower",
+    "MobilityLimits",
+    "MobilityReport",
+    "OUTCOMES",
+    "StepClimbResult",
+    "StepClimbSetup",
+    "THESIS_CMG_FIGURES",
+    "THESIS_MOBILITY_FIGURES",
+    "animate_climb",
+    "cap_centroid_depth",
+    "cap_height_for_displacement",
+    "cmg_climb_setup",
+    "draw_climb_frame",
+    "flywheel_energy",
+    "flywheel_momentum",
+    "max_climbable_step",
+    "max_incline",
+    "max_step_from_rest",
+    "mobility_limits",
+    "mobility_report",
+    "pair_gimbal_rate_for_torque",
+    "pair_momentum",
+    "pair_output_torque",
+    "pair_power",
+    "plot_climb_snapshots",
+    "plot_limit_geometry",
+    "plot_mobility_limits",
+    "precession_torque",
+    "prototype_cmg",
+    "prototype_cmg_figures",
+    "rpm_to_rad_per_s",
+    "simulate_step_climb",
+    "static_friction_bound",
+    "tilt_rate_for_torque",
+    "usable_volume_fraction",
+    "write_json_atomic",
+    "write_mobility_outputs",
 ]

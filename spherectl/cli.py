@@ -26,6 +26,7 @@ __all__ = ["main", "build_parser", "add_robot_arguments", "robot_from_arguments"
 COMMAND_MODULES: tuple[str, ...] = (
     "spherectl.sweep_cli",
     "spherectl.simulate_cli",
+    "spherectl.mobility_cli",
 )
 
 

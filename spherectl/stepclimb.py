@@ -70,7 +70,15 @@ from .cmg import CMGPair
 from .exceptions import ParameterError, SimulationError
 from .params import RobotParams
 
-__all__ = ["StepClimbSetup", "StepClimbResult", "simulate_step_climb", "max_climbable_step", "OUTCOMES"]
+__all__ = [
+    "StepClimbSetup",
+    "StepClimbResult",
+    "simulate_step_climb",
+    "max_climbable_step",
+    "cmg_climb_setup",
+    "static_friction_bound",
+    "OUTCOMES",
+]
 
 OUTCOMES = ("climbed", "no_climb", "lost_contact", "slipped")
 """Possible :attr:`StepClimbResult.outcome` values: the centre got above the edge; the time ran out
@@ -593,6 +601,68 @@ def max_climbable_step(params: RobotParams, setup: StepClimbSetup, *, low: float
         mid = 0.5 * (low + high)
         low, high = (mid, high) if climbs(mid) else (low, mid)
     return low
+
+
+def cmg_climb_setup(step_height: float, cmg: CMGPair | None, *, gimbal_amplitude: float = math.radians(15.0),
+                    sweep_time: float = 0.8, duration: float = 2.5, friction: float | None = None) -> StepClimbSetup:
+    """The CMG climb from rest used for the thesis's claims (figures 3-6 and 3-7).
+
+    The sphere rests on the floor against the edge with the pendulum held forward and horizontal;
+    the gimbals sweep from ``+gimbal_amplitude`` to ``-gimbal_amplitude``, moving the pair's net
+    momentum from ``+2 L sin A`` to ``-2 L sin A`` along a quintic smoothstep (an angular impulse of
+    ``4 L sin A`` pushing the sphere forward), while the drive servo keeps the pendulum horizontal.
+    With ``cmg=None`` the same manoeuvre without the pair (the pendulum alone).
+
+    Parameters
+    ----------
+    step_height : float
+        [m].
+    cmg : CMGPair or None
+        The pair.
+    gimbal_amplitude : float
+        ``A`` [rad], ``0 < A < pi/2``; default 15 degrees.
+    sweep_time : float
+        [s], ``> 0``; default 0.8 s.
+    duration : float
+        [s], simulated time.
+    friction : float or None
+        ``mu`` at the edge, None for no slip check.
+
+    Returns
+    -------
+    StepClimbSetup
+    """
+    if not 0.0 < gimbal_amplitude < _HALF_PI:
+        raise ParameterError(f"gimbal_amplitude = {gimbal_amplitude!r} rad must satisfy 0 < gimbal_amplitude < pi/2")
+    return StepClimbSetup(step_height=step_height, cmg=cmg, gimbal_start=gimbal_amplitude,
+                          gimbal_end=-gimbal_amplitude, gimbal_sweep_time=sweep_time, duration=duration,
+                          friction=friction)
+
+
+def static_friction_bound(step_height: float, radius: float) -> float:
+    """``|F_t| / N`` of a sphere resting on the edge alone with no acceleration, ``cot(eps0)`` [-].
+
+    At lift-off from rest the edge carries the weight ``M g`` straight up; its components along the
+    normal ``(-cos eps0, sin eps0)`` and the tangent give ``cot eps0 = sqrt(R^2 - (R - h)^2) / (R - h)``.
+    A quasi-static climb needs at least this friction coefficient at the start.
+
+    Parameters
+    ----------
+    step_height : float
+        ``h`` [m], ``0 < h < R``.
+    radius : float
+        ``R`` [m], ``> 0``.
+
+    Returns
+    -------
+    float
+        [-].
+    """
+    if not radius > 0.0:
+        raise ParameterError(f"radius = {radius!r} m must be > 0")
+    if not 0.0 < step_height < radius:
+        raise ParameterError(f"step_height = {step_height!r} m must satisfy 0 < step_height < radius = {radius!r} m")
+    return math.sqrt(radius**2 - (radius - step_height) ** 2) / (radius - step_height)
 
 
 # ---------------------------------------------------------------------- helpers
