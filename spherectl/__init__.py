@@ -56,6 +56,14 @@ from .mobility_cli import THESIS_MOBILITY_FIGURES, MobilityReport, mobility_repo
 from .stepclimb import (OUTCOMES, StepClimbResult, StepClimbSetup, cmg_climb_setup, max_climbable_step,
                         simulate_step_climb, static_friction_bound)
 
+# batch studies: Monte Carlo robustness and design-space studies, resumable (issue 9)
+from .backends import BACKENDS, Backend, DaskBackend, InProcessBackend, ProcessPoolBackend, make_backend
+from .study import (DISTRIBUTIONS, SAMPLING_METHODS, Factor, Sample, Study, StudyError, axis_value, load_study,
+                    study_from_dict)
+from .study_results import RecordFile, plot_study, read_records, summarise
+from .study_run import SampleJob, StudyRun, evaluate_sample, run_study
+from .tasks import TASKS, TaskKind, register_task
+
 __version__ = "0.1.0"
 
 __all__ = [
@@ -153,4 +161,31 @@ __all__ = [
     "usable_volume_fraction",
     "write_json_atomic",
     "write_mobility_outputs",
+    # batch studies (issue 9)
+    "BACKENDS",
+    "Backend",
+    "DaskBackend",
+    "InProcessBackend",
+    "ProcessPoolBackend",
+    "make_backend",
+    "DISTRIBUTIONS",
+    "SAMPLING_METHODS",
+    "Factor",
+    "Sample",
+    "Study",
+    "StudyError",
+    "axis_value",
+    "load_study",
+    "study_from_dict",
+    "RecordFile",
+    "plot_study",
+    "read_records",
+    "summarise",
+    "SampleJob",
+    "StudyRun",
+    "evaluate_sample",
+    "run_study",
+    "TASKS",
+    "TaskKind",
+    "register_task",
 ]

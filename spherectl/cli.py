@@ -27,6 +27,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "spherectl.sweep_cli",
     "spherectl.simulate_cli",
     "spherectl.mobility_cli",
+    "spherectl.study_cli",
 )
 
 
