@@ -64,6 +64,14 @@ from .study_results import RecordFile, plot_study, read_records, summarise
 from .study_run import SampleJob, StudyRun, evaluate_sample, run_study
 from .tasks import TASKS, TaskKind, register_task
 
+# LQR for drive and tilt, gain-scheduled over speed, closed-loop verification (issue 5)
+from .lqr import (DESIGN_INPUTS, DESIGN_STATES, AugmentedModel, LqrDesign, LqrWeights, augmented_model,
+                  continuous_lqr, design_lqr, discrete_gain, discrete_lqr, turn_trim_slopes)
+from .schedule import (FrozenCheck, GainSchedule, LqrConfig, Reference, ScheduledLqr, ScheduleTable,
+                       design_schedule, load_lqr_config, load_schedule)
+from .verification import SCENARIOS as VERIFICATION_SCENARIOS
+from .verification import ScenarioOutcome, VerificationReport, loop_margins, push_state, verify
+
 __version__ = "0.1.0"
 
 __all__ = [
@@ -188,4 +196,31 @@ __all__ = [
     "TASKS",
     "TaskKind",
     "register_task",
+    # LQR, gain scheduling and closed-loop verification (issue 5)
+    "DESIGN_INPUTS",
+    "DESIGN_STATES",
+    "AugmentedModel",
+    "LqrDesign",
+    "LqrWeights",
+    "augmented_model",
+    "continuous_lqr",
+    "design_lqr",
+    "discrete_gain",
+    "discrete_lqr",
+    "turn_trim_slopes",
+    "FrozenCheck",
+    "GainSchedule",
+    "LqrConfig",
+    "Reference",
+    "ScheduledLqr",
+    "ScheduleTable",
+    "design_schedule",
+    "load_lqr_config",
+    "load_schedule",
+    "VERIFICATION_SCENARIOS",
+    "ScenarioOutcome",
+    "VerificationReport",
+    "loop_margins",
+    "push_state",
+    "verify",
 ]

@@ -28,6 +28,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "spherectl.simulate_cli",
     "spherectl.mobility_cli",
     "spherectl.study_cli",
+    "spherectl.design_cli",
 )
 
 
