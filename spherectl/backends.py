@@ -11,12 +11,12 @@ flight when it is interrupted.
 * :class:`InProcessBackend`: one call after another, here (debugging, profiling, the baseline).
 * :class:`ProcessPoolBackend`: a local pool of worker processes, one per core by default,
   started by a fork server that has imported spherectl once (so workers start in milliseconds).
-  A worker that dies takes down the pool: the pool is restarted and the calls in flight are
-  tried again; a call in flight through :data:`MAX_ATTEMPTS` such deaths is yielded with the
+  A worker that dies takes down the pool: the pool is restarted, the calls that were in
+  flight run again one at a time, and the one that kills its worker alone is yielded with the
   error.
 * :class:`DaskBackend`: Dask distributed. Without an address it starts a ``LocalCluster`` on
-  the loopback interface (127.0.0.1, no dashboard) with one single-threaded worker process per
-  requested worker, and closes it on exit; with an address (``tcp://host:8786``) it connects to
+  the loopback interface only (127.0.0.1, its HTTP server on a free loopback port) with one
+  single-threaded worker process per requested worker, and closes it on exit; with an address (``tcp://host:8786``) it connects to
   that scheduler, and the same study runs on a cluster unchanged (the workers need spherectl
   installed). Connecting and starting are bounded by ``timeout`` seconds.
 """
@@ -38,14 +38,11 @@ __all__ = [
     "ProcessPoolBackend",
     "DaskBackend",
     "BACKENDS",
-    "MAX_ATTEMPTS",
     "make_backend",
     "default_workers",
 ]
 
 BACKENDS: tuple[str, ...] = ("inprocess", "processes", "dask")
-MAX_ATTEMPTS = 2
-"""Times a call is tried when the worker process running it dies."""
 
 
 def default_workers() -> int:
@@ -158,42 +155,50 @@ class ProcessPoolBackend(Backend):
             self._pool = None
 
     def map_unordered(self, function, items):
-        """Submit at most ``window`` calls at a time; yield each as it finishes."""
+        """Submit at most ``window`` calls at a time; yield each as it finishes.
+
+        When a worker dies, every call in flight is a suspect: the pool is restarted and the
+        suspects run again one at a time, so the call that kills a worker on its own is the one
+        reported (with the error), and the others finish normally.
+        """
         from concurrent.futures import FIRST_COMPLETED, wait
         from concurrent.futures.process import BrokenProcessPool
 
         if self._pool is None:
             self.start()
-        queue = deque((item, 0) for item in items)
+        queue = deque(items)
+        suspects: deque = deque()
         running: dict = {}
-        while queue or running:
-            while queue and len(running) < self.window:
-                item, attempts = queue.popleft()
-                running[self._pool.submit(function, item)] = (item, attempts)
+        while queue or suspects or running:
+            if suspects:
+                if not running:
+                    running[self._pool.submit(function, suspects[0])] = (suspects.popleft(), True)
+            else:
+                while queue and len(running) < self.window:
+                    item = queue.popleft()
+                    running[self._pool.submit(function, item)] = (item, False)
             done, _ = wait(running, return_when=FIRST_COMPLETED)
-            broken = []
+            broken = False
             for future in done:
-                item, attempts = running.pop(future)
+                item, alone = running.pop(future)
                 try:
                     result = future.result()
                 except BrokenProcessPool as exc:
-                    broken.append((item, attempts + 1, exc))
+                    broken = True
+                    if alone:
+                        yield item, None, exc
+                    else:
+                        suspects.append(item)
                     continue
                 except Exception as exc:  # the machinery failed (pickling, ...): report, go on
                     yield item, None, exc
                     continue
                 yield item, result, None
-            if broken or any(f.done() and isinstance(f.exception(), BrokenProcessPool) for f in running):
-                for future, (item, attempts) in list(running.items()):
-                    broken.append((item, attempts + 1, BrokenProcessPool("a worker process died")))
+            if broken:
+                suspects.extend(item for item, _ in running.values())
                 running.clear()
                 self.close()
                 self.start()
-                for item, attempts, exc in broken:
-                    if attempts >= MAX_ATTEMPTS:
-                        yield item, None, exc
-                    else:
-                        queue.appendleft((item, attempts))
 
 
 class DaskBackend(Backend):

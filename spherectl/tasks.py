@@ -295,8 +295,8 @@ def _check_scenario(s: dict, where: str, root: Path) -> dict:
     if not isinstance(name, str):
         raise StudyError(f"{where}: [task] scenario = {name!r} must be a built-in name ({', '.join(BUILTIN)}) or "
                          "a .toml file")
-    if name not in BUILTIN:
-        name = str((root / name).resolve()) if not Path(name).is_absolute() else name
+    if name not in BUILTIN and name.endswith(".toml") and not Path(name).is_absolute():
+        name = str((root / name).resolve())
     try:
         _scenario(name)
     except ScenarioError as exc:
