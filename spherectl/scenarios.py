@@ -428,6 +428,8 @@ def _measure_turn_wobble(traj: Trajectory, scenario: Scenario, params: RobotPara
     radius = s["turn_radius"][window]
     speed = s["forward_speed"][window]
     speed_fit = np.polyval(np.polyfit(tw, speed, 2), tw)
+    curvature = s["yaw_rate"][window] / speed
+    curvature_fit = np.polyval(np.polyfit(tw, curvature, 2), tw)
     rest = rocking_frequency(params)
     return [
         Figure("lean_oscillation_frequency", omega, "rad/s", "frequency of the wobble into and out of the "
@@ -436,8 +438,12 @@ def _measure_turn_wobble(traj: Trajectory, scenario: Scenario, params: RobotPara
                "turn shift it; thesis figure 5-6 shows the wobble, no number)", None, None),
         Figure("turn_radius_median", float(np.nanmedian(radius)), "m", "median turn radius, t >= 0.5 s"),
         Figure("turn_radius_min", float(np.nanmin(np.abs(radius))), "m", "smallest |turn radius|, t >= 0.5 s"),
-        Figure("turn_radius_spread", float(np.nanpercentile(radius, 90) - np.nanpercentile(radius, 10)), "m",
-               "10-90 percentile spread of the turn radius: how much it oscillates"),
+        Figure("curvature_oscillation", float(np.max(np.abs(curvature - curvature_fit))), "1/m",
+               "largest deviation of the path curvature (yaw_rate / forward_speed, 1 / turn radius) from its "
+               "slow trend: how far the robot wobbles into and out of the turn (the radius itself passes "
+               "through infinity when the wobble briefly turns the other way)"),
+        Figure("turn_direction_reversals", float(np.count_nonzero(np.diff(np.sign(curvature)) != 0)), "1",
+               "times the turn changes direction, t >= 0.5 s"),
         Figure("speed_oscillation", float(np.max(np.abs(speed - speed_fit))), "m/s",
                "largest deviation of the forward speed from its slow trend"),
         Figure("final_speed", float(s["forward_speed"][-1]), "m/s", "forward speed at the end"),

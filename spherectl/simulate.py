@@ -86,6 +86,9 @@ class SimulationOptions:
         End the run at the first event (status ``"event"``); else record events and go on.
     event_time_tolerance : float
         [s] bisection tolerance of event times, > 0.
+    max_steps : int
+        Most internal steps of CVODES per integrator call (an output step, a controller sample or
+        a chunk of up to 100 output steps), >= 1; past it the run fails with CV_TOO_MUCH_WORK.
     compiled : bool
         Use compiled C (falls back to CasADi's virtual machine, and says so in the
         trajectory's metadata, when no C compiler is found).
@@ -100,6 +103,7 @@ class SimulationOptions:
     pendulum_limit_deg: float | None = None
     stop_at_events: bool = True
     event_time_tolerance: float = 1e-9
+    max_steps: int = 100_000
     compiled: bool = True
 
     def __post_init__(self) -> None:
@@ -112,6 +116,8 @@ class SimulationOptions:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise SimulationError(f"{name} = {value!r} must be a finite number > 0")
+        if not (isinstance(self.max_steps, int) and self.max_steps >= 1):
+            raise SimulationError(f"max_steps = {self.max_steps!r} must be an integer >= 1")
         if not (isinstance(self.rk4_substeps, int) and self.rk4_substeps >= 1):
             raise SimulationError(f"rk4_substeps = {self.rk4_substeps!r} must be an integer >= 1")
         for name, upper in (("lean_limit_deg", 90.0), ("pendulum_limit_deg", 180.0)):
@@ -260,13 +266,13 @@ class Simulator:
             except RuntimeError:
                 xs = None
             if xs is None:  # retry sample by sample, keeping all that integrates
-                for _ in range(n):
-                    if not self._advance(run, single, x, u, h):
+                for j in range(n):
+                    if not self._advance(run, single, x, u, h, (k + 1) * h):
                         return
                     x, k = run.x[-1], k + 1
                 continue
             for j in range(n):
-                if not self._accept(run, single, x, u, h, xs[j]):
+                if not self._accept(run, single, x, u, h, xs[j], (k + j + 1) * h):
                     return
                 x = xs[j]
             k += n
@@ -303,7 +309,7 @@ class Simulator:
                 run.status, run.reason = "failed", f"integrator failure after t = {t:.6g} s: {_short(exc)}"
                 return
             for j in range(sub):
-                if not self._accept(run, single, x, u, h, xs[j]):
+                if not self._accept(run, single, x, u, h, xs[j], t + (j + 1) * h if j + 1 < sub else (k + 1) * ts):
                     return
                 x = xs[j]
             bar.update(ts)
@@ -357,7 +363,7 @@ class Simulator:
         run.x.append(np.array(x, dtype=float))
         run.u.append(np.array(u, dtype=float))
 
-    def _advance(self, run: _Run, single, x, u, h) -> bool:
+    def _advance(self, run: _Run, single, x, u, h, t_next) -> bool:
         """One output step with the single-step integrator; False (run ended) on failure."""
         try:
             xn = single(x, u, self.constants, h, self._pvec)[0]
@@ -365,10 +371,10 @@ class Simulator:
             run.status = "failed"
             run.reason = f"integrator failure after t = {run.t[-1]:.6g} s: {_short(exc)}"
             return False
-        return self._accept(run, single, x, u, h, xn)
+        return self._accept(run, single, x, u, h, xn, t_next)
 
-    def _accept(self, run: _Run, single, x, u, h, xn) -> bool:
-        """Check the step ``x -> xn`` over ``h`` for a non-finite state and for events, record
+    def _accept(self, run: _Run, single, x, u, h, xn, t_next) -> bool:
+        """Check the step ``x -> xn`` over ``h`` (ending at ``t_next``) for a non-finite state and for events, record
         what is valid; False when the run ends here."""
         t = run.t[-1]
         if not np.all(np.isfinite(xn)):
@@ -383,7 +389,7 @@ class Simulator:
                     run.status = "event"
                     run.reason = f"{name} at t = {t + te:.6g} s: {self._event_text(name)}"
                     return False
-        self._record(run, t + h, xn, u)
+        self._record(run, t_next, xn, u)
         return True
 
     def _locate(self, single, x, u, h, g) -> tuple[float, np.ndarray]:
@@ -449,10 +455,11 @@ class _Stepper:
     def __init__(self, dae: ca.Function, nx: int, n: int, options: SimulationOptions):
         grid = [float(k) for k in range(1, n + 1)]
         if options.method == "rk4":
-            opts = {"number_of_finite_elements": options.rk4_substeps}
+            # the finite elements are spread over the whole grid: substeps per output step times n
+            opts = {"number_of_finite_elements": options.rk4_substeps * n}
             self._fn = ca.integrator("sim_rk4", "rk", dae, 0.0, grid, opts)
         else:
-            opts = {"abstol": options.atol, "reltol": options.rtol, "max_num_steps": 500_000,
+            opts = {"abstol": options.atol, "reltol": options.rtol, "max_num_steps": options.max_steps,
                     "linear_multistep_method": options.method, "disable_internal_warnings": True}
             if options.method == "adams":
                 opts["nonlinear_solver_iteration"] = "functional"

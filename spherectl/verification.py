@@ -33,9 +33,10 @@ and pass/fail):
     stay stable (lean settled, speed held, no event).
 
 Metrics everywhere: settling time, overshoot, peak lean, RMS tracking errors, peak and RMS
-torques. :func:`loop_margins` adds the classical (python-control ``stability_margins``) margins
-of each input loop broken at the plant input with the other closed, and the disk margins of the
-two-input loop (``control.disk_margins``), per grid speed, for a gain schedule.
+torques. :func:`loop_margins` adds, per grid speed of a gain schedule, the margins of each input
+loop broken at the plant input with the other closed (python-control ``stability_margins`` on
+the frequency response, and ``disk_margins``). The two-input disk margin needs slycot, which is
+not installed here, so only the single-loop disk margins are given.
 """
 
 from __future__ import annotations
@@ -475,36 +476,42 @@ def verify(controller: Controller, params: RobotParams, *, scenarios=SCENARIOS, 
 
 # ---------------------------------------------------------------------- margins
 def loop_margins(schedule, *, omega=None) -> list[dict]:
-    """Margins per grid speed of a :class:`~spherectl.schedule.GainSchedule` (discrete loops at the
-    sample time): for each input, the loop broken at that plant input with the other loop closed
-    (gain margin as a factor and in dB, phase margin [deg], crossover frequencies [rad/s],
-    stability margin = least distance of ``L`` to -1), and the disk margin of the two-input loop
-    broken at the plant input (``control.disk_margins``, balanced skew)."""
+    """Margins per grid speed of a :class:`~spherectl.schedule.GainSchedule`, of the discrete loops
+    at the sample time, each input loop broken at the plant input with the other loop closed.
+
+    Per input: python-control's ``stability_margins`` evaluated on the frequency response over
+    *omega* (default: 3000 log-spaced frequencies from 1e-3 rad/s to just below the Nyquist
+    frequency; ``method="frd"`` of a ``control.frd``): gain margin (a factor; below 1 it is the
+    *downward* margin of a loop around an open-loop unstable plant) and in dB, phase margin
+    [deg], crossover frequencies [rad/s]; the least distance ``min |1 + L|`` over the same grid;
+    and the balanced disk margin of the loop (``control.disk_margins``, skew 0). The polynomial
+    method of ``stability_margins`` is not used: on these loops (integrators on the unit circle,
+    order 10) it gave results that disagree with the frequency response.
+    """
     import control
 
     from .lqr import DESIGN_INPUTS
 
-    omega = np.logspace(-2, math.log10(math.pi / schedule.config.sample_time), 400) if omega is None else omega
+    ts = schedule.config.sample_time
+    if omega is None:
+        omega = np.logspace(-3, math.log10(0.999 * math.pi / ts), 3000)
     out = []
     for d in schedule.designs:
         keep = d.active
         ad, bd, k = d.Ad[np.ix_(keep, keep)], d.Bd[keep], d.K_discrete[:, keep]
-        ts = d.sample_time
         entry = {"speed": d.speed}
         for i, name in enumerate(DESIGN_INPUTS):
             j = 1 - i
-            a_cl = ad - bd[:, [j]] @ k[[j], :]
-            loop = control.ss(a_cl, bd[:, [i]], k[[i], :], 0.0, ts)
-            gm, pm, sm, wpc, wgc, wms = control.stability_margins(loop)
+            loop = control.ss(ad - bd[:, [j]] @ k[[j], :], bd[:, [i]], k[[i], :], 0.0, ts)
+            response = np.asarray(loop(np.exp(1j * omega * ts))).ravel()
+            gm, pm, _, wpc, wgc, _ = control.stability_margins(control.frd(response, omega))
+            dm, dgm, dpm = control.disk_margins(loop, omega)
             entry[name] = {"gain_margin": _finite(gm), "gain_margin_db": _finite(20 * math.log10(gm)) if gm > 0 else None,
-                           "phase_margin_deg": _finite(pm), "stability_margin": _finite(sm),
-                           "phase_crossover_rad_s": _finite(wpc), "gain_crossover_rad_s": _finite(wgc)}
-        try:
-            loop = control.ss(ad, bd, k, np.zeros((2, 2)), ts)
-            dm, dgm, dpm = control.disk_margins(loop, omega[omega < math.pi / ts])
-            entry["disk"] = {"disk_margin": float(dm), "disk_gain_margin_db": float(dgm), "disk_phase_margin_deg": float(dpm)}
-        except Exception as exc:  # pragma: no cover - depends on the python-control build
-            entry["disk"] = {"unavailable": f"{type(exc).__name__}: {exc}"}
+                           "phase_margin_deg": _finite(pm), "phase_crossover_rad_s": _finite(wpc),
+                           "gain_crossover_rad_s": _finite(wgc),
+                           "min_distance_to_minus_one": float(np.min(np.abs(1.0 + response))),
+                           "disk_margin": _finite(dm), "disk_gain_margin_db": _finite(dgm),
+                           "disk_phase_margin_deg": _finite(dpm)}
         out.append(entry)
     return out
 
