@@ -172,7 +172,8 @@ class ProcessPoolBackend(Backend):
         while queue or suspects or running:
             if suspects:
                 if not running:
-                    running[self._pool.submit(function, suspects[0])] = (suspects.popleft(), True)
+                    item = suspects.popleft()
+                    running[self._pool.submit(function, item)] = (item, True)
             else:
                 while queue and len(running) < self.window:
                     item = queue.popleft()
