@@ -1,0 +1,93 @@
+"""Tests of the trajectory result: signals, CSV/NPZ round trip, plots and the animation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import spherectl as sc
+from spherectl.animation import frame_states
+
+
+@pytest.fixture(scope="module")
+def trajectory():
+    p = sc.preset("thesis")
+    model = sc.build_model(sc.ModelSpec(chart="simulation", tilt="locked"))
+    sim = sc.Simulator(model, p, {"tilt_lock_angle": 0.0}, options=sc.SimulationOptions(lean_limit_deg=30.0))
+    return sim.run(sc.InitialCondition(lean_deg=1.0).state(model, p), 5.0, inputs=[-10.0],
+                   metadata={"scenario": "test"})
+
+
+def test_signals_are_documented_and_complete(trajectory):
+    assert set(trajectory.signals) == set(sc.SIGNALS)
+    for name, (unit, description) in sc.SIGNALS.items():
+        assert unit and description
+        assert trajectory.signal(name).shape == trajectory.t.shape
+    with pytest.raises(KeyError, match="did you mean 'lean'"):
+        trajectory.signal("laen")
+    assert np.all(np.isnan(trajectory.signal("tilt_torque")))  # locked tilt: no motor torque
+    np.testing.assert_array_equal(trajectory.signal("drive_torque"), -10.0)
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".npz"])
+def test_round_trip_through_files(trajectory, tmp_path, suffix):
+    path = tmp_path / f"run{suffix}"
+    (trajectory.to_csv if suffix == ".csv" else trajectory.to_npz)(path)
+    assert [p.name for p in tmp_path.iterdir()] == [path.name]  # no temporary file left behind
+    back = sc.load_trajectory(path)
+    np.testing.assert_array_equal(back.t, trajectory.t)
+    np.testing.assert_array_equal(back.x, trajectory.x)
+    np.testing.assert_array_equal(back.u, trajectory.u)
+    assert (back.spec, back.params, back.status, back.reason) == (trajectory.spec, trajectory.params,
+                                                                  trajectory.status, trajectory.reason)
+    assert back.events == trajectory.events
+    for name in sc.SIGNALS:
+        np.testing.assert_array_equal(back.signal(name), trajectory.signal(name))
+    meta = back.full_metadata()
+    assert meta["versions"]["casadi"] and meta["run"]["scenario"] == "test"
+
+
+def test_csv_has_units_header(trajectory, tmp_path):
+    path = trajectory.to_csv(tmp_path / "run.csv")
+    header = path.read_text().splitlines()[1].split(",")
+    assert header[0] == "time [s]" and "forward_speed [m/s]" in header and "state:quat_w [1]" in header
+    assert "input:drive_torque [N m]" in header
+
+
+def test_loading_a_wrong_file_is_a_clear_error(tmp_path):
+    with pytest.raises(sc.SimulationError, match="does not exist"):
+        sc.load_trajectory(tmp_path / "missing.csv")
+    bad = tmp_path / "bad.txt"
+    bad.write_text("x")
+    with pytest.raises(sc.SimulationError, match="unknown trajectory format '.txt'"):
+        sc.load_trajectory(bad)
+
+
+def test_plots_are_written(trajectory, tmp_path):
+    for method, name in ((trajectory.plot_time_histories, "th.png"), (trajectory.plot_path, "path.png"),
+                         (trajectory.plot_energy, "energy.png")):
+        path = method(tmp_path / name)
+        assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_frames_are_spline_interpolated(trajectory):
+    times, states = frame_states(trajectory, 25.0)
+    assert times[0] == 0.0 and times[-1] <= trajectory.t[-1] and np.allclose(np.diff(times), 0.04)
+    q = trajectory.model.index("quat_w")
+    np.testing.assert_allclose(np.linalg.norm(states[:, q:q + 4], axis=1), 1.0, atol=1e-14)
+    # the spline passes through the samples: frame 25 is t = 1.0 s, sample 100 on the 0.01 s grid
+    np.testing.assert_allclose(states[25], trajectory.x[100], atol=1e-9)
+
+
+def test_animation_writes_a_gif(trajectory, tmp_path):
+    from PIL import Image
+
+    short = sc.Trajectory(trajectory.spec, trajectory.params, trajectory.constants, trajectory.t[:101],
+                          trajectory.x[:101], trajectory.u[:101], "completed", "cut")
+    written = sc.animate(short, tmp_path / "a.gif", fps=4.0, size=(2.5, 2.0), dpi=50)
+    with Image.open(written[0]) as im:
+        assert im.n_frames == 5  # 0, 0.25, ..., 1.0 s
+    with pytest.raises(sc.SimulationError, match="must end in .gif"):
+        sc.animate(short, tmp_path / "a.png")
+    with pytest.raises(sc.SimulationError, match="exceed max_frames"):
+        sc.animate(short, tmp_path / "b.gif", fps=1000.0)
