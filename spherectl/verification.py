@@ -480,7 +480,7 @@ def loop_margins(schedule, *, omega=None) -> list[dict]:
     at the sample time, each input loop broken at the plant input with the other loop closed.
 
     Per input: python-control's ``stability_margins`` evaluated on the frequency response over
-    *omega* (default: 3000 log-spaced frequencies from 1e-3 rad/s to just below the Nyquist
+    *omega* (default: 1000 log-spaced frequencies from 1e-3 rad/s to just below the Nyquist
     frequency; ``method="frd"`` of a ``control.frd``): gain margin (a factor; below 1 it is the
     *downward* margin of a loop around an open-loop unstable plant) and in dB, phase margin
     [deg], crossover frequencies [rad/s]; the least distance ``min |1 + L|`` over the same grid;
@@ -494,7 +494,7 @@ def loop_margins(schedule, *, omega=None) -> list[dict]:
 
     ts = schedule.config.sample_time
     if omega is None:
-        omega = np.logspace(-3, math.log10(0.999 * math.pi / ts), 3000)
+        omega = np.logspace(-3, math.log10(0.999 * math.pi / ts), 1000)
     out = []
     for d in schedule.designs:
         keep = d.active
