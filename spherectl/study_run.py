@@ -57,6 +57,8 @@ class SampleJob:
     settings : dict
     keep : tuple of str
         Figures to keep (empty: all).
+    needs_nominal : bool
+        Pass the base robot to the function as ``nominal=`` too.
     """
 
     index: int
@@ -65,6 +67,7 @@ class SampleJob:
     function: Callable
     settings: dict
     keep: tuple = ()
+    needs_nominal: bool = False
 
 
 @dataclass
@@ -124,12 +127,14 @@ def evaluate_sample(job: SampleJob) -> dict:
     record: dict[str, Any] = {"index": job.index, "parameters": {a: float(v) for a, v in job.values},
                               "status": "ok", "figures": {}, "error": None}
     try:
-        params = sample_params(RobotParams.from_dict(job.base), job.values)
+        nominal = RobotParams.from_dict(job.base)
+        params = sample_params(nominal, job.values)
     except ParameterError as exc:
         record.update(status="invalid", error=f"{type(exc).__name__}: {exc}")
     else:
         try:
-            record["figures"] = _clean_figures(job.function(params, dict(job.settings)), job.keep)
+            extra = {"nominal": nominal} if job.needs_nominal else {}
+            record["figures"] = _clean_figures(job.function(params, dict(job.settings), **extra), job.keep)
         except Exception as exc:  # a failing sample is a result, not the end of the study
             record.update(status="failed", figures={}, error=f"{type(exc).__name__}: {exc}")
     record["elapsed_s"] = time.perf_counter() - start
@@ -140,9 +145,9 @@ def jobs_for(study: Study, samples: list[Sample] | None = None) -> list[SampleJo
     """One :class:`SampleJob` per sample of *study* (default: all of them)."""
     from .tasks import task_kind
 
-    function = task_kind(study.task).function
+    kind = task_kind(study.task)
     base = study.base.to_dict()
-    return [SampleJob(s.index, s.values, base, function, study.settings, study.keep)
+    return [SampleJob(s.index, s.values, base, kind.function, study.settings, study.keep, kind.needs_nominal)
             for s in (study.samples() if samples is None else samples)]
 
 

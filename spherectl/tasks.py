@@ -19,11 +19,19 @@ Built-in kinds
 ``speed_hold``
     A closed-loop run with :class:`spherectl.SpeedHoldPD` from a leaning start: how well the
     speed is held, how far the axle leans, and pass/fail verification criteria.
+``lqr_design``
+    The gain-scheduled LQR of a design file (:func:`spherectl.design_schedule`) designed for
+    the sample, and its frozen-speed closed-loop stability over the grid.
+``lqr_verification``
+    The closed-loop verification scenarios (:mod:`spherectl.verification`) with the scheduled
+    LQR on the sample as the plant; the controller is designed once for the study's nominal
+    robot (``design_for = "nominal"``, the robustness question) or for each sample
+    (``"sample"``). Figures: ``<scenario>_passed``, ``all_passed`` and every metric as
+    ``<scenario>.<metric>``.
 
-Extension points: ``spherectl.lqr`` / ``spherectl.schedule`` (controller design) and
-``spherectl.verification`` (closed-loop verification scenarios) are not part of the package yet;
-when they land, each registers a :class:`TaskKind` here (``register_task``) and studies name it
-in ``[task] kind``.
+Extension point: an MPC (not in the package yet) plugs in as one more kind, a function of
+``(params, settings, nominal=...)`` registered with :func:`register_task`; the verification
+scenarios take any :class:`~spherectl.controller.Controller`.
 """
 
 from __future__ import annotations
@@ -50,6 +58,8 @@ __all__ = [
     "onset_speed_task",
     "scenario_task",
     "speed_hold_task",
+    "lqr_design_task",
+    "lqr_verification_task",
 ]
 
 
@@ -89,6 +99,9 @@ class TaskKind:
         The figure whose extreme marks the worst samples by default.
     worst : {"lowest", "highest"}
         Which end of ``rank_by`` is worst.
+    needs_nominal : bool
+        Call ``function(params, settings, nominal=base)`` with the study's base robot too (a
+        controller designed for the nominal robot, verified on the sample).
     """
 
     name: str
@@ -99,6 +112,7 @@ class TaskKind:
     check: Callable[[dict, str, Path], dict] | None = None
     rank_by: str | None = None
     worst: str = "lowest"
+    needs_nominal: bool = False
 
     def check_settings(self, table: Mapping[str, Any], *, where: str = "<study>", root: Path | None = None) -> dict:
         """The completed, checked settings from a study's ``[task]`` table (without ``kind``)."""
@@ -390,6 +404,148 @@ def _check_speed_hold(s: dict, where: str, root: Path) -> dict:
     return s
 
 
+# ====================================================================== LQR design and verification
+def lqr_design_task(params: RobotParams, settings: Mapping[str, Any]) -> dict:
+    """The scheduled LQR of a design file designed for *params* (task kind ``lqr_design``).
+
+    Parameters
+    ----------
+    params : RobotParams
+    settings : dict
+        ``design`` (an LQR design file, :func:`spherectl.load_lqr_config`), ``midpoints``
+        (check the frozen closed loop between grid speeds too).
+
+    Returns
+    -------
+    dict
+        See ``TASKS["lqr_design"].figures``.
+    """
+    from .schedule import design_schedule
+
+    schedule = design_schedule(params, _lqr_config(settings["design"]))
+    checks = schedule.stability(midpoints=settings["midpoints"])
+    return {"design_stable": all(c.stable for c in checks),
+            "unstable_checks": sum(not c.stable for c in checks),
+            "worst_max_real_continuous": max(c.max_real_continuous for c in checks),
+            "worst_max_abs_discrete": max(c.max_abs_discrete for c in checks),
+            "design_seconds": schedule.design_seconds}
+
+
+def lqr_verification_task(params: RobotParams, settings: Mapping[str, Any], *, nominal: RobotParams) -> dict:
+    """Verification scenarios with the scheduled LQR on the plant *params* (``lqr_verification``).
+
+    Parameters
+    ----------
+    params : RobotParams
+        The plant of this sample.
+    settings : dict
+        ``design`` (an LQR design file), ``scenarios`` (names of
+        :data:`spherectl.verification.SCENARIOS`), ``options`` (``scenario -> {option: value}``,
+        e.g. ``{cruise_lean = {duration = 6.0}}``), ``design_for`` ("nominal" or "sample").
+    nominal : RobotParams
+        The study's base robot (the controller is designed for it with ``design_for = "nominal"``).
+
+    Returns
+    -------
+    dict
+        ``<scenario>_passed``, ``all_passed`` and ``<scenario>.<metric>`` for every number.
+    """
+    from .model import ModelSpec, build_model
+    from .schedule import ScheduledLqr
+    from .verification import run_scenario_named
+
+    designed_for = nominal if settings["design_for"] == "nominal" else params
+    table = _lqr_table(designed_for, settings["design"])
+    controller = ScheduledLqr(table, build_model(ModelSpec(chart="simulation", drive="torque", tilt="torque")))
+    out: dict[str, Any] = {}
+    passed = []
+    for name in settings["scenarios"]:
+        outcome = run_scenario_named(name, controller, params, **settings["options"].get(name, {}))
+        out[f"{name}_passed"] = bool(outcome.passed)
+        passed.append(bool(outcome.passed))
+        for key, value in _flatten(outcome.metrics, f"{name}."):
+            out[key] = value
+    out["all_passed"] = all(passed)
+    return out
+
+
+@functools.lru_cache(maxsize=8)
+def _lqr_config(path: str):
+    from .schedule import load_lqr_config
+
+    return load_lqr_config(path)
+
+
+@functools.lru_cache(maxsize=8)
+def _lqr_table(params: RobotParams, path: str):
+    from .schedule import design_schedule
+
+    return design_schedule(params, _lqr_config(path)).table()
+
+
+def _flatten(metrics: Mapping, prefix: str):
+    for key, value in metrics.items():
+        if isinstance(value, Mapping):
+            yield from _flatten(value, f"{prefix}{key}.")
+        elif isinstance(value, (bool, np.bool_, int, float, np.integer, np.floating, str)) or value is None:
+            yield f"{prefix}{key}", value
+
+
+def _check_design_file(s: dict, where: str, root: Path) -> dict:
+    from .study import StudyError
+
+    path = s["design"]
+    if not isinstance(path, str):
+        raise StudyError(f"{where}: [task] design = {path!r} must be the path of an LQR design file (.toml)")
+    full = Path(path) if Path(path).is_absolute() else (root / path).resolve()
+    try:
+        _lqr_config(str(full))
+    except ParameterError as exc:
+        raise StudyError(f"{where}: [task] design: {exc}") from None
+    except OSError as exc:
+        raise StudyError(f"{where}: [task] design = {path!r}: cannot read {full}: {exc.strerror}") from None
+    s["design"] = str(full)
+    return s
+
+
+def _check_lqr_design(s: dict, where: str, root: Path) -> dict:
+    from .study import StudyError
+
+    s = _check_design_file(s, where, root)
+    if not isinstance(s["midpoints"], bool):
+        raise StudyError(f"{where}: [task] midpoints = {s['midpoints']!r} must be true or false")
+    return s
+
+
+def _check_lqr_verification(s: dict, where: str, root: Path) -> dict:
+    from .study import StudyError
+    from .verification import SCENARIOS
+
+    s = _check_design_file(s, where, root)
+    scenarios = s["scenarios"]
+    if not isinstance(scenarios, list) or not scenarios:
+        raise StudyError(f"{where}: [task] scenarios = {scenarios!r} must be a non-empty list of "
+                         f"{', '.join(SCENARIOS)}")
+    for name in scenarios:
+        if name not in SCENARIOS:
+            raise StudyError(f"{where}: [task] scenarios: {name!r} is not a verification scenario"
+                             f"{did_you_mean(str(name), SCENARIOS)}; scenarios: {', '.join(SCENARIOS)}")
+    options = s["options"]
+    if not isinstance(options, dict):
+        raise StudyError(f"{where}: [task] options = {options!r} must be a table of scenario -> options")
+    for name, table in options.items():
+        if name not in scenarios:
+            raise StudyError(f"{where}: [task] options.{name}: {name!r} is not one of the scenarios run"
+                             f"{did_you_mean(str(name), scenarios)} ({', '.join(scenarios)})")
+        if not isinstance(table, dict):
+            raise StudyError(f"{where}: [task] options.{name} = {table!r} must be a table of keyword options")
+    if s["design_for"] not in ("nominal", "sample"):
+        raise StudyError(f"{where}: [task] design_for = {s['design_for']!r} must be 'nominal' (one controller, "
+                         "designed for the base robot) or 'sample' (designed for each sample)"
+                         f"{did_you_mean(str(s['design_for']), ('nominal', 'sample'))}")
+    return s
+
+
 # ====================================================================== helpers
 def _number(value, key: str, where: str) -> float:
     from .study import StudyError
@@ -441,3 +597,22 @@ register_task(TaskKind(
         "all_criteria": "bool: all three criteria hold",
     },
     check=_check_speed_hold, rank_by="speed_error", worst="highest"))
+
+register_task(TaskKind(
+    name="lqr_design", function=lqr_design_task,
+    description="the scheduled LQR of a design file designed for the sample, frozen-speed stability",
+    settings={"design": REQUIRED, "midpoints": True},
+    figures={
+        "design_stable": "bool: every frozen-speed closed loop (continuous and discrete) is stable",
+        "unstable_checks": "1: frozen-speed checks that are not stable",
+        "worst_max_real_continuous": "1/s: largest real part of the continuous closed-loop eigenvalues",
+        "worst_max_abs_discrete": "1: largest modulus of the discrete closed-loop eigenvalues",
+        "design_seconds": "s: wall time of the design",
+    },
+    check=_check_lqr_design, rank_by="worst_max_real_continuous", worst="highest"))
+
+register_task(TaskKind(
+    name="lqr_verification", function=lqr_verification_task,
+    description="verification scenarios on the sample with the scheduled LQR (designed for nominal or the sample)",
+    settings={"design": REQUIRED, "scenarios": ["cruise_lean"], "options": {}, "design_for": "nominal"},
+    figures=None, check=_check_lqr_verification, rank_by=None, needs_nominal=True))
