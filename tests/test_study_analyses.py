@@ -50,12 +50,12 @@ def test_robustness(tmp_path, capsys):
     assert (tmp_path / "lqr" / "failure_region.png").exists()
 
 
-def test_lqr_verification_task_with_the_nominal_design(tmp_path):
+def test_lqr_task_settings_errors_name_the_key():
     design = Path(__file__).resolve().parent.parent / "controllers" / "lqr_cruise.toml"
     with pytest.raises(sc.StudyError, match=r"\[task\] scenarios: 'cruise' is not a verification scenario \(did you "
                                             r"mean 'cruise_lean'\?\)"):
         sc.study_from_dict({"space": {"method": "grid", "parameters": {"pendulum_mass": {"values": [15.0]}}},
                             "task": {"kind": "lqr_verification", "design": str(design), "scenarios": ["cruise"]}})
-    with pytest.raises(sc.StudyError, match=r"\[task\] design = 'nowhere.toml': cannot read"):
+    with pytest.raises(sc.StudyError, match=r"\[task\] design: design file '.*nowhere.toml' does not exist"):
         sc.study_from_dict({"space": {"method": "grid", "parameters": {"pendulum_mass": {"values": [15.0]}}},
                             "task": {"kind": "lqr_design", "design": "nowhere.toml"}})
