@@ -118,6 +118,7 @@ class Figure:
     passed: bool | None = None
 
     def to_dict(self) -> dict:
+        """Plain dict, as written to ``summary.json``."""
         return asdict(self)
 
 
@@ -153,6 +154,7 @@ class Scenario:
         return {n: values[n] for n in model.constant_names}
 
     def input_vector(self) -> np.ndarray:
+        """The constant inputs in ``model.input_names`` order (0 for any not given)."""
         model = build_model(self.spec)
         return np.array([self.inputs.get(n, 0.0) for n in model.input_names])
 
@@ -175,6 +177,7 @@ class ScenarioResult:
         return all(checked)
 
     def figure(self, name: str) -> Figure:
+        """The measured figure called *name*."""
         names = [f.name for f in self.figures]
         if name not in names:
             raise KeyError(f"{name!r} is not a figure of {self.scenario.name}{did_you_mean(name, names)}: {names}")

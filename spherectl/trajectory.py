@@ -111,6 +111,7 @@ class Trajectory:
     # ------------------------------------------------------------------ signals
     @property
     def model(self):
+        """The (cached) model of :attr:`spec`."""
         return build_model(self.spec)
 
     @property
@@ -136,6 +137,7 @@ class Trajectory:
         return self.x[:, self.model.index(name)]
 
     def events_named(self, name: str) -> list[Event]:
+        """The events called *name* (e.g. ``"lean_limit"``), in time order."""
         return [e for e in self.events if e.name == name]
 
     # ------------------------------------------------------------------ files
