@@ -324,8 +324,8 @@ class LqrDesign:
     heading : bool
         Whether the heading is part of the design.
     A, B : ndarray
-        Augmented continuous model (full size; a zero heading row when ``heading`` is False
-        would be wrong, so the heading row is the true ``d heading / dt = normal_rate`` always).
+        Augmented continuous model, always full size (the heading row ``d heading_error / dt =
+        normal_rate`` is kept even when the heading is not designed for).
     Ad, Bd : ndarray
         Its discretisation (:meth:`AugmentedModel.discrete`).
     weights : LqrWeights
