@@ -30,7 +30,8 @@ import numpy as np
 from .model import SphereModel
 from .params import RobotParams
 
-__all__ = ["CompilerNotFoundError", "CompiledFunctions", "compile_model", "Evaluator", "DEFAULT_FLAGS"]
+__all__ = ["CompilerNotFoundError", "CompiledFunctions", "compile_functions", "compile_model", "Evaluator",
+           "DEFAULT_FLAGS"]
 
 DEFAULT_FLAGS: tuple[str, ...] = ("-O3", "-march=native")
 
@@ -69,39 +70,59 @@ def _cpu_tag() -> str:
     return platform.processor() or platform.machine()
 
 
-def compile_model(model: SphereModel, *, flags: tuple[str, ...] = DEFAULT_FLAGS,
-                  cache_dir: str | Path | None = None) -> CompiledFunctions:
-    """Compile *model*'s ``dynamics`` and ``dynamics_jacobian`` to a shared library (cached)."""
+def compile_functions(functions, *, name: str, flags: tuple[str, ...] = DEFAULT_FLAGS,
+                      cache_dir: str | Path | None = None) -> tuple[dict[str, ca.Function], Path, bool]:
+    """Generate C for *functions* (``casadi.Function``s), compile it into one shared library and
+    load each back with ``casadi.external``.
+
+    Returns ``(functions by name, library path, compiled_now)``. The library is cached under
+    *cache_dir* (default ``$SPHERECTL_CACHE`` or ``~/.cache/spherectl``) as
+    ``<name>_<hash>.so``, the hash covering the C source, the flags, the compiler and the
+    processor; it is compiled under a temporary name and renamed into place.
+
+    Raises
+    ------
+    CompilerNotFoundError
+        If there is no C compiler.
+    RuntimeError
+        If the compiler fails (its message is included).
+    """
     cc = _compiler()
     cache = Path(cache_dir or os.environ.get("SPHERECTL_CACHE") or Path.home() / ".cache" / "spherectl")
     cache.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:
-        gen = ca.CodeGenerator("spherectl_model.c", {"with_header": False})
-        gen.add(model.dynamics)
-        gen.add(model.dynamics_jacobian)
+        gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+        for fn in functions:
+            gen.add(fn)
         gen.generate(tmp + os.sep)
-        source = Path(tmp, "spherectl_model.c").read_text()
+        source = Path(tmp, f"{name}.c").read_text()
     version = subprocess.run([cc, "--version"], capture_output=True, text=True).stdout.splitlines()[:1]
     key = hashlib.sha256("\n".join([source, " ".join(flags), *version, _cpu_tag(), ca.__version__]).encode())
-    library = cache / f"model_{key.hexdigest()[:24]}.so"
+    library = cache / f"{name}_{key.hexdigest()[:24]}.so"
     compiled_now = False
     if not library.exists():
         with tempfile.TemporaryDirectory(dir=cache) as tmp:
-            c_file = Path(tmp, "model.c")
+            c_file = Path(tmp, f"{name}.c")
             c_file.write_text(source)
-            out = Path(tmp, "model.so")
+            out = Path(tmp, f"{name}.so")
             proc = subprocess.run([cc, *flags, "-shared", "-fPIC", str(c_file), "-o", str(out), "-lm"],
                                   capture_output=True, text=True)
             if proc.returncode != 0:
-                raise RuntimeError(f"compiling the model with {cc} {' '.join(flags)} failed:\n{proc.stderr[-2000:]}")
+                raise RuntimeError(f"compiling {name} with {cc} {' '.join(flags)} failed:\n{proc.stderr[-2000:]}")
             os.replace(out, library)
             compiled_now = True
-    return CompiledFunctions(
-        dynamics=ca.external("dynamics", str(library)),
-        dynamics_jacobian=ca.external("dynamics_jacobian", str(library)),
-        library=library,
-        compiled_now=compiled_now,
-    )
+    loaded = {fn.name(): ca.external(fn.name(), str(library)) for fn in functions}
+    return loaded, library, compiled_now
+
+
+def compile_model(model: SphereModel, *, flags: tuple[str, ...] = DEFAULT_FLAGS,
+                  cache_dir: str | Path | None = None) -> CompiledFunctions:
+    """Compile *model*'s ``dynamics`` and ``dynamics_jacobian`` to a shared library (cached,
+    see :func:`compile_functions`)."""
+    loaded, library, compiled_now = compile_functions([model.dynamics, model.dynamics_jacobian], name="model",
+                                                      flags=flags, cache_dir=cache_dir)
+    return CompiledFunctions(dynamics=loaded["dynamics"], dynamics_jacobian=loaded["dynamics_jacobian"],
+                             library=library, compiled_now=compiled_now)
 
 
 class Evaluator:

@@ -28,20 +28,15 @@ compiled integrator serves every step length.
 from __future__ import annotations
 
 import functools
-import hashlib
 import math
-import os
-import subprocess
-import tempfile
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Callable
 
 import casadi as ca
 import numpy as np
 
-from .codegen import CompilerNotFoundError, _compiler, _cpu_tag
+from .codegen import CompilerNotFoundError, compile_functions
 from .controller import Controller
 from .exceptions import SimulationError
 from .model import SphereModel
@@ -541,30 +536,12 @@ def _dae_function(model: SphereModel, compiled: bool) -> tuple[ca.Function, str]
 
 
 def _compile(fn: ca.Function) -> ca.Function:
-    """Generate C for *fn* and its Jacobian, compile and cache it (the scheme of
-    :func:`spherectl.codegen.compile_model`: keyed by a hash of source, flags, compiler and
-    processor; written under a temporary name and renamed into place)."""
-    cc = _compiler()
-    cache = Path(os.environ.get("SPHERECTL_CACHE") or Path.home() / ".cache" / "spherectl")
-    cache.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory() as tmp:
-        gen = ca.CodeGenerator("sim.c", {"with_header": False})
-        gen.add(fn)
-        gen.add(fn.jacobian())
-        gen.generate(tmp + os.sep)
-        source = Path(tmp, "sim.c").read_text()
-    version = subprocess.run([cc, "--version"], capture_output=True, text=True).stdout.splitlines()[:1]
-    key = hashlib.sha256("\n".join([source, " ".join(COMPILE_FLAGS), *version, _cpu_tag(),
-                                    ca.__version__]).encode()).hexdigest()[:24]
-    library = cache / f"{fn.name()}_{key}.so"
-    if not library.exists():
-        with tempfile.TemporaryDirectory(dir=cache) as tmp:
-            c_file, out = Path(tmp, "sim.c"), Path(tmp, "sim.so")
-            c_file.write_text(source)
-            proc = subprocess.run([cc, *COMPILE_FLAGS, "-shared", "-fPIC", str(c_file), "-o", str(out), "-lm"],
-                                  capture_output=True, text=True)
-            if proc.returncode != 0:
-                raise SimulationError(f"compiling the simulator's right-hand side with {cc} failed:\n"
-                                      f"{proc.stderr[-2000:]}")
-            os.replace(out, library)
-    return ca.external(fn.name(), str(library))
+    """Generate C for *fn* and its Jacobian (CVODES asks for it even with Adams), compile and
+    cache it with :func:`spherectl.codegen.compile_functions`."""
+    try:
+        loaded, _, _ = compile_functions([fn, fn.jacobian()], name=fn.name(), flags=COMPILE_FLAGS)
+    except CompilerNotFoundError:
+        raise
+    except RuntimeError as exc:
+        raise SimulationError(f"compiling the simulator's right-hand side failed: {exc}") from None
+    return loaded[fn.name()]
