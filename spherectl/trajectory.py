@@ -149,7 +149,7 @@ class Trajectory:
         return {
             "format": "spherectl-trajectory-1",
             "spec": {"chart": self.spec.chart, "drive": self.spec.drive, "tilt": self.spec.tilt,
-                     "errata": list(self.spec.errata)},
+                     "errata": list(self.spec.errata), "cmg": self.spec.cmg, "incline": self.spec.incline},
             "parameters": self.params.to_dict(),
             "constants": dict(zip(model.constant_names, self.constants.tolist())),
             "state_names": model.state_names,
@@ -345,7 +345,8 @@ def load_trajectory(path) -> Trajectory:
     if meta.get("format") != "spherectl-trajectory-1":
         raise SimulationError(f"{path}: format {meta.get('format')!r} is not spherectl-trajectory-1")
     s = meta["spec"]
-    spec = ModelSpec(chart=s["chart"], drive=s["drive"], tilt=s["tilt"], errata=tuple(s["errata"]))
+    spec = ModelSpec(chart=s["chart"], drive=s["drive"], tilt=s["tilt"], errata=tuple(s["errata"]),
+                     cmg=s.get("cmg", "none"), incline=bool(s.get("incline", False)))
     params = RobotParams(**meta["parameters"])
     events = [Event(e["name"], e["time"], e["description"]) for e in meta["events"]]
     return Trajectory(spec, params, c, t, x, u, meta["status"], meta["reason"], events, meta.get("run", {}))
