@@ -1,0 +1,63 @@
+"""The ``spherectl report`` command: the whole analysis of one robot design in one page.
+
+``spherectl report [--preset NAME] [--params FILE.toml] [--set FIELD=VALUE ...] --out DIR
+[--fresh] [--quick] [--lqr-design FILE.toml] [--sweep-speeds START:STOP:N] [--quiet]`` runs the
+stages of :mod:`spherectl.report` with a progress bar each and writes ``DIR/index.html`` (one
+self-contained page), ``DIR/report.json`` (every figure of the page), ``DIR/figures/`` and
+``DIR/cache/``. A re-run reuses the finished stages whose inputs are unchanged; ``--fresh``
+recomputes all. Exit status 0 when every stage completed and every criterion passed, 1
+otherwise (the page says which), 2 for bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+__all__ = ["register", "run_report_command"]
+
+
+def register(subparsers) -> None:
+    """Add the ``report`` subcommand to *subparsers*."""
+    from .cli import add_robot_arguments
+
+    p = subparsers.add_parser("report", help="the whole analysis in one self-contained page (the main job)")
+    add_robot_arguments(p)
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    p.add_argument("--fresh", action="store_true", help="recompute every stage, ignoring the cache")
+    p.add_argument("--quick", action="store_true",
+                   help="reduced grids and scenarios (spherectl.report.ReportSettings.quick)")
+    p.add_argument("--lqr-design", type=Path, metavar="FILE.toml", default=None,
+                   help="LQR design file (default: controllers/lqr_cruise.toml)")
+    p.add_argument("--sweep-speeds", metavar="START:STOP:N", default=None,
+                   help="speeds of the eigenvalue sweeps (default 0:10:401)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=run_report_command)
+
+
+def run_report_command(args: argparse.Namespace) -> int:
+    """Run ``spherectl report`` for parsed *args*; returns the exit status."""
+    from .cli import robot_from_arguments
+    from .report import ReportSettings, run_report
+    from .sweep_cli import parse_range
+
+    params = robot_from_arguments(args)
+    changes = {}
+    if args.lqr_design is not None:
+        changes["lqr_design"] = args.lqr_design
+    if args.sweep_speeds is not None:
+        speeds = parse_range(args.sweep_speeds, what="--sweep-speeds")
+        changes["sweep_speeds"] = (float(speeds[0]), float(speeds[-1]), int(speeds.size))
+    settings = ReportSettings.quick(**changes) if args.quick else ReportSettings(**changes)
+    report = run_report(params, args.out, settings, fresh=args.fresh, progress=not args.quiet)
+    for r in report.records:
+        state = ("PASS" if r.passed else "FAIL") if r.status == "completed" else "FAILED"
+        origin = "reused" if r.cached else f"{r.seconds:.1f} s"
+        print(f"[{state}] {r.name:<9s} {r.title} ({origin})" + (f": {r.reason}" if r.reason else ""))
+        if r.status == "completed":
+            for c in r.output.criteria:
+                if c["passed"] is False:
+                    print(f"         FAIL {c['name']}: {c['criterion']}")
+    print(f"{len(report.ran)} stage(s) computed, {len(report.reused)} reused, {report.wall_seconds:.1f} s; "
+          f"wrote {Path(args.out) / 'index.html'} and {Path(args.out) / 'report.json'}")
+    return 0 if report.passed else 1
