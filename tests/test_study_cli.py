@@ -62,3 +62,12 @@ def test_batch_command_bad_input(tmp_path, capsys, text, args, message):
     assert main(["batch", str(study), "--out", str(tmp_path / "out"), "--quiet", *args]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("spherectl batch: error:") and message in err[0]
+
+
+def test_example_study_file_loads():
+    from pathlib import Path
+
+    import spherectl as sc
+
+    study = sc.load_study(Path(__file__).resolve().parent.parent / "analyses" / "studies" / "onset_robustness.toml")
+    assert study.n_samples == 2000 and study.axes[0] == "pendulum_mass" and study.keep[0] == "onset_speed"
