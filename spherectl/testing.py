@@ -473,8 +473,8 @@ def assert_closed_loop_meets(controller, params, scenario: str = "cruise_lean", 
             raise ParameterError(f"bounds[{name!r}] = {bound!r} must be a pair (lower, upper), None for no bound")
         lo, hi = bound
         if (lo is not None and not value >= lo) or (hi is not None and not value <= hi):
-            problems.append(f"{name} = {_fmt(value)} is outside [{'-inf' if lo is None else lo}, "
-                            f"{'inf' if hi is None else hi}]")
+            problems.append(f"{name} = {_fmt(value)} is outside [{'-inf' if lo is None else f'{lo:g}'}, "
+                            f"{'inf' if hi is None else f'{hi:g}'}]")
     if problems:
         raise AssertionError(f"scenario {scenario} ({outcome.description}) on the nonlinear model:\n  "
                              + "\n  ".join(problems))
