@@ -29,6 +29,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "spherectl.mobility_cli",
     "spherectl.study_cli",
     "spherectl.design_cli",
+    "spherectl.report_cli",
 )
 
 
