@@ -1,0 +1,306 @@
+"""Tests of spherectl report: end to end in the quick configuration, the figures against the
+individual functions, the stage cache, stage failures, the command line, and the page in
+headless Chromium."""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+import shutil
+import subprocess
+import tempfile
+import time
+
+import numpy as np
+import pytest
+
+import spherectl as sc
+from spherectl import checks
+from spherectl.cli import main
+from spherectl.report import STAGES, ReportSettings, run_report
+from spherectl.verification import run_scenario_named
+
+QUICK = ReportSettings.quick()
+
+
+def _flat(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        out.update(_flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v})
+    return out
+_BY_NAME = {s.name: s for s in STAGES}
+
+
+@pytest.fixture(scope="module")
+def quick_report(tmp_path_factory):
+    """The whole report, quick configuration, thesis parameters, then the same run again."""
+    out = tmp_path_factory.mktemp("report")
+    first = run_report(sc.preset("thesis"), out, QUICK, progress=False)
+    second = run_report(sc.preset("thesis"), out, QUICK, progress=False)
+    return out, first, second, json.loads((out / "report.json").read_text())
+
+
+def test_report_writes_a_page_and_json_with_every_stage(quick_report):
+    out, first, _, data = quick_report
+    assert [r.name for r in first.records] == [s.name for s in STAGES]
+    assert first.ran == [s.name for s in STAGES]
+    for name in ("model", "mobility", "checks", "scenarios", "sweep", "lqr"):
+        assert first.record(name).status == "completed", first.record(name).reason
+    page = (out / "index.html").read_text()
+    assert page.startswith("<!DOCTYPE html>") and "http://" not in page and "https://" not in page
+    # every image of report.json is embedded in the page and written as a file
+    images = [i for s in data["stages"].values() for i in s.get("images", [])]
+    assert len(images) >= 8
+    for image in images:
+        assert (out / image["file"]).stat().st_size > 1000
+        payload = base64.b64encode((out / image["file"]).read_bytes()).decode()
+        assert f"data:{image['mime']};base64,{payload}" in page
+    assert any(i["mime"] == "image/gif" for i in images)  # the closed-loop nutation animation
+    summary = data["summary"]
+    assert set(summary["onsets"]) == {"locked", "passive", "servo"}
+    assert summary["controllers"]["lqr"]["stabilised_speed_range_m_s"][0] == 0.0
+    assert summary["all_passed"] == first.passed
+    for c in summary["criteria"]:
+        assert c["passed"] in (True, False, None)
+
+
+def test_report_figures_agree_with_the_individual_functions(quick_report):
+    _, _, _, data = quick_report
+    params = sc.preset("thesis")
+    stages = data["stages"]
+    # model and mobility
+    assert stages["model"]["data"]["derived"]["total_mass_kg"] == params.total_mass
+    assert stages["mobility"]["data"]["limits"] == pytest.approx(sc.mobility_limits(params).to_dict(), rel=1e-15)
+    # thesis checks: the same functions as spherectl check (these two run identically in both modes)
+    by_check = {c["name"]: c for c in stages["checks"]["data"]["checks"]}
+    for fn in (checks.pendulum_period, checks.small_oscillations):
+        direct = fn(params)
+        assert by_check[direct.name]["passed"] == direct.passed
+        assert _flat(by_check[direct.name]["figures"]) == pytest.approx(_flat(direct.figures), rel=1e-9, abs=1e-15)
+    # eigenvalue sweeps: onset speeds per tilt mode
+    start, stop, n = QUICK.sweep_speeds
+    speeds = np.linspace(start, stop, n)
+    for mode, gains in (("locked", {}), ("passive", {}), ("servo", {"servo_kp": 20.0, "servo_kd": 1.0})):
+        sweep = sc.speed_sweep(params, speeds, mode, **gains)
+        entry = stages["sweep"]["data"]["tilt_modes"][mode]
+        assert entry["onset_speeds"] == pytest.approx(sweep.onset_speeds, abs=1e-12)
+        assert data["summary"]["onsets"][mode]["speed"] == pytest.approx(sweep.onsets[0].speed, abs=1e-12)
+        assert data["summary"]["onsets"][mode]["label"] == sweep.onsets[0].label
+    # LQR: the frozen-speed checks and the nonlinear closed loop of the same design
+    schedule = sc.design_schedule(params, QUICK.lqr_design)
+    lqr = stages["lqr"]["data"]
+    assert [c["max_real_continuous"] for c in lqr["frozen_stability"]] == pytest.approx(
+        [c.max_real_continuous for c in schedule.stability()], rel=1e-9)
+    model = sc.build_model(sc.ModelSpec(chart="simulation", drive="torque", tilt="torque"))
+    outcome = run_scenario_named("cruise_lean", sc.ScheduledLqr(schedule.table(), model), params)
+    reported = next(s for s in lqr["verification"]["scenarios"] if s["name"] == "cruise_lean")
+    assert reported["passed"] == outcome.passed
+    assert reported["metrics"]["peak_lean_deg"] == pytest.approx(outcome.metrics["peak_lean_deg"], rel=1e-9)
+    assert reported["metrics"]["lean_settling_time_s"] == pytest.approx(outcome.metrics["lean_settling_time_s"],
+                                                                        rel=1e-9)
+
+
+def test_report_second_run_reuses_every_finished_stage(quick_report):
+    _, first, second, data = quick_report
+    finished = [r.name for r in first.records if r.status == "completed"]
+    assert second.reused == finished
+    assert second.ran == [r.name for r in first.records if r.status != "completed"]  # failed ones are retried
+    assert data["run"]["reused"] == finished
+    for a, b in zip(first.records, second.records):
+        if a.status == "completed":
+            assert b.cached and b.key == a.key and b.seconds == pytest.approx(a.seconds)
+            assert b.output.criteria == a.output.criteria
+            assert [i.data for i in b.output.images] == [i.data for i in a.output.images]
+
+
+def test_report_cache_reruns_only_the_affected_stages(tmp_path):
+    stages = [_BY_NAME[n] for n in ("model", "mobility", "sweep")]
+    params = sc.preset("thesis")
+    first = run_report(params, tmp_path, QUICK, progress=False, stages=stages)
+    assert first.ran == ["model", "mobility", "sweep"]
+    # a damper is not read by the mobility limits: everything else reruns
+    damped = run_report(params.replace(spin_damping=5.0), tmp_path, QUICK, progress=False, stages=stages)
+    assert damped.ran == ["model", "sweep"] and damped.reused == ["mobility"]
+    # a setting of the sweep only: the sweep reruns
+    finer = ReportSettings.quick(sweep_speeds=(0.0, 10.0, 41))
+    changed = run_report(params.replace(spin_damping=5.0), tmp_path, finer, progress=False, stages=stages)
+    assert changed.ran == ["sweep"] and changed.reused == ["model", "mobility"]
+    assert changed.record("sweep").output.data["speeds_m_s"] == [0.0, 10.0, 41]
+    # fresh recomputes everything
+    fresh = run_report(params.replace(spin_damping=5.0), tmp_path, finer, progress=False, stages=stages, fresh=True)
+    assert fresh.ran == ["model", "mobility", "sweep"]
+
+
+def test_a_failed_stage_is_shown_and_the_others_still_run(tmp_path):
+    # sweep speeds past the largest speed of straight rolling (294 m/s): the sweep stage fails
+    settings = ReportSettings.quick(sweep_speeds=(0.0, 400.0, 5))
+    stages = [_BY_NAME[n] for n in ("model", "sweep", "mobility")]
+    report = run_report(sc.preset("thesis"), tmp_path, settings, progress=False, stages=stages)
+    assert [r.status for r in report.records] == ["completed", "failed", "completed"]
+    reason = report.record("sweep").reason
+    assert "SteadyMotionError" in reason and "m/s" in reason
+    assert not report.passed
+    page = (tmp_path / "index.html").read_text()
+    assert "stage failed: SteadyMotionError" in page
+    data = json.loads((tmp_path / "report.json").read_text())
+    assert data["stages"]["sweep"]["status"] == "failed" and data["stages"]["mobility"]["status"] == "completed"
+    assert data["summary"]["all_passed"] is False and "onsets" not in data["summary"]
+    # a failed stage is never reused: the next run retries it
+    again = run_report(sc.preset("thesis"), tmp_path, settings, progress=False, stages=stages)
+    assert again.ran == ["sweep"]
+
+
+def test_mpc_stage_shows_why_it_is_unavailable(tmp_path, monkeypatch):
+    import importlib
+
+    real_import = importlib.import_module
+
+    def without_mpc(name, package=None):
+        if name == "spherectl.mpc":
+            raise ImportError("No module named 'spherectl.mpc'")
+        return real_import(name, package)
+
+    monkeypatch.setattr(importlib, "import_module", without_mpc)
+    report = run_report(sc.preset("thesis"), tmp_path, QUICK, progress=False,
+                        stages=[_BY_NAME["model"], _BY_NAME["mpc"]])
+    assert report.record("model").status == "completed"
+    mpc = report.record("mpc")
+    assert mpc.status == "failed" and "spherectl.mpc is not importable" in mpc.reason
+    data = json.loads((tmp_path / "report.json").read_text())
+    assert "not importable" in data["summary"]["controllers"]["mpc"]["unavailable"]
+
+
+def test_report_settings_errors():
+    with pytest.raises(sc.ParameterError, match=r"sweep_speeds = \(5, 1, 3\) is not allowed"):
+        ReportSettings(sweep_speeds=(5, 1, 3))
+    with pytest.raises(sc.ParameterError, match=r"scenarios \['loop'\] are not verification scenarios"):
+        ReportSettings(scenarios=("loop",))
+    with pytest.raises(sc.ParameterError, match=r"checks = 'all' is not one of"):
+        ReportSettings(checks="all")
+    with pytest.raises(sc.ParameterError, match="does not exist"):
+        ReportSettings(lqr_design="no/such/design.toml")
+
+
+def test_report_command(quick_report, capsys):
+    out, first, _, _ = quick_report
+    rc = main(["report", "--quick", "--quiet", "--out", str(out)])
+    text = capsys.readouterr().out
+    assert rc == (0 if first.passed else 1)
+    finished = sum(r.status == "completed" for r in first.records)
+    assert f"{len(STAGES) - finished} stage(s) computed, {finished} reused" in text
+    assert "[PASS] sweep" in text or "[FAIL] sweep" in text
+    assert main(["report", "--quick", "--out", str(out), "--sweep-speeds", "5:1:3"]) == 2
+    assert "--sweep-speeds '5:1:3': STOP must be a finite number greater than START" in capsys.readouterr().err
+    assert main(["report", "--out", str(out), "--set", "pendulum_mass=-1"]) == 2
+    assert "pendulum_mass" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------- the page in a browser
+def _chromium() -> str | None:
+    for name in ("chromium", "chromium-browser", "google-chrome"):
+        if shutil.which(name):
+            return shutil.which(name)
+    return None
+
+
+class _Browser:
+    """Headless Chromium driven over the DevTools protocol on a pipe (fds 3 and 4)."""
+
+    def __init__(self, exe: str):
+        self.profile = tempfile.mkdtemp(prefix="spherectl-chromium-")
+        r3, self._w = os.pipe()
+        self._r, w4 = os.pipe()
+
+        def remap():
+            a, b = os.dup(r3), os.dup(w4)
+            os.dup2(a, 3)
+            os.dup2(b, 4)
+
+        self.proc = subprocess.Popen(
+            [exe, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+             "--disable-background-networking", "--disable-component-update", "--disable-sync",
+             f"--user-data-dir={self.profile}", "--remote-debugging-pipe", "about:blank"],
+            preexec_fn=remap, pass_fds=(3, 4), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        os.close(r3)
+        os.close(w4)
+        self._buf, self._id, self.events = b"", 0, []
+
+    def call(self, method, params=None, session=None, timeout=60.0):
+        self._id += 1
+        msg = {"id": self._id, "method": method, "params": params or {}}
+        if session:
+            msg["sessionId"] = session
+        os.write(self._w, json.dumps(msg).encode() + b"\0")
+        deadline = time.monotonic() + timeout
+        while True:
+            m = self._next(deadline)
+            if m.get("id") == self._id:
+                if "error" in m:
+                    raise RuntimeError(f"{method}: {m['error']}")
+                return m["result"]
+            self.events.append(m)
+
+    def wait_for(self, event, deadline):
+        while not any(e.get("method") == event for e in self.events):
+            self.events.append(self._next(deadline))
+
+    def _next(self, deadline):
+        import select
+
+        while b"\0" not in self._buf:
+            if not select.select([self._r], [], [], max(0.0, deadline - time.monotonic()))[0]:
+                raise TimeoutError("chromium did not answer in time")
+            chunk = os.read(self._r, 1 << 20)
+            if not chunk:
+                raise RuntimeError("chromium closed the DevTools pipe")
+            self._buf += chunk
+        raw, _, self._buf = self._buf.partition(b"\0")
+        return json.loads(raw)
+
+    def close(self):
+        try:
+            self.call("Browser.close", timeout=10)
+        except (RuntimeError, TimeoutError, OSError):
+            pass
+        try:
+            self.proc.wait(10)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+        shutil.rmtree(self.profile, ignore_errors=True)
+
+
+@pytest.mark.skipif(_chromium() is None, reason="chromium is not installed (apt-get install chromium; .ci/run does)")
+def test_page_renders_in_headless_chromium(quick_report):
+    out, _, _, data = quick_report
+    browser = _Browser(_chromium())
+    try:
+        target = browser.call("Target.createTarget", {"url": "about:blank"})["targetId"]
+        session = browser.call("Target.attachToTarget", {"targetId": target, "flatten": True})["sessionId"]
+        for domain in ("Page", "Runtime", "Log"):
+            browser.call(f"{domain}.enable", session=session)
+        browser.call("Emulation.setDeviceMetricsOverride", {"width": 1200, "height": 2400, "deviceScaleFactor": 1,
+                                                            "mobile": False}, session=session)
+        browser.call("Page.navigate", {"url": (out / "index.html").as_uri()}, session=session)
+        browser.wait_for("Page.loadEventFired", time.monotonic() + 60)
+        state = browser.call("Runtime.evaluate", {"returnByValue": True, "expression": """JSON.stringify({
+            images: Array.from(document.images).map(i => [i.complete, i.naturalWidth, i.naturalHeight, i.alt]),
+            tables: document.querySelectorAll('table').length,
+            rows: document.querySelectorAll('tr').length,
+            title: document.title, h2: Array.from(document.querySelectorAll('h2')).map(h => h.id)})"""},
+            session=session)["result"]["value"]
+        shot = base64.b64decode(browser.call("Page.captureScreenshot", {"format": "png"}, session=session)["data"])
+    finally:
+        browser.close()
+    (out / "screenshot.png").write_bytes(shot)
+    page = json.loads(state)
+    n_images = sum(len(s.get("images", [])) for s in data["stages"].values())
+    assert len(page["images"]) == n_images
+    broken = [alt for complete, width, height, alt in page["images"] if not (complete and width > 0 and height > 0)]
+    assert not broken, f"images that did not load: {broken}"
+    assert page["tables"] >= 10 and page["rows"] >= 60
+    assert page["h2"] == ["summary"] + [s.name for s in STAGES]
+    errors = [e for e in browser.events if e.get("method") == "Runtime.exceptionThrown"
+              or (e.get("method") == "Log.entryAdded" and e["params"]["entry"]["level"] == "error")]
+    assert not errors, f"script or load errors in the page: {errors}"
+    assert shot.startswith(b"\x89PNG") and len(shot) > 20000
