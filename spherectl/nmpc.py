@@ -1,0 +1,256 @@
+"""Nonlinear MPC on drive and tilt: CasADi multiple shooting on the analysis-chart model.
+
+**Prediction model.** The analysis-chart equations (:func:`~spherectl.model.build_model` with
+``chart="analysis"``, torque drive and tilt) in the states ``heading_error, lean,
+pendulum_pitch, tilt, lean_rate, axle_rate, normal_rate, pendulum_pitch_rate, tilt_rate`` plus
+the speed-error integral (the cyclic position and spin are left out: no equation depends on
+them). One explicit RK4 step per sample interval ``Ts`` (``substeps`` steps per interval; collocation is not offered:
+RK4 at 50 Hz is well inside the stability region of the fastest mode. The speed integrator is advanced
+by the forward Euler rule the LQR uses, ``z[k+1] = z[k] + Ts (v[k] - v_ref[k])``, with the
+nonlinear forward speed ``v = r (axle_rate cos(lean) - normal_rate sin(lean))``.
+
+**Problem.** The linear MPC's (:mod:`spherectl.mpc`), stated on the nonlinear model: decision
+variables the states at every node (multiple shooting: the continuity ``x[k+1] = F(x[k], u[k])``
+is an equality constraint), the torques and the lean slack; the stage cost ``|x - r|^2_Qd + |u -
+u_r|^2_Rd`` about the operating points of the stage references, the terminal cost ``|x[N] -
+r[N]|^2_P`` with the LQR's Riccati solution at the measured speed, the same hard limits on the
+torques, their rates, the tilt and the pendulum pitch (tightened by ``state_margin``) and the
+same soft lean limit with its penalties. References along the horizon as in the linear MPC.
+
+**Solvers** (:data:`NLP_SOLVERS`): ``ipopt`` (interior point, exact Hessian, warm-started primal
+and dual) and ``sqp`` (CasADi's ``sqpmethod``, exact Hessian, with a QP solver: ``qrqp`` by
+default, or ``osqp``), both warm-started from the previous solution shifted by one stage. A
+solve that does not converge (status not ``Solve_Succeeded`` / ``Solve_Succeeded``-like) falls
+back to the saturated LQR and is recorded, as in the linear MPC.
+"""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+
+from .exceptions import ParameterError, did_you_mean
+from .lqr import DESIGN_STATES
+from .model import ModelSpec, SphereModel, build_model
+from .mpc import MpcLimits, _MpcBase
+from .schedule import GainSchedule
+
+__all__ = ["NLP_SOLVERS", "NonlinearMpc"]
+
+NLP_SOLVERS: tuple[str, ...] = ("ipopt", "sqp")
+"""NLP solvers of the nonlinear MPC."""
+
+_I = {name: i for i, name in enumerate(DESIGN_STATES)}
+_NX, _NU = len(DESIGN_STATES), 2
+_ANALYSIS_ROWS = ("heading", "lean", "pendulum_pitch", "tilt", "lean_rate", "axle_rate", "normal_rate",
+                  "pendulum_pitch_rate", "tilt_rate")
+
+
+class NonlinearMpc(_MpcBase):
+    """Nonlinear MPC (module docstring) behind the :class:`~spherectl.controller.Controller` interface.
+
+    Parameters
+    ----------
+    schedule : GainSchedule
+        LQR schedule at the MPC's sample time (terminal cost, fallback, operating points).
+    model : SphereModel
+        Simulation-chart model it controls (torque drive and tilt).
+    limits : MpcLimits
+    horizon : int
+        Stages ``N`` in [1, 500].
+    solver : str
+        One of :data:`NLP_SOLVERS`.
+    qp_solver : str
+        QP solver of ``sqp`` (``"qrqp"`` or ``"osqp"``).
+    substeps : int
+        RK4 steps per sample interval, >= 1.
+    tol : float
+        Convergence tolerance (IPOPT ``tol``; SQP ``tol_pr`` and ``tol_du``), > 0.
+    max_iter : int
+        Iteration limit, >= 1.
+    compiled : bool
+        Generate C for the NLP's functions and their derivatives and compile it (CasADi's
+        ``jit`` with the system C compiler, ``-O1``: seconds at construction, ten times faster
+        solves); False evaluates them in CasADi's virtual machine.
+
+    Attributes
+    ----------
+    log : SolveLog
+        One :class:`~spherectl.mpc.StepRecord` per call since :meth:`reset`.
+    """
+
+    def __init__(self, schedule: GainSchedule, model: SphereModel, limits: MpcLimits, *, horizon: int = 20,
+                 solver: str = "ipopt", qp_solver: str = "qrqp", substeps: int = 1, tol: float = 1e-6,
+                 max_iter: int = 50, compiled: bool = True):
+        if solver not in NLP_SOLVERS:
+            raise ParameterError(f"solver = {solver!r} is not one of {', '.join(NLP_SOLVERS)}"
+                                 f"{did_you_mean(str(solver), NLP_SOLVERS)}")
+        if qp_solver not in ("qrqp", "osqp"):
+            raise ParameterError(f"qp_solver = {qp_solver!r} is not one of qrqp, osqp")
+        if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
+            raise ParameterError(f"substeps = {substeps!r} must be an integer >= 1")
+        if not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol > 0):
+            raise ParameterError(f"tol = {tol!r} must be a finite number > 0")
+        if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
+            raise ParameterError(f"max_iter = {max_iter!r} must be an integer >= 1")
+        self.solver_name, self.qp_solver, self.substeps = solver, qp_solver, int(substeps)
+        self.tol, self.max_iter = float(tol), int(max_iter)
+        self.compiled = bool(compiled)
+        super().__init__(schedule, model, limits, horizon)
+        weights = schedule.designs[0].weights
+        ts = self.sample_time
+        self._qd, self._rd = weights.Q * ts, weights.R * ts
+        self._build()
+
+    # ------------------------------------------------------------------ problem
+    def _build(self) -> None:
+        n, ts, lim = self.horizon, self.sample_time, self.limits
+        analysis = build_model(ModelSpec(chart="analysis", drive="torque", tilt="torque"))
+        names = analysis.state_names
+        pvec = self.params.to_vector()
+        radius = self.params.shell_radius
+        z = ca.SX.sym("z", _NX)
+        u = ca.SX.sym("u", _NU)
+        vref = ca.SX.sym("vref")
+
+        def plant_rate(zz, uu):
+            full = [ca.SX(0)] * len(names)
+            for name in _ANALYSIS_ROWS:
+                full[names.index(name)] = zz[_I["heading_error" if name == "heading" else name]]
+            xdot = analysis.dynamics(ca.vertcat(*full), uu, pvec, ca.DM.zeros(0, 1))
+            out = [ca.SX(0)] * _NX
+            for name in _ANALYSIS_ROWS:
+                out[_I["heading_error" if name == "heading" else name]] = xdot[names.index(name)]
+            return ca.vertcat(*out)
+
+        h = ts / self.substeps
+        zz = z
+        for _ in range(self.substeps):
+            k1 = plant_rate(zz, u)
+            k2 = plant_rate(zz + 0.5 * h * k1, u)
+            k3 = plant_rate(zz + 0.5 * h * k2, u)
+            k4 = plant_rate(zz + h * k3, u)
+            zz = zz + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        speed = radius * (z[_I["axle_rate"]] * ca.cos(z[_I["lean"]]) - z[_I["normal_rate"]] * ca.sin(z[_I["lean"]]))
+        zz[_I["speed_error_integral"]] = z[_I["speed_error_integral"]] + ts * (speed - vref)
+        step = ca.Function("step", [z, u, vref], [zz], ["z", "u", "vref"], ["z_next"])
+        self.step_function = step
+
+        soft = math.isfinite(lim.lean_deg)
+        sym = ca.MX.sym
+        X, U = sym("X", _NX, n + 1), sym("U", _NU, n)
+        S = sym("S", n) if soft else ca.MX.zeros(0, 1)
+        # parameters: initial state, stage targets, torque targets, speed refs, previous input, P, heading weight
+        p_z0, p_zref, p_uref = sym("z0", _NX), sym("zref", _NX, n + 1), sym("uref", _NU, n)
+        p_vref, p_uprev, p_p, p_hw = sym("vref", 1, n), sym("uprev", _NU), sym("P", _NX, _NX), sym("hw")
+        mask = np.ones(_NX)
+        mask[_I["heading_error"]] = 0.0
+        qd_rest = ca.DM(self._qd * np.outer(mask, mask))
+        qh = float(self._qd[_I["heading_error"], _I["heading_error"]])
+        e = X[:, :n] - p_zref[:, :n]
+        du = U - p_uref
+        cost = (ca.sum2(ca.sum1(e * ca.mtimes(qd_rest, e))) + qh * p_hw * ca.sumsqr(e[_I["heading_error"], :])
+                + ca.sum2(ca.sum1(du * ca.mtimes(ca.DM(self._rd), du))))
+        e_n = X[:, n] - p_zref[:, n]
+        cost += ca.bilin(p_p, e_n, e_n)
+        g = [ca.vec(X[:, 0] - p_z0), ca.vec(step.map(n)(X[:, :n], U, p_vref) - X[:, 1:])]
+        lbg, ubg = [np.zeros(_NX * (n + 1))], [np.zeros(_NX * (n + 1))]
+        rate = lim.torque_rate * ts
+        for j in range(_NU):
+            if math.isfinite(rate[j]):
+                g.append(ca.vec(ca.horzcat(U[j, 0] - p_uprev[j], U[j, 1:] - U[j, :-1])))
+                lbg.append(np.full(n, -rate[j]))
+                ubg.append(np.full(n, rate[j]))
+        if soft:
+            lean = X[_I["lean"], 1:].T
+            bound = self._tightened(lim.lean_deg)
+            g += [lean - S, -lean - S]
+            lbg += [np.full(2 * n, -np.inf)]
+            ubg += [np.full(2 * n, bound)]
+            cost += lim.lean_penalty_linear * ca.sum1(S) + lim.lean_penalty_quadratic * ca.sumsqr(S)
+        g = ca.vertcat(*g)
+        lbg, ubg = np.concatenate(lbg), np.concatenate(ubg)
+        w = ca.vertcat(ca.vec(X), ca.vec(U), S)
+        p = ca.vertcat(p_z0, ca.vec(p_zref), ca.vec(p_uref), ca.vec(p_vref), p_uprev, ca.vec(p_p), p_hw)
+        nlp = {"x": w, "p": p, "f": cost, "g": g}
+        jit = {"jit": True, "compiler": "shell", "jit_cleanup": True,
+               "jit_options": {"flags": ["-O1"], "verbose": False}} if self.compiled else {}
+        if self.solver_name == "ipopt":
+            opts = {**jit, "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": self.tol,
+                    "ipopt.max_iter": self.max_iter, "ipopt.warm_start_init_point": "yes",
+                    "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6,
+                    "ipopt.mu_init": 1e-3, "ipopt.acceptable_tol": 1e-4}
+            self._nlp = ca.nlpsol("nmpc", "ipopt", nlp, opts)
+        else:
+            qp_opts = {"print_iter": False, "print_header": False, "print_info": False} if self.qp_solver == "qrqp" \
+                else {"osqp": {"verbose": False, "eps_abs": 1e-7, "eps_rel": 1e-7, "polishing": True}}
+            opts = {**jit, "qpsol": self.qp_solver, "qpsol_options": {**qp_opts, "error_on_fail": False},
+                    "print_time": False, "print_header": False, "print_iteration": False, "print_status": False,
+                    "max_iter": self.max_iter, "tol_pr": self.tol, "tol_du": self.tol, "error_on_fail": False}
+            self._nlp = ca.nlpsol("nmpc", "sqpmethod", nlp, opts)
+        # variable bounds: torques, tilt and pitch (hard, k = 1..N), slack >= 0
+        lbx = -np.inf * np.ones((_NX, n + 1))
+        ubx = np.inf * np.ones((_NX, n + 1))
+        for name, deg in (("tilt", lim.tilt_deg), ("pendulum_pitch", lim.pendulum_pitch_deg)):
+            bound = self._tightened(deg)
+            lbx[_I[name], 1:], ubx[_I[name], 1:] = -bound, bound
+        lbu = np.repeat(-lim.torque[:, None], n, axis=1)
+        ubu = np.repeat(lim.torque[:, None], n, axis=1)
+        self._lbw = np.concatenate([lbx.ravel(order="F"), lbu.ravel(order="F"), np.zeros(n if soft else 0)])
+        self._ubw = np.concatenate([ubx.ravel(order="F"), ubu.ravel(order="F"), np.full(n if soft else 0, np.inf)])
+        self._lbg, self._ubg = np.array(lbg, dtype=float), np.array(ubg, dtype=float)
+        self._nw = len(self._lbw)
+        self._soft = soft
+
+    def _reset_solver(self) -> None:
+        self._warm = None
+
+    # ------------------------------------------------------------------ solve
+    def _solve(self, t, speed, m, dev, x0, u0, xref, uref, c, u_prev):
+        n = self.horizon
+        z0 = x0 + dev  # absolute, except heading_error and the integral (deviations by definition)
+        zref = x0[:, None] + xref
+        uabs = u0[:, None] + uref
+        ts = self.sample_time
+        # the integral's reference speed at each stage (c = Ts (v_ref[0] - v_ref[k]) in the linear model)
+        vref = (self.table.shell_radius * x0[_I["axle_rate"]]) - c[_I["speed_error_integral"], :] / ts
+        _, _, p_term, hw = self.models.at(speed)
+        pvec = np.concatenate([z0, zref.ravel(order="F"), uabs.ravel(order="F"), vref, u_prev,
+                               p_term.ravel(order="F"), [hw]])
+        if self._warm is None:
+            xg = np.repeat(z0[:, None], n + 1, axis=1)
+            ug = np.repeat(np.clip(u0 - self.table.gain(speed) @ dev, -self.limits.torque, self.limits.torque)[:, None],
+                           n, axis=1)
+            w0 = np.concatenate([xg.ravel(order="F"), ug.ravel(order="F"), np.zeros(n if self._soft else 0)])
+            args = {}
+        else:
+            w_prev, lam_x, lam_g = self._warm
+            w0 = self._shift(w_prev, z0)
+            args = {"lam_x0": lam_x, "lam_g0": lam_g}
+        w0 = np.clip(w0, self._lbw, self._ubw)
+        sol = self._nlp(x0=w0, p=pvec, lbx=self._lbw, ubx=self._ubw, lbg=self._lbg, ubg=self._ubg, **args)
+        stats = self._nlp.stats()
+        ok = bool(stats.get("success", False))
+        status = "optimal" if ok else str(stats.get("return_status", "failed"))
+        iterations = int(stats.get("iter_count", 0))
+        seconds = float(stats.get("t_wall_total", math.nan))
+        w = np.asarray(sol["x"]).ravel()
+        if not ok:
+            self._warm = None
+            return None, status, iterations, seconds
+        self._warm = (w, np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel())
+        u_first = w[_NX * (n + 1):_NX * (n + 1) + _NU]
+        return u_first, status, iterations, seconds
+
+    def _shift(self, w: np.ndarray, z0: np.ndarray) -> np.ndarray:
+        n = self.horizon
+        xs = w[:_NX * (n + 1)].reshape((_NX, n + 1), order="F")
+        us = w[_NX * (n + 1):_NX * (n + 1) + _NU * n].reshape((_NU, n), order="F")
+        s = w[_NX * (n + 1) + _NU * n:]
+        xs = np.hstack([xs[:, 1:], xs[:, -1:]])
+        xs[:, 0] = z0
+        us = np.hstack([us[:, 1:], us[:, -1:]])
+        s = np.concatenate([s[1:], s[-1:]]) if len(s) else s
+        return np.concatenate([xs.ravel(order="F"), us.ravel(order="F"), s])

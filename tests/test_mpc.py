@@ -1,0 +1,184 @@
+"""Tests of the linear MPC: LQR equivalence, stage-wise references, limits in closed loop, fallback, errors."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+import spherectl as sc
+from spherectl.mpc import LinearMpc, MpcLimits, PreviewReference, previewed
+from spherectl.mpc_design import MpcConfig, limit_violations, load_mpc_config
+
+FREE = MpcLimits(1e6, 1e6)  # torque limits that never bind, nothing else limited
+
+
+@pytest.fixture(scope="module")
+def schedule():
+    cfg = dataclasses.replace(sc.load_lqr_config("controllers/lqr_cruise.toml"), sample_rate=50.0,
+                              speeds=(0.0, 0.25, 1.0, 2.0, 3.0, 4.0))
+    return sc.design_schedule(sc.preset(), cfg)
+
+
+@pytest.fixture(scope="module")
+def model():
+    return sc.build_model(sc.ModelSpec(chart="simulation"))
+
+
+def _state(model, **kw):
+    return sc.InitialCondition(**kw).state(model, sc.preset())
+
+
+@pytest.mark.parametrize("route,solver", [("osqp_direct", "osqp"), ("cvxpy", "clarabel")])
+def test_unconstrained_mpc_reproduces_the_lqr(schedule, model, route, solver):
+    # Bellman: with the DARE solution P as terminal cost the finite-horizon optimum is u = -K x at
+    # every stage, for any horizon; at a grid speed Ad, Bd, P and K are the grid design's exactly.
+    # Tolerance 1e-4 N m: the solvers' tolerance (eps 1e-8) on torques of a few N m.
+    lqr = sc.ScheduledLqr(schedule.table().replace(limits=(1e6, 1e6)), model)  # unsaturated LQR
+    ref = sc.Reference(3.0, 0.2)
+    for x0 in (_state(model, speed=3.0, lean_deg=2.0), _state(model, speed=3.0, lean_deg=-1.0, tilt_deg=3.0)):
+        for horizon in (3, 12):
+            mpc = LinearMpc(schedule, model, FREE, horizon=horizon, route=route, solver=solver, eps=1e-8,
+                            max_iter=20000)
+            lqr.reset()
+            u_lqr = lqr(0.0, x0, ref)
+            u_mpc = mpc(0.0, x0, ref)
+            assert mpc.log.records[-1].status == "optimal"
+            assert np.max(np.abs(u_lqr)) > 0.5  # the state is far enough from trim for a real test
+            np.testing.assert_allclose(u_mpc, u_lqr, atol=1e-4)
+
+
+def test_terminal_cost_matters(schedule, model):
+    # without the LQR's P (here: a short horizon with the terminal weight scaled away) the first
+    # move differs from the LQR's: the equivalence above is not a coincidence of the weights
+    x0 = _state(model, speed=3.0, lean_deg=2.0)
+    mpc = LinearMpc(schedule, model, FREE, horizon=3, route="cvxpy", solver="clarabel", eps=1e-8)
+    mpc.models = dataclasses.replace(mpc.models, P=mpc.models.P * 0.0)
+    lqr = sc.ScheduledLqr(schedule.table().replace(limits=(1e6, 1e6)), model)
+    assert np.max(np.abs(mpc(0.0, x0, sc.Reference(3.0, 0.0)) - lqr(0.0, x0, sc.Reference(3.0, 0.0)))) > 0.05
+
+
+def test_reference_used_stage_by_stage(schedule, model):
+    # a speed step 0.2 s ahead: with the preview the MPC acts now; repeating the first value
+    # along the horizon (no preview) would leave it at the LQR's torque for holding 2 m/s
+    x0 = _state(model, speed=2.0)
+    fn = lambda t: sc.Reference(2.0 if t < 0.2 else 3.0, 0.0)  # noqa: E731
+    mpc = LinearMpc(schedule, model, FREE, horizon=20, route="cvxpy", solver="clarabel", eps=1e-8)
+    u_preview = mpc(0.0, x0, previewed(fn)(0.0))
+    mpc.reset()
+    u_flat = mpc(0.0, x0, sc.Reference(2.0, 0.0))
+    lqr = sc.ScheduledLqr(schedule.table().replace(limits=(1e6, 1e6)), model)
+    np.testing.assert_allclose(u_flat, lqr(0.0, x0, sc.Reference(2.0, 0.0)), atol=1e-4)
+    assert u_preview[0] < u_flat[0] - 0.2  # more negative drive torque: starts accelerating forward early
+    # and a heading reference ramp: stage k gets heading + yaw_rate k Ts
+    mpc.reset()
+    stages = mpc._stage_references(0.0, sc.Reference(2.0, 0.1, 0.5))
+    assert [round(s.heading, 12) for s in stages[:3]] == [0.1, round(0.1 + 0.5 * 0.02, 12), round(0.1 + 1.0 * 0.02, 12)]
+
+
+def test_hard_limits_honoured_in_nonlinear_closed_loop(schedule, model):
+    # a 90 deg heading step at 3 m/s: the saturated LQR tilts past the 12 deg stop and changes the
+    # tilt torque at 500 N m/s; the MPC keeps tilt, torques and torque rates within their hard
+    # limits on the nonlinear plant, without falling back
+    limits = MpcLimits(10.0, 10.0, drive_torque_rate=150.0, tilt_torque_rate=150.0, tilt_deg=12.0,
+                       pendulum_pitch_deg=30.0, lean_deg=10.0)
+    sim = sc.Simulator(model, sc.preset(), options=sc.SimulationOptions(output_step=0.005))
+    ref = lambda t: sc.Reference(3.0, math.radians(90.0) if t >= 0.2 else 0.0)  # noqa: E731
+    x0 = _state(model, speed=3.0)
+    lqr = sc.ScheduledLqr(schedule.table(), model)
+    t_lqr = sim.run(x0, 2.0, lqr, reference=ref)
+    lqr_metrics = limit_violations(t_lqr, limits, 0.02)
+    assert lqr_metrics["violations"]["tilt_deg"] > 0.5  # the limits really bind
+    assert lqr_metrics["violations"]["tilt_torque_rate_nm_s"] > 100.0
+    mpc = LinearMpc(schedule, model, limits, horizon=15)
+    t_mpc = sim.run(x0, 2.0, mpc, reference=ref)
+    m = limit_violations(t_mpc, limits, mpc.sample_time)
+    assert t_mpc.status == "completed"
+    assert m["hard_limits_honoured"], m["violations"]
+    assert m["peak_tilt_deg"] > 0.8 * limits.tilt_deg  # it does use the tilt it may
+    assert np.degrees(t_mpc.signal("heading")[-1]) > 10.0  # and turns (16 deg after 1.8 s)
+    assert not mpc.log.fallbacks
+
+
+def test_fallback_on_infeasible_problem_and_loop_continues(schedule, model):
+    # tilt already beyond the hard tilt limit: no input can bring it back in one sample, so the
+    # QP is infeasible; the step falls back to the saturated LQR, is recorded, and the loop goes on
+    limits = MpcLimits(10.0, 10.0, tilt_deg=2.0)
+    mpc = LinearMpc(schedule, model, limits, horizon=10)
+    x0 = _state(model, speed=2.0, tilt_deg=8.0)
+    lqr = sc.ScheduledLqr(schedule.table(), model)
+    u = mpc(0.0, x0, sc.Reference(2.0, 0.0))
+    rec = mpc.log.records[0]
+    assert rec.fallback and rec.status == "infeasible" and "infeasible" in rec.reason
+    np.testing.assert_allclose(u, lqr(0.0, x0, sc.Reference(2.0, 0.0)), atol=1e-12)  # first step: no rate history
+    traj = sc.Simulator(model, sc.preset()).run(x0, 1.0, mpc, reference=sc.Reference(2.0, 0.0))
+    assert traj.status == "completed"
+    stats = mpc.log.statistics()
+    assert stats["steps"] == 50 and stats["fallbacks"] >= 1
+    assert any("infeasible" in r for r in stats["fallback_reasons"])
+
+
+def test_solver_error_falls_back(schedule, model):
+    mpc = LinearMpc(schedule, model, MpcLimits(10.0, 10.0), horizon=5)
+
+    def broken(*args):
+        raise RuntimeError("solver crashed")
+
+    mpc._solve = broken
+    u = mpc(0.0, _state(model, speed=1.0), sc.Reference(1.0, 0.0))
+    assert np.all(np.isfinite(u)) and mpc.log.records[0].reason.startswith("solver error: RuntimeError")
+
+
+def test_solve_log_statistics(schedule, model):
+    mpc = LinearMpc(schedule, model, MpcLimits(10.0, 10.0), horizon=5)
+    for k in range(4):
+        mpc(0.02 * k, _state(model, speed=1.0, lean_deg=1.0), sc.Reference(1.0, 0.0))
+    st = mpc.log.statistics()
+    assert st["steps"] == 4 and st["median_s"] <= st["p95_s"] <= st["max_s"]
+    assert 0.0 <= st["share_over_sample_period"] <= 1.0 and st["statuses"] == {"optimal": 4}
+    mpc.reset()
+    assert len(mpc.log) == 0
+
+
+def test_preview_reference_reads_as_reference(schedule, model):
+    r = previewed(lambda t: sc.Reference(1.0 + t, None))(0.5)
+    assert isinstance(r, PreviewReference) and r.speed == 1.5 and r.at(1.0).speed == 2.0
+    assert sc.Reference.parse(r) is r  # the LQR reads it as a plain reference
+    with pytest.raises(sc.ParameterError, match="must be a function of time"):
+        previewed(3.0)
+
+
+def test_errors(schedule, model):
+    with pytest.raises(sc.ParameterError, match="route = 'osqp_fast' is not one of"):
+        LinearMpc(schedule, model, FREE, route="osqp_fast")
+    with pytest.raises(sc.ParameterError, match="needs route 'cvxpy'"):
+        LinearMpc(schedule, model, FREE, route="osqp_direct", solver="clarabel")
+    with pytest.raises(sc.ParameterError, match=r"horizon = 0 must be an integer"):
+        LinearMpc(schedule, model, FREE, horizon=0)
+    with pytest.raises(sc.ParameterError, match="simulation chart with torque drive and tilt"):
+        LinearMpc(schedule, sc.build_model(sc.ModelSpec(chart="analysis")), FREE)
+    with pytest.raises(sc.ParameterError, match=r"limit tilt_deg = -1.0 is not allowed"):
+        MpcLimits(10.0, 10.0, tilt_deg=-1.0)
+    with pytest.raises(sc.ParameterError, match="must be finite"):
+        MpcLimits(math.inf, 10.0)
+    with pytest.raises(sc.ParameterError, match=r"state_margin = 0.7 must lie in \[0, 0.5\)"):
+        MpcLimits(10.0, 10.0, state_margin=0.7)
+    mpc = LinearMpc(schedule, model, FREE, horizon=3)
+    with pytest.raises(sc.ParameterError, match="reference speed 9.0 m/s is outside the schedule's grid"):
+        mpc(0.0, _state(model, speed=1.0), sc.Reference(9.0, 0.0))
+
+
+def test_design_files_load(tmp_path):
+    cfg = load_mpc_config("controllers/mpc_cruise.toml")
+    assert cfg.kind == "linear" and cfg.horizon == 30 and cfg.limits.tilt_deg == 12.0 and cfg.lqr_file.exists()
+    assert load_mpc_config("controllers/nmpc_track.toml").kind == "nonlinear"
+    bad = tmp_path / "bad.toml"
+    bad.write_text(open("controllers/mpc_cruise.toml").read().replace("tilt_deg = 12.0", "tilt_degree = 12.0"))
+    with pytest.raises(sc.ParameterError, match=r"\[limits\] 'tilt_degree' is not a limit \(did you mean 'tilt_deg'"):
+        load_mpc_config(bad)
+    with pytest.raises(sc.ParameterError, match="kind = 'quadratic' is not one of linear, nonlinear"):
+        MpcConfig("x", "quadratic", cfg.lqr_file, 50.0, 10, cfg.limits)
+    with pytest.raises(sc.ParameterError, match="does not exist"):
+        load_mpc_config(tmp_path / "missing.toml")
