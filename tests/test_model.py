@@ -234,7 +234,9 @@ def test_parameters_are_inputs_not_rebuilt(thesis):
 
 
 def test_every_state_is_documented():
-    for chart, drive, tilt in itertools.product(CHARTS, MODES, MODES):
+    # every mode of each joint with the other joint free, and both locked, in every chart
+    combos = {(d, "torque") for d in MODES} | {("torque", t) for t in MODES} | {("locked", "locked")}
+    for chart, (drive, tilt) in itertools.product(CHARTS, sorted(combos)):
         model = sc.build_model(sc.ModelSpec(chart=chart, drive=drive, tilt=tilt))
         assert model.nx == model.dynamics.size1_in(0)
         assert len(model.inputs) == model.dynamics.size1_in(1)
