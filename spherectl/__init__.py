@@ -72,6 +72,13 @@ from .schedule import (FrozenCheck, GainSchedule, LqrConfig, Reference, Schedule
 from .verification import SCENARIOS as VERIFICATION_SCENARIOS
 from .verification import ScenarioOutcome, VerificationReport, loop_margins, push_state, verify
 
+# constrained linear MPC and nonlinear MPC for drive and tilt (issue 6)
+from .mpc import (MPC_ROUTES, QP_SOLVERS, LinearMpc, ModelTable, MpcLimits, PreviewReference, SolveLog, StepRecord,
+                  model_table, previewed)
+from .mpc_design import LIMIT_SCENARIOS, MPC_KINDS, MpcConfig, compare_on_limits, design_mpc, limit_violations, \
+    load_mpc_config
+from .nmpc import NLP_SOLVERS, NonlinearMpc
+
 __version__ = "0.1.0"
 
 __all__ = [
@@ -223,4 +230,24 @@ __all__ = [
     "loop_margins",
     "push_state",
     "verify",
+    # constrained linear MPC and nonlinear MPC (issue 6)
+    "MPC_ROUTES",
+    "QP_SOLVERS",
+    "LinearMpc",
+    "ModelTable",
+    "MpcLimits",
+    "PreviewReference",
+    "SolveLog",
+    "StepRecord",
+    "model_table",
+    "previewed",
+    "LIMIT_SCENARIOS",
+    "MPC_KINDS",
+    "MpcConfig",
+    "compare_on_limits",
+    "design_mpc",
+    "limit_violations",
+    "load_mpc_config",
+    "NLP_SOLVERS",
+    "NonlinearMpc",
 ]

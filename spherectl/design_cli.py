@@ -37,7 +37,7 @@ from .exceptions import ParameterError
 
 __all__ = ["register", "register_lqr", "run_lqr_design", "plot_eigenvalues", "DESIGN_METHOD_MODULES"]
 
-DESIGN_METHOD_MODULES: tuple[str, ...] = ()
+DESIGN_METHOD_MODULES: tuple[str, ...] = ("spherectl.mpc_design",)
 """Further modules with ``register_design(subparsers)``, each adding one ``spherectl design METHOD``."""
 
 

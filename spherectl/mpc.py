@@ -80,6 +80,8 @@ from .schedule import GainSchedule, Reference, _measure, _indices, _wrap
 __all__ = [
     "ROUTES",
     "SOLVERS",
+    "MPC_ROUTES",
+    "QP_SOLVERS",
     "MpcLimits",
     "PreviewReference",
     "previewed",
@@ -95,6 +97,12 @@ ROUTES: tuple[str, ...] = ("cvxpy", "osqp_direct", "cvxpy_rebuild")
 
 SOLVERS: tuple[str, ...] = ("osqp", "clarabel")
 """QP solvers of the ``cvxpy`` routes (``osqp_direct`` is OSQP by construction)."""
+
+MPC_ROUTES = ROUTES
+"""Alias of :data:`ROUTES` (the name exported by :mod:`spherectl`)."""
+
+QP_SOLVERS = SOLVERS
+"""Alias of :data:`SOLVERS` (the name exported by :mod:`spherectl`)."""
 
 _I = {name: i for i, name in enumerate(DESIGN_STATES)}
 _NX, _NU = len(DESIGN_STATES), len(DESIGN_INPUTS)

@@ -1,0 +1,70 @@
+"""Tests of the nonlinear MPC: agreement with the linear MPC near trim, limits, fallback, errors."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import spherectl as sc
+from spherectl.mpc import LinearMpc, MpcLimits
+from spherectl.nmpc import NonlinearMpc
+
+
+@pytest.fixture(scope="module")
+def schedule():
+    cfg = dataclasses.replace(sc.load_lqr_config("controllers/lqr_cruise.toml"), sample_rate=50.0,
+                              speeds=(0.0, 0.25, 1.0, 2.0, 3.0, 4.0))
+    return sc.design_schedule(sc.preset(), cfg)
+
+
+@pytest.fixture(scope="module")
+def model():
+    return sc.build_model(sc.ModelSpec(chart="simulation"))
+
+
+def test_nmpc_agrees_with_linear_mpc_for_small_deviations(schedule, model):
+    # 0.2 deg of lean at 3 m/s: the nonlinear prediction differs from the linear one to second
+    # order in the deviation, so the first torques agree to a small fraction of their size;
+    # at 20 deg the nonlinear terms must show
+    limits = MpcLimits(1e3, 1e3)
+    lin = LinearMpc(schedule, model, limits, horizon=8, route="cvxpy", solver="clarabel", eps=1e-9)
+    nl = NonlinearMpc(schedule, model, limits, horizon=8, solver="ipopt", tol=1e-10, compiled=False)
+    ref = sc.Reference(3.0, 0.0)
+    x_small = sc.InitialCondition(speed=3.0, lean_deg=0.2).state(model, sc.preset())
+    u_lin, u_nl = lin(0.0, x_small, ref), nl(0.0, x_small, ref)
+    assert nl.log.records[-1].status == "optimal"
+    du = u_lin - schedule.table().trim(3.0)[1]
+    assert np.max(np.abs(du)) > 0.05  # the deviation moves the torques
+    np.testing.assert_allclose(u_nl, u_lin, atol=0.02 * np.max(np.abs(du)))
+    lin.reset()
+    nl.reset()
+    x_big = sc.InitialCondition(speed=3.0, lean_deg=20.0).state(model, sc.preset())
+    assert np.max(np.abs(nl(0.0, x_big, ref) - lin(0.0, x_big, ref))) > 0.05 * np.max(np.abs(lin(0.0, x_big, ref)))
+
+
+def test_nmpc_sqp_matches_ipopt_and_falls_back(schedule, model):
+    limits = MpcLimits(10.0, 10.0, tilt_deg=2.0)
+    x0 = sc.InitialCondition(speed=2.0, lean_deg=1.0).state(model, sc.preset())
+    ref = sc.Reference(2.0, 0.0)
+    a = NonlinearMpc(schedule, model, limits, horizon=6, solver="ipopt", tol=1e-9, compiled=False)
+    b = NonlinearMpc(schedule, model, limits, horizon=6, solver="sqp", tol=1e-9, compiled=False)
+    np.testing.assert_allclose(a(0.0, x0, ref), b(0.0, x0, ref), atol=1e-4)
+    # tilt beyond its hard limit: infeasible, saturated LQR, recorded
+    x_bad = sc.InitialCondition(speed=2.0, tilt_deg=8.0).state(model, sc.preset())
+    a.reset()
+    u = a(0.0, x_bad, ref)
+    lqr = sc.ScheduledLqr(schedule.table(), model)
+    assert a.log.records[0].fallback and a.log.records[0].reason
+    np.testing.assert_allclose(u, lqr(0.0, x_bad, ref), atol=1e-12)
+
+
+def test_nmpc_errors(schedule, model):
+    limits = MpcLimits(10.0, 10.0)
+    with pytest.raises(sc.ParameterError, match="solver = 'snopt' is not one of ipopt, sqp"):
+        NonlinearMpc(schedule, model, limits, solver="snopt")
+    with pytest.raises(sc.ParameterError, match="qp_solver = 'gurobi' is not one of qrqp, osqp"):
+        NonlinearMpc(schedule, model, limits, qp_solver="gurobi")
+    with pytest.raises(sc.ParameterError, match="substeps = 0 must be an integer >= 1"):
+        NonlinearMpc(schedule, model, limits, substeps=0)
