@@ -228,6 +228,13 @@ def _controller(data: dict) -> str:
         rows = [(k, v["min_phase_margin_deg"], v["min_disk_margin"]) for k, v in data["margin_summary"].items()]
         out.append("<h3>Loop margins (least over the grid speeds, each loop broken at the plant input)</h3>")
         out.append(_table(["input", "least phase margin [deg]", "least disk margin"], rows))
+    if data.get("solver"):
+        out.append("<h3>Solver statistics per scenario (its last run)</h3>")
+        out.append(_table(["scenario", "steps", "fallbacks", "median solve [ms]", "95th percentile [ms]", "max [ms]",
+                           "fallback reasons"],
+                          [(k, v["steps"], v["fallbacks"], 1e3 * v["median_s"], 1e3 * v["p95_s"], 1e3 * v["max_s"],
+                            "; ".join(f"{r} ({c})" for r, c in v["fallback_reasons"].items()) or "none")
+                           for k, v in data["solver"].items()]))
     ver = data.get("verification")
     if ver:
         out.append(f"<h3>Closed-loop verification on the nonlinear model: {html.escape(ver['controller'])}</h3>")

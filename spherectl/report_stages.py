@@ -287,7 +287,6 @@ def mpc_stage(params: RobotParams, settings, progress) -> StageOutput:
         outcome = run_scenario_named(name, mpc, params)
         outcomes.append(outcome)
         solver[name] = mpc.log.statistics()
-        outcome.metrics["solver"] = solver[name]
         progress.step(name)
     report = VerificationReport(f"LinearMpc horizon {MPC_HORIZON} at {MPC_SAMPLE_RATE:g} Hz on {config.name}",
                                 outcomes)
@@ -336,7 +335,7 @@ def controller_figures(label: str, report, scan: dict, limits) -> dict:
     if "cruise_lean" in m:
         tracking["cruise_lean_settling_time_s"] = m["cruise_lean"]["lean_settling_time_s"]
     if "speed_steps" in m:
-        steps = [v for v in m["speed_steps"].values() if isinstance(v, dict)]
+        steps = [v for k, v in m["speed_steps"].items() if k.startswith("step_")]
         tracking["speed_step_max_rise_time_s"] = max(s["rise_time_s"] for s in steps)
         tracking["speed_step_max_overshoot_pct"] = max(s["overshoot_pct"] for s in steps)
         tracking["speed_step_max_abs_steady_error_m_s"] = max(abs(s["steady_state_error"]) for s in steps)
@@ -346,7 +345,7 @@ def controller_figures(label: str, report, scan: dict, limits) -> dict:
     if "figure_eight" in m:
         tracking["figure_eight_rms_heading_error_deg"] = m["figure_eight"]["rms_heading_error_deg"]
     if "push" in m:
-        pushes = [v for v in m["push"].values() if isinstance(v, dict)]
+        pushes = [v for k, v in m["push"].items() if k.startswith("push_")]
         tracking["push_max_recovery_time_s"] = max(p["recovery_time_s"] for p in pushes)
     if "mismatch" in m:
         tracking["mismatch_stable_corners"] = f"{m['mismatch']['stable_corners']} of {m['mismatch']['corners']}"
