@@ -52,6 +52,7 @@ from .params import RobotParams
 
 __all__ = [
     "DEFAULT_LQR_DESIGN",
+    "DEFAULT_MPC_DESIGN",
     "STAGES",
     "Image",
     "StageOutput",
@@ -67,6 +68,10 @@ __all__ = [
 
 DEFAULT_LQR_DESIGN = Path(__file__).resolve().parent.parent / "controllers" / "lqr_cruise.toml"
 """The LQR design file the report uses unless told otherwise."""
+
+DEFAULT_MPC_DESIGN = Path(__file__).resolve().parent.parent / "controllers" / "mpc_cruise.toml"
+"""The MPC design file of the report's ``mpc`` stage (its contents and its LQR file's are part of
+the stage's cache key)."""
 
 _CACHE_FORMAT = 1
 _MOBILITY_FIELDS = ("shell_mass", "pendulum_mass", "pendulum_offset", "shell_radius")
@@ -294,8 +299,12 @@ class ReportSettings:
                 "sweep": ("sweep_speeds", "servo_kp", "servo_kd"),
                 "lqr": ("lqr_design", "scenarios", "stability_speeds", "margins", "animation_seconds",
                         "animation_fps"),
-                "mpc": ("lqr_design", "scenarios", "stability_speeds")}[stage]
-        return {k: d[k] for k in used}
+                "mpc": ("scenarios", "stability_speeds")}[stage]
+        out = {k: d[k] for k in used}
+        if stage == "mpc":
+            out["design_files"] = {p.name: (hashlib.sha256(p.read_bytes()).hexdigest() if p.exists() else "missing")
+                                   for p in (DEFAULT_MPC_DESIGN, DEFAULT_LQR_DESIGN)}
+        return out
 
 
 def _grid(name, value) -> tuple:

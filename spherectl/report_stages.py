@@ -31,8 +31,6 @@ __all__ = [
     "sweep_stage",
     "lqr_stage",
     "mpc_stage",
-    "MPC_SAMPLE_RATE",
-    "MPC_HORIZON",
     "controller_figures",
     "stable_intervals",
 ]
@@ -238,21 +236,14 @@ def lqr_stage(params: RobotParams, settings, progress) -> StageOutput:
     return StageOutput(data, images, criteria)
 
 
-MPC_SAMPLE_RATE = 50.0
-"""[Hz] sample rate of the report's linear MPC (the LQR design file's weights and grid, resampled)."""
-MPC_HORIZON = 30
-"""Stages of the report's linear MPC."""
-
-
 def mpc_stage(params: RobotParams, settings, progress) -> StageOutput:
-    """The linear MPC of :mod:`spherectl.mpc`, verified by the same scenarios as the LQR.
+    """The MPC of ``controllers/mpc_cruise.toml`` (:mod:`spherectl.mpc_design`), verified by the
+    same scenarios as the LQR.
 
-    The MPC is ``LinearMpc`` on the gain schedule of ``settings.lqr_design`` redesigned at
-    :data:`MPC_SAMPLE_RATE` (its terminal cost and fallback), horizon :data:`MPC_HORIZON`, hard
-    torque limits those of the design file (``MpcLimits``). Its frozen-speed scan is that of its
-    terminal LQR: with no limit active the MPC's first input is the LQR's (the theorem of the
-    :mod:`spherectl.mpc` docstring). Each scenario also reports the solver statistics of its
-    (last) run.
+    ``design_mpc`` builds it (its LQR file's schedule at the MPC's sample rate is the terminal
+    cost and the fallback). Its frozen-speed scan is that of this terminal LQR: with no limit
+    active the MPC's first input is the LQR's (the theorem of the :mod:`spherectl.mpc`
+    docstring). Each scenario also reports the solver statistics of its (last) run.
 
     Raises
     ------
@@ -262,8 +253,7 @@ def mpc_stage(params: RobotParams, settings, progress) -> StageOutput:
     """
     import importlib
 
-    from .model import ModelSpec, build_model
-    from .schedule import design_schedule
+    from .report import DEFAULT_MPC_DESIGN
     from .verification import VerificationReport, run_scenario_named
 
     progress.total(3 + len(settings.scenarios))
@@ -272,24 +262,24 @@ def mpc_stage(params: RobotParams, settings, progress) -> StageOutput:
     except ImportError as exc:
         raise ImportError(f"spherectl.mpc is not importable ({exc}): the MPC (issue 6) is not in this "
                           "installation, so there is no MPC to design or verify") from None
-    config = dataclasses.replace(settings.lqr_design, sample_rate=MPC_SAMPLE_RATE)
-    schedule = design_schedule(params, config)
+    mpc_design = importlib.import_module("spherectl.mpc_design")
+    config = mpc_design.load_mpc_config(DEFAULT_MPC_DESIGN)
+    schedule, mpc = mpc_design.design_mpc(params, config)
     progress.step("design")
     scan = _stability_scan(schedule, settings)
+    top = schedule.config.top_speed
     images = [Image("stability_scan", "largest real part of the frozen-speed closed loop of the unconstrained MPC "
-                    f"(its terminal LQR at {MPC_SAMPLE_RATE:g} Hz) versus speed", _scan_png(scan, "MPC", config.top_speed))]
+                    f"(its terminal LQR at {config.sample_rate:g} Hz) versus speed", _scan_png(scan, "MPC", top))]
     progress.step("stability")
-    limits = mpc_module.MpcLimits(config.drive_torque_limit, config.tilt_torque_limit)
-    model = build_model(ModelSpec(chart="simulation", drive="torque", tilt="torque"))
-    mpc = mpc_module.LinearMpc(schedule, model, limits, horizon=MPC_HORIZON)
+    limits = config.limits
     outcomes, solver = [], {}
     for name in settings.scenarios:
         outcome = run_scenario_named(name, mpc, params)
         outcomes.append(outcome)
         solver[name] = mpc.log.statistics()
         progress.step(name)
-    report = VerificationReport(f"LinearMpc horizon {MPC_HORIZON} at {MPC_SAMPLE_RATE:g} Hz on {config.name}",
-                                outcomes)
+    report = VerificationReport(f"{type(mpc).__name__} {config.name}: horizon {config.horizon} at "
+                                f"{config.sample_rate:g} Hz", outcomes)
     with tempfile.TemporaryDirectory() as tmp:
         paths = report.save(tmp)
         for o in report.outcomes:
@@ -306,12 +296,13 @@ def mpc_stage(params: RobotParams, settings, progress) -> StageOutput:
                  + (f"; reasons: {', '.join(f'{k} ({v})' for k, v in reasons.items())}" if reasons else "") + ")",
                  "passed": fallbacks == 0}]
     criteria += [{"name": f"MPC {o.name}", "criterion": o.criterion, "passed": bool(o.passed)} for o in outcomes]
-    figures = controller_figures("MPC", report, scan, (config.drive_torque_limit, config.tilt_torque_limit))
+    figures = controller_figures("MPC", report, scan, (limits.drive_torque, limits.tilt_torque))
     figures["tracking"]["solver_max_median_solve_ms"] = 1e3 * max(s["median_s"] for s in solver.values())
     figures["tracking"]["solver_max_p95_solve_ms"] = 1e3 * max(s["p95_s"] for s in solver.values())
     figures["tracking"]["solver_fallbacks"] = f"{fallbacks} of {steps} steps"
-    data = {"design": {"controller": report.controller, "grid_speeds": list(config.speeds),
-                       "sample_rate_hz": config.sample_rate, "horizon": MPC_HORIZON, "limits": limits.to_dict()},
+    data = {"design": {"controller": report.controller, "design_file": str(DEFAULT_MPC_DESIGN),
+                       "grid_speeds": list(schedule.config.speeds), "sample_rate_hz": config.sample_rate,
+                       "horizon": config.horizon, "limits": limits.to_dict()},
             "stability_scan": scan, "solver": solver, "verification": report.to_dict(), "controller": figures}
     return StageOutput(data, images, criteria)
 
