@@ -1,0 +1,72 @@
+"""Benchmark: MPC solve times per step in closed loop on the nonlinear plant (issue 6).
+
+    python benchmarks/bench_mpc.py [--out benchmarks/results] [--duration 4]
+
+Linear MPC, horizon 30, 10 states, 2 inputs, 50 Hz, limits of controllers/mpc_cruise.toml, on the
+cruise-from-a-5-degree-lean case at 3 m/s followed by a 90 degree heading step: the direct OSQP
+route (cvxpy's compiled data, in-place updates), the cvxpy DPP problem re-solved with warm start
+(OSQP, and Clarabel), and the same cvxpy problem rebuilt every step (baseline). Nonlinear MPC,
+horizon 20, IPOPT against CasADi's SQP (qrqp). Goals: linear median < 2 ms and p95 < 5 ms,
+nonlinear median < 20 ms. Writes benchmarks/results/mpc.json (atomically).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import time
+from pathlib import Path
+
+import spherectl as sc
+
+
+def run(controller, params, model, duration):
+    x0 = sc.InitialCondition(speed=3.0, lean_deg=5.0).state(model, params)
+    ref = lambda t: sc.Reference(3.0, math.radians(90.0) if t >= duration / 2 else 0.0)  # noqa: E731
+    start = time.perf_counter()
+    traj = sc.Simulator(model, params).run(x0, duration, controller, reference=ref)
+    st = controller.log.statistics()
+    return {"status": traj.status, "wall_s": time.perf_counter() - start,
+            **{k: st[k] for k in ("steps", "median_s", "p95_s", "max_s", "mean_s", "share_over_sample_period",
+                                   "fallbacks", "median_iterations", "max_iterations")}}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=Path(__file__).parent / "results")
+    ap.add_argument("--duration", type=float, default=4.0, help="[s] simulated per case")
+    ap.add_argument("--skip-nonlinear", action="store_true")
+    args = ap.parse_args()
+    params = sc.preset()
+    cfg = sc.load_mpc_config(Path(__file__).parent.parent / "controllers" / "mpc_cruise.toml")
+    schedule, _ = sc.design_mpc(params, cfg)
+    model = sc.build_model(sc.ModelSpec(chart="simulation"))
+    results = {"machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
+                           "load_average": list(os.getloadavg())}, "linear": {}, "nonlinear": {}}
+    cases = [("osqp_direct", "osqp", args.duration), ("cvxpy", "osqp", args.duration),
+             ("cvxpy", "clarabel", args.duration), ("cvxpy_rebuild", "osqp", min(args.duration, 1.0))]
+    for route, solver, dur in cases:
+        mpc = sc.LinearMpc(schedule, model, cfg.limits, horizon=30, route=route, solver=solver)
+        results["linear"][f"{route}/{solver}"] = r = run(mpc, params, model, dur)
+        print(f"linear {route}/{solver}: median {1e3 * r['median_s']:.2f} ms, p95 {1e3 * r['p95_s']:.2f} ms, "
+              f"max {1e3 * r['max_s']:.1f} ms, over period {100 * r['share_over_sample_period']:.1f} %, "
+              f"fallbacks {r['fallbacks']}", flush=True)
+    if not args.skip_nonlinear:
+        for solver in ("sqp", "ipopt"):
+            nm = sc.NonlinearMpc(schedule, model, cfg.limits, horizon=20, solver=solver, compiled=False)
+            results["nonlinear"][solver] = r = run(nm, params, model, min(args.duration, 2.0))
+            print(f"nonlinear {solver}: median {1e3 * r['median_s']:.1f} ms, p95 {1e3 * r['p95_s']:.1f} ms, "
+                  f"max {1e3 * r['max_s']:.1f} ms, median iterations {r['median_iterations']}, fallbacks "
+                  f"{r['fallbacks']}", flush=True)
+    results["goals"] = {"linear_median_s": 0.002, "linear_p95_s": 0.005, "nonlinear_median_s": 0.020}
+    args.out.mkdir(parents=True, exist_ok=True)
+    tmp = args.out / ".mpc.json.tmp"
+    tmp.write_text(json.dumps(results, indent=1))
+    os.replace(tmp, args.out / "mpc.json")
+
+
+if __name__ == "__main__":
+    main()
