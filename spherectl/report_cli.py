@@ -5,8 +5,9 @@
 stages of :mod:`spherectl.report` with a progress bar each and writes ``DIR/index.html`` (one
 self-contained page), ``DIR/report.json`` (every figure of the page), ``DIR/figures/`` and
 ``DIR/cache/``. A re-run reuses the finished stages whose inputs are unchanged; ``--fresh``
-recomputes all. Exit status 0 when every stage completed and every criterion passed, 1
-otherwise (the page says which), 2 for bad input.
+recomputes all. Exit status 0 when every stage completed (failed design criteria are results,
+shown on the page and listed on the terminal), 1 when a stage could not complete, or with
+``--strict`` also when a criterion failed; 2 for bad input.
 """
 
 from __future__ import annotations
@@ -32,6 +33,8 @@ def register(subparsers) -> None:
     p.add_argument("--sweep-speeds", metavar="START:STOP:N", default=None,
                    help="speeds of the eigenvalue sweeps (default 0:10:401)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--strict", action="store_true",
+                   help="exit status 1 when any criterion fails (default: only when a stage fails)")
     p.set_defaults(func=run_report_command)
 
 
@@ -60,4 +63,11 @@ def run_report_command(args: argparse.Namespace) -> int:
                     print(f"         FAIL {c['name']}: {c['criterion']}")
     print(f"{len(report.ran)} stage(s) computed, {len(report.reused)} reused, {report.wall_seconds:.1f} s; "
           f"wrote {Path(args.out) / 'index.html'} and {Path(args.out) / 'report.json'}")
-    return 0 if report.passed else 1
+    completed = all(r.status == "completed" for r in report.records)
+    failed = [f"{r.name}.{c['name']}" for r in report.records if r.status == "completed"
+              for c in r.output.criteria if c["passed"] is False]
+    if failed:
+        print(f"{len(failed)} criterion(s) failed: {', '.join(failed)}")
+    if not completed:
+        return 1
+    return 1 if (args.strict and failed) else 0

@@ -186,7 +186,10 @@ def test_report_command(quick_report, capsys):
     out, first, _, _ = quick_report
     rc = main(["report", "--quick", "--quiet", "--out", str(out)])
     text = capsys.readouterr().out
-    assert rc == (0 if first.passed else 1)
+    completed = all(r.status == "completed" for r in first.records)
+    assert rc == (0 if completed else 1)
+    assert main(["report", "--quick", "--quiet", "--strict", "--out", str(out)]) == (0 if first.passed else 1)
+    capsys.readouterr()
     finished = sum(r.status == "completed" for r in first.records)
     assert f"{len(STAGES) - finished} stage(s) computed, {finished} reused" in text
     assert "[PASS] sweep" in text or "[FAIL] sweep" in text
