@@ -30,6 +30,7 @@ from pathlib import Path
 import spherectl as sc
 
 DESIGN = Path(__file__).resolve().parent.parent / "controllers" / "lqr_cruise.toml"
+MPC_DESIGN = Path(__file__).resolve().parent.parent / "controllers" / "mpc_cruise.toml"
 UNCERTAIN = ("shell_mass", "pendulum_mass", "shell_inertia_transverse", "shell_inertia_yy", "pendulum_inertia_xx",
              "pendulum_inertia_yy", "pendulum_inertia_zz", "drive_damping", "tilt_damping", "rolling_damping",
              "spin_damping")
@@ -51,6 +52,7 @@ def main(argv=None) -> dict:
     parser.add_argument("--scenarios", nargs="+", default=["cruise_lean", "push"],
                         help="verification scenarios of spherectl.verification (default: cruise_lean push)")
     parser.add_argument("--design", type=Path, default=DESIGN, help="LQR design file")
+    parser.add_argument("--mpc-design", type=Path, default=MPC_DESIGN, help="MPC design file")
     parser.add_argument("--backend", default="processes", choices=sc.BACKENDS)
     parser.add_argument("--workers", type=int, default=None)
     parser.add_argument("--scheduler", default=None, help="Dask scheduler address (implies --backend dask)")
@@ -76,9 +78,11 @@ def main(argv=None) -> dict:
                                    "duration": 2.0 if args.quick else 6.0}},
     }
     if MPC_KIND in sc.TASKS:
-        studies["mpc"] = {"name": "robustness_mpc", "description": "MPC designed for nominal, verified on the sample",
+        studies["mpc"] = {"name": "robustness_mpc",
+                          "description": f"MPC ({args.mpc_design.name}) designed for nominal, verified on the sample",
                           "space": space(samples, args.seed, args.fraction),
-                          "task": {"kind": MPC_KIND, "scenarios": scenarios, "options": options}}
+                          "task": {"kind": MPC_KIND, "design": str(args.mpc_design), "scenarios": scenarios,
+                                   "options": options, "design_for": "nominal"}}
         mpc_note = None
     else:
         mpc_note = (f"MPC: not studied. spherectl has no MPC yet (no task kind {MPC_KIND!r} is registered); "

@@ -60,6 +60,7 @@ __all__ = [
     "speed_hold_task",
     "lqr_design_task",
     "lqr_verification_task",
+    "mpc_verification_task",
 ]
 
 
@@ -452,19 +453,58 @@ def lqr_verification_task(params: RobotParams, settings: Mapping[str, Any], *, n
     """
     from .model import ModelSpec, build_model
     from .schedule import ScheduledLqr
-    from .verification import run_scenario_named
 
     designed_for = nominal if settings["design_for"] == "nominal" else params
     table = _lqr_table(designed_for, settings["design"])
     controller = ScheduledLqr(table, build_model(ModelSpec(chart="simulation", drive="torque", tilt="torque")))
+    return _verify(controller, params, settings)
+
+
+def mpc_verification_task(params: RobotParams, settings: Mapping[str, Any], *, nominal: RobotParams) -> dict:
+    """Verification scenarios with the MPC of an MPC design file on the plant *params*
+    (``mpc_verification``).
+
+    Parameters
+    ----------
+    params : RobotParams
+        The plant of this sample.
+    settings : dict
+        ``design`` (an MPC design file, :func:`spherectl.mpc_design.load_mpc_config`), and
+        ``scenarios``, ``options``, ``design_for`` as for ``lqr_verification``.
+    nominal : RobotParams
+        The study's base robot (the MPC and its LQR are designed for it with
+        ``design_for = "nominal"``).
+
+    Returns
+    -------
+    dict
+        ``<scenario>_passed``, ``all_passed``, ``<scenario>.<metric>`` for every number, and the
+        MPC's ``<scenario>.fallbacks`` (steps of the scenario's last simulation that fell back
+        to the saturated LQR).
+    """
+    from .mpc_design import design_mpc, load_mpc_config
+
+    designed_for = nominal if settings["design_for"] == "nominal" else params
+    _, controller = design_mpc(designed_for, load_mpc_config(settings["design"]))
+    return _verify(controller, params, settings)
+
+
+def _verify(controller, params: RobotParams, settings: Mapping[str, Any]) -> dict:
+    """Run the study's verification scenarios with *controller* on the plant *params* (with an
+    MPC's solve log, also the fallbacks of each scenario's last simulation)."""
+    from .verification import run_scenario_named
+
     out: dict[str, Any] = {}
     passed = []
+    log = getattr(controller, "log", None)
     for name in settings["scenarios"]:
         outcome = run_scenario_named(name, controller, params, **settings["options"].get(name, {}))
         out[f"{name}_passed"] = bool(outcome.passed)
         passed.append(bool(outcome.passed))
         for key, value in _flatten(outcome.metrics, f"{name}."):
             out[key] = value
+        if log is not None and hasattr(log, "records"):
+            out[f"{name}.fallbacks"] = int(sum(bool(r.fallback) for r in log.records))
     out["all_passed"] = all(passed)
     return out
 
@@ -491,15 +531,20 @@ def _flatten(metrics: Mapping, prefix: str):
             yield f"{prefix}{key}", value
 
 
-def _check_design_file(s: dict, where: str, root: Path) -> dict:
+def _check_design_file(s: dict, where: str, root: Path, *, kind: str = "LQR") -> dict:
     from .study import StudyError
 
     path = s["design"]
     if not isinstance(path, str):
-        raise StudyError(f"{where}: [task] design = {path!r} must be the path of an LQR design file (.toml)")
+        raise StudyError(f"{where}: [task] design = {path!r} must be the path of an {kind} design file (.toml)")
     full = Path(path) if Path(path).is_absolute() else (root / path).resolve()
     try:
-        _lqr_config(str(full))
+        if kind == "MPC":
+            from .mpc_design import load_mpc_config
+
+            load_mpc_config(full)
+        else:
+            _lqr_config(str(full))
     except ParameterError as exc:
         raise StudyError(f"{where}: [task] design: {exc}") from None
     except OSError as exc:
@@ -517,11 +562,11 @@ def _check_lqr_design(s: dict, where: str, root: Path) -> dict:
     return s
 
 
-def _check_lqr_verification(s: dict, where: str, root: Path) -> dict:
+def _check_lqr_verification(s: dict, where: str, root: Path, *, kind: str = "LQR") -> dict:
     from .study import StudyError
     from .verification import SCENARIOS
 
-    s = _check_design_file(s, where, root)
+    s = _check_design_file(s, where, root, kind=kind)
     scenarios = s["scenarios"]
     if not isinstance(scenarios, list) or not scenarios:
         raise StudyError(f"{where}: [task] scenarios = {scenarios!r} must be a non-empty list of "
@@ -544,6 +589,10 @@ def _check_lqr_verification(s: dict, where: str, root: Path) -> dict:
                          "designed for the base robot) or 'sample' (designed for each sample)"
                          f"{did_you_mean(str(s['design_for']), ('nominal', 'sample'))}")
     return s
+
+
+def _check_mpc_verification(s: dict, where: str, root: Path) -> dict:
+    return _check_lqr_verification(s, where, root, kind="MPC")
 
 
 # ====================================================================== helpers
@@ -616,3 +665,9 @@ register_task(TaskKind(
     description="verification scenarios on the sample with the scheduled LQR (designed for nominal or the sample)",
     settings={"design": REQUIRED, "scenarios": ["cruise_lean"], "options": {}, "design_for": "nominal"},
     figures=None, check=_check_lqr_verification, rank_by=None, needs_nominal=True))
+
+register_task(TaskKind(
+    name="mpc_verification", function=mpc_verification_task,
+    description="verification scenarios on the sample with the MPC of a design file (designed for nominal or the sample)",
+    settings={"design": REQUIRED, "scenarios": ["cruise_lean"], "options": {}, "design_for": "nominal"},
+    figures=None, check=_check_mpc_verification, rank_by=None, needs_nominal=True))

@@ -42,8 +42,9 @@ def test_robustness(tmp_path, capsys):
     for c in lqr["criteria"].values():
         assert 0.0 <= c["ci95"][0] <= c["probability"] <= c["ci95"][1] <= 1.0
     assert "all_criteria" in report["controllers"]["speed_hold_pd"]["criteria"]
-    if "mpc_verification" not in sc.TASKS:
-        assert "MPC: not studied" in capsys.readouterr().out and report["mpc"]
+    assert "mpc_verification" in sc.TASKS
+    mpc = report["controllers"]["mpc"]
+    assert sum(mpc["counts"].values()) == 4 and "cruise_lean_passed" in mpc["criteria"]
     saved = json.loads((tmp_path / "robustness.json").read_text())
     assert saved["uncertain_parameters"] == report["uncertain_parameters"]
     assert (tmp_path / "robustness.md").read_text().startswith("# Robustness")
@@ -59,3 +60,18 @@ def test_lqr_task_settings_errors_name_the_key():
     with pytest.raises(sc.StudyError, match=r"\[task\] design: design file '.*nowhere.toml' does not exist"):
         sc.study_from_dict({"space": {"method": "grid", "parameters": {"pendulum_mass": {"values": [15.0]}}},
                             "task": {"kind": "lqr_design", "design": "nowhere.toml"}})
+
+
+def test_mpc_task_runs_and_names_bad_keys(tmp_path):
+    design = Path(__file__).resolve().parent.parent / "controllers" / "mpc_cruise.toml"
+    with pytest.raises(sc.StudyError, match=r"\[task\] design: design file '.*nowhere.toml' does not exist"):
+        sc.study_from_dict({"space": {"method": "grid", "parameters": {"pendulum_mass": {"values": [15.0]}}},
+                            "task": {"kind": "mpc_verification", "design": "nowhere.toml"}})
+    from spherectl.tasks import mpc_verification_task
+
+    settings = {"design": str(design), "scenarios": ["cruise_lean"], "options": {"cruise_lean": {"duration": 3.0}},
+                "design_for": "nominal"}
+    out = mpc_verification_task(sc.preset().replace(pendulum_mass=13.0), settings, nominal=sc.preset())
+    assert out["all_passed"] is out["cruise_lean_passed"]
+    # the MPC's solve log is read: a count of its 50 Hz steps over 3 s
+    assert isinstance(out["cruise_lean.fallbacks"], int) and 0 <= out["cruise_lean.fallbacks"] <= 150
