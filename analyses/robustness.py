@@ -53,6 +53,8 @@ def main(argv=None) -> dict:
                         help="verification scenarios of spherectl.verification (default: cruise_lean push)")
     parser.add_argument("--design", type=Path, default=DESIGN, help="LQR design file")
     parser.add_argument("--mpc-design", type=Path, default=MPC_DESIGN, help="MPC design file")
+    parser.add_argument("--controllers", nargs="+", default=["lqr", "speed_hold_pd", "mpc"],
+                        choices=["lqr", "speed_hold_pd", "mpc"], help="which controllers to study (default: all)")
     parser.add_argument("--backend", default="processes", choices=sc.BACKENDS)
     parser.add_argument("--workers", type=int, default=None)
     parser.add_argument("--scheduler", default=None, help="Dask scheduler address (implies --backend dask)")
@@ -89,6 +91,7 @@ def main(argv=None) -> dict:
                     "only the LQR and the PD baseline are verified here.")
         print(mpc_note)
 
+    studies = {key: value for key, value in studies.items() if key in args.controllers}
     report = {"samples": samples, "fraction": args.fraction, "uncertain_parameters": list(UNCERTAIN),
               "scenarios": scenarios, "mpc": mpc_note, "controllers": {}}
     for key, data in studies.items():
