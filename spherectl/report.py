@@ -40,13 +40,13 @@ import functools
 import hashlib
 import json
 import math
-import os
 import time
 import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
+from .fileio import atomic_write_bytes
 from .exceptions import ParameterError
 from .params import RobotParams
 
@@ -470,10 +470,10 @@ def run_report(params: RobotParams, out: str | Path, settings: ReportSettings | 
     report = Report(params, settings, records, out, time.perf_counter() - start)
     for r in records:
         for image in (r.output.images if r.output else []):
-            _write_bytes(out / "figures" / f"{r.name}_{image.name}{image.suffix}", image.data)
+            atomic_write_bytes(out / "figures" / f"{r.name}_{image.name}{image.suffix}", image.data)
     data = report.to_dict()
     _write_json(out / "report.json", data)
-    _write_bytes(out / "index.html", render_html(report, data["summary"]).encode("utf-8"))
+    atomic_write_bytes(out / "index.html", render_html(report, data["summary"]).encode("utf-8"))
     return report
 
 
@@ -503,16 +503,10 @@ def _load_cached(path: Path, key: str) -> StageRecord | None:
     return StageRecord(d["name"], d["title"], "completed", "", key, d["seconds"], True, output)
 
 
-def _write_bytes(path: Path, data: bytes) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
-    return path
 
 
 def _write_json(path: Path, data: dict) -> Path:
-    return _write_bytes(path, (json.dumps(_jsonable(data), indent=1, allow_nan=False) + "\n").encode())
+    return atomic_write_bytes(path, (json.dumps(_jsonable(data), indent=1, allow_nan=False) + "\n").encode())
 
 
 def _jsonable(value):

@@ -42,7 +42,6 @@ from __future__ import annotations
 import functools
 import json
 import math
-import os
 import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -50,6 +49,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from .fileio import atomic_write_bytes
 from .controller import Controller
 from .exceptions import ParameterError, did_you_mean
 from .lqr import (
@@ -209,7 +209,7 @@ class LqrConfig:
         dev = data["weights"].get("allowed_deviation")
         if dev is not None:
             data["weights"]["allowed_deviation"] = {k: (1e300 if math.isinf(float(v)) else v) for k, v in dev.items()}
-        return _atomic_write(Path(path), tomli_w.dumps(data).encode())
+        return atomic_write_bytes(Path(path), tomli_w.dumps(data).encode())
 
 
 def load_lqr_config(path: str | Path) -> LqrConfig:
@@ -454,7 +454,7 @@ class GainSchedule:
 
     def save(self, path: str | Path) -> Path:
         """Write ``design.json`` (atomically)."""
-        return _atomic_write(Path(path), json.dumps(_jsonable(self.to_dict()), indent=1).encode())
+        return atomic_write_bytes(Path(path), json.dumps(_jsonable(self.to_dict()), indent=1).encode())
 
 
 def design_schedule(params: RobotParams, config: LqrConfig) -> GainSchedule:
@@ -668,9 +668,3 @@ def _jsonable(value):
     return value
 
 
-def _atomic_write(path: Path, data: bytes) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
-    return path

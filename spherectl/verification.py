@@ -44,7 +44,6 @@ from __future__ import annotations
 import itertools
 import json
 import math
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -52,6 +51,7 @@ from typing import Callable
 import casadi as ca
 import numpy as np
 
+from .fileio import atomic_write_bytes
 from .controller import Controller
 from .exceptions import ParameterError
 from .initial import InitialCondition
@@ -142,7 +142,7 @@ class VerificationReport:
     def save(self, out_dir: str | Path, *, plots: bool = True) -> dict[str, Path]:
         """Write ``verification.json`` and (by default) one time-history plot per scenario."""
         out = Path(out_dir)
-        paths = {"verification": _atomic_write(out / "verification.json",
+        paths = {"verification": atomic_write_bytes(out / "verification.json",
                                                json.dumps(self.to_dict(), indent=1).encode())}
         if plots:
             for o in self.outcomes:
@@ -534,12 +534,6 @@ def _jsonable(value):
     return value
 
 
-def _atomic_write(path: Path, data: bytes) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
-    return path
 
 
 def _plot_outcome(outcome: ScenarioOutcome, path: Path) -> Path:

@@ -1,0 +1,24 @@
+"""Atomic file writes: results are written to a temporary name beside the target and renamed
+into place, so a reader (or a run interrupted mid-write) never sees a half-written file."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+__all__ = ["atomic_write_bytes", "atomic_write_text"]
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
+    """Write *data* to *path* atomically (parent folders are created); return the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)
+    return path
+
+
+def atomic_write_text(path: str | Path, text: str) -> Path:
+    """Write *text* (UTF-8) to *path* atomically; return the path."""
+    return atomic_write_bytes(path, text.encode("utf-8"))
