@@ -19,8 +19,11 @@ along the horizon into the integrator: ``c[k] = Ts (v_ref[0] - v_ref[k])`` on
     s.t. x[0] = x_dev,  x[k+1] = Ad x[k] + Bd u[k] + c[k]
          |u0 + u[k]| <= torque limit            (hard; each torque)
          |u[k] - u[k-1]| <= rate limit * Ts      (hard; u[-1] = the input applied last)
-         |tilt[k]| <= tilt limit,  |pendulum_pitch[k]| <= pitch limit      k = 1..N (hard)
+         |tilt[k]| <= tilt limit + s_t[k],  |pendulum_pitch[k]| <= pitch limit + s_p[k]
+                                          k = 1..N (exact penalty: the plant's hard limits)
          |lean[k]| <= lean limit + s[k],  s[k] >= 0                        k = 1..N (soft)
+
+(the cost also carries ``sigma_1 (s_t[k] + s_p[k]) + sigma_2 (s_t[k]^2 + s_p[k]^2)``).
 
 ``Qd = Q Ts`` and ``Rd = R Ts`` are the LQR's weights (same design file), ``P`` its discrete
 Riccati solution. State limits are absolute (operating point plus deviation) and tightened by
@@ -28,6 +31,24 @@ Riccati solution. State limits are absolute (operating point plus deviation) and
 prediction and the nonlinear plant does not carry the plant over the true limit. The lean
 slack costs ``rho_1`` [per rad, per stage] (exact penalty: large enough, the slack is used only
 when no feasible lean exists) plus ``rho_2`` [per rad^2] (smoothness).
+
+**Why the tilt and pitch limits are exact penalties, not hard QP constraints.** They are the
+plant's hard limits, but as hard constraints of the *prediction* they make the QP infeasible
+whenever the pendulum already has so much momentum that no torque within its limits can keep the
+predicted tilt or pitch inside the (tightened) bound -- which happens on the nonlinear plant
+after model error has carried it a little further than the linear prediction said. An
+infeasible QP falls back to the saturated LQR, which knows nothing of the limits: with hard
+state constraints ``pendulum_swing`` fell back on 93 of 600 steps and swung the pendulum to 55 deg
+against a 30 deg limit (15 fallbacks in ``torque_limit_acceleration``); with the exact penalty
+none falls back and the peak pitch is 28.9 deg (``spherectl design mpc controllers/mpc_cruise.toml``).
+With an L1 slack whose weight ``sigma_1`` (``MpcLimits.state_penalty_linear``) is larger than the
+largest Lagrange multiplier of those constraints, the penalty is *exact*: whenever the
+hard-constrained QP is feasible its solution is the soft QP's solution (slack zero), and
+otherwise the soft QP still has a solution that violates the bound as little as the weighted L1
+norm allows, instead of handing the step to the LQR. The torques and their rates stay hard
+constraints (an input box and a rate box about the last input always intersect: the QP is
+always feasible). The largest prediction slack of each step is recorded
+(:attr:`StepRecord.state_slack`), so the use of the softening is visible.
 
 **Why it reproduces the LQR with the limits inactive.** With no constraint active, a constant
 reference (``r = 0``, ``u_r = 0``, ``c = 0``) and ``P`` the stabilising solution of the discrete
@@ -49,15 +70,16 @@ heading gain does (the heading is uncontrollable at standstill).
 **Solvers and routes** (:data:`ROUTES`): ``cvxpy`` -- the problem is written once in cvxpy with
 parameters (DPP), compiled once and re-solved with warm start (``solver`` OSQP or Clarabel);
 ``osqp_direct`` -- the problem data cvxpy compiled (its parameter-to-data map) applied to the new
-parameters and handed to one OSQP object with in-place updates (``update(q, l, u, Ax)``), warm
+parameters and handed to one OSQP object with in-place updates (``update(q, l, u, Ax)``; ``Ax``
+only when the scheduled model changed, so a constant speed costs no new factorisation), warm
 started from the previous solution, no cvxpy call per step; ``cvxpy_rebuild`` -- the same problem
 rebuilt from scratch every step (the baseline of the benchmark).
 
-**Failures.** A solver status other than optimal (infeasible, iteration limit, numerical
-trouble, an exception) makes that step fall back to the saturated LQR of the same schedule
-(``u = u0 - K(v) x_dev`` clipped to the torque limits and to the rate limits about the input
-applied last); the event is recorded in :attr:`LinearMpc.log` with its reason
-and the loop continues. Every step records the solve time, solver status and iterations
+**Failures.** A solver status other than optimal (iteration limit, numerical trouble, an
+exception; infeasibility only if the input limits themselves were contradictory) makes that
+step fall back to the saturated LQR of the same schedule (``u = u0 - K(v) x_dev`` clipped to
+the torque limits and to the rate limits about the input applied last); the event is recorded in
+:attr:`LinearMpc.log` with its reason and the loop continues. Every step records the solve time, solver status and iterations
 (:class:`SolveLog`).
 """
 
@@ -130,6 +152,15 @@ class MpcLimits:
         ``rho_1`` [1/rad per stage], >= 0: exact-penalty weight of the lean slack.
     lean_penalty_quadratic : float
         ``rho_2`` [1/rad^2 per stage], > 0: quadratic weight of the lean slack.
+    state_penalty_linear : float
+        ``sigma_1`` [1/rad per stage], > 0: exact-penalty weight of the tilt and pendulum-pitch
+        slacks (module docstring); it must exceed the largest multiplier of those constraints for
+        the solution to equal the hard-constrained one whenever that exists (with the Bryson
+        weights of ``controllers/lqr_cruise.toml`` the tilt multiplier of a turn pressed against a
+        2 deg limit is about 42, so the default 1000 is some twenty times larger; 1e4 and more
+        slow OSQP's convergence by an order of magnitude without changing any solution).
+    state_penalty_quadratic : float
+        ``sigma_2`` [1/rad^2 per stage], > 0: quadratic weight of the tilt and pitch slacks.
     state_margin : float
         Fraction in [0, 0.5) by which the MPC tightens the hard state limits (tilt, pitch) and
         the soft lean limit against model error; the plant is judged against the untightened
@@ -146,6 +177,8 @@ class MpcLimits:
     lean_penalty_linear: float = 1000.0
     lean_penalty_quadratic: float = 10000.0
     state_margin: float = 0.05
+    state_penalty_linear: float = 1000.0
+    state_penalty_quadratic: float = 1000.0
 
     def __post_init__(self) -> None:
         for name, upper in (("drive_torque", math.inf), ("tilt_torque", math.inf), ("drive_torque_rate", math.inf),
@@ -168,6 +201,11 @@ class MpcLimits:
         if not (math.isfinite(float(self.lean_penalty_quadratic)) and float(self.lean_penalty_quadratic) > 0):
             raise ParameterError(f"lean_penalty_quadratic = {self.lean_penalty_quadratic!r} must be a finite "
                                  "number > 0")
+        for name in ("state_penalty_linear", "state_penalty_quadratic"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
+                raise ParameterError(f"{name} = {value!r} must be a finite number > 0 (the weight of the tilt and "
+                                     "pendulum-pitch slacks; see spherectl.mpc)")
         if not (0.0 <= float(self.state_margin) < 0.5):
             raise ParameterError(f"state_margin = {self.state_margin!r} must lie in [0, 0.5)")
 
@@ -255,6 +293,9 @@ class StepRecord:
         Whether the step used the saturated LQR instead.
     reason : str
         Why it fell back (empty otherwise).
+    state_slack : float
+        [rad] the largest slack of the tilt and pendulum-pitch limits along the predicted horizon
+        (0: the prediction honours the tightened hard limits; NaN on a fallback).
     """
 
     time: float
@@ -264,6 +305,7 @@ class StepRecord:
     iterations: int
     fallback: bool
     reason: str = ""
+    state_slack: float = 0.0
 
 
 class SolveLog:
@@ -298,8 +340,9 @@ class SolveLog:
     def statistics(self) -> dict:
         """Solve-time statistics [s]: ``median``, ``p95``, ``max``, ``mean``, ``share_over_sample_period``
         (fraction of steps whose solve took longer than the sample time), ``steps``, ``fallbacks``,
-        ``fallback_reasons`` (reason -> count), ``statuses`` (status -> count), ``median_iterations``
-        and ``max_iterations``."""
+        ``fallback_reasons`` (reason -> count), ``statuses`` (status -> count), ``median_iterations``,
+        ``max_iterations``, ``max_state_slack_rad`` (largest tilt/pitch prediction slack of the solved
+        steps) and ``steps_with_state_slack`` (solved steps whose slack exceeded 1e-6 rad)."""
         t = np.array([r.solve_seconds for r in self.records], dtype=float)
         it = np.array([r.iterations for r in self.records], dtype=float)
         reasons: dict[str, int] = {}
@@ -311,12 +354,16 @@ class SolveLog:
         if not len(t):
             return {"steps": 0, "fallbacks": 0, "median_s": math.nan, "p95_s": math.nan, "max_s": math.nan,
                     "mean_s": math.nan, "share_over_sample_period": math.nan, "sample_time_s": self.sample_time,
-                    "fallback_reasons": {}, "statuses": {}, "median_iterations": math.nan, "max_iterations": 0}
+                    "fallback_reasons": {}, "statuses": {}, "median_iterations": math.nan, "max_iterations": 0,
+                    "max_state_slack_rad": 0.0, "steps_with_state_slack": 0}
+        slack = np.array([r.state_slack for r in self.records if not r.fallback], dtype=float)
         return {"steps": int(len(t)), "fallbacks": int(sum(r.fallback for r in self.records)),
                 "median_s": float(np.median(t)), "p95_s": float(np.percentile(t, 95)), "max_s": float(np.max(t)),
                 "mean_s": float(np.mean(t)), "share_over_sample_period": float(np.mean(t > self.sample_time)),
                 "sample_time_s": self.sample_time, "fallback_reasons": reasons, "statuses": statuses,
-                "median_iterations": float(np.median(it)), "max_iterations": int(np.max(it))}
+                "median_iterations": float(np.median(it)), "max_iterations": int(np.max(it)),
+                "max_state_slack_rad": float(np.max(slack)) if len(slack) else 0.0,
+                "steps_with_state_slack": int(np.sum(slack > 1e-6))}
 
 
 # ---------------------------------------------------------------------- model table
@@ -428,9 +475,13 @@ class _MpcBase(Controller):
             h0 = stages[0].heading
         n = self.horizon
         xref, uref, c = np.zeros((_NX, n + 1)), np.zeros((_NU, n)), np.zeros((_NX, n))
+        trims = {(stages[0].speed, stages[0].yaw_rate): (x0, u0)}  # stages mostly repeat a reference
         h_prev, h_acc = h0, 0.0
         for k, r in enumerate(stages):
-            xk, uk = tab.trim(r.speed, r.yaw_rate)
+            key = (r.speed, r.yaw_rate)
+            if key not in trims:
+                trims[key] = tab.trim(r.speed, r.yaw_rate)
+            xk, uk = trims[key]
             xref[:, k] = xk - x0
             hk = h_prev if r.heading is None else r.heading
             h_acc += _wrap(hk - h_prev)
@@ -456,6 +507,7 @@ class _MpcBase(Controller):
         speed = m["forward_speed"]
         u_prev = u0.copy() if self._u_prev is None else self._u_prev
         start = time.perf_counter()
+        self._last_slack = 0.0
         try:
             u, status, iterations, solver_seconds = self._solve(t, speed, m, dev, x0, u0, xref, uref, c, u_prev)
             ok = status == "optimal" and u is not None and bool(np.all(np.isfinite(u)))
@@ -474,7 +526,8 @@ class _MpcBase(Controller):
         step_max = self.limits.torque_rate * self.sample_time
         u_abs = np.clip(u_abs, u_prev - step_max, u_prev + step_max) if self._u_prev is not None else u_abs
         u_abs = np.clip(u_abs, -self.limits.torque, self.limits.torque)
-        self.log.append(StepRecord(float(t), elapsed, float(solver_seconds), status, int(iterations), not ok, reason))
+        self.log.append(StepRecord(float(t), elapsed, float(solver_seconds), status, int(iterations), not ok, reason,
+                                   float(self._last_slack) if ok else math.nan))
         step = self.sample_time * (speed - stages[0].speed)
         drive_lim = self.limits.drive_torque
         if abs(u_abs[0]) >= drive_lim * (1 - 1e-6):  # conditional integration, as the LQR's "clamp"
@@ -512,7 +565,10 @@ class LinearMpc(_MpcBase):
     solver : str
         One of :data:`SOLVERS` (``osqp_direct`` needs ``"osqp"``).
     eps : float
-        Absolute and relative tolerance of OSQP (Clarabel: its gap tolerances), > 0.
+        Absolute and relative tolerance of OSQP (Clarabel: its gap tolerances), > 0. The default
+        1e-4 is far inside the state margin (5 % of a 12 deg limit is 1e-2 rad) and the applied
+        torques are clipped to their hard limits anyway; 1e-5 costs OSQP about twice the
+        iterations when the limits bind (p95 solve 23-37 ms against 10-14 ms in the limit scenarios).
     max_iter : int
         Iteration limit of the solver, >= 1 (OSQP: ADMM iterations).
     solver_options : dict, optional
@@ -537,7 +593,7 @@ class LinearMpc(_MpcBase):
     """
 
     def __init__(self, schedule: GainSchedule, model: SphereModel, limits: MpcLimits, *, horizon: int = 30,
-                 route: str = "osqp_direct", solver: str = "osqp", eps: float = 1e-5, max_iter: int = 4000,
+                 route: str = "osqp_direct", solver: str = "osqp", eps: float = 1e-4, max_iter: int = 4000,
                  solver_options: dict | None = None):
         if route not in ROUTES:
             raise ParameterError(f"route = {route!r} is not one of {', '.join(ROUTES)}{did_you_mean(str(route), ROUTES)}")
@@ -601,20 +657,25 @@ class LinearMpc(_MpcBase):
                 du = cp.hstack([u[j, :1] - par["u_prev"][j:j + 1], u[j, 1:] - u[j, :-1]]) if n > 1 else \
                     u[j, :1] - par["u_prev"][j:j + 1]
                 cons += [du <= rate[j], du >= -rate[j]]
+        slacks = []
         for name, deg in (("tilt", lim.tilt_deg), ("pendulum_pitch", lim.pendulum_pitch_deg)):
-            if math.isfinite(deg):
+            if math.isfinite(deg):  # exact-penalty soft constraints (module docstring)
                 p_lo, p_hi = cp.Parameter(n, name=f"{name}_lo"), cp.Parameter(n, name=f"{name}_hi")
                 par[f"{name}_lo"], par[f"{name}_hi"] = p_lo, p_hi
-                cons += [x[_I[name], 1:] >= p_lo, x[_I[name], 1:] <= p_hi]
+                s = cp.Variable(n, name=f"{name}_slack")  # s >= 0 as a constraint: keeps the variable's id
+                slacks.append(s)
+                cons += [x[_I[name], 1:] >= p_lo - s, x[_I[name], 1:] <= p_hi + s, s >= 0]
+                cost = cost + lim.state_penalty_linear * cp.sum(s) + lim.state_penalty_quadratic * cp.sum_squares(s)
         if math.isfinite(lim.lean_deg):
-            s = cp.Variable(n, nonneg=True, name="lean_slack")
+            s = cp.Variable(n, name="lean_slack")
             p_lo, p_hi = cp.Parameter(n, name="lean_lo"), cp.Parameter(n, name="lean_hi")
             par["lean_lo"], par["lean_hi"] = p_lo, p_hi
-            cons += [x[_I["lean"], 1:] >= p_lo - s, x[_I["lean"], 1:] <= p_hi + s]
+            cons += [x[_I["lean"], 1:] >= p_lo - s, x[_I["lean"], 1:] <= p_hi + s, s >= 0]
             cost = cost + lim.lean_penalty_linear * cp.sum(s) + lim.lean_penalty_quadratic * cp.sum_squares(s)
         problem = cp.Problem(cp.Minimize(cost), cons)
         if not problem.is_dpp():  # pragma: no cover - a modelling bug
             raise RuntimeError("the MPC problem is not DPP")
+        self._slacks = slacks
         return problem, par, x, v
 
     def _reset_solver(self) -> None:
@@ -669,6 +730,7 @@ class LinearMpc(_MpcBase):
         solver_seconds = float(stats.solve_time) if stats is not None and stats.solve_time is not None else math.nan
         if status != "optimal" or v.value is None:
             return None, status, iters, solver_seconds
+        self._last_slack = max((float(np.max(sl.value)) for sl in self._slacks), default=0.0)
         return u_lqr + v.value[:, 0], status, iters, solver_seconds
 
     def _solve_direct(self, problem, par, v, values, u_lqr):
@@ -705,6 +767,8 @@ class _DirectOsqp:
         self.offset_col = pp.param_id_to_col[-1] if -1 in pp.param_id_to_col else pp.total_param_size
         off = pp.var_id_to_col[v.id]
         self.v_cols = slice(off, off + _NU)  # v[:, 0] (column-major: the first column's entries)
+        self.slack_cols = [slice(pp.var_id_to_col[sl.id], pp.var_id_to_col[sl.id] + sl.size) for sl in mpc._slacks]
+        self.mpc = mpc
         ra = pp.reduced_A
         ra.cache(keep_zeros=True)
         indices, indptr, shape = ra.problem_data_index
@@ -764,13 +828,18 @@ class _DirectOsqp:
         ax, q, lo, hi = self._data(values)
         if self.first:
             self.first = False
+        elif np.array_equal(ax, self.ax_last):  # same model: no new factorisation
+            self.solver.update(q=q, l=lo, u=hi)
         else:
             self.solver.update(q=q, l=lo, u=hi, Ax=ax)
+        self.ax_last = ax
         res = self.solver.solve(raise_error=False)
         status = _OSQP_STATUS.get(res.info.status, res.info.status)
         if status != "optimal":
             return None, status, int(res.info.iter), float(res.info.run_time)
-        return u_lqr + np.asarray(res.x)[self.v_cols], status, int(res.info.iter), float(res.info.run_time)
+        sol = np.asarray(res.x)
+        self.mpc._last_slack = max((float(np.max(sol[c])) for c in self.slack_cols), default=0.0)
+        return u_lqr + sol[self.v_cols], status, int(res.info.iter), float(res.info.run_time)
 
 
 _STATUS = {"optimal": "optimal", "optimal_inaccurate": "optimal_inaccurate", "infeasible": "infeasible",

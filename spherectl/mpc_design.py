@@ -308,8 +308,10 @@ def run_mpc_design(args: argparse.Namespace) -> int:
               "params": params.to_dict(),
               "lqr_schedule": schedule.to_dict()}
     design["problem"] = ("see spherectl.mpc (linear) / spherectl.nmpc (nonlinear): stage cost Q Ts, R Ts from the LQR "
-                         "weights, terminal cost the LQR's discrete Riccati solution, hard torque/rate/tilt/pitch "
-                         "limits, soft lean limit with penalties lean_penalty_linear, lean_penalty_quadratic")
+                         "weights, terminal cost the LQR's discrete Riccati solution, hard torque and torque-rate "
+                         "limits, tilt and pendulum-pitch limits as exact-penalty soft constraints (L1 weight "
+                         "state_penalty_linear above their multipliers: the hard solution whenever one exists, and "
+                         "always feasible), soft lean limit with penalties lean_penalty_linear, lean_penalty_quadratic")
     _atomic_write(out / "design.json", json.dumps(_jsonable(design), indent=1).encode())
     report = verify(mpc, params, scenarios=config.scenarios, description=f"{type(mpc).__name__} {config.name}")
     scenario_stats = {}

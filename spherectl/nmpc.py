@@ -15,7 +15,11 @@ is an equality constraint), the torques and the lean slack; the stage cost ``|x 
 u_r|^2_Rd`` about the operating points of the stage references, the terminal cost ``|x[N] -
 r[N]|^2_P`` with the LQR's Riccati solution at the measured speed, the same hard limits on the
 torques, their rates, the tilt and the pendulum pitch (tightened by ``state_margin``) and the
-same soft lean limit with its penalties. References along the horizon as in the linear MPC.
+same soft lean limit with its penalties. The tilt and pendulum-pitch limits are exact-penalty
+soft constraints with the linear MPC's weights (``state_penalty_linear``,
+``state_penalty_quadratic``; why: :mod:`spherectl.mpc`), so the NLP stays feasible when the
+pendulum's momentum makes the tightened bound unreachable; the torques and their rates stay
+hard. References along the horizon as in the linear MPC.
 
 **Solvers** (:data:`NLP_SOLVERS`): ``ipopt`` (interior point, exact Hessian, warm-started primal
 and dual) and ``sqp`` (CasADi's ``sqpmethod``, exact Hessian, with a QP solver: ``qrqp`` by
@@ -139,9 +143,12 @@ class NonlinearMpc(_MpcBase):
         self.step_function = step
 
         soft = math.isfinite(lim.lean_deg)
+        state_limits = [(name, deg) for name, deg in (("tilt", lim.tilt_deg), ("pendulum_pitch", lim.pendulum_pitch_deg))
+                        if math.isfinite(deg)]
+        n_slack = int(soft) + len(state_limits)  # slack rows: lean (if soft), then tilt, pitch
         sym = ca.MX.sym
         X, U = sym("X", _NX, n + 1), sym("U", _NU, n)
-        S = sym("S", n) if soft else ca.MX.zeros(0, 1)
+        S = sym("S", n_slack, n)
         # parameters: initial state, stage targets, torque targets, speed refs, previous input, P, heading weight
         p_z0, p_zref, p_uref = sym("z0", _NX), sym("zref", _NX, n + 1), sym("uref", _NU, n)
         p_vref, p_uprev, p_p, p_hw = sym("vref", 1, n), sym("uprev", _NU), sym("P", _NX, _NX), sym("hw")
@@ -164,15 +171,21 @@ class NonlinearMpc(_MpcBase):
                 lbg.append(np.full(n, -rate[j]))
                 ubg.append(np.full(n, rate[j]))
         if soft:
-            lean = X[_I["lean"], 1:].T
+            lean, s_lean = X[_I["lean"], 1:].T, S[0, :].T
             bound = self._tightened(lim.lean_deg)
-            g += [lean - S, -lean - S]
+            g += [lean - s_lean, -lean - s_lean]
             lbg += [np.full(2 * n, -np.inf)]
             ubg += [np.full(2 * n, bound)]
-            cost += lim.lean_penalty_linear * ca.sum1(S) + lim.lean_penalty_quadratic * ca.sumsqr(S)
+            cost += lim.lean_penalty_linear * ca.sum1(s_lean) + lim.lean_penalty_quadratic * ca.sumsqr(s_lean)
+        for row, (name, deg) in enumerate(state_limits, start=int(soft)):
+            value, s_row = X[_I[name], 1:].T, S[row, :].T
+            g += [value - s_row, -value - s_row]
+            lbg += [np.full(2 * n, -np.inf)]
+            ubg += [np.full(2 * n, self._tightened(deg))]
+            cost += lim.state_penalty_linear * ca.sum1(s_row) + lim.state_penalty_quadratic * ca.sumsqr(s_row)
         g = ca.vertcat(*g)
         lbg, ubg = np.concatenate(lbg), np.concatenate(ubg)
-        w = ca.vertcat(ca.vec(X), ca.vec(U), S)
+        w = ca.vertcat(ca.vec(X), ca.vec(U), ca.vec(S))
         p = ca.vertcat(p_z0, ca.vec(p_zref), ca.vec(p_uref), ca.vec(p_vref), p_uprev, ca.vec(p_p), p_hw)
         nlp = {"x": w, "p": p, "f": cost, "g": g}
         jit = {"jit": True, "compiler": "shell", "jit_cleanup": True,
@@ -190,19 +203,17 @@ class NonlinearMpc(_MpcBase):
                     "print_time": False, "print_header": False, "print_iteration": False, "print_status": False,
                     "max_iter": self.max_iter, "tol_pr": self.tol, "tol_du": self.tol, "error_on_fail": False}
             self._nlp = ca.nlpsol("nmpc", "sqpmethod", nlp, opts)
-        # variable bounds: torques, tilt and pitch (hard, k = 1..N), slack >= 0
+        # variable bounds: torques (hard), slacks >= 0; states free (tilt and pitch: soft, above)
         lbx = -np.inf * np.ones((_NX, n + 1))
         ubx = np.inf * np.ones((_NX, n + 1))
-        for name, deg in (("tilt", lim.tilt_deg), ("pendulum_pitch", lim.pendulum_pitch_deg)):
-            bound = self._tightened(deg)
-            lbx[_I[name], 1:], ubx[_I[name], 1:] = -bound, bound
         lbu = np.repeat(-lim.torque[:, None], n, axis=1)
         ubu = np.repeat(lim.torque[:, None], n, axis=1)
-        self._lbw = np.concatenate([lbx.ravel(order="F"), lbu.ravel(order="F"), np.zeros(n if soft else 0)])
-        self._ubw = np.concatenate([ubx.ravel(order="F"), ubu.ravel(order="F"), np.full(n if soft else 0, np.inf)])
+        self._lbw = np.concatenate([lbx.ravel(order="F"), lbu.ravel(order="F"), np.zeros(n_slack * n)])
+        self._ubw = np.concatenate([ubx.ravel(order="F"), ubu.ravel(order="F"), np.full(n_slack * n, np.inf)])
         self._lbg, self._ubg = np.array(lbg, dtype=float), np.array(ubg, dtype=float)
         self._nw = len(self._lbw)
-        self._soft = soft
+        self._n_slack = n_slack
+        self._state_slack_rows = slice(int(soft), n_slack)
 
     def _reset_solver(self) -> None:
         self._warm = None
@@ -223,7 +234,7 @@ class NonlinearMpc(_MpcBase):
             xg = np.repeat(z0[:, None], n + 1, axis=1)
             ug = np.repeat(np.clip(u0 - self.table.gain(speed) @ dev, -self.limits.torque, self.limits.torque)[:, None],
                            n, axis=1)
-            w0 = np.concatenate([xg.ravel(order="F"), ug.ravel(order="F"), np.zeros(n if self._soft else 0)])
+            w0 = np.concatenate([xg.ravel(order="F"), ug.ravel(order="F"), np.zeros(self._n_slack * n)])
             args = {}
         else:
             w_prev, lam_x, lam_g = self._warm
@@ -242,15 +253,17 @@ class NonlinearMpc(_MpcBase):
             return None, status, iterations, seconds
         self._warm = (w, np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel())
         u_first = w[_NX * (n + 1):_NX * (n + 1) + _NU]
+        slack = w[(_NX + _NU) * n + _NX:].reshape((self._n_slack, n), order="F")[self._state_slack_rows]
+        self._last_slack = float(np.max(slack)) if slack.size else 0.0
         return u_first, status, iterations, seconds
 
     def _shift(self, w: np.ndarray, z0: np.ndarray) -> np.ndarray:
         n = self.horizon
         xs = w[:_NX * (n + 1)].reshape((_NX, n + 1), order="F")
         us = w[_NX * (n + 1):_NX * (n + 1) + _NU * n].reshape((_NU, n), order="F")
-        s = w[_NX * (n + 1) + _NU * n:]
+        s = w[_NX * (n + 1) + _NU * n:].reshape((self._n_slack, n), order="F")
         xs = np.hstack([xs[:, 1:], xs[:, -1:]])
         xs[:, 0] = z0
         us = np.hstack([us[:, 1:], us[:, -1:]])
-        s = np.concatenate([s[1:], s[-1:]]) if len(s) else s
-        return np.concatenate([xs.ravel(order="F"), us.ravel(order="F"), s])
+        s = np.hstack([s[:, 1:], s[:, -1:]])
+        return np.concatenate([xs.ravel(order="F"), us.ravel(order="F"), s.ravel(order="F")])

@@ -102,22 +102,60 @@ def test_hard_limits_honoured_in_nonlinear_closed_loop(schedule, model):
     assert not mpc.log.fallbacks
 
 
-def test_fallback_on_infeasible_problem_and_loop_continues(schedule, model):
-    # tilt already beyond the hard tilt limit: no input can bring it back in one sample, so the
-    # QP is infeasible; the step falls back to the saturated LQR, is recorded, and the loop goes on
+def test_state_limits_are_exact_penalties(schedule, model):
+    # a turn that presses the predicted tilt against its (tightened) limit: while the hard
+    # problem is feasible, the L1-penalised soft problem returns its solution -- the slack is
+    # zero and the torques do not depend on the penalty weights once they exceed the multiplier
+    x0 = _state(model, speed=3.0, tilt_deg=1.5)
+    ref = sc.Reference(3.0, math.radians(90.0))
+    free = MpcLimits(10.0, 10.0)
+    limited = [dataclasses.replace(free, tilt_deg=2.0, state_penalty_linear=w, state_penalty_quadratic=w)
+               for w in (1e3, 1e6)]
+    u_free = LinearMpc(schedule, model, free, horizon=15, route="cvxpy", solver="clarabel", eps=1e-9)(0.0, x0, ref)
+    runs = []
+    for lim in limited:
+        mpc = LinearMpc(schedule, model, lim, horizon=15, route="cvxpy", solver="clarabel", eps=1e-9)
+        runs.append((mpc(0.0, x0, ref), mpc.log.records[-1]))
+    (u_a, rec_a), (u_b, rec_b) = runs
+    assert rec_a.status == rec_b.status == "optimal" and not rec_a.fallback
+    assert rec_a.state_slack < 1e-7 and rec_b.state_slack < 1e-7
+    assert np.max(np.abs(u_a - u_free)) > 1.0  # the tilt limit does bind (10 N m unlimited, 5 N m here)
+    np.testing.assert_allclose(u_a, u_b, atol=1e-5)
+
+
+def test_unreachable_state_limit_stays_feasible_and_is_recorded(schedule, model):
+    # tilt already beyond the tilt limit: no input brings it back in one sample; with hard state
+    # constraints the QP would be infeasible and the step would go to the LQR; with the exact
+    # penalty it is solved, the prediction's slack is recorded, and the MPC brings the tilt back
     limits = MpcLimits(10.0, 10.0, tilt_deg=2.0)
     mpc = LinearMpc(schedule, model, limits, horizon=10)
     x0 = _state(model, speed=2.0, tilt_deg=8.0)
+    mpc(0.0, x0, sc.Reference(2.0, 0.0))
+    rec = mpc.log.records[0]
+    assert rec.status == "optimal" and not rec.fallback
+    assert rec.state_slack > math.radians(5.0)  # 8 deg against 1.9 deg (2 deg less the 5 % margin)
+    traj = sc.Simulator(model, sc.preset()).run(x0, 1.0, mpc, reference=sc.Reference(2.0, 0.0))
+    assert traj.status == "completed" and abs(np.degrees(traj.signal("tilt")[-1])) < 2.0
+    assert mpc.log.statistics()["steps_with_state_slack"] >= 1
+
+
+def test_fallback_on_solver_failure_and_loop_continues(schedule, model):
+    # an iteration limit the solver cannot meet: every step falls back to the saturated LQR, is
+    # recorded with its reason, and the loop goes on
+    limits = MpcLimits(10.0, 10.0, tilt_deg=12.0)
+    mpc = LinearMpc(schedule, model, limits, horizon=10, max_iter=1)
+    x0 = _state(model, speed=2.0, lean_deg=3.0)
     lqr = sc.ScheduledLqr(schedule.table(), model)
     u = mpc(0.0, x0, sc.Reference(2.0, 0.0))
     rec = mpc.log.records[0]
-    assert rec.fallback and rec.status == "infeasible" and "infeasible" in rec.reason
+    assert rec.fallback and rec.status == "max_iterations" and "max_iterations" in rec.reason
+    assert math.isnan(rec.state_slack)
     np.testing.assert_allclose(u, lqr(0.0, x0, sc.Reference(2.0, 0.0)), atol=1e-12)  # first step: no rate history
     traj = sc.Simulator(model, sc.preset()).run(x0, 1.0, mpc, reference=sc.Reference(2.0, 0.0))
     assert traj.status == "completed"
     stats = mpc.log.statistics()
-    assert stats["steps"] == 50 and stats["fallbacks"] >= 1
-    assert any("infeasible" in r for r in stats["fallback_reasons"])
+    assert stats["steps"] == 50 and stats["fallbacks"] == 50
+    assert stats["fallback_reasons"] == {"solver status max_iterations": 50}
 
 
 def test_solver_error_falls_back(schedule, model):
@@ -163,6 +201,8 @@ def test_errors(schedule, model):
         MpcLimits(10.0, 10.0, tilt_deg=-1.0)
     with pytest.raises(sc.ParameterError, match="must be finite"):
         MpcLimits(math.inf, 10.0)
+    with pytest.raises(sc.ParameterError, match="state_penalty_linear = 0.0 must be a finite number > 0"):
+        MpcLimits(10.0, 10.0, state_penalty_linear=0.0)
     with pytest.raises(sc.ParameterError, match=r"state_margin = 0.7 must lie in \[0, 0.5\)"):
         MpcLimits(10.0, 10.0, state_margin=0.7)
     mpc = LinearMpc(schedule, model, FREE, horizon=3)

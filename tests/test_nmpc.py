@@ -51,12 +51,16 @@ def test_nmpc_sqp_matches_ipopt_and_falls_back(schedule, model):
     a = NonlinearMpc(schedule, model, limits, horizon=6, solver="ipopt", tol=1e-9, compiled=False)
     b = NonlinearMpc(schedule, model, limits, horizon=6, solver="sqp", tol=1e-9, compiled=False)
     np.testing.assert_allclose(a(0.0, x0, ref), b(0.0, x0, ref), atol=1e-4)
-    # tilt beyond its hard limit: infeasible, saturated LQR, recorded
+    # tilt beyond its limit: the exact penalty keeps the NLP feasible, the slack is recorded
     x_bad = sc.InitialCondition(speed=2.0, tilt_deg=8.0).state(model, sc.preset())
     a.reset()
-    u = a(0.0, x_bad, ref)
+    a(0.0, x_bad, ref)
+    assert not a.log.records[0].fallback and a.log.records[0].state_slack > np.radians(5.0)
+    # a solver that cannot converge (one iteration): saturated LQR, recorded
+    c = NonlinearMpc(schedule, model, limits, horizon=6, solver="ipopt", max_iter=1, compiled=False)
+    u = c(0.0, x_bad, ref)
     lqr = sc.ScheduledLqr(schedule.table(), model)
-    assert a.log.records[0].fallback and a.log.records[0].reason
+    assert c.log.records[0].fallback and c.log.records[0].reason
     np.testing.assert_allclose(u, lqr(0.0, x_bad, ref), atol=1e-12)
 
 
