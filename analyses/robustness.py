@@ -87,7 +87,7 @@ def main(argv=None) -> dict:
                                    "options": options, "design_for": "nominal"}}
         mpc_note = None
     else:
-        mpc_note = (f"MPC: not studied. spherectl has no MPC yet (no task kind {MPC_KIND!r} is registered); "
+        mpc_note = (f"MPC: not studied (no task kind {MPC_KIND!r} is registered); "
                     "only the LQR and the PD baseline are verified here.")
         print(mpc_note)
 
