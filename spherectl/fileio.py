@@ -6,7 +6,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-__all__ = ["atomic_write_bytes", "atomic_write_text"]
+__all__ = ["atomic_write_bytes", "atomic_write_text", "read_toml"]
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
@@ -22,3 +22,17 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
 def atomic_write_text(path: str | Path, text: str) -> Path:
     """Write *text* (UTF-8) to *path* atomically; return the path."""
     return atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def read_toml(path: str | Path, what: str, error: type[Exception] = ValueError) -> dict:
+    """Parse the TOML file *path*; a missing or malformed file raises *error* with the message
+    ``"<what> '<path>' does not exist"`` or ``"<what> '<path>' is not valid TOML: <reason>"``."""
+    import tomllib
+
+    path = Path(path)
+    try:
+        return tomllib.loads(path.read_text())
+    except (FileNotFoundError, IsADirectoryError):
+        raise error(f"{what} {str(path)!r} does not exist") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{what} {str(path)!r} is not valid TOML: {exc}") from None

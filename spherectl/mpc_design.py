@@ -33,13 +33,13 @@ import dataclasses
 import json
 import math
 import os
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
 
+from .fileio import read_toml
 from .controller import Controller
 from .exceptions import ParameterError, did_you_mean
 from .initial import InitialCondition
@@ -141,12 +141,7 @@ class MpcConfig:
 def load_mpc_config(path: str | Path) -> MpcConfig:
     """Read an MPC design file (module docstring)."""
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ParameterError(f"design file {str(path)!r} does not exist") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ParameterError(f"design file {str(path)!r} is not valid TOML: {exc}") from None
+    data = read_toml(path, "design file", ParameterError)
     return _config_from_mapping(data, path)
 
 

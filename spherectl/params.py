@@ -13,13 +13,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
 
+from .fileio import read_toml
 from .exceptions import ParameterError, did_you_mean
 
 __all__ = [
@@ -307,12 +307,7 @@ def load_params(path: str | Path) -> RobotParams:
     without it every field must be given.
     """
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ParameterError(f"parameter file {str(path)!r} does not exist") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ParameterError(f"parameter file {str(path)!r} is not valid TOML: {exc}") from None
+    data = read_toml(path, "parameter file", ParameterError)
     if "robot" in data and isinstance(data["robot"], dict):
         extra = [k for k in data if k != "robot"]
         if extra:

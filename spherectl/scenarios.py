@@ -29,13 +29,13 @@ a closed form gives one, the reference, its source, the tolerance and whether it
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .fileio import read_toml
 from .exceptions import ParameterError, SimulationError, did_you_mean
 from .initial import InitialCondition
 from .model import JOINT_MODES, ModelSpec, build_model
@@ -214,12 +214,7 @@ def load_scenario(name_or_path) -> Scenario:
     elif path.suffix != ".toml":
         raise ScenarioError(f"scenario {text!r} is neither a built-in scenario{did_you_mean(text, BUILTIN)} "
                             f"({', '.join(BUILTIN)}) nor a .toml file")
-    if not path.is_file():
-        raise ScenarioError(f"scenario file {str(path)!r} does not exist")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
+    data = read_toml(path, "scenario file", ScenarioError)
     return scenario_from_dict(data, source=str(path))
 
 

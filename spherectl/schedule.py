@@ -42,13 +42,13 @@ from __future__ import annotations
 import functools
 import json
 import math
-import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
 
+from .fileio import read_toml
 from .fileio import atomic_write_bytes
 from .controller import Controller
 from .exceptions import ParameterError, did_you_mean
@@ -215,12 +215,7 @@ class LqrConfig:
 def load_lqr_config(path: str | Path) -> LqrConfig:
     """Read a TOML design file (see ``controllers/lqr_cruise.toml``)."""
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ParameterError(f"design file {str(path)!r} does not exist") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ParameterError(f"design file {str(path)!r} is not valid TOML: {exc}") from None
+    data = read_toml(path, "design file", ParameterError)
     return LqrConfig.from_mapping(data, source=f"design file {path.name}")
 
 

@@ -57,13 +57,13 @@ import hashlib
 import itertools
 import json
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
 
+from .fileio import read_toml
 from .exceptions import ParameterError, did_you_mean
 from .params import RobotParams, apply_assignments, preset
 from .sweep import PARAMETER_AXES, apply_parameter
@@ -291,12 +291,7 @@ def load_study(path: str | Path, *, base: RobotParams | None = None, assignments
     [{'pendulum_mass': 12.0}, {'pendulum_mass': 15.0}]
     """
     path = Path(path)
-    if not path.is_file():
-        raise StudyError(f"study file {str(path)!r} does not exist")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise StudyError(f"{path}: not valid TOML: {exc}") from None
+    data = read_toml(path, "study file", StudyError)
     return study_from_dict(data, source=str(path), base=base, assignments=assignments,
                            root=path.resolve().parent)
 
