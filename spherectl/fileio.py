@@ -6,7 +6,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-__all__ = ["atomic_write_bytes", "atomic_write_text", "read_toml"]
+__all__ = ["atomic_write_bytes", "atomic_write_text", "read_toml", "to_jsonable"]
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
@@ -36,3 +36,28 @@ def read_toml(path: str | Path, what: str, error: type[Exception] = ValueError) 
         raise error(f"{what} {str(path)!r} does not exist") from None
     except tomllib.TOMLDecodeError as exc:
         raise error(f"{what} {str(path)!r} is not valid TOML: {exc}") from None
+
+
+def to_jsonable(value):
+    """*value* with numpy arrays and scalars, tuples, complex numbers and paths turned into plain
+    JSON types: NaN becomes ``None``, +-inf the strings ``"inf"``/``"-inf"``, a complex number
+    ``[real, imag]``, dict keys strings."""
+    import math
+
+    import numpy as np
+
+    if isinstance(value, dict):
+        return {str(k): to_jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [to_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return to_jsonable(value.tolist())
+    if isinstance(value, (np.floating, np.integer, np.bool_, np.complexfloating)):
+        value = value.item()
+    if isinstance(value, complex):
+        return [to_jsonable(value.real), to_jsonable(value.imag)]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None if math.isnan(value) else ("inf" if value > 0 else "-inf")
+    if isinstance(value, Path):
+        return str(value)
+    return value

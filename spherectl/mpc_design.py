@@ -32,14 +32,13 @@ import argparse
 import dataclasses
 import json
 import math
-import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
 
-from .fileio import read_toml
+from .fileio import atomic_write_bytes, read_toml, to_jsonable
 from .controller import Controller
 from .exceptions import ParameterError, did_you_mean
 from .initial import InitialCondition
@@ -307,7 +306,7 @@ def run_mpc_design(args: argparse.Namespace) -> int:
                          "limits, tilt and pendulum-pitch limits as exact-penalty soft constraints (L1 weight "
                          "state_penalty_linear above their multipliers: the hard solution whenever one exists, and "
                          "always feasible), soft lean limit with penalties lean_penalty_linear, lean_penalty_quadratic")
-    _atomic_write(out / "design.json", json.dumps(_jsonable(design), indent=1).encode())
+    atomic_write_bytes(out / "design.json", json.dumps(to_jsonable(design), indent=1).encode())
     report = verify(mpc, params, scenarios=config.scenarios, description=f"{type(mpc).__name__} {config.name}")
     scenario_stats = {}
     for o in report.outcomes:
@@ -320,7 +319,7 @@ def run_mpc_design(args: argparse.Namespace) -> int:
                     "scenarios": [o.to_dict() for o in report.outcomes],
                     "solve_time_last_scenario": stats_all,
                     "limit_scenarios": {k: {"mpc": v["mpc"], "lqr": v["lqr"]} for k, v in comparison.items()}}
-    _atomic_write(out / "verification.json", json.dumps(_jsonable(verification), indent=1).encode())
+    atomic_write_bytes(out / "verification.json", json.dumps(to_jsonable(verification), indent=1).encode())
     from .verification import _plot_outcome
 
     for o in report.outcomes:
@@ -386,28 +385,3 @@ def _plot_solve_times(comparison, sample_time: float, path: Path) -> Path:
     ax.set_yscale("log")
     ax.grid(True, alpha=0.3)
     return _save(fig, path)
-
-
-def _jsonable(value):
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
-    if isinstance(value, (np.floating, np.integer, np.bool_)):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None if math.isnan(value) else ("inf" if value > 0 else "-inf")
-    if isinstance(value, Path):
-        return str(value)
-    return value
-
-
-def _atomic_write(path: Path, data: bytes) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
-    return path
-

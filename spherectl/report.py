@@ -46,7 +46,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from .fileio import atomic_write_bytes
+from .fileio import atomic_write_bytes, to_jsonable
 from .exceptions import ParameterError
 from .params import RobotParams
 
@@ -506,25 +506,7 @@ def _load_cached(path: Path, key: str) -> StageRecord | None:
 
 
 def _write_json(path: Path, data: dict) -> Path:
-    return atomic_write_bytes(path, (json.dumps(_jsonable(data), indent=1, allow_nan=False) + "\n").encode())
-
-
-def _jsonable(value):
-    import numpy as np
-
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
-    if isinstance(value, (np.floating, np.integer, np.bool_)):
-        value = value.item()
-    if isinstance(value, complex):
-        return [value.real, value.imag]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None if math.isnan(value) else ("inf" if value > 0 else "-inf")
-    return value
+    return atomic_write_bytes(path, (json.dumps(to_jsonable(data), indent=1, allow_nan=False) + "\n").encode())
 
 
 # ---------------------------------------------------------------------- summary

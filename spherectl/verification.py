@@ -51,7 +51,7 @@ from typing import Callable
 import casadi as ca
 import numpy as np
 
-from .fileio import atomic_write_bytes
+from .fileio import atomic_write_bytes, to_jsonable
 from .controller import Controller
 from .exceptions import ParameterError
 from .initial import InitialCondition
@@ -107,7 +107,7 @@ class ScenarioOutcome:
     def to_dict(self) -> dict:
         """Plain dict without the trajectories (their status and reason are kept)."""
         return {"name": self.name, "description": self.description, "criterion": self.criterion,
-                "passed": bool(self.passed), "metrics": _jsonable(self.metrics),
+                "passed": bool(self.passed), "metrics": to_jsonable(self.metrics),
                 "runs": {k: {"status": t.status, "reason": t.reason, "t_end": float(t.t[-1])}
                          for k, t in self.trajectories.items()}}
 
@@ -137,7 +137,7 @@ class VerificationReport:
     def to_dict(self) -> dict:
         """The content of ``verification.json``."""
         return {"controller": self.controller, "all_passed": self.passed,
-                "scenarios": [o.to_dict() for o in self.outcomes], "margins": _jsonable(self.margins)}
+                "scenarios": [o.to_dict() for o in self.outcomes], "margins": to_jsonable(self.margins)}
 
     def save(self, out_dir: str | Path, *, plots: bool = True) -> dict[str, Path]:
         """Write ``verification.json`` and (by default) one time-history plot per scenario."""
@@ -520,18 +520,6 @@ def loop_margins(schedule, *, omega=None) -> list[dict]:
 def _finite(value):
     v = float(value)
     return v if math.isfinite(v) else None
-
-
-def _jsonable(value):
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, (np.floating, np.integer, np.bool_)):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None if math.isnan(value) else ("inf" if value > 0 else "-inf")
-    return value
 
 
 
