@@ -529,10 +529,17 @@ class _MpcBase(Controller):
         self.log.append(StepRecord(float(t), elapsed, float(solver_seconds), status, int(iterations), not ok, reason,
                                    float(self._last_slack) if ok else math.nan))
         step = self.sample_time * (speed - stages[0].speed)
-        drive_lim = self.limits.drive_torque
-        if abs(u_abs[0]) >= drive_lim * (1 - 1e-6):  # conditional integration, as the LQR's "clamp"
-            push = -k[0, _I["speed_error_integral"]] * step
-            if push != 0.0 and np.sign(push) == np.sign(u_abs[0]):
+        # conditional integration, the LQR's "clamp" rule on both torques: no step that pushes a
+        # saturated torque further into saturation. A QP solution sits on an active bound only to
+        # the solver's tolerance, so "saturated" means within 10 eps of the limit (with eps = 1e-4
+        # OSQP leaves an active torque bound ~3e-4 N m inside it, which an exact test missed and
+        # the integrator wound up, measured on the speed steps).
+        limits = np.asarray(self.limits.torque, dtype=float)
+        tolerance = 10.0 * float(getattr(self, "eps", 1e-6)) * np.maximum(1.0, limits)
+        saturated = np.abs(u_abs) >= limits - tolerance
+        if np.any(saturated):
+            push = -k[:, _I["speed_error_integral"]] * step
+            if np.any(saturated & (np.sign(push) == np.sign(u_abs)) & (push != 0.0)):
                 step = 0.0
         self.integral += step
         self._u_prev = u_abs.copy()

@@ -222,3 +222,25 @@ def test_design_files_load(tmp_path):
         MpcConfig("x", "quadratic", cfg.lqr_file, 50.0, 10, cfg.limits)
     with pytest.raises(sc.ParameterError, match="does not exist"):
         load_mpc_config(tmp_path / "missing.toml")
+
+
+def test_saturated_speed_step_integrates_like_the_lqr(schedule, model):
+    """Drive saturated during a speed step, no rate or state limit: the MPC's conditional
+    integration must stop exactly when the LQR's does, although the QP leaves the active torque
+    bound only to within its tolerance; the two closed loops then coincide. (Before the fix the
+    MPC's integrator wound up and its steady-state error was 4x the LQR's.)"""
+    from spherectl.verification import run_scenario_named
+
+    torque_only = MpcLimits(10.0, 10.0)
+    mpc = LinearMpc(schedule, model, torque_only, horizon=10, route="osqp_direct")
+    lqr = sc.ScheduledLqr(schedule.table().replace(limits=(10.0, 10.0)), model)
+    runs = {}
+    for name, controller in (("mpc", mpc), ("lqr", lqr)):
+        outcome = run_scenario_named("speed_steps", controller, sc.preset(), steps=(1.0, 3.0), step_time=3.0)
+        (traj,) = outcome.trajectories.values()
+        runs[name] = (traj.t, traj.signal("forward_speed"))
+    assert np.max(np.abs(runs["lqr"][1])) > 2.9  # the steps were really run
+    t_lqr, v_lqr = runs["lqr"]
+    t_mpc, v_mpc = runs["mpc"]
+    np.testing.assert_allclose(np.interp(t_lqr, t_mpc, v_mpc), v_lqr, atol=2e-3)
+    assert mpc.log.statistics()["fallbacks"] == 0
