@@ -560,12 +560,16 @@ def _sample_time(value) -> float:
 
 
 def _jsonable(value):
+    """Plain JSON types for design files: +-inf as ``"inf"``/``"-inf"``, numpy arrays and scalars
+    as lists and numbers (NaN is left as is). Shared with :mod:`spherectl.schedule`."""
     if isinstance(value, dict):
         return {str(k): _jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
         return [_jsonable(v) for v in value]
     if isinstance(value, float) and math.isinf(value):
-        return "inf"
-    if isinstance(value, (np.floating, np.integer)):
+        return "inf" if value > 0 else "-inf"
+    if isinstance(value, np.ndarray):
+        return _jsonable(value.tolist())
+    if isinstance(value, (np.floating, np.integer, np.bool_)):
         return value.item()
     return value

@@ -53,6 +53,7 @@ from .fileio import atomic_write_bytes
 from .controller import Controller
 from .exceptions import ParameterError, did_you_mean
 from .lqr import (
+    _jsonable,
     DESIGN_INPUTS,
     DESIGN_STATES,
     INPUT_DEFINITIONS,
@@ -647,19 +648,5 @@ def _finite_positive(name: str, value, unit: str) -> float:
     if isinstance(value, bool) or not (math.isfinite(v) and v > 0):
         raise ParameterError(f"{name} = {value!r} {unit} is not allowed: it must be a finite number > 0")
     return v
-
-
-def _jsonable(value):
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, float) and math.isinf(value):
-        return "inf" if value > 0 else "-inf"
-    if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
-    if isinstance(value, (np.floating, np.integer, np.bool_)):
-        return value.item()
-    return value
 
 
