@@ -102,6 +102,8 @@ from .schedule import GainSchedule, Reference, _measure, _indices, _wrap
 __all__ = [
     "ROUTES",
     "SOLVERS",
+    "ROUTE_SOLVERS",
+    "check_route_solver",
     "MPC_ROUTES",
     "QP_SOLVERS",
     "MpcLimits",
@@ -114,17 +116,33 @@ __all__ = [
     "LinearMpc",
 ]
 
-ROUTES: tuple[str, ...] = ("cvxpy", "osqp_direct", "cvxpy_rebuild")
+ROUTES: tuple[str, ...] = ("cvxpy", "osqp_direct", "condensed", "cvxpy_rebuild")
 """How the linear MPC's QP is solved (module docstring)."""
 
-SOLVERS: tuple[str, ...] = ("osqp", "clarabel")
-"""QP solvers of the ``cvxpy`` routes (``osqp_direct`` is OSQP by construction)."""
+SOLVERS: tuple[str, ...] = ("osqp", "clarabel", "daqp")
+"""QP solvers: ``osqp`` and ``clarabel`` for the ``cvxpy`` routes (``osqp_direct`` is OSQP by
+construction), ``daqp`` (a dense dual active-set method) for ``condensed``."""
 
 MPC_ROUTES = ROUTES
 """Alias of :data:`ROUTES` (the name exported by :mod:`spherectl`)."""
 
 QP_SOLVERS = SOLVERS
 """Alias of :data:`SOLVERS` (the name exported by :mod:`spherectl`)."""
+
+ROUTE_SOLVERS: dict[str, tuple[str, ...]] = {"cvxpy": ("osqp", "clarabel"), "osqp_direct": ("osqp",),
+                                             "condensed": ("daqp",), "cvxpy_rebuild": ("osqp", "clarabel")}
+"""The solvers each route takes."""
+
+
+def check_route_solver(route: str, solver: str) -> None:
+    """Raise :class:`~spherectl.exceptions.ParameterError` unless *route* (one of :data:`ROUTES`)
+    takes *solver*."""
+    if route not in ROUTES:
+        raise ParameterError(f"route = {route!r} is not one of {', '.join(ROUTES)}{did_you_mean(str(route), ROUTES)}")
+    if solver not in ROUTE_SOLVERS[route]:
+        raise ParameterError(f"solver = {solver!r} is not allowed with route {route!r}: it takes "
+                             f"{' or '.join(ROUTE_SOLVERS[route])}")
+
 
 _I = {name: i for i, name in enumerate(DESIGN_STATES)}
 _NX, _NU = len(DESIGN_STATES), len(DESIGN_INPUTS)
@@ -414,6 +432,10 @@ class _MpcBase(Controller):
     """Measurement, references, integrator, fallback and logging shared by the linear and the
     nonlinear MPC (subclasses implement :meth:`_solve`)."""
 
+    _heading_about_turn = True
+    """Whether the prediction's heading state is a deviation about the first stage's turn (the linear
+    model's) rather than the heading itself (the nonlinear model's)."""
+
     def __init__(self, schedule: GainSchedule, model: SphereModel, limits: MpcLimits, horizon: int):
         if model.spec.chart != "simulation" or model.spec.drive != "torque" or model.spec.tilt != "torque":
             raise ParameterError(f"an MPC needs the simulation chart with torque drive and tilt; got chart="
@@ -486,7 +508,12 @@ class _MpcBase(Controller):
             hk = h_prev if r.heading is None else r.heading
             h_acc += _wrap(hk - h_prev)
             h_prev = hk
-            xref[_I["heading_error"], k] = h_acc
+            # the linear model's heading deviation is taken about the first stage's operating point,
+            # a turn at its yaw rate: after k stages that turn alone has advanced the heading by
+            # yaw_rate k Ts, which the target must not ask for a second time (it did: the
+            # figure-eight's RMS heading error was 6.8 deg against the LQR's 2.4)
+            xref[_I["heading_error"], k] = h_acc - (stages[0].yaw_rate * k * self.sample_time
+                                                    if self._heading_about_turn else 0.0)
             xref[_I["speed_error_integral"], k] = 0.0
             if k < n:
                 uref[:, k] = uk - u0
@@ -529,18 +556,22 @@ class _MpcBase(Controller):
         self.log.append(StepRecord(float(t), elapsed, float(solver_seconds), status, int(iterations), not ok, reason,
                                    float(self._last_slack) if ok else math.nan))
         step = self.sample_time * (speed - stages[0].speed)
-        # conditional integration, the LQR's "clamp" rule on both torques: no step that pushes a
-        # saturated torque further into saturation. A QP solution sits on an active bound only to
-        # the solver's tolerance, so "saturated" means within 10 eps of the limit (with eps = 1e-4
-        # OSQP leaves an active torque bound ~3e-4 N m inside it, which an exact test missed and
-        # the integrator wound up, measured on the speed steps).
+        # conditional integration against the unconstrained law: no integrator step that asks a torque
+        # for more in the direction a limit already holds it back. The unconstrained law is the LQR
+        # with the present integrator, u0 - K x_dev, which the MPC reproduces while no limit binds
+        # (module docstring); where the applied torque falls short of it -- saturated, rate-limited,
+        # or held back by the predicted pendulum-pitch or tilt limit -- integrating the speed error
+        # further only winds the integrator up. (Torque saturation alone, the LQR's clamp rule, missed
+        # the pitch limit: on the 1 -> 3 m/s step the pendulum sat at the 28.5 deg bound for 0.8 s,
+        # the integrator gathered -0.6 m and the speed settled 0.034 m/s high, measured.) The
+        # tolerance covers the solver's: OSQP at eps = 1e-4 leaves an active bound ~3e-4 N m inside it.
         limits = np.asarray(self.limits.torque, dtype=float)
         tolerance = 10.0 * float(getattr(self, "eps", 1e-6)) * np.maximum(1.0, limits)
-        saturated = np.abs(u_abs) >= limits - tolerance
-        if np.any(saturated):
-            push = -k[:, _I["speed_error_integral"]] * step
-            if np.any(saturated & (np.sign(push) == np.sign(u_abs)) & (push != 0.0)):
-                step = 0.0
+        shortfall = (u0 - k @ dev) - u_abs
+        push = -k[:, _I["speed_error_integral"]] * step
+        held = (np.abs(shortfall) > tolerance) & (np.sign(push) == np.sign(shortfall)) & (push != 0.0)
+        if np.any(held):
+            step = 0.0
         self.integral += step
         self._u_prev = u_abs.copy()
         return u_abs
@@ -607,9 +638,7 @@ class LinearMpc(_MpcBase):
         if solver not in SOLVERS:
             raise ParameterError(f"solver = {solver!r} is not one of {', '.join(SOLVERS)}"
                                  f"{did_you_mean(str(solver), SOLVERS)}")
-        if route == "osqp_direct" and solver != "osqp":
-            raise ParameterError(f"route 'osqp_direct' hands the problem to OSQP; solver = {solver!r} needs route "
-                                 "'cvxpy' or 'cvxpy_rebuild'")
+        check_route_solver(route, solver)
         if not (isinstance(eps, (int, float)) and math.isfinite(eps) and eps > 0):
             raise ParameterError(f"eps = {eps!r} must be a finite number > 0")
         if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
@@ -630,7 +659,7 @@ class LinearMpc(_MpcBase):
         self._wh = math.sqrt(qd[h, h])
         self._wu = _sqrt_psd(r * ts)
         super().__init__(schedule, model, limits, horizon)
-        self._problem = None if route == "cvxpy_rebuild" else self._build()
+        self._problem = self._build() if route in ("cvxpy", "osqp_direct") else None
         self._osqp = None
 
     # ------------------------------------------------------------------ problem
@@ -712,12 +741,15 @@ class LinearMpc(_MpcBase):
         return val
 
     def _solve(self, t, speed, m, dev, x0, u0, xref, uref, c, u_prev):
-        if self.route == "cvxpy_rebuild":
-            problem, par, x, v = self._build()
-        else:
-            problem, par, x, v = self._problem
         values = self._parameter_values(speed, dev, x0, u0, xref, uref, c, u_prev)
         u_lqr = u0 - values["K"] @ dev  # u[0] = u0 - K x[0] + v[0]
+        if self.route == "condensed":
+            if self._osqp is None:
+                from .mpc_condensed import CondensedQp
+
+                self._osqp = CondensedQp(self, self.solver)
+            return self._osqp.solve(values, u_lqr)
+        problem, par, x, v = self._build() if self.route == "cvxpy_rebuild" else self._problem
         if self.route == "osqp_direct":
             return self._solve_direct(problem, par, v, values, u_lqr)
         import cvxpy as cp

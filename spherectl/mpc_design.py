@@ -43,7 +43,7 @@ from .controller import Controller
 from .exceptions import ParameterError, did_you_mean
 from .initial import InitialCondition
 from .model import ModelSpec, build_model
-from .mpc import ROUTES, SOLVERS, LinearMpc, MpcLimits, previewed
+from .mpc import ROUTES, SOLVERS, LinearMpc, MpcLimits, check_route_solver, previewed
 from .nmpc import NLP_SOLVERS, NonlinearMpc
 from .params import RobotParams
 from .schedule import GainSchedule, Reference, ScheduledLqr, design_schedule, load_lqr_config
@@ -114,9 +114,8 @@ class MpcConfig:
         if self.solver not in allowed:
             raise ParameterError(f"solver = {self.solver!r} is not one of {', '.join(allowed)} for kind "
                                  f"{self.kind!r}{did_you_mean(str(self.solver), allowed)}")
-        if self.kind == "linear" and self.route not in ROUTES:
-            raise ParameterError(f"route = {self.route!r} is not one of {', '.join(ROUTES)}"
-                                 f"{did_you_mean(str(self.route), ROUTES)}")
+        if self.kind == "linear":
+            check_route_solver(self.route, self.solver)
         for name in self.scenarios:
             if name not in SCENARIOS:
                 raise ParameterError(f"scenario {name!r} is not one of {', '.join(SCENARIOS)}"

@@ -85,6 +85,8 @@ class NonlinearMpc(_MpcBase):
         One :class:`~spherectl.mpc.StepRecord` per call since :meth:`reset`.
     """
 
+    _heading_about_turn = False  # the nonlinear model integrates the heading itself
+
     def __init__(self, schedule: GainSchedule, model: SphereModel, limits: MpcLimits, *, horizon: int = 20,
                  solver: str = "ipopt", qp_solver: str = "qrqp", substeps: int = 1, tol: float = 1e-6,
                  max_iter: int = 50, compiled: bool = True):

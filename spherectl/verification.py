@@ -20,7 +20,11 @@ and pass/fail):
     A 90 degree heading step at 2 m/s: settling time (within 2 % of the step), overshoot, peak lean.
 ``figure_eight``
     At 2 m/s a left loop then a right loop (heading ramps at +-2 pi / loop_time, with that yaw
-    rate as feedforward): RMS and peak heading tracking error.
+    rate as feedforward): RMS and peak heading tracking error. The figure-eight is a *planned
+    path*: its reference is handed over with its preview (:func:`~spherectl.mpc.previewed`), so a
+    predictive controller sees the reversal coming over its horizon; a controller that cannot use a
+    preview (the LQR) reads the present value only, as in the other scenarios, which are operator
+    commands (steps) nobody knows in advance.
 ``push``
     Sideways impulses at the shell centre while cruising at 2 m/s (left, then right): peak lean
     and recovery time (lean back within 0.5 deg for good). An impulse ``J`` [N s] is applied
@@ -372,7 +376,9 @@ def _figure_eight(controller, params, *, speed=2.0, loop_time=24.0, rms_deg=5.0,
         h, w = heading(t)
         return Reference(speed, h, w)
 
-    traj = _simulate(controller, params, InitialCondition(speed=speed), duration, reference)
+    from .mpc import previewed  # a planned path: the reference with its preview (module docstring)
+
+    traj = _simulate(controller, params, InitialCondition(speed=speed), duration, previewed(reference))
     s = traj.signals
     ref = np.array([heading(t)[0] for t in traj.t])
     err = np.degrees(np.angle(np.exp(1j * (s["heading"] - ref))))
@@ -385,7 +391,8 @@ def _figure_eight(controller, params, *, speed=2.0, loop_time=24.0, rms_deg=5.0,
     ok = traj.status == "completed" and metrics["rms_heading_error_deg"] <= rms_deg \
         and metrics["peak_heading_error_deg"] <= peak_deg
     criterion = (f"RMS heading error <= {rms_deg:g} deg and peak <= {peak_deg:g} deg over a left then a right loop "
-                 f"({loop_time:g} s each, yaw rate {math.degrees(rate):.3g} deg/s) at {speed:g} m/s; run completed")
+                 f"({loop_time:g} s each, yaw rate {math.degrees(rate):.3g} deg/s, a planned path: previewed) at "
+                 f"{speed:g} m/s; run completed")
     return ScenarioOutcome("figure_eight", "figure-eight of headings at constant speed", criterion, ok, metrics,
                            {"figure_eight": traj})
 

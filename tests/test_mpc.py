@@ -31,13 +31,17 @@ def _state(model, **kw):
     return sc.InitialCondition(**kw).state(model, sc.preset())
 
 
-@pytest.mark.parametrize("route,solver", [("osqp_direct", "osqp"), ("cvxpy", "clarabel")])
-def test_unconstrained_mpc_reproduces_the_lqr(schedule, model, route, solver):
+@pytest.mark.parametrize("route,solver", [("osqp_direct", "osqp"), ("cvxpy", "clarabel"), ("condensed", "daqp")])
+@pytest.mark.parametrize("yaw_rate", [0.0, 0.3])
+def test_unconstrained_mpc_reproduces_the_lqr(schedule, model, route, solver, yaw_rate):
     # Bellman: with the DARE solution P as terminal cost the finite-horizon optimum is u = -K x at
     # every stage, for any horizon; at a grid speed Ad, Bd, P and K are the grid design's exactly.
-    # Tolerance 1e-4 N m: the solvers' tolerance (eps 1e-8) on torques of a few N m.
+    # Tolerance 1e-4 N m: the solvers' tolerance (eps 1e-8) on torques of a few N m. In a turn
+    # (yaw rate 0.3 rad/s, its operating point as feedforward) the heading target moves with the
+    # turn the model's heading deviation is taken about: counting that turn twice in the targets
+    # (as an earlier version did) moves them by up to 0.37 N m.
     lqr = sc.ScheduledLqr(schedule.table().replace(limits=(1e6, 1e6)), model)  # unsaturated LQR
-    ref = sc.Reference(3.0, 0.2)
+    ref = sc.Reference(3.0, 0.2, yaw_rate)
     for x0 in (_state(model, speed=3.0, lean_deg=2.0), _state(model, speed=3.0, lean_deg=-1.0, tilt_deg=3.0)):
         for horizon in (3, 12):
             mpc = LinearMpc(schedule, model, FREE, horizon=horizon, route=route, solver=solver, eps=1e-8,
@@ -191,8 +195,11 @@ def test_preview_reference_reads_as_reference(schedule, model):
 def test_errors(schedule, model):
     with pytest.raises(sc.ParameterError, match="route = 'osqp_fast' is not one of"):
         LinearMpc(schedule, model, FREE, route="osqp_fast")
-    with pytest.raises(sc.ParameterError, match="needs route 'cvxpy'"):
+    with pytest.raises(sc.ParameterError, match="solver = 'clarabel' is not allowed with route 'osqp_direct': "
+                                                "it takes osqp"):
         LinearMpc(schedule, model, FREE, route="osqp_direct", solver="clarabel")
+    with pytest.raises(sc.ParameterError, match="solver = 'osqp' is not allowed with route 'condensed': it takes daqp"):
+        LinearMpc(schedule, model, FREE, route="condensed", solver="osqp")
     with pytest.raises(sc.ParameterError, match=r"horizon = 0 must be an integer"):
         LinearMpc(schedule, model, FREE, horizon=0)
     with pytest.raises(sc.ParameterError, match="simulation chart with torque drive and tilt"):
@@ -244,3 +251,40 @@ def test_saturated_speed_step_integrates_like_the_lqr(schedule, model):
     t_mpc, v_mpc = runs["mpc"]
     np.testing.assert_allclose(np.interp(t_lqr, t_mpc, v_mpc), v_lqr, atol=2e-3)
     assert mpc.log.statistics()["fallbacks"] == 0
+
+
+@pytest.mark.parametrize("case", ["tilt_limit", "rate_and_pitch_limits"])
+def test_condensed_qp_solves_the_sparse_problem(schedule, model, case):
+    """The condensed route eliminates the states; it must return the sparse problem's solution
+    (cvxpy + Clarabel at 1e-9) when limits bind and the tightened limits are reachable (slack 0:
+    the two routes' slacks differ only in how they spread an unavoidable violation)."""
+    if case == "tilt_limit":  # a turn that presses the predicted tilt against a 2 deg limit
+        lim = MpcLimits(10.0, 10.0, tilt_torque_rate=150.0, tilt_deg=2.0)
+        x0, ref = _state(model, speed=3.0, tilt_deg=1.5), sc.Reference(3.0, math.radians(90.0))
+    else:  # a speed step from 1 to 3 m/s: drive torque, its rate and the pendulum pitch bind
+        lim = MpcLimits(10.0, 10.0, drive_torque_rate=150.0, pendulum_pitch_deg=8.0, lean_deg=10.0)
+        x0, ref = _state(model, speed=1.0), sc.Reference(3.0, 0.0)
+    sparse = LinearMpc(schedule, model, lim, horizon=15, route="cvxpy", solver="clarabel", eps=1e-9)
+    dense = LinearMpc(schedule, model, lim, horizon=15, route="condensed", solver="daqp")
+    unlimited = LinearMpc(schedule, model, MpcLimits(10.0, 10.0), horizon=15, route="condensed", solver="daqp")
+    u_sparse, u_dense, u_free = sparse(0.0, x0, ref), dense(0.0, x0, ref), unlimited(0.0, x0, ref)
+    assert dense.log.records[-1].status == "optimal" and dense.log.records[-1].state_slack < 1e-9
+    assert sparse.log.records[-1].state_slack < 1e-7
+    assert np.max(np.abs(u_free - u_dense)) > 0.5  # the limits do change the torques
+    np.testing.assert_allclose(u_dense, u_sparse, atol=1e-5)
+
+
+def test_pitch_limited_speed_step_does_not_wind_up(schedule, model):
+    """The pendulum-pitch limit holds the drive torque back on a 1 -> 3 m/s step (not torque
+    saturation): the integrator must not gather the speed error meanwhile. Measured with the
+    LQR's saturation-only clamp rule: the speed settled 0.034 m/s high 8 s after the step (and
+    0.03 at 6 s); with integration conditional on the unconstrained law, 0.005."""
+    from spherectl.verification import run_scenario_named
+
+    lim = load_mpc_config("controllers/mpc_cruise.toml").limits
+    mpc = LinearMpc(schedule, model, lim, horizon=30, route="condensed", solver="daqp")
+    out = run_scenario_named("speed_steps", mpc, sc.preset(), steps=(1.0, 3.0), step_time=6.0)
+    (traj,) = out.trajectories.values()
+    assert np.degrees(np.max(np.abs(traj.signal("pendulum_pitch")))) > 28.0  # the pitch limit did bind
+    assert abs(out.metrics["step_1_to_3"]["steady_state_error"]) < 0.015
+    assert out.metrics["step_1_to_3"]["overshoot_pct"] < 15.0
