@@ -277,8 +277,8 @@ def test_condensed_qp_solves_the_sparse_problem(schedule, model, case):
 def test_pitch_limited_speed_step_does_not_wind_up(schedule, model):
     """The pendulum-pitch limit holds the drive torque back on a 1 -> 3 m/s step (not torque
     saturation): the integrator must not gather the speed error meanwhile. Measured with the
-    LQR's saturation-only clamp rule: the speed settled 0.034 m/s high 8 s after the step (and
-    0.03 at 6 s); with integration conditional on the unconstrained law, 0.005."""
+    LQR's saturation-only clamp rule, in this test's 6 s steps: 0.049 m/s steady-state error; with
+    integration conditional on the unconstrained law: 0.001."""
     from spherectl.verification import run_scenario_named
 
     lim = load_mpc_config("controllers/mpc_cruise.toml").limits
