@@ -444,6 +444,20 @@ class _MpcBase(Controller):
             raise ParameterError(f"limits = {limits!r} must be an MpcLimits")
         if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or not 1 <= horizon <= 500:
             raise ParameterError(f"horizon = {horizon!r} must be an integer number of stages in [1, 500]")
+        q, r = schedule.designs[0].weights.Q, schedule.designs[0].weights.R
+        h = _I["heading_error"]
+        if np.any(np.delete(q[h], h) != 0.0):
+            raise ParameterError("the LQR weight Q couples heading_error with other states; the MPC fades the heading "
+                                 "weight at low speed and needs the heading row and column of Q zero off the diagonal")
+        ts = float(schedule.config.sample_time)
+        qd = q * ts
+        qd_rest = qd.copy()
+        qd_rest[h, :] = 0.0
+        qd_rest[:, h] = 0.0
+        # stage cost |Wx (x - r)|^2 + (wh hw (heading - r_h))^2 + |Wu (u - u_r)|^2 (hw: the heading fade)
+        self._wx = _sqrt_psd(qd_rest)
+        self._wh = math.sqrt(qd[h, h])
+        self._wu = _sqrt_psd(r * ts)
         self.schedule = schedule
         self.table = schedule.table()
         self.models = model_table(schedule)
@@ -645,19 +659,6 @@ class LinearMpc(_MpcBase):
             raise ParameterError(f"max_iter = {max_iter!r} must be an integer >= 1")
         self.route, self.solver, self.eps, self.max_iter = route, solver, float(eps), int(max_iter)
         self.solver_options = dict(solver_options or {})
-        q, r = schedule.designs[0].weights.Q, schedule.designs[0].weights.R
-        h = _I["heading_error"]
-        if np.any(np.delete(q[h], h) != 0.0):
-            raise ParameterError("the LQR weight Q couples heading_error with other states; the MPC fades the heading "
-                                 "weight at low speed and needs the heading row and column of Q zero off the diagonal")
-        ts = float(schedule.config.sample_time)
-        qd = q * ts
-        qd_rest = qd.copy()
-        qd_rest[h, :] = 0.0
-        qd_rest[:, h] = 0.0
-        self._wx = _sqrt_psd(qd_rest)
-        self._wh = math.sqrt(qd[h, h])
-        self._wu = _sqrt_psd(r * ts)
         super().__init__(schedule, model, limits, horizon)
         self._problem = self._build() if route in ("cvxpy", "osqp_direct") else None
         self._osqp = None

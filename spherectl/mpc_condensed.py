@@ -74,20 +74,18 @@ class CondensedQp:
 
     # ------------------------------------------------------------------ condensing
     def _prediction(self, acl, bd, dev, c):
-        """``G`` as (N+1, nx, nu N) and the free response ``X0`` as (N+1, nx)."""
+        """``G`` as (N+1, nx, nu N) and the free response ``X0`` as (N+1, nx); *acl* and *bd* are one
+        model (2-D) or one per stage (3-D: a time-varying prediction, the nonlinear MPC's)."""
         n, nx, nu = self.n, self.nx, self.nu
-        t = np.empty((n, nx, nu))  # t[m] = Acl^m Bd
-        t[0] = bd
-        for m in range(1, n):
-            t[m] = acl @ t[m - 1]
-        tcat = t[::-1].transpose(1, 0, 2).reshape(nx, n * nu)  # [Acl^(n-1) Bd, ..., Bd]
+        if acl.ndim == 2:
+            acl, bd = np.broadcast_to(acl, (n, nx, nx)), np.broadcast_to(bd, (n, nx, nu))
         g = np.zeros((n + 1, nx, n * nu))
-        for k in range(1, n + 1):
-            g[k, :, :k * nu] = tcat[:, (n - k) * nu:]
         x0 = np.empty((n + 1, nx))
         x0[0] = dev
-        for k in range(n):
-            x0[k + 1] = acl @ x0[k] + c[:, k]
+        for k in range(n):  # G[k+1] = Acl[k] G[k] + Bd[k] in column block k
+            g[k + 1, :, :k * nu] = acl[k] @ g[k, :, :k * nu]
+            g[k + 1, :, k * nu:(k + 1) * nu] = bd[k]
+            x0[k + 1] = acl[k] @ x0[k] + c[:, k]
         return g, x0
 
     def data(self, values):
@@ -96,6 +94,7 @@ class CondensedQp:
         n, nx, nu = self.n, self.nx, self.nu
         acl, bd, k = values["Acl"], values["Bd"], values["K"]
         g, x0 = self._prediction(acl, bd, values["x_init"], values["c"])
+        self.last_prediction = (g, x0)
         kg = np.einsum("ij,kjl->kil", k, g[:n]).reshape(n * nu, n * nu)
         mu = np.eye(n * nu) - kg
         u0 = -(x0[:n] @ k.T).reshape(n * nu)
@@ -127,12 +126,15 @@ class CondensedQp:
         hi.append(values["u_hi"].T.reshape(n * nu) - u0)
         mu3 = mu.reshape(n, nu, n * nu)
         u03 = u0.reshape(n, nu)
+        steps = values.get("u_bar_steps")  # rates of a time-varying input linearisation point (NMPC)
         for j in self.rate_rows:
             d = mu3[:, j, :].copy()
             d[1:] -= mu3[:-1, j, :]
             off = u03[:, j].copy()
             off[1:] -= u03[:-1, j]
             off[0] -= values["u_prev"][j]
+            if steps is not None:
+                off += steps[j]
             rows.append(ext(d))
             lo.append(-self.rate[j] - off)
             hi.append(self.rate[j] - off)
@@ -150,8 +152,9 @@ class CondensedQp:
         return hmat, gvec, np.vstack(rows), np.concatenate(lo), np.concatenate(hi)
 
     # ------------------------------------------------------------------ solve
-    def solve(self, values, u_lqr):
-        """One step; ``(u, status, iterations, solver_seconds)`` as the other routes return."""
+    def solve_qp(self, values):
+        """Solve the QP of *values*: ``(z, status, iterations, solver_seconds)`` with ``z = [s, V]``
+        (None unless solved); :attr:`last_prediction` holds that step's ``(G, X0)``."""
         import daqp
 
         hmat, gvec, a, lo, hi = self.data(values)
@@ -166,7 +169,22 @@ class CondensedQp:
         self.lam = np.asarray(info["lam"], dtype=float)
         z = np.asarray(z, dtype=float)
         self.mpc._last_slack = max((float(z[b]) for b in self.state_slacks), default=0.0)
-        return u_lqr + z[self.ns:self.ns + self.nu], "optimal", iters, seconds
+        return z, "optimal", iters, seconds
+
+    def trajectories(self, z, k):
+        """The predicted deviations ``(X (N+1, nx), U (N, nu))`` of a solution *z* of :meth:`solve_qp`
+        (``U = V - K X``, *k* the prestabilising gain)."""
+        g, x0 = self.last_prediction
+        v = z[self.ns:]
+        x = g @ v + x0
+        return x, v.reshape(self.n, self.nu) - x[:self.n] @ k.T
+
+    def solve(self, values, u_lqr):
+        """One linear-MPC step; ``(u, status, iterations, solver_seconds)`` as the other routes return."""
+        z, status, iters, seconds = self.solve_qp(values)
+        if z is None:
+            return None, status, iters, seconds
+        return u_lqr + z[self.ns:self.ns + self.nu], status, iters, seconds
 
 
 _DAQP_STATUS = {2: "optimal_soft", -1: "infeasible", -2: "cycling", -3: "unbounded", -4: "max_iterations",
