@@ -544,6 +544,11 @@ class _MpcBase(Controller):
         dev[_I["pendulum_pitch"]] = _wrap(dev[_I["pendulum_pitch"]])
         lim = self.table.heading_error_limit
         dev[_I["heading_error"]] = float(np.clip(_wrap(m["heading"] - h0), -lim, lim))
+        # the LQR's heading-error limit holds along the horizon too: no stage target further than it
+        # from the present heading (a previewed 90 deg heading step otherwise asks the prediction for
+        # the whole step at once; the nonlinear MPC then turned hard enough to fall, measured)
+        row = xref[_I["heading_error"]]
+        xref[_I["heading_error"]] = dev[_I["heading_error"]] + np.clip(row - dev[_I["heading_error"]], -lim, lim)
         dev[_I["speed_error_integral"]] = self.integral
         speed = m["forward_speed"]
         u_prev = u0.copy() if self._u_prev is None else self._u_prev

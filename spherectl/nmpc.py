@@ -43,8 +43,8 @@ from .schedule import GainSchedule
 
 __all__ = ["NLP_SOLVERS", "NonlinearMpc"]
 
-NLP_SOLVERS: tuple[str, ...] = ("ipopt", "sqp")
-"""NLP solvers of the nonlinear MPC."""
+NLP_SOLVERS: tuple[str, ...] = ("ipopt", "sqp", "rti")
+"""NLP solvers of the nonlinear MPC (module docstring)."""
 
 _I = {name: i for i, name in enumerate(DESIGN_STATES)}
 _NX, _NU = len(DESIGN_STATES), 2
@@ -89,7 +89,7 @@ class NonlinearMpc(_MpcBase):
 
     def __init__(self, schedule: GainSchedule, model: SphereModel, limits: MpcLimits, *, horizon: int = 20,
                  solver: str = "ipopt", qp_solver: str = "qrqp", substeps: int = 1, tol: float = 1e-6,
-                 max_iter: int = 50, compiled: bool = True):
+                 max_iter: int = 50, compiled: bool = True, iterations: int = 1):
         if solver not in NLP_SOLVERS:
             raise ParameterError(f"solver = {solver!r} is not one of {', '.join(NLP_SOLVERS)}"
                                  f"{did_you_mean(str(solver), NLP_SOLVERS)}")
@@ -101,14 +101,20 @@ class NonlinearMpc(_MpcBase):
             raise ParameterError(f"tol = {tol!r} must be a finite number > 0")
         if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
             raise ParameterError(f"max_iter = {max_iter!r} must be an integer >= 1")
+        if isinstance(iterations, bool) or not isinstance(iterations, (int, np.integer)) or not 1 <= iterations <= 100:
+            raise ParameterError(f"iterations = {iterations!r} must be an integer in [1, 100] (Gauss-Newton SQP "
+                                 "iterations per step of solver 'rti')")
         self.solver_name, self.qp_solver, self.substeps = solver, qp_solver, int(substeps)
-        self.tol, self.max_iter = float(tol), int(max_iter)
+        self.tol, self.max_iter, self.iterations = float(tol), int(max_iter), int(iterations)
         self.compiled = bool(compiled)
         super().__init__(schedule, model, limits, horizon)
         weights = schedule.designs[0].weights
         ts = self.sample_time
         self._qd, self._rd = weights.Q * ts, weights.R * ts
-        self._build()
+        if solver == "rti":
+            self._build_rti()
+        else:
+            self._build()
 
     # ------------------------------------------------------------------ problem
     def _build(self) -> None:
@@ -219,9 +225,13 @@ class NonlinearMpc(_MpcBase):
 
     def _reset_solver(self) -> None:
         self._warm = None
+        if getattr(self, "_qp", None) is not None:
+            self._qp.lam = None
 
     # ------------------------------------------------------------------ solve
     def _solve(self, t, speed, m, dev, x0, u0, xref, uref, c, u_prev):
+        if self.solver_name == "rti":
+            return self._solve_rti(speed, dev, x0, u0, xref, uref, c, u_prev)
         n = self.horizon
         z0 = x0 + dev  # absolute, except heading_error and the integral (deviations by definition)
         zref = x0[:, None] + xref
@@ -269,3 +279,138 @@ class NonlinearMpc(_MpcBase):
         us = np.hstack([us[:, 1:], us[:, -1:]])
         s = np.hstack([s[:, 1:], s[:, -1:]])
         return np.concatenate([xs.ravel(order="F"), us.ravel(order="F"), s.ravel(order="F")])
+
+    # ------------------------------------------------------------------ real-time iteration
+    def _build_rti(self) -> None:
+        """The Gauss-Newton SQP (module docstring): the analysis model's compiled ``dynamics`` and
+        ``dynamics_jacobian``, mapped over the horizon, and the condensed QP."""
+        from .codegen import CompilerNotFoundError, compile_model
+        from .mpc_condensed import CondensedQp
+
+        if self.substeps != 1:
+            raise ParameterError(f"substeps = {self.substeps} is not offered with solver 'rti' (one RK4 step per "
+                                 "sample)")
+        analysis = build_model(ModelSpec(chart="analysis", drive="torque", tilt="torque"))
+        names = analysis.state_names
+        f, jac = analysis.dynamics, analysis.dynamics_jacobian
+        if self.compiled:
+            try:
+                compiled = compile_model(analysis)
+                f, jac = compiled.dynamics, compiled.dynamics_jacobian
+            except CompilerNotFoundError:  # pragma: no cover - machines without a C compiler
+                pass
+        n = self.horizon
+        self._f_map, self._j_map = f.map(n), jac.map(n)
+        self._full_rows = np.array([names.index(r) for r in _ANALYSIS_ROWS])  # analysis-state index of each row
+        self._phys = np.array([_I["heading_error" if r == "heading" else r] for r in _ANALYSIS_ROWS])  # design index
+        self._n_full = len(names)
+        self._pvec = np.asarray(self.params.to_vector(), dtype=float)
+        self._qp = CondensedQp(self, "daqp")
+        self._warm = None
+
+    def _rates(self, zp: np.ndarray, u: np.ndarray):
+        """``(xdot (9, n), Jz (n, 9, 9), Ju (n, 9, 2))`` of the physical rows at the states *zp* (9, n)."""
+        n, nf = self.horizon, self._n_full
+        full = np.zeros((nf, n))
+        full[self._full_rows] = zp
+        c = np.zeros((0, n))
+        xdot = np.asarray(self._f_map(full, u, self._pvec, c))[self._full_rows]
+        a, b = self._j_map(full, u, self._pvec, c)
+        a = np.asarray(a).reshape(nf, n, nf).transpose(1, 0, 2)
+        b = np.asarray(b).reshape(nf, n, _NU).transpose(1, 0, 2)
+        rows = self._full_rows
+        return xdot, a[:, rows][:, :, rows], b[:, rows]
+
+    def _step_linearised(self, z: np.ndarray, u: np.ndarray, vref: np.ndarray):
+        """One RK4 step from every node and its exact derivative by the chain rule through the four
+        stages: ``(F (10, n), A (n, 10, 10), B (n, 10, 2))`` (the integral row: forward Euler)."""
+        h, n = self.sample_time, self.horizon
+        phys = self._phys
+        x = z[phys]
+        nz = len(phys)
+        eye = np.broadcast_to(np.hstack([np.eye(nz), np.zeros((nz, _NU))]), (n, nz, nz + _NU))
+        ks, dks = [], []
+        xs, dxs = x, eye
+        for stage, w in enumerate((0.5, 0.5, 1.0, None)):
+            k, jz, ju = self._rates(xs, u)
+            dk = jz @ dxs
+            dk[:, :, nz:] += ju
+            ks.append(k)
+            dks.append(dk)
+            if w is not None:
+                xs = x + w * h * k
+                dxs = eye + w * h * dk
+        fx = x + h / 6.0 * (ks[0] + 2 * ks[1] + 2 * ks[2] + ks[3])
+        dfx = eye + h / 6.0 * (dks[0] + 2 * dks[1] + 2 * dks[2] + dks[3])
+        f = np.empty((_NX, n))
+        a = np.zeros((n, _NX, _NX))
+        b = np.zeros((n, _NX, _NU))
+        f[phys] = fx
+        a[:, phys[:, None], phys[None, :]] = dfx[:, :, :nz]
+        b[:, phys, :] = dfx[:, :, nz:]
+        # speed-error integral: z+ = z + h (v - v_ref), v = r (axle_rate cos(lean) - normal_rate sin(lean))
+        r = self.table.shell_radius
+        i, lean, axle, normal = (_I["speed_error_integral"], _I["lean"], _I["axle_rate"], _I["normal_rate"])
+        cl, sl = np.cos(z[lean]), np.sin(z[lean])
+        v = r * (z[axle] * cl - z[normal] * sl)
+        f[i] = z[i] + h * (v - vref)
+        a[:, i, i] = 1.0
+        a[:, i, lean] = h * r * (-z[axle] * sl - z[normal] * cl)
+        a[:, i, axle] = h * r * cl
+        a[:, i, normal] = -h * r * sl
+        return f, a, b
+
+    def _solve_rti(self, speed, dev, x0, u0, xref, uref, c, u_prev):
+        n, ts = self.horizon, self.sample_time
+        z0 = x0 + dev
+        zref = x0[:, None] + xref
+        uabs = u0[:, None] + uref
+        vref = (self.table.shell_radius * x0[_I["axle_rate"]]) - c[_I["speed_error_integral"], :] / ts
+        ad, bd, p_term, hw = self.models.at(speed)
+        k = self.table.gain(speed)
+        from .mpc import _sqrt_psd
+
+        lp = _sqrt_psd(p_term)
+        w = hw * self._wh
+        if self._warm is None:
+            zbar = np.repeat(z0[:, None], n + 1, axis=1)
+            ubar = np.repeat(np.clip(u0 - k @ dev, -self.limits.torque, self.limits.torque)[:, None], n, axis=1)
+        else:  # the previous solution shifted by one stage
+            zp, up = self._warm
+            zbar = np.hstack([zp[:, 1:], zp[:, -1:]])
+            ubar = np.hstack([up[:, 1:], up[:, -1:]])
+        zbar[:, 0] = z0
+        lim = self.limits.torque
+        bounds = {name: self._tightened(deg) for name, deg in (("tilt", self.limits.tilt_deg),
+                                                               ("pendulum_pitch", self.limits.pendulum_pitch_deg),
+                                                               ("lean", self.limits.lean_deg)) if math.isfinite(deg)}
+        iterations, seconds = 0, 0.0
+        # a cold start (no previous solution to shift) iterates to convergence, as real-time iteration
+        # starts from a converged solution; afterwards `iterations` per step (1: the RTI scheme)
+        cold = self._warm is None
+        for _ in range(self.max_iter if cold else self.iterations):
+            f, a, b = self._step_linearised(zbar[:, :n], ubar, vref)
+            steps = np.zeros((_NU, n))
+            steps[:, 1:] = np.diff(ubar, axis=1)
+            values = {"Acl": a - b @ k, "Bd": b, "K": k, "Lp": lp, "terminal_target": lp @ (zref[:, n] - zbar[:, n]),
+                      "x_init": np.zeros(_NX), "xref": (zref - zbar)[:, :n], "uref": uabs - ubar,
+                      "c": f - zbar[:, 1:], "heading_weight": np.array(w),
+                      "heading_target": w * (zref - zbar)[_I["heading_error"], :n],
+                      "u_lo": -lim[:, None] - ubar, "u_hi": lim[:, None] - ubar, "u_prev": u_prev - ubar[:, 0],
+                      "u_bar_steps": steps}
+            for name, bound in bounds.items():
+                values[f"{name}_lo"] = -bound - zbar[_I[name], 1:]
+                values[f"{name}_hi"] = bound - zbar[_I[name], 1:]
+            sol, status, qp_iters, qp_seconds = self._qp.solve_qp(values)
+            iterations += qp_iters
+            seconds += qp_seconds
+            if sol is None:
+                self._warm = None
+                return None, status, iterations, seconds
+            dz, du = self._qp.trajectories(sol, k)
+            zbar = zbar + dz.T
+            ubar = ubar + du.T
+            if cold and max(np.max(np.abs(dz)), np.max(np.abs(du))) < self.tol:
+                break
+        self._warm = (zbar, ubar)
+        return ubar[:, 0].copy(), "optimal", iterations, seconds

@@ -72,3 +72,51 @@ def test_nmpc_errors(schedule, model):
         NonlinearMpc(schedule, model, limits, qp_solver="gurobi")
     with pytest.raises(sc.ParameterError, match="substeps = 0 must be an integer >= 1"):
         NonlinearMpc(schedule, model, limits, substeps=0)
+
+
+@pytest.mark.parametrize("case", ["free", "tilt_limit"])
+def test_rti_converged_equals_ipopt(schedule, model, case):
+    """The real-time iteration's Gauss-Newton SQP, iterated to convergence (its cold start), solves
+    the same NLP as IPOPT: the cost is a sum of squares, the limits linear, only the dynamics are
+    linearised, so the fixed point is the NLP's KKT point (the RK4 step's Jacobian by the chain rule
+    is exact). One iteration from the cold guess is far off (2.3 N m at horizon 20 in the first case): the test
+    would catch an RTI that stopped early or a wrong derivative."""
+    if case == "free":
+        limits = MpcLimits(10.0, 10.0, drive_torque_rate=150.0, tilt_torque_rate=150.0)
+        x0 = sc.InitialCondition(speed=3.0, lean_deg=3.0, tilt_deg=2.0).state(model, sc.preset())
+        ref = sc.Reference(3.0, 0.3, 0.2)
+    else:  # the predicted tilt pressed against a 2 deg limit by a 90 deg heading step
+        limits = MpcLimits(10.0, 10.0, tilt_deg=2.0)
+        x0 = sc.InitialCondition(speed=3.0, tilt_deg=1.5).state(model, sc.preset())
+        ref = sc.Reference(3.0, np.radians(90.0))
+    ipopt = NonlinearMpc(schedule, model, limits, horizon=10, solver="ipopt", tol=1e-10, max_iter=200,
+                         compiled=False)
+    rti = NonlinearMpc(schedule, model, limits, horizon=10, solver="rti", tol=1e-9)
+    u_ipopt, u_rti = ipopt(0.0, x0, ref), rti(0.0, x0, ref)
+    assert ipopt.log.records[-1].status == rti.log.records[-1].status == "optimal"
+    assert rti.log.records[-1].state_slack < 1e-8
+    if case == "tilt_limit":
+        free = NonlinearMpc(schedule, model, MpcLimits(10.0, 10.0), horizon=10, solver="rti", tol=1e-9)
+        assert np.max(np.abs(free(0.0, x0, ref) - u_rti)) > 0.5  # the limit binds
+    np.testing.assert_allclose(u_rti, u_ipopt, atol=1e-5)
+    one = NonlinearMpc(schedule, model, limits, horizon=10, solver="rti", max_iter=1)
+    assert np.max(np.abs(one(0.0, x0, ref) - u_ipopt)) > 1e-3  # a single iteration from the cold guess is not
+
+
+def test_rti_honours_hard_limits_in_closed_loop(schedule, model):
+    # the linear MPC's test case: a 90 deg heading step at 3 m/s with a 12 deg tilt stop and
+    # 150 N m/s torque rates, which the saturated LQR violates
+    from spherectl.mpc_design import limit_violations
+
+    limits = MpcLimits(10.0, 10.0, drive_torque_rate=150.0, tilt_torque_rate=150.0, tilt_deg=12.0,
+                       pendulum_pitch_deg=30.0, lean_deg=10.0)
+    sim = sc.Simulator(model, sc.preset(), options=sc.SimulationOptions(output_step=0.005))
+    ref = sc.previewed(lambda t: sc.Reference(3.0, np.radians(90.0) if t >= 0.2 else 0.0))
+    rti = NonlinearMpc(schedule, model, limits, horizon=20, solver="rti")
+    traj = sim.run(sc.InitialCondition(speed=3.0).state(model, sc.preset()), 3.0, rti, reference=ref)
+    m = limit_violations(traj, limits, rti.sample_time)
+    assert traj.status == "completed" and m["hard_limits_honoured"], m["violations"]
+    assert m["peak_tilt_deg"] > 0.8 * limits.tilt_deg and np.degrees(traj.signal("heading")[-1]) > 20.0
+    assert not rti.log.fallbacks
+    with pytest.raises(sc.ParameterError, match=r"iterations = 0 must be an integer in \[1, 100\]"):
+        NonlinearMpc(schedule, model, limits, horizon=5, solver="rti", iterations=0)
