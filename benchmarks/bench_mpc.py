@@ -3,11 +3,14 @@
     python benchmarks/bench_mpc.py [--out benchmarks/results] [--duration 4]
 
 Linear MPC, horizon 30, 10 states, 2 inputs, 50 Hz, limits of controllers/mpc_cruise.toml, on the
-cruise-from-a-5-degree-lean case at 3 m/s followed by a 90 degree heading step: the direct OSQP
-route (cvxpy's compiled data, in-place updates), the cvxpy DPP problem re-solved with warm start
-(OSQP, and Clarabel), and the same cvxpy problem rebuilt every step (baseline). Nonlinear MPC,
-horizon 20, IPOPT against CasADi's SQP (qrqp). Goals: linear median < 2 ms and p95 < 5 ms,
-nonlinear median < 20 ms. Writes benchmarks/results/mpc.json (atomically).
+cruise-from-a-5-degree-lean case at 3 m/s followed by a 90 degree heading step (the tilt limit
+binds): the condensed route (states eliminated, DAQP), the direct OSQP route (cvxpy's compiled
+data, in-place updates), the cvxpy DPP problem re-solved with warm start (OSQP, and Clarabel), and
+the same cvxpy problem rebuilt every step (baseline). Nonlinear MPC, horizon 20: IPOPT (baseline),
+CasADi's SQP (qrqp) and the real-time iteration (Gauss-Newton SQP, one condensed DAQP QP a step).
+Every case runs in this process, one after the other, so the ratios compare like with like.
+Goals: linear median < 2 ms and p95 < 5 ms, nonlinear median < 20 ms. Writes
+benchmarks/results/mpc.json (atomically).
 """
 
 from __future__ import annotations
@@ -46,7 +49,7 @@ def main() -> None:
     model = sc.build_model(sc.ModelSpec(chart="simulation"))
     results = {"machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
                            "load_average": list(os.getloadavg())}, "linear": {}, "nonlinear": {}}
-    cases = [("osqp_direct", "osqp", args.duration), ("cvxpy", "osqp", args.duration),
+    cases = [("condensed", "daqp", args.duration), ("osqp_direct", "osqp", args.duration), ("cvxpy", "osqp", args.duration),
              ("cvxpy", "clarabel", args.duration), ("cvxpy_rebuild", "osqp", min(args.duration, 1.0))]
     for route, solver, dur in cases:
         mpc = sc.LinearMpc(schedule, model, cfg.limits, horizon=30, route=route, solver=solver)
@@ -55,13 +58,26 @@ def main() -> None:
               f"max {1e3 * r['max_s']:.1f} ms, over period {100 * r['share_over_sample_period']:.1f} %, "
               f"fallbacks {r['fallbacks']}", flush=True)
     if not args.skip_nonlinear:
-        for solver in ("sqp", "ipopt"):
-            nm = sc.NonlinearMpc(schedule, model, cfg.limits, horizon=20, solver=solver, compiled=False)
-            results["nonlinear"][solver] = r = run(nm, params, model, min(args.duration, 2.0))
+        for solver in ("rti", "sqp", "ipopt"):
+            nm = sc.NonlinearMpc(schedule, model, cfg.limits, horizon=20, solver=solver,
+                                 compiled=solver == "rti")  # rti: the model's cached library, no NLP jit
+            duration = args.duration if solver == "rti" else min(args.duration, 2.0)
+            results["nonlinear"][solver] = r = run(nm, params, model, duration)
             print(f"nonlinear {solver}: median {1e3 * r['median_s']:.1f} ms, p95 {1e3 * r['p95_s']:.1f} ms, "
                   f"max {1e3 * r['max_s']:.1f} ms, median iterations {r['median_iterations']}, fallbacks "
                   f"{r['fallbacks']}", flush=True)
+    lin, nl = results["linear"], results["nonlinear"]
+    base = lin["cvxpy_rebuild/osqp"]["median_s"]
+    results["ratios"] = {"linear_median_speedup_vs_rebuild": {k: base / v["median_s"] for k, v in lin.items()}}
+    if nl:
+        results["ratios"]["nonlinear_median_speedup_vs_ipopt"] = {k: nl["ipopt"]["median_s"] / v["median_s"]
+                                                                   for k, v in nl.items()}
     results["goals"] = {"linear_median_s": 0.002, "linear_p95_s": 0.005, "nonlinear_median_s": 0.020}
+    print("median speed-up against the rebuilt cvxpy problem:",
+          ", ".join(f"{k} {v:.0f}x" for k, v in results["ratios"]["linear_median_speedup_vs_rebuild"].items()))
+    if nl:
+        print("median speed-up against IPOPT:",
+              ", ".join(f"{k} {v:.1f}x" for k, v in results["ratios"]["nonlinear_median_speedup_vs_ipopt"].items()))
     args.out.mkdir(parents=True, exist_ok=True)
     tmp = args.out / ".mpc.json.tmp"
     tmp.write_text(json.dumps(results, indent=1))
