@@ -61,13 +61,22 @@ for every ``k``, in particular the first, whatever ``N``. (Exactly so at grid sp
 
 **References along the horizon.** A :class:`~spherectl.schedule.Reference` gives stage ``k`` the
 speed ``v_ref`` and the heading ``heading + yaw_rate k Ts`` (a moving heading, with the turn's
-operating point as feedforward). A :class:`PreviewReference` -- a ``Reference`` that also
+operating point as feedforward). The linear model's heading deviation is taken about the first
+stage's operating point, which already turns at its yaw rate, so the heading target of stage ``k``
+is the reference's advance *beyond* ``yaw_rate k Ts``. No stage target lies further than the LQR's
+``heading_error_limit`` from the present heading (the clip the LQR applies to its heading error). A :class:`PreviewReference` -- a ``Reference`` that also
 carries the reference as a function of time -- gives stage ``k`` the reference at ``t + k Ts``.
 Stage targets are the operating points of the stage references relative to the first stage's.
 The heading weight fades to zero below the schedule's first heading speed, as the LQR's
 heading gain does (the heading is uncontrollable at standstill).
 
-**Solvers and routes** (:data:`ROUTES`): ``cvxpy`` -- the problem is written once in cvxpy with
+**Solvers and routes** (:data:`ROUTES`, :data:`ROUTE_SOLVERS`): ``condensed`` -- the states
+eliminated, the dense QP in the input corrections solved by DAQP, warm-started from the last
+multipliers (:mod:`spherectl.mpc_condensed`; the tilt, pitch and lean slacks are one per limit,
+the largest violation over the horizon, weighted ``N`` times the per-stage weights: equal to the
+other routes' solution whenever the tightened limits are reachable, tested; the default of
+``controllers/mpc_cruise.toml``: median 1.2 ms, p95 1.6 ms at horizon 30 with limits binding,
+``benchmarks/bench_mpc.py``); ``cvxpy`` -- the problem is written once in cvxpy with
 parameters (DPP), compiled once and re-solved with warm start (``solver`` OSQP or Clarabel);
 ``osqp_direct`` -- the problem data cvxpy compiled (its parameter-to-data map) applied to the new
 parameters and handed to one OSQP object with in-place updates (``update(q, l, u, Ax)``; ``Ax``
@@ -79,7 +88,14 @@ rebuilt from scratch every step (the baseline of the benchmark).
 exception; infeasibility only if the input limits themselves were contradictory) makes that
 step fall back to the saturated LQR of the same schedule (``u = u0 - K(v) x_dev`` clipped to
 the torque limits and to the rate limits about the input applied last); the event is recorded in
-:attr:`LinearMpc.log` with its reason and the loop continues. Every step records the solve time, solver status and iterations
+:attr:`LinearMpc.log` with its reason and the loop continues.
+
+**Integral action.** The speed-error integral advances by ``Ts (v - v_ref)`` each step unless that
+step would ask a torque for more in the direction a limit already holds it back: the applied
+torque is compared with the unconstrained law ``u0 - K x_dev`` (which the MPC equals while no limit
+binds), so saturation, a binding rate limit and a binding pendulum-pitch or tilt limit all stop the
+integration (conditional integration; with the LQR's saturation-only rule the pitch limit wound
+the integrator up on the speed steps: 0.034 m/s steady-state error against 0.005 now). Every step records the solve time, solver status and iterations
 (:class:`SolveLog`).
 """
 
@@ -618,16 +634,17 @@ class LinearMpc(_MpcBase):
     horizon : int
         Stages ``N`` in [1, 500].
     route : str
-        One of :data:`ROUTES`.
+        One of :data:`ROUTES` (default ``"condensed"``, the fastest).
     solver : str
-        One of :data:`SOLVERS` (``osqp_direct`` needs ``"osqp"``).
+        One the route takes (:data:`ROUTE_SOLVERS`): ``"daqp"`` for ``condensed``, ``"osqp"`` for
+        ``osqp_direct``, ``"osqp"`` or ``"clarabel"`` for the cvxpy routes.
     eps : float
         Absolute and relative tolerance of OSQP (Clarabel: its gap tolerances), > 0. The default
         1e-4 is far inside the state margin (5 % of a 12 deg limit is 1e-2 rad) and the applied
         torques are clipped to their hard limits anyway; 1e-5 costs OSQP about twice the
         iterations when the limits bind (p95 solve 23-37 ms against 10-14 ms in the limit scenarios).
     max_iter : int
-        Iteration limit of the solver, >= 1 (OSQP: ADMM iterations).
+        Iteration limit of the solver, >= 1 (OSQP: ADMM iterations; DAQP: active-set changes).
     solver_options : dict, optional
         Further settings passed to the solver as they are (e.g. OSQP's ``rho``, ``scaling``).
 
@@ -650,7 +667,7 @@ class LinearMpc(_MpcBase):
     """
 
     def __init__(self, schedule: GainSchedule, model: SphereModel, limits: MpcLimits, *, horizon: int = 30,
-                 route: str = "osqp_direct", solver: str = "osqp", eps: float = 1e-4, max_iter: int = 4000,
+                 route: str = "condensed", solver: str = "daqp", eps: float = 1e-4, max_iter: int = 4000,
                  solver_options: dict | None = None):
         if route not in ROUTES:
             raise ParameterError(f"route = {route!r} is not one of {', '.join(ROUTES)}{did_you_mean(str(route), ROUTES)}")
@@ -753,7 +770,7 @@ class LinearMpc(_MpcBase):
             if self._osqp is None:
                 from .mpc_condensed import CondensedQp
 
-                self._osqp = CondensedQp(self, self.solver)
+                self._osqp = CondensedQp(self, self.solver, iter_limit=self.max_iter)
             return self._osqp.solve(values, u_lqr)
         problem, par, x, v = self._build() if self.route == "cvxpy_rebuild" else self._problem
         if self.route == "osqp_direct":

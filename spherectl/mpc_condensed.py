@@ -43,14 +43,17 @@ class CondensedQp:
         The controller whose problem is condensed (its horizon, weights, limits, state indices).
     solver : str
         One of :data:`CONDENSED_SOLVERS`.
+    iter_limit : int, optional
+        DAQP's iteration limit (its default when None); a step that reaches it is not solved.
     """
 
-    def __init__(self, mpc, solver: str = "daqp"):
+    def __init__(self, mpc, solver: str = "daqp", iter_limit: int | None = None):
         from .mpc import _I, _NU, _NX
 
         if solver not in CONDENSED_SOLVERS:
             raise ValueError(f"solver = {solver!r} is not one of {', '.join(CONDENSED_SOLVERS)}")
         self.mpc, self.solver_name = mpc, solver
+        self.settings = {} if iter_limit is None else {"iter_limit": int(iter_limit)}
         n, lim = mpc.horizon, mpc.limits
         self.n, self.nx, self.nu = n, _NX, _NU
         self.h = _I["heading_error"]
@@ -160,7 +163,7 @@ class CondensedQp:
         hmat, gvec, a, lo, hi = self.data(values)
         big = 1e30  # DAQP's infinity
         lo, hi = np.maximum(lo, -big), np.minimum(hi, big)
-        kw = {} if self.lam is None else {"dual_start": self.lam}
+        kw = dict(self.settings) if self.lam is None else {"dual_start": self.lam, **self.settings}
         z, _, flag, info = daqp.solve(hmat, gvec, a, hi, lo, np.zeros(len(hi), dtype=np.int32), **kw)
         iters, seconds = int(info.get("iterations", 0)), float(info.get("solve_time", math.nan))
         if flag != 1:

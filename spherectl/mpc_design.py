@@ -43,7 +43,7 @@ from .controller import Controller
 from .exceptions import ParameterError, did_you_mean
 from .initial import InitialCondition
 from .model import ModelSpec, build_model
-from .mpc import ROUTES, SOLVERS, LinearMpc, MpcLimits, check_route_solver, previewed
+from .mpc import SOLVERS, LinearMpc, MpcLimits, check_route_solver, previewed
 from .nmpc import NLP_SOLVERS, NonlinearMpc
 from .params import RobotParams
 from .schedule import GainSchedule, Reference, ScheduledLqr, design_schedule, load_lqr_config
@@ -93,8 +93,8 @@ class MpcConfig:
     sample_rate: float
     horizon: int
     limits: MpcLimits
-    route: str = "osqp_direct"
-    solver: str = "osqp"
+    route: str = "condensed"
+    solver: str = "daqp"
     description: str = ""
     scenarios: tuple[str, ...] = ("cruise_lean", "heading_step")
     limit_scenarios: tuple[str, ...] = LIMIT_SCENARIOS

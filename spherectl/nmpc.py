@@ -23,7 +23,18 @@ hard. References along the horizon as in the linear MPC.
 
 **Solvers** (:data:`NLP_SOLVERS`): ``ipopt`` (interior point, exact Hessian, warm-started primal
 and dual) and ``sqp`` (CasADi's ``sqpmethod``, exact Hessian, with a QP solver: ``qrqp`` by
-default, or ``osqp``), both warm-started from the previous solution shifted by one stage. A
+default, or ``osqp``), both warm-started from the previous solution shifted by one stage; and
+``rti``, the real-time iteration (Diehl, Bock and Schloeder 2005): a Gauss-Newton SQP on the same
+multiple-shooting NLP, ``iterations`` per step (1: the RTI scheme) from the previous solution
+shifted by one stage, a cold start iterated to convergence. Each iteration linearises the RK4
+step at every node -- ``F``, and its exact Jacobian by the chain rule through the four RK4 stages
+from the analysis model's compiled ``dynamics`` and ``dynamics_jacobian`` mapped over the horizon
+-- and solves the resulting QP (the cost is already least squares and the limits linear, so only
+the dynamics are linearised) condensed onto the inputs with DAQP
+(:class:`~spherectl.mpc_condensed.CondensedQp`, prestabilised by the LQR gain). Converged, it
+equals IPOPT's solution (1e-5 N m, tested); one iteration a step costs 3.3 ms median at horizon
+20 against IPOPT's 347 ms (``benchmarks/bench_mpc.py``). Its slacks are one per limit, as the
+condensed linear route's. A
 solve that does not converge (status not ``Solve_Succeeded`` / ``Solve_Succeeded``-like) falls
 back to the saturated LQR and is recorded, as in the linear MPC.
 """

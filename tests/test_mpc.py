@@ -143,11 +143,13 @@ def test_unreachable_state_limit_stays_feasible_and_is_recorded(schedule, model)
     assert mpc.log.statistics()["steps_with_state_slack"] >= 1
 
 
-def test_fallback_on_solver_failure_and_loop_continues(schedule, model):
-    # an iteration limit the solver cannot meet: every step falls back to the saturated LQR, is
+@pytest.mark.parametrize("route,solver", [("condensed", "daqp"), ("osqp_direct", "osqp")])
+def test_fallback_on_solver_failure_and_loop_continues(schedule, model, route, solver):
+    # an iteration limit the solver cannot meet (DAQP from a cold start needs one iteration per
+    # slack bound at zero, OSQP's ADMM far more): every step falls back to the saturated LQR, is
     # recorded with its reason, and the loop goes on
     limits = MpcLimits(10.0, 10.0, tilt_deg=12.0)
-    mpc = LinearMpc(schedule, model, limits, horizon=10, max_iter=1)
+    mpc = LinearMpc(schedule, model, limits, horizon=10, max_iter=1, route=route, solver=solver)
     x0 = _state(model, speed=2.0, lean_deg=3.0)
     lqr = sc.ScheduledLqr(schedule.table(), model)
     u = mpc(0.0, x0, sc.Reference(2.0, 0.0))
@@ -239,7 +241,7 @@ def test_saturated_speed_step_integrates_like_the_lqr(schedule, model):
     from spherectl.verification import run_scenario_named
 
     torque_only = MpcLimits(10.0, 10.0)
-    mpc = LinearMpc(schedule, model, torque_only, horizon=10, route="osqp_direct")
+    mpc = LinearMpc(schedule, model, torque_only, horizon=10, route="osqp_direct", solver="osqp")
     lqr = sc.ScheduledLqr(schedule.table().replace(limits=(10.0, 10.0)), model)
     runs = {}
     for name, controller in (("mpc", mpc), ("lqr", lqr)):
