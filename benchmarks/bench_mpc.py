@@ -4,7 +4,8 @@
 
 Linear MPC, horizon 30, 10 states, 2 inputs, 50 Hz, limits of controllers/mpc_cruise.toml, on the
 cruise-from-a-5-degree-lean case at 3 m/s followed by a 90 degree heading step (the tilt limit
-binds): the condensed route (states eliminated, DAQP), the direct OSQP route (cvxpy's compiled
+binds): the condensed route (states eliminated, DAQP, with the design file's 30-stage
+constraint tail), the direct OSQP route (cvxpy's compiled
 data, in-place updates), the cvxpy DPP problem re-solved with warm start (OSQP, and Clarabel), and
 the same cvxpy problem rebuilt every step (baseline). Nonlinear MPC, horizon 20: IPOPT (baseline),
 CasADi's SQP (qrqp) and the real-time iteration (Gauss-Newton SQP, one condensed DAQP QP a step).
@@ -52,7 +53,8 @@ def main() -> None:
     cases = [("condensed", "daqp", args.duration), ("osqp_direct", "osqp", args.duration), ("cvxpy", "osqp", args.duration),
              ("cvxpy", "clarabel", args.duration), ("cvxpy_rebuild", "osqp", min(args.duration, 1.0))]
     for route, solver, dur in cases:
-        mpc = sc.LinearMpc(schedule, model, cfg.limits, horizon=30, route=route, solver=solver)
+        tail = cfg.constraint_tail if route == "condensed" else 0  # the design file's constraint tail
+        mpc = sc.LinearMpc(schedule, model, cfg.limits, horizon=30, route=route, solver=solver, constraint_tail=tail)
         results["linear"][f"{route}/{solver}"] = r = run(mpc, params, model, dur)
         print(f"linear {route}/{solver}: median {1e3 * r['median_s']:.2f} ms, p95 {1e3 * r['p95_s']:.2f} ms, "
               f"max {1e3 * r['max_s']:.1f} ms, over period {100 * r['share_over_sample_period']:.1f} %, "

@@ -668,13 +668,19 @@ class LinearMpc(_MpcBase):
 
     def __init__(self, schedule: GainSchedule, model: SphereModel, limits: MpcLimits, *, horizon: int = 30,
                  route: str = "condensed", solver: str = "daqp", eps: float = 1e-4, max_iter: int = 4000,
-                 solver_options: dict | None = None):
+                 solver_options: dict | None = None, constraint_tail: int = 0):
         if route not in ROUTES:
             raise ParameterError(f"route = {route!r} is not one of {', '.join(ROUTES)}{did_you_mean(str(route), ROUTES)}")
         if solver not in SOLVERS:
             raise ParameterError(f"solver = {solver!r} is not one of {', '.join(SOLVERS)}"
                                  f"{did_you_mean(str(solver), SOLVERS)}")
         check_route_solver(route, solver)
+        if isinstance(constraint_tail, bool) or not isinstance(constraint_tail, (int, np.integer)) \
+                or not 0 <= constraint_tail <= 500:
+            raise ParameterError(f"constraint_tail = {constraint_tail!r} must be an integer number of stages in [0, 500]")
+        if constraint_tail and route != "condensed":
+            raise ParameterError(f"constraint_tail = {constraint_tail} needs route 'condensed' (route = {route!r})")
+        self.constraint_tail = int(constraint_tail)
         if not (isinstance(eps, (int, float)) and math.isfinite(eps) and eps > 0):
             raise ParameterError(f"eps = {eps!r} must be a finite number > 0")
         if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
@@ -770,7 +776,7 @@ class LinearMpc(_MpcBase):
             if self._osqp is None:
                 from .mpc_condensed import CondensedQp
 
-                self._osqp = CondensedQp(self, self.solver, iter_limit=self.max_iter)
+                self._osqp = CondensedQp(self, self.solver, iter_limit=self.max_iter, tail=self.constraint_tail)
             return self._osqp.solve(values, u_lqr)
         problem, par, x, v = self._build() if self.route == "cvxpy_rebuild" else self._problem
         if self.route == "osqp_direct":

@@ -16,10 +16,22 @@ weighted stage, input, heading and terminal residuals) and every limit a dense r
 solution up to the solvers' tolerances: tested); only its variables differ. Prestabilising keeps
 ``G`` well conditioned over the horizon (``Acl`` is stable where ``Ad`` is not).
 
-The dense QP (150 variables, about 300 rows at horizon 30 with three softened limits) is handed to
-a CasADi ``conic`` -- DAQP (a dual active-set solver written for MPC; default) or qpOASES -- through
-one :class:`casadi.Function` built once. An active-set method finishes in a handful of iterations
-when few limits are active, and the condensing itself is a few BLAS calls.
+The dense QP (63 variables -- 60 input corrections, one slack per softened limit, the largest
+violation over the horizon -- and about 300 rows at horizon 30) goes to DAQP, a dual active-set
+solver written for MPC, through its own Python binding (numpy arrays in place: CasADi's DAQP
+plugin needs ~1 ms only to convert the dense matrices), warm-started from the previous step's
+multipliers: one to a few active-set changes a step; the condensing is a few BLAS calls.
+
+**Constraint tail.** The terminal cost ``x' P x`` is the LQR's cost-to-go *without* limits: a short
+horizon may steer into states from which the LQR, after the horizon, would need more tilt than the
+stop allows -- invisible to the prediction. With ``tail = T`` the softened state limits are also
+imposed on ``T`` further stages along which the LQR alone acts (``v = 0``: ``x[N+j] = Acl^j x[N]``,
+the last stage's model), the constraint-admissibility idea of dual-mode MPC (Gilbert and Tan
+1991; Mayne et al. 2000). It adds rows, no variables, and no cost: with no limit active the
+solution is still the LQR's. Measured on an unforeseen yaw-rate reversal at 2 m/s (+-15 deg/s,
+the operating tilt jumping from +8.2 to -8.2 deg against a 12 deg stop): horizon 30 alone
+oscillates at the stop and falls (lean 33.5 deg within 16 s), with a 30-stage tail it holds the
+lean within 2.7 deg (``tests/test_mpc.py``); a 15-stage tail does not suffice.
 """
 
 from __future__ import annotations
@@ -45,14 +57,18 @@ class CondensedQp:
         One of :data:`CONDENSED_SOLVERS`.
     iter_limit : int, optional
         DAQP's iteration limit (its default when None); a step that reaches it is not solved.
+    tail : int
+        Constraint-tail stages, >= 0 (module docstring): the softened state limits are also imposed
+        on ``tail`` stages after the horizon, along which the LQR alone acts.
     """
 
-    def __init__(self, mpc, solver: str = "daqp", iter_limit: int | None = None):
+    def __init__(self, mpc, solver: str = "daqp", iter_limit: int | None = None, tail: int = 0):
         from .mpc import _I, _NU, _NX
 
         if solver not in CONDENSED_SOLVERS:
             raise ValueError(f"solver = {solver!r} is not one of {', '.join(CONDENSED_SOLVERS)}")
         self.mpc, self.solver_name = mpc, solver
+        self.tail = int(tail)
         self.settings = {} if iter_limit is None else {"iter_limit": int(iter_limit)}
         n, lim = mpc.horizon, mpc.limits
         self.n, self.nx, self.nu = n, _NX, _NU
@@ -66,13 +82,22 @@ class CondensedQp:
                 self.soft.append((name, _I[name], lim.state_penalty_linear, lim.state_penalty_quadratic))
         if math.isfinite(lim.lean_deg):
             self.soft.append(("lean", _I["lean"], lim.lean_penalty_linear, lim.lean_penalty_quadratic))
-        self.ns = len(self.soft)  # variables z = [s (ns), V (nu N)]: the slacks first, DAQP's simple bounds
+        # variables z = [s (ns), V (nu N)], the slacks first (DAQP's simple bounds): one per softened
+        # limit over the horizon, and with a tail one more per limit over the tail -- its own, so that
+        # a tail the LQR cannot keep within a limit does not relax that limit inside the horizon (a
+        # shared slack let the pendulum swing to 50 deg in torque_limit_acceleration, measured)
+        ns_h = len(self.soft)
+        self.ns = ns_h * (2 if self.tail else 1)
         self.nv = _NU * n
         self.nz = self.ns + self.nv
-        # a violation s at every stage costs what the per-stage L1 + L2 penalty of the sparse route charges
-        self.h_slack = np.array([2.0 * n * q for *_, q in self.soft])
-        self.g_slack = np.array([n * lin for *_, lin, _ in self.soft])
-        self.state_slacks = [b for b, (name, *_) in enumerate(self.soft) if name != "lean"]
+        # a violation s at every stage of the horizon costs what the per-stage L1 + L2 penalty of the
+        # sparse route charges; the tail's slack costs one stage's penalty, so that a tail the LQR
+        # cannot keep within a limit (from rest, the LQR alone would swing the pendulum to 58 deg)
+        # never buys its way out with a violation inside the horizon
+        stages = [n] + ([1] if self.tail else [])
+        self.h_slack = np.array([2.0 * m * q for m in stages for *_, q in self.soft])
+        self.g_slack = np.array([m * lin for m in stages for *_, lin, _ in self.soft])
+        self.state_slacks = [b for b, (name, *_) in enumerate(self.soft) if name != "lean"]  # the horizon's
         self.lam = None
 
     # ------------------------------------------------------------------ condensing
@@ -141,18 +166,40 @@ class CondensedQp:
             rows.append(ext(d))
             lo.append(-self.rate[j] - off)
             hi.append(self.rate[j] - off)
+        gt, x0t = self._tail(acl, g[n], x0[n], values["c"][:, -1])
+        ns_h = len(self.soft)
         for block, (name, idx, *_) in enumerate(self.soft):
-            gs = g[1:, idx, :]  # stages 1..n
-            off = x0[1:, idx]
-            eye = np.zeros((n, ns))
-            eye[:, block] = 1.0
+            gs = np.vstack([g[1:, idx, :], gt[:, idx, :]])  # stages 1..n, then the LQR tail
+            off = np.concatenate([x0[1:, idx], x0t[:, idx]])
+            m_rows = len(off)
+            eye = np.zeros((m_rows, ns))
+            eye[:n, block] = 1.0
+            if self.tail:
+                eye[n:, ns_h + block] = 1.0  # the tail's own slack
+            lo_b, hi_b = values[f"{name}_lo"], values[f"{name}_hi"]
+            if self.tail:  # the tail keeps the last stage's bound
+                lo_b = np.concatenate([lo_b, np.full(self.tail, lo_b[-1])])
+                hi_b = np.concatenate([hi_b, np.full(self.tail, hi_b[-1])])
             rows.append(np.hstack([-eye, gs]))  # x - s <= hi
-            lo.append(np.full(n, -np.inf))
-            hi.append(values[f"{name}_hi"] - off)
+            lo.append(np.full(m_rows, -np.inf))
+            hi.append(hi_b - off)
             rows.append(np.hstack([eye, gs]))  # x + s >= lo
-            lo.append(values[f"{name}_lo"] - off)
-            hi.append(np.full(n, np.inf))
+            lo.append(lo_b - off)
+            hi.append(np.full(m_rows, np.inf))
         return hmat, gvec, np.vstack(rows), np.concatenate(lo), np.concatenate(hi)
+
+    def _tail(self, acl, g_n, x0_n, c_last):
+        """The constraint tail: ``tail`` further stages under the LQR alone (``v = 0``, the last
+        stage's model and offset), as ``(G (tail, nx, nu N), X0 (tail, nx))``."""
+        t = self.tail
+        a = acl if acl.ndim == 2 else acl[-1]
+        gt = np.empty((t, self.nx, g_n.shape[1]))
+        xt = np.empty((t, self.nx))
+        gk, xk = g_n, x0_n
+        for j in range(t):
+            gk, xk = a @ gk, a @ xk + c_last
+            gt[j], xt[j] = gk, xk
+        return gt, xt
 
     # ------------------------------------------------------------------ solve
     def solve_qp(self, values):

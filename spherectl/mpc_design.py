@@ -81,6 +81,9 @@ class MpcConfig:
         Linear: a route of :data:`~spherectl.mpc.ROUTES` and a solver of :data:`~spherectl.mpc.SOLVERS`;
         nonlinear: ``solver`` one of :data:`~spherectl.nmpc.NLP_SOLVERS` (``route`` unused).
     description : str
+    constraint_tail : int
+        Linear, condensed route: stages after the horizon on which the softened state limits are
+        also imposed, the LQR alone acting there (:mod:`spherectl.mpc_condensed`), >= 0.
     scenarios : tuple of str
         LQR-issue scenarios to verify with.
     limit_scenarios : tuple of str
@@ -96,6 +99,7 @@ class MpcConfig:
     route: str = "condensed"
     solver: str = "daqp"
     description: str = ""
+    constraint_tail: int = 0
     scenarios: tuple[str, ...] = ("cruise_lean", "heading_step")
     limit_scenarios: tuple[str, ...] = LIMIT_SCENARIOS
 
@@ -116,6 +120,12 @@ class MpcConfig:
                                  f"{self.kind!r}{did_you_mean(str(self.solver), allowed)}")
         if self.kind == "linear":
             check_route_solver(self.route, self.solver)
+        if isinstance(self.constraint_tail, bool) or not isinstance(self.constraint_tail, int) \
+                or not 0 <= self.constraint_tail <= 500:
+            raise ParameterError(f"constraint_tail = {self.constraint_tail!r} must be an integer number of stages in "
+                                 "[0, 500]")
+        if self.constraint_tail and not (self.kind == "linear" and self.route == "condensed"):
+            raise ParameterError(f"constraint_tail = {self.constraint_tail} needs kind 'linear' with route 'condensed'")
         for name in self.scenarios:
             if name not in SCENARIOS:
                 raise ParameterError(f"scenario {name!r} is not one of {', '.join(SCENARIOS)}"
@@ -132,7 +142,8 @@ class MpcConfig:
         """Plain dict (for ``design.json``)."""
         return {"name": self.name, "kind": self.kind, "lqr_file": str(self.lqr_file), "sample_rate": self.sample_rate,
                 "horizon": self.horizon, "route": self.route if self.kind == "linear" else None,
-                "solver": self.solver, "description": self.description, "limits": self.limits.to_dict(),
+                "solver": self.solver, "constraint_tail": self.constraint_tail, "description": self.description,
+                "limits": self.limits.to_dict(),
                 "scenarios": list(self.scenarios), "limit_scenarios": list(self.limit_scenarios)}
 
 
@@ -152,7 +163,7 @@ def _config_from_mapping(data: Mapping[str, Any], path: Path) -> MpcConfig:
     if "design" not in data or "limits" not in data:
         raise ParameterError(f"{src} needs the tables [design] and [limits]")
     design = dict(data["design"])
-    names = ("name", "kind", "lqr_file", "sample_rate", "horizon", "route", "solver", "description")
+    names = ("name", "kind", "lqr_file", "sample_rate", "horizon", "route", "solver", "constraint_tail", "description")
     for key in design:
         if key not in names:
             raise ParameterError(f"{src}: [design] {key!r} is not a setting{did_you_mean(key, names)}; settings: "
@@ -185,7 +196,7 @@ def design_mpc(params: RobotParams, config: MpcConfig) -> tuple[GainSchedule, Co
     model = build_model(ModelSpec(chart="simulation", drive="torque", tilt="torque"))
     if config.kind == "linear":
         ctrl = LinearMpc(schedule, model, config.limits, horizon=config.horizon, route=config.route,
-                         solver=config.solver)
+                         solver=config.solver, constraint_tail=config.constraint_tail)
     else:
         ctrl = NonlinearMpc(schedule, model, config.limits, horizon=config.horizon, solver=config.solver)
     return schedule, ctrl

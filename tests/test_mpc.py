@@ -31,9 +31,10 @@ def _state(model, **kw):
     return sc.InitialCondition(**kw).state(model, sc.preset())
 
 
-@pytest.mark.parametrize("route,solver", [("osqp_direct", "osqp"), ("cvxpy", "clarabel"), ("condensed", "daqp")])
+@pytest.mark.parametrize("route,solver,tail", [("osqp_direct", "osqp", 0), ("cvxpy", "clarabel", 0),
+                                               ("condensed", "daqp", 0), ("condensed", "daqp", 30)])
 @pytest.mark.parametrize("yaw_rate", [0.0, 0.3])
-def test_unconstrained_mpc_reproduces_the_lqr(schedule, model, route, solver, yaw_rate):
+def test_unconstrained_mpc_reproduces_the_lqr(schedule, model, route, solver, tail, yaw_rate):
     # Bellman: with the DARE solution P as terminal cost the finite-horizon optimum is u = -K x at
     # every stage, for any horizon; at a grid speed Ad, Bd, P and K are the grid design's exactly.
     # Tolerance 1e-4 N m: the solvers' tolerance (eps 1e-8) on torques of a few N m. In a turn
@@ -45,7 +46,7 @@ def test_unconstrained_mpc_reproduces_the_lqr(schedule, model, route, solver, ya
     for x0 in (_state(model, speed=3.0, lean_deg=2.0), _state(model, speed=3.0, lean_deg=-1.0, tilt_deg=3.0)):
         for horizon in (3, 12):
             mpc = LinearMpc(schedule, model, FREE, horizon=horizon, route=route, solver=solver, eps=1e-8,
-                            max_iter=20000)
+                            max_iter=20000, constraint_tail=tail)
             lqr.reset()
             u_lqr = lqr(0.0, x0, ref)
             u_mpc = mpc(0.0, x0, ref)
@@ -202,6 +203,10 @@ def test_errors(schedule, model):
         LinearMpc(schedule, model, FREE, route="osqp_direct", solver="clarabel")
     with pytest.raises(sc.ParameterError, match="solver = 'osqp' is not allowed with route 'condensed': it takes daqp"):
         LinearMpc(schedule, model, FREE, route="condensed", solver="osqp")
+    with pytest.raises(sc.ParameterError, match="constraint_tail = 5 needs route 'condensed'"):
+        LinearMpc(schedule, model, FREE, route="cvxpy", solver="osqp", constraint_tail=5)
+    with pytest.raises(sc.ParameterError, match=r"constraint_tail = -1 must be an integer number of stages"):
+        LinearMpc(schedule, model, FREE, constraint_tail=-1)
     with pytest.raises(sc.ParameterError, match=r"horizon = 0 must be an integer"):
         LinearMpc(schedule, model, FREE, horizon=0)
     with pytest.raises(sc.ParameterError, match="simulation chart with torque drive and tilt"):
@@ -290,3 +295,50 @@ def test_pitch_limited_speed_step_does_not_wind_up(schedule, model):
     assert np.degrees(np.max(np.abs(traj.signal("pendulum_pitch")))) > 28.0  # the pitch limit did bind
     assert abs(out.metrics["step_1_to_3"]["steady_state_error"]) < 0.015
     assert out.metrics["step_1_to_3"]["overshoot_pct"] < 15.0
+
+
+def test_constraint_tail_keeps_an_unforeseen_turn_reversal_upright(schedule, model):
+    """At 2 m/s the turn's yaw rate reverses from +15 to -15 deg/s without warning: the operating
+    tilt jumps from +8.2 to -8.2 deg against a 12 deg stop. The horizon-30 MPC alone, pinned at the
+    stop, believes the LQR after its horizon will finish the job beyond the stop; it oscillates
+    with growing lean and loses the tilt limit (measured: lean 33.5 deg, tilt 51.7 deg within 16 s).
+    Imposing the limits on 30 more stages of the LQR's own continuation (the constraint tail) makes
+    it steer to states from which the LQR can keep them: lean 2.7 deg, tilt within its limit."""
+    from spherectl.mpc_design import limit_violations
+
+    lim = load_mpc_config("controllers/mpc_cruise.toml").limits
+    rate = 2 * math.pi / 24
+
+    def ref(t):
+        return sc.Reference(2.0, rate * t, rate) if t < 4.0 else sc.Reference(2.0, rate * (8.0 - t), -rate)
+
+    sim = sc.Simulator(model, sc.preset(), options=sc.SimulationOptions(lean_limit_deg=60.0, output_step=0.01))
+    x0 = _state(model, speed=2.0)
+    runs = {}
+    for tail in (0, 30):
+        mpc = LinearMpc(schedule, model, lim, horizon=30, constraint_tail=tail)
+        traj = sim.run(x0, 20.0, mpc, reference=ref)
+        runs[tail] = (traj, limit_violations(traj, lim, mpc.sample_time), mpc)
+    traj, m, mpc = runs[0]
+    assert np.degrees(np.max(np.abs(traj.signal("lean")))) > 20.0 and not m["hard_limits_honoured"]
+    assert not mpc.log.fallbacks  # the MPC's own doing, not the fallback LQR's
+    traj, m, mpc = runs[30]
+    assert traj.status == "completed" and m["hard_limits_honoured"], m["violations"]
+    assert np.degrees(np.max(np.abs(traj.signal("lean")))) < 5.0
+    assert not mpc.log.fallbacks
+
+
+def test_constraint_tail_does_not_relax_the_horizon(schedule, model):
+    """From rest to 5 m/s: the LQR alone would swing the pendulum to 58 deg, so the tail's pitch limit
+    cannot be met. The tail has its own slack at one stage's weight; a slack shared with the horizon
+    let the in-horizon limit go as well (pendulum at 54 deg, measured). The hard limits must hold."""
+    from spherectl.mpc_design import _run_one, design_mpc
+
+    cfg = load_mpc_config("controllers/mpc_cruise.toml")
+    lim = cfg.limits
+    full, _ = design_mpc(sc.preset(), cfg)  # the design's grid reaches 6 m/s
+    mpc = LinearMpc(full, model, lim, horizon=30, constraint_tail=30)
+    m = _run_one(mpc, sc.preset(), "torque_limit_acceleration", lim)[0]  # (metrics, trajectory)
+    assert m["status"] == "completed" and m["hard_limits_honoured"], m["violations"]
+    assert 25.0 < m["peak_pendulum_pitch_deg"] < 30.0  # pressed against its limit, not past it
+    assert mpc.log.statistics()["fallbacks"] == 0
