@@ -74,8 +74,10 @@ heading gain does (the heading is uncontrollable at standstill).
 eliminated, the dense QP in the input corrections solved by DAQP, warm-started from the last
 multipliers (:mod:`spherectl.mpc_condensed`; the tilt, pitch and lean slacks are one per limit,
 the largest violation over the horizon, weighted ``N`` times the per-stage weights: equal to the
-other routes' solution whenever the tightened limits are reachable, tested; the default of
-``controllers/mpc_cruise.toml``: median 1.2 ms, p95 1.6 ms at horizon 30 with limits binding,
+other routes' solution whenever the tightened limits are reachable, tested; optionally a
+*constraint tail*, ``constraint_tail`` stages after the horizon on which the state limits are
+imposed along the LQR's own continuation; the default, with a 30-stage tail in
+``controllers/mpc_cruise.toml``: median 1.5 ms, p95 1.7 ms at horizon 30 with limits binding,
 ``benchmarks/bench_mpc.py``); ``cvxpy`` -- the problem is written once in cvxpy with
 parameters (DPP), compiled once and re-solved with warm start (``solver`` OSQP or Clarabel);
 ``osqp_direct`` -- the problem data cvxpy compiled (its parameter-to-data map) applied to the new
@@ -647,6 +649,9 @@ class LinearMpc(_MpcBase):
         Iteration limit of the solver, >= 1 (OSQP: ADMM iterations; DAQP: active-set changes).
     solver_options : dict, optional
         Further settings passed to the solver as they are (e.g. OSQP's ``rho``, ``scaling``).
+    constraint_tail : int
+        Route ``condensed`` only: stages in [0, 500] after the horizon on which the tilt, pitch and
+        lean limits are also imposed, the LQR alone acting there (:mod:`spherectl.mpc_condensed`).
 
     Attributes
     ----------
