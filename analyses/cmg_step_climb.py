@@ -14,7 +14,6 @@ climb, and ``climb_130mm.gif``. Headless (Agg, PillowWriter); public API only.
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
 
 import matplotlib

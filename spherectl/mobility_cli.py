@@ -104,7 +104,7 @@ def mobility_report(params: RobotParams, *, cmg: CMGPair | None = None, steps=(0
     if len(steps) == 0:
         raise ParameterError("steps = [] : give at least one step height for the CMG climbs")
     limits = mobility_limits(params)
-    r, x = params.shell_radius, params.com_displacement
+    r = params.shell_radius
     tolerance = 5e-4 if quick else 2e-5
     h_max = limits.max_step
     below = simulate_step_climb(params, StepClimbSetup(step_height=0.98 * h_max), samples_per_second=50.0)

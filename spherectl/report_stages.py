@@ -258,7 +258,7 @@ def mpc_stage(params: RobotParams, settings, progress) -> StageOutput:
 
     progress.total(3 + len(settings.scenarios))
     try:
-        mpc_module = importlib.import_module("spherectl.mpc")
+        importlib.import_module("spherectl.mpc")
     except ImportError as exc:
         raise ImportError(f"spherectl.mpc is not importable ({exc}): the MPC (issue 6) is not in this "
                           "installation, so there is no MPC to design or verify") from None
