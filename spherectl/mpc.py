@@ -694,7 +694,7 @@ class LinearMpc(_MpcBase):
         self.solver_options = dict(solver_options or {})
         super().__init__(schedule, model, limits, horizon)
         self._problem = self._build() if route in ("cvxpy", "osqp_direct") else None
-        self._osqp = None
+        self._direct = self._condensed = None
 
     # ------------------------------------------------------------------ problem
     def _build(self):
@@ -749,8 +749,8 @@ class LinearMpc(_MpcBase):
         return problem, par, x, v
 
     def _reset_solver(self) -> None:
-        self._osqp = None
-        self._warm = None
+        """Forget the solver objects (and with them the warm start): rebuilt on the next step."""
+        self._direct = self._condensed = None
 
     def _parameter_values(self, speed, dev, x0, u0, xref, uref, c, u_prev) -> dict:
         """Numeric values of every problem parameter, by name."""
@@ -778,11 +778,11 @@ class LinearMpc(_MpcBase):
         values = self._parameter_values(speed, dev, x0, u0, xref, uref, c, u_prev)
         u_lqr = u0 - values["K"] @ dev  # u[0] = u0 - K x[0] + v[0]
         if self.route == "condensed":
-            if self._osqp is None:
+            if self._condensed is None:
                 from .mpc_condensed import CondensedQp
 
-                self._osqp = CondensedQp(self, self.solver, iter_limit=self.max_iter, tail=self.constraint_tail)
-            return self._osqp.solve(values, u_lqr)
+                self._condensed = CondensedQp(self, self.solver, iter_limit=self.max_iter, tail=self.constraint_tail)
+            return self._condensed.solve(values, u_lqr)
         problem, par, x, v = self._build() if self.route == "cvxpy_rebuild" else self._problem
         if self.route == "osqp_direct":
             return self._solve_direct(problem, par, v, values, u_lqr)
@@ -808,9 +808,8 @@ class LinearMpc(_MpcBase):
 
     def _solve_direct(self, problem, par, v, values, u_lqr):
         """cvxpy's compiled parameter-to-data map applied to the new parameters, OSQP updated in place."""
-        if self._osqp is None:
+        if self._direct is None:
             self._direct = _DirectOsqp(problem, par, v, values, self)
-            self._osqp = self._direct.solver
         return self._direct.solve(values, u_lqr)
 
 

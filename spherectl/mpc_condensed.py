@@ -40,6 +40,8 @@ import math
 
 import numpy as np
 
+from .exceptions import ParameterError
+
 __all__ = ["CONDENSED_SOLVERS", "CondensedQp"]
 
 CONDENSED_SOLVERS: tuple[str, ...] = ("daqp",)
@@ -66,7 +68,7 @@ class CondensedQp:
         from .mpc import _I, _NU, _NX
 
         if solver not in CONDENSED_SOLVERS:
-            raise ValueError(f"solver = {solver!r} is not one of {', '.join(CONDENSED_SOLVERS)}")
+            raise ParameterError(f"solver = {solver!r} is not one of {', '.join(CONDENSED_SOLVERS)}")
         self.mpc, self.solver_name = mpc, solver
         self.tail = int(tail)
         self.settings = {} if iter_limit is None else {"iter_limit": int(iter_limit)}

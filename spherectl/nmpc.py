@@ -49,7 +49,7 @@ import numpy as np
 from .exceptions import ParameterError, did_you_mean
 from .lqr import DESIGN_STATES
 from .model import ModelSpec, SphereModel, build_model
-from .mpc import MpcLimits, _MpcBase
+from .mpc import MpcLimits, _MpcBase, _sqrt_psd
 from .schedule import GainSchedule
 
 __all__ = ["NLP_SOLVERS", "NonlinearMpc"]
@@ -342,7 +342,7 @@ class NonlinearMpc(_MpcBase):
         eye = np.broadcast_to(np.hstack([np.eye(nz), np.zeros((nz, _NU))]), (n, nz, nz + _NU))
         ks, dks = [], []
         xs, dxs = x, eye
-        for stage, w in enumerate((0.5, 0.5, 1.0, None)):
+        for w in (0.5, 0.5, 1.0, None):  # the RK4 stages' step fractions (None: the last)
             k, jz, ju = self._rates(xs, u)
             dk = jz @ dxs
             dk[:, :, nz:] += ju
@@ -379,8 +379,6 @@ class NonlinearMpc(_MpcBase):
         vref = (self.table.shell_radius * x0[_I["axle_rate"]]) - c[_I["speed_error_integral"], :] / ts
         ad, bd, p_term, hw = self.models.at(speed)
         k = self.table.gain(speed)
-        from .mpc import _sqrt_psd
-
         lp = _sqrt_psd(p_term)
         w = hw * self._wh
         if self._warm is None:
