@@ -60,6 +60,7 @@ from .controller import Controller
 from .exceptions import ParameterError
 from .initial import InitialCondition
 from .model import ModelSpec, SphereModel, build_model
+from .mpc import previewed
 from .params import RobotParams
 from .schedule import Reference
 from .simulate import SimulationOptions, Simulator
@@ -376,8 +377,7 @@ def _figure_eight(controller, params, *, speed=2.0, loop_time=24.0, rms_deg=5.0,
         h, w = heading(t)
         return Reference(speed, h, w)
 
-    from .mpc import previewed  # a planned path: the reference with its preview (module docstring)
-
+    # a planned path: handed over with its preview (module docstring)
     traj = _simulate(controller, params, InitialCondition(speed=speed), duration, previewed(reference))
     s = traj.signals
     ref = np.array([heading(t)[0] for t in traj.t])
