@@ -14,6 +14,12 @@ def thesis() -> sc.RobotParams:
     return sc.preset("thesis")
 
 
+@pytest.fixture(scope="session")
+def model() -> sc.SphereModel:
+    """The simulation-chart model with torque drive and tilt (what the controllers run on)."""
+    return sc.build_model(sc.ModelSpec(chart="simulation"))
+
+
 def random_physical_state(rng: np.random.Generator, *, rate: float = 3.0) -> sc.PhysicalState:
     """A random chart-free state whose analysis (lean) and thesis (ZYX theta) angles stay more
     than 15 degrees from their singularities."""

@@ -22,11 +22,6 @@ def schedule():
     return sc.design_schedule(sc.preset(), cfg)
 
 
-@pytest.fixture(scope="module")
-def model():
-    return sc.build_model(sc.ModelSpec(chart="simulation"))
-
-
 def _state(model, **kw):
     return sc.InitialCondition(**kw).state(model, sc.preset())
 

@@ -19,11 +19,6 @@ def schedule():
     return sc.design_schedule(sc.preset(), cfg)
 
 
-@pytest.fixture(scope="module")
-def model():
-    return sc.build_model(sc.ModelSpec(chart="simulation"))
-
-
 def test_nmpc_agrees_with_linear_mpc_for_small_deviations(schedule, model):
     # 0.2 deg of lean at 3 m/s: the nonlinear prediction differs from the linear one to second
     # order in the deviation, so the first torques agree to a small fraction of their size;

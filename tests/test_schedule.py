@@ -22,11 +22,6 @@ def schedule():
     return sc.design_schedule(sc.preset(), sc.load_lqr_config(CONFIG))
 
 
-@pytest.fixture(scope="module")
-def model():
-    return sc.build_model(sc.ModelSpec(chart="simulation"))
-
-
 def test_frozen_speed_closed_loop_stable_on_grid_and_midpoints(schedule):
     checks = schedule.stability()
     speeds = schedule.speeds
