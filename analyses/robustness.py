@@ -6,7 +6,7 @@ drawn together); the controller is designed once for the nominal robot and verif
 sampled plant:
 
 1. the gain-scheduled LQR of ``controllers/lqr_cruise.toml`` on the verification scenarios of
-   :mod:`spherectl.verification` (default ``cruise_lean`` and ``push``: the open-loop
+   :mod:`spherectl.control.verification` (default ``cruise_lean`` and ``push``: the open-loop
    nutation case and sideways impulses while cruising);
 2. the simple ``SpeedHoldPD`` baseline (task ``speed_hold``: speed held, lean bounded and
    decaying).
@@ -50,7 +50,7 @@ def main(argv=None) -> dict:
     parser.add_argument("--seed", type=int, default=2024)
     parser.add_argument("--fraction", type=float, default=0.2, help="relative uncertainty (default 0.2: +-20 %%)")
     parser.add_argument("--scenarios", nargs="+", default=["cruise_lean", "push"],
-                        help="verification scenarios of spherectl.verification (default: cruise_lean push)")
+                        help="verification scenarios of spherectl.control.verification (default: cruise_lean push)")
     parser.add_argument("--design", type=Path, default=DESIGN, help="LQR design file")
     parser.add_argument("--mpc-design", type=Path, default=MPC_DESIGN, help="MPC design file")
     parser.add_argument("--controllers", nargs="+", default=["lqr", "speed_hold_pd", "mpc"],

@@ -15,7 +15,7 @@ import os
 from pathlib import Path
 
 import spherectl as sc
-from spherectl.simulate_cli import write_result
+from spherectl.simulation import write_result
 
 
 def _fmt(value) -> str:

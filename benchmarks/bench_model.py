@@ -22,8 +22,8 @@ import casadi as ca
 import numpy as np
 
 import spherectl as sc
-from spherectl.codegen import Evaluator
-from spherectl.crosscheck import build_sympy_route
+from spherectl.model.codegen import Evaluator
+from spherectl.model.crosscheck import build_sympy_route
 
 
 def _median_call_seconds(fn, repeat: int = 7, number: int = 200) -> float:

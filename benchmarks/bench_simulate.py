@@ -31,7 +31,7 @@ import scipy
 from scipy.integrate import solve_ivp
 
 import spherectl as sc
-from spherectl.crosscheck import build_sympy_route
+from spherectl.model.crosscheck import build_sympy_route
 
 DURATION = 10.0
 TOL = 1e-8

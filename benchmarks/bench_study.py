@@ -34,7 +34,7 @@ import time
 from pathlib import Path
 
 import spherectl as sc
-from spherectl.study_run import evaluate_sample, jobs_for
+from spherectl.studies.run import evaluate_sample, jobs_for
 
 CONFIGS = (("inprocess", 1), ("processes", 1), ("processes", 2), ("dask", 1), ("dask", 2))
 
@@ -80,7 +80,7 @@ def main(argv=None) -> dict:
     parser.add_argument("--heavy", type=int, default=60, help="samples of the heavy study")
     args = parser.parse_args(argv)
     results = {"machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
-                           "usable_cpus": sc.backends.default_workers(),
+                           "usable_cpus": sc.studies.backends.default_workers(),
                            "load_average_before": os.getloadavg()}, "studies": {}}
     for kind, n in (("light", args.light), ("heavy", args.heavy)):
         st = study(kind, n)

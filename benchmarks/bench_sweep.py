@@ -25,14 +25,14 @@ import casadi as ca
 import numpy as np
 
 import spherectl as sc
-from spherectl.crosscheck import (
+from spherectl.model.crosscheck import (
     build_sympy_route,
     finite_difference_jacobian,
     route_reduced_jacobian,
     route_state_from_analysis,
 )
-from spherectl.steady import straight_guess
-from spherectl.sweep import _growth, _reduced_jacobians, _straight_batch
+from spherectl.stability.steady import straight_guess
+from spherectl.stability.sweep import _growth, _reduced_jacobians, _straight_batch
 
 
 def _best(fn, repeat=5):
@@ -90,7 +90,7 @@ def main(argv=None) -> dict:
     speeds = np.linspace(0.0, 10.0, 1000)
 
     start = time.perf_counter()
-    from spherectl.batch import batch_model
+    from spherectl.stability.batched import batch_model
 
     batch_model("passive")
     setup = time.perf_counter() - start  # derivation + compilation (or loading the cached library)

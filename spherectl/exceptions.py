@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import difflib
 
-__all__ = ["ParameterError", "ModelSpecError", "SimulationError", "did_you_mean"]
+__all__ = ["ParameterError", "ModelSpecError", "SimulationError", "SteadyMotionError", "NotAnEquilibriumError",
+           "ScenarioError", "StudyError", "CompilerNotFoundError", "did_you_mean"]
 
 
 class ParameterError(ValueError):
@@ -17,6 +18,26 @@ class ModelSpecError(ValueError):
 
 class SimulationError(RuntimeError):
     """The integrator failed; the message says where and why."""
+
+
+class SteadyMotionError(ParameterError):
+    """The requested steady motion does not exist (or could not be found); the message says why."""
+
+
+class NotAnEquilibriumError(ParameterError):
+    """Steady rolling is not an equilibrium of the reduced state for these parameters."""
+
+
+class ScenarioError(ParameterError):
+    """A scenario file or name is wrong: the message names the key, the value and the fix."""
+
+
+class StudyError(ParameterError):
+    """A study file, or a study's output folder, is wrong: the message names the key and the fix."""
+
+
+class CompilerNotFoundError(RuntimeError):
+    """No C compiler was found (set ``CC`` or install gcc/clang)."""
 
 
 def did_you_mean(word: str, choices) -> str:

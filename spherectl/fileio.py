@@ -6,7 +6,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-__all__ = ["atomic_write_bytes", "atomic_write_text", "read_toml", "to_jsonable"]
+__all__ = ["atomic_write_bytes", "atomic_write_text", "read_toml", "to_jsonable", "flatten"]
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
@@ -61,3 +61,12 @@ def to_jsonable(value):
     if isinstance(value, Path):
         return str(value)
     return value
+
+
+def flatten(mapping: dict, prefix: str = ""):
+    """Yield ``(dotted key, value)`` for every leaf of the nested dict *mapping*."""
+    for key, value in mapping.items():
+        if isinstance(value, dict):
+            yield from flatten(value, f"{prefix}{key}.")
+        else:
+            yield f"{prefix}{key}", value

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import spherectl as sc
-from spherectl.rotations import np_quat_to_matrix
+from spherectl.model.rotations import np_quat_to_matrix
 
 
 @pytest.fixture
@@ -23,7 +23,7 @@ def model() -> sc.SphereModel:
 def random_physical_state(rng: np.random.Generator, *, rate: float = 3.0) -> sc.PhysicalState:
     """A random chart-free state whose analysis (lean) and thesis (ZYX theta) angles stay more
     than 15 degrees from their singularities."""
-    from spherectl.rotations import np_euler_zxy, np_euler_zyx
+    from spherectl.model.rotations import np_euler_zxy, np_euler_zyx
 
     while True:
         rot = np_quat_to_matrix(rng.normal(size=4))

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import spherectl as sc
-from spherectl.codegen import CompilerNotFoundError, Evaluator, compile_model
+from spherectl.model.codegen import CompilerNotFoundError, Evaluator, compile_model
 
 from .conftest import random_physical_state
 

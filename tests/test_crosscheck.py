@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import spherectl as sc
-from spherectl.crosscheck import build_sympy_route, finite_difference_jacobian
+from spherectl.model.crosscheck import build_sympy_route, finite_difference_jacobian
 
 THESIS = np.array([1, 0.25, 0.25, 0.15, 0.25, 15, 0.1, 2, 2, 3, 9.81, 0.1, 0.1, 0.2, 10.0])
 

@@ -10,7 +10,9 @@ import pytest
 
 import spherectl
 
-MODULES = sorted(m.name for m in pkgutil.iter_modules(spherectl.__path__))
+# every module of every subpackage (``__main__`` modules run the command when imported)
+MODULES = sorted(m.name[len("spherectl."):] for m in pkgutil.walk_packages(spherectl.__path__, "spherectl.")
+                 if not m.name.endswith("__main__"))
 
 
 @pytest.mark.parametrize("name", MODULES)

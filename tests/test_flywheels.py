@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import spherectl as sc
-from spherectl.checks import undamped
-from spherectl.integrate import integrate
+from spherectl.simulation.thesis_checks import undamped
+from spherectl.model.integrator import integrate
 
 from .conftest import random_physical_state
 

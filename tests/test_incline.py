@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import spherectl as sc
-from spherectl.incline import hold_on_incline, limit_incline
-from spherectl.integrate import integrate
+from spherectl.model.incline import hold_on_incline, limit_incline
+from spherectl.model.integrator import integrate
 
 from .conftest import random_physical_state
 

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import spherectl as sc
-from spherectl.checks import rocking_frequency, undamped
-from spherectl.integrate import integrate
+from spherectl.simulation.thesis_checks import rocking_frequency, undamped
+from spherectl.model.integrator import integrate
 
 
 def _reduced_xdot(op, tilt_mode, **gains):
@@ -124,7 +124,7 @@ def test_left_and_right_turns_have_identical_spectra(thesis, tilt_mode):
 
 @pytest.mark.parametrize("case", ["straight", "turn"])
 def test_independent_sympy_derivation_agrees(thesis, case):
-    from spherectl.crosscheck import build_sympy_route, route_reduced_jacobian, route_state_from_analysis
+    from spherectl.model.crosscheck import build_sympy_route, route_reduced_jacobian, route_state_from_analysis
 
     route = _route()
     op = sc.straight_rolling(thesis, 2.0) if case == "straight" else sc.steady_turn(thesis, 1.0, tilt=0.2)
@@ -145,7 +145,7 @@ _ROUTE = []
 
 def _route():
     if not _ROUTE:
-        from spherectl.crosscheck import build_sympy_route
+        from spherectl.model.crosscheck import build_sympy_route
 
         _ROUTE.append(build_sympy_route())
     return _ROUTE[0]

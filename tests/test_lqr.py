@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import spherectl as sc
-from spherectl.lqr import DESIGN_STATES, continuous_lqr, discrete_lqr, zoh
+from spherectl.control.lqr import DESIGN_STATES, continuous_lqr, discrete_lqr, zoh
 
 DEV = {"lean_deg": 5, "pendulum_pitch_deg": 5, "tilt_deg": 5, "lean_rate_deg_s": 10, "forward_speed": 0.05,
        "normal_rate_deg_s": 30, "pendulum_pitch_rate_deg_s": 20, "tilt_rate_deg_s": 20, "heading_error_deg": 10,

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import spherectl as sc
-from spherectl.integrate import integrate
-from spherectl.rotations import np_rot_z
+from spherectl.model.integrator import integrate
+from spherectl.model.rotations import np_rot_z
 
 from .conftest import random_params, random_physical_state
 
@@ -97,7 +97,7 @@ def test_thesis_errata_models_balance_their_own_energy(errata):
 
 def test_undamped_energy_conserved_over_10s():
     """Complex 3D motion, no damping or torque: relative energy drift below 1e-8 over 10 s."""
-    from spherectl.checks import energy_conservation
+    from spherectl.simulation.thesis_checks import energy_conservation
 
     result = energy_conservation(sc.preset(), duration=10.0)
     assert result.figures["max_abs_axle_lean_deg"] > 60.0  # the motion really is three-dimensional
@@ -207,7 +207,7 @@ def test_charts_agree(drive, tilt):
 
 @pytest.mark.parametrize("errata", [("pendulum_inertia",), ("spin_damping",)])
 def test_thesis_errata_change_the_motion(errata, thesis):
-    from spherectl.checks import AGREEMENT_STATE, chart_agreement
+    from spherectl.simulation.thesis_checks import AGREEMENT_STATE, chart_agreement
 
     deviation = chart_agreement(thesis, AGREEMENT_STATE, errata=errata)["thesis"]
     assert deviation["rotation"] > 1e-4 and deviation["pendulum_com_m"] > 1e-5
@@ -215,7 +215,7 @@ def test_thesis_errata_change_the_motion(errata, thesis):
 
 def test_pendulum_inertia_erratum_vanishes_for_an_isotropic_pendulum(thesis):
     """DESIGN.md: the two pendulum energies agree for an isotropic pendulum."""
-    from spherectl.checks import AGREEMENT_STATE, chart_agreement
+    from spherectl.simulation.thesis_checks import AGREEMENT_STATE, chart_agreement
 
     iso = thesis.replace(pendulum_inertia=(2.0, 2.0, 2.0))
     deviation = chart_agreement(iso, AGREEMENT_STATE, errata=("pendulum_inertia",))["thesis"]

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import spherectl as sc
-from spherectl.mpc import LinearMpc, MpcLimits, PreviewReference, previewed
-from spherectl.mpc_design import MpcConfig, limit_violations, load_mpc_config
+from spherectl.control.mpc.base import LinearMpc, MpcLimits, PreviewReference, previewed
+from spherectl.control.mpc.design import MpcConfig, limit_violations, load_mpc_config
 
 FREE = MpcLimits(1e6, 1e6)  # torque limits that never bind, nothing else limited
 
@@ -238,7 +238,7 @@ def test_saturated_speed_step_integrates_like_the_lqr(schedule, model):
     integration must stop exactly when the LQR's does, although the QP leaves the active torque
     bound only to within its tolerance; the two closed loops then coincide. (Before the fix the
     MPC's integrator wound up and its steady-state error was 4x the LQR's.)"""
-    from spherectl.verification import run_scenario_named
+    from spherectl.control.verification import run_scenario_named
 
     torque_only = MpcLimits(10.0, 10.0)
     mpc = LinearMpc(schedule, model, torque_only, horizon=10, route="osqp_direct", solver="osqp")
@@ -281,7 +281,7 @@ def test_pitch_limited_speed_step_does_not_wind_up(schedule, model):
     saturation): the integrator must not gather the speed error meanwhile. Measured with the
     LQR's saturation-only clamp rule, in this test's 6 s steps: 0.049 m/s steady-state error; with
     integration conditional on the unconstrained law: 0.001."""
-    from spherectl.verification import run_scenario_named
+    from spherectl.control.verification import run_scenario_named
 
     lim = load_mpc_config("controllers/mpc_cruise.toml").limits
     mpc = LinearMpc(schedule, model, lim, horizon=30, route="condensed", solver="daqp")
@@ -299,7 +299,7 @@ def test_constraint_tail_keeps_an_unforeseen_turn_reversal_upright(schedule, mod
     with growing lean and loses the tilt limit (measured: lean 33.5 deg, tilt 51.7 deg within 16 s).
     Imposing the limits on 30 more stages of the LQR's own continuation (the constraint tail) makes
     it steer to states from which the LQR can keep them: lean 2.7 deg, tilt within its limit."""
-    from spherectl.mpc_design import limit_violations
+    from spherectl.control.mpc.design import limit_violations
 
     lim = load_mpc_config("controllers/mpc_cruise.toml").limits
     rate = 2 * math.pi / 24
@@ -327,7 +327,7 @@ def test_constraint_tail_does_not_relax_the_horizon(schedule, model):
     """From rest to 5 m/s: the LQR alone would swing the pendulum to 58 deg, so the tail's pitch limit
     cannot be met. The tail has its own slack at one stage's weight; a slack shared with the horizon
     let the in-horizon limit go as well (pendulum at 54 deg, measured). The hard limits must hold."""
-    from spherectl.mpc_design import _run_one, design_mpc
+    from spherectl.control.mpc.design import _run_one, design_mpc
 
     cfg = load_mpc_config("controllers/mpc_cruise.toml")
     lim = cfg.limits

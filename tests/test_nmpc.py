@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import spherectl as sc
-from spherectl.mpc import LinearMpc, MpcLimits
-from spherectl.nmpc import NonlinearMpc
+from spherectl.control.mpc.base import LinearMpc, MpcLimits
+from spherectl.control.mpc.nonlinear import NonlinearMpc
 
 
 @pytest.fixture(scope="module")
@@ -101,7 +101,7 @@ def test_rti_converged_equals_ipopt(schedule, model, case):
 def test_rti_honours_hard_limits_in_closed_loop(schedule, model):
     # the linear MPC's test case: a 90 deg heading step at 3 m/s with a 12 deg tilt stop and
     # 150 N m/s torque rates, which the saturated LQR violates
-    from spherectl.mpc_design import limit_violations
+    from spherectl.control.mpc.design import limit_violations
 
     limits = MpcLimits(10.0, 10.0, drive_torque_rate=150.0, tilt_torque_rate=150.0, tilt_deg=12.0,
                        pendulum_pitch_deg=30.0, lean_deg=10.0)

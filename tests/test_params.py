@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import spherectl as sc
-from spherectl.params import apply_assignments, parse_assignment
+from spherectl.model.params import apply_assignments, parse_assignment
 
 
 def test_thesis_preset_is_appendix_c(thesis):

@@ -16,10 +16,10 @@ import numpy as np
 import pytest
 
 import spherectl as sc
-from spherectl import checks
+from spherectl.simulation import thesis_checks as checks
 from spherectl.cli import main
 from spherectl.report import STAGES, ReportSettings, run_report
-from spherectl.verification import run_scenario_named
+from spherectl.control.verification import run_scenario_named
 
 QUICK = ReportSettings.quick()
 
@@ -149,26 +149,6 @@ def test_a_failed_stage_is_shown_and_the_others_still_run(tmp_path):
     # a failed stage is never reused: the next run retries it
     again = run_report(sc.preset("thesis"), tmp_path, settings, progress=False, stages=stages)
     assert again.ran == ["sweep"]
-
-
-def test_mpc_stage_shows_why_it_is_unavailable(tmp_path, monkeypatch):
-    import importlib
-
-    real_import = importlib.import_module
-
-    def without_mpc(name, package=None):
-        if name == "spherectl.mpc":
-            raise ImportError("No module named 'spherectl.mpc'")
-        return real_import(name, package)
-
-    monkeypatch.setattr(importlib, "import_module", without_mpc)
-    report = run_report(sc.preset("thesis"), tmp_path, QUICK, progress=False,
-                        stages=[_BY_NAME["model"], _BY_NAME["mpc"]])
-    assert report.record("model").status == "completed"
-    mpc = report.record("mpc")
-    assert mpc.status == "failed" and "spherectl.mpc is not importable" in mpc.reason
-    data = json.loads((tmp_path / "report.json").read_text())
-    assert "not importable" in data["summary"]["controllers"]["mpc"]["unavailable"]
 
 
 def test_report_settings_errors():

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 import spherectl as sc
-from spherectl.checks import COMPLEX_MOTION
+from spherectl.simulation.thesis_checks import COMPLEX_MOTION
 from spherectl.cli import main
-from spherectl.scenarios import fixed_pendulum_damping_ratio, fixed_pendulum_rocking_frequency
+from spherectl.simulation.scenarios import fixed_pendulum_damping_ratio, fixed_pendulum_rocking_frequency
 
 ROOT = Path(__file__).resolve().parent.parent
 

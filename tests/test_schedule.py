@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 import spherectl as sc
-from spherectl.lqr import DESIGN_STATES
-from spherectl.schedule import measure
-from spherectl.verification import run_scenario_named
+from spherectl.control.lqr import DESIGN_STATES
+from spherectl.control.schedule import measure
+from spherectl.control.verification import run_scenario_named
 
 CONFIG = "controllers/lqr_cruise.toml"
 

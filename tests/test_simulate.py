@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import spherectl as sc
-from spherectl.checks import COMPLEX_MOTION
-from spherectl.integrate import integrate
+from spherectl.simulation.thesis_checks import COMPLEX_MOTION
+from spherectl.model.integrator import integrate
 
 LOCKED_TILT = sc.ModelSpec(chart="simulation", tilt="locked")
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import spherectl as sc
-from spherectl.steady import straight_guess
+from spherectl.stability.steady import straight_guess
 
 
 @pytest.mark.parametrize("speed", [0.0, 0.3, 2.0, 7.5, -3.0])
@@ -27,7 +27,7 @@ def test_straight_rolling_residual_and_closed_form(thesis, speed):
 
 def test_newton_corrects_a_wrong_guess(thesis, monkeypatch):
     """Newton on the model's equations, not the closed form, decides the answer."""
-    import spherectl.steady as steady
+    import spherectl.stability.steady as steady
 
     exact = straight_guess(thesis, 2.0)
     monkeypatch.setattr(steady, "straight_guess", lambda p, v: (exact[0] + 0.05, exact[1] * 1.3))

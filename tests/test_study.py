@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import spherectl as sc
-from spherectl.study_results import RecordFile
+from spherectl.studies.results import RecordFile
 
 ROOT = Path(__file__).resolve().parent.parent
 SPEEDS = [0.0, 0.25, 0.5, 1.0]
@@ -132,7 +132,7 @@ def test_random_distributions_have_the_moments_asked_for():
 def test_relative_range_of_a_derived_axis_keeps_the_shell_axisymmetric():
     study = _study({"shell_inertia_transverse": {"values": [0.2, 0.3]}})
     assert sc.axis_value(sc.preset(), "shell_inertia_transverse") == 0.25
-    p = sc.study.sample_params(study.base, study.samples()[1].values)
+    p = sc.studies.study.sample_params(study.base, study.samples()[1].values)
     assert p.shell_inertia == (0.3, 0.15, 0.3)
 
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import spherectl as sc
-from spherectl.checks import undamped
-from spherectl.sweep import _track
+from spherectl.simulation.thesis_checks import undamped
+from spherectl.stability.sweep import _track
 
 
 def test_sweep_eigenvalues_are_those_of_linearise(thesis):

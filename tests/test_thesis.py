@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import spherectl as sc
-from spherectl.checks import energy_conservation, errata_effects, linearise_at_rest, pendulum_period, undamped
+from spherectl.simulation.thesis_checks import energy_conservation, errata_effects, linearise_at_rest, pendulum_period, undamped
 
 from .conftest import random_params
 

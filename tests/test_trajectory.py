@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import spherectl as sc
-from spherectl.animation import frame_states
+from spherectl.simulation.animation import frame_states
 
 
 @pytest.fixture(scope="module")

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import spherectl as sc
-from spherectl.verification import mismatch_corners, run_scenario_named, settling_time, step_metrics
+from spherectl.control.verification import mismatch_corners, run_scenario_named, settling_time, step_metrics
 
 
 @pytest.fixture(scope="module")

@@ -1,0 +1,242 @@
+"""The linear MPC's QP condensed onto the inputs and solved by a dense active-set method.
+
+The sparse problem of :mod:`spherectl.control.mpc.base` carries every predicted state as a variable (about 460
+variables and 1000 rows at horizon 30); OSQP's ADMM needs 25-500 iterations of ~50 us on it, which
+sets its 2.5 ms median and 11 ms 95th percentile. Here the states are eliminated instead
+(*condensing*): with the LQR-prestabilised prediction ``x[k+1] = Acl x[k] + Bd v[k] + c[k]``
+(``Acl = Ad - Bd K``, ``u[k] = v[k] - K x[k]``)::
+
+    X = G V + X0,   X0[0] = x_dev,  X0[k+1] = Acl X0[k] + c[k],   G[k, j] = Acl^(k-1-j) Bd  (j < k)
+    U = Mu V + U0,  Mu = I - (I (x) K) G,  U0 = -(I (x) K) X0
+
+so that the decision variables are the ``2 N`` input corrections ``V`` and the per-stage slacks of
+the softened state limits, the cost ``|R V + r|^2 + rho_1 sum s + rho_2 |s|^2`` (``R`` stacks the
+weighted stage, input, heading and terminal residuals) and every limit a dense row in ``V`` and
+``s``. The problem is *the same QP* as the sparse route's (same cost, same constraints, same
+solution up to the solvers' tolerances: tested); only its variables differ. Prestabilising keeps
+``G`` well conditioned over the horizon (``Acl`` is stable where ``Ad`` is not).
+
+The dense QP (63 variables -- 60 input corrections, one slack per softened limit, the largest
+violation over the horizon -- and about 300 rows at horizon 30) goes to DAQP, a dual active-set
+solver written for MPC, through its own Python binding (numpy arrays in place: CasADi's DAQP
+plugin needs ~1 ms only to convert the dense matrices), warm-started from the previous step's
+multipliers: one to a few active-set changes a step; the condensing is a few BLAS calls.
+
+**Constraint tail.** The terminal cost ``x' P x`` is the LQR's cost-to-go *without* limits: a short
+horizon may steer into states from which the LQR, after the horizon, would need more tilt than the
+stop allows -- invisible to the prediction. With ``tail = T`` the softened state limits are also
+imposed on ``T`` further stages along which the LQR alone acts (``v = 0``: ``x[N+j] = Acl^j x[N]``,
+the last stage's model), the constraint-admissibility idea of dual-mode MPC (Gilbert and Tan
+1991; Mayne et al. 2000). It adds rows, no variables, and no cost: with no limit active the
+solution is still the LQR's. Measured on an unforeseen yaw-rate reversal at 2 m/s (+-15 deg/s,
+the operating tilt jumping from +8.2 to -8.2 deg against a 12 deg stop): horizon 30 alone
+oscillates at the stop and falls (lean 33.5 deg within 16 s), with a 30-stage tail it holds the
+lean within 2.7 deg (``tests/test_mpc.py``); a 15-stage tail does not suffice.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ...exceptions import ParameterError
+from ..lqr import N_INPUTS, N_STATES, STATE_INDEX
+
+__all__ = ["CONDENSED_SOLVERS", "CondensedQp"]
+
+CONDENSED_SOLVERS: tuple[str, ...] = ("daqp",)
+"""Dense QP solvers of the ``condensed`` route."""
+
+
+class CondensedQp:
+    """The condensed QP of one :class:`~spherectl.control.mpc.base.LinearMpc` (module docstring).
+
+    Parameters
+    ----------
+    mpc : LinearMpc
+        The controller whose problem is condensed (its horizon, weights, limits, state indices).
+    solver : str
+        One of :data:`CONDENSED_SOLVERS`.
+    iter_limit : int, optional
+        DAQP's iteration limit (its default when None); a step that reaches it is not solved.
+    tail : int
+        Constraint-tail stages, >= 0 (module docstring): the softened state limits are also imposed
+        on ``tail`` stages after the horizon, along which the LQR alone acts.
+    """
+
+    def __init__(self, mpc, solver: str = "daqp", iter_limit: int | None = None, tail: int = 0):
+        if solver not in CONDENSED_SOLVERS:
+            raise ParameterError(f"solver = {solver!r} is not one of {', '.join(CONDENSED_SOLVERS)}")
+        self.mpc, self.solver_name = mpc, solver
+        self.tail = int(tail)
+        self.settings = {} if iter_limit is None else {"iter_limit": int(iter_limit)}
+        n, lim = mpc.horizon, mpc.limits
+        self.n, self.nx, self.nu = n, N_STATES, N_INPUTS
+        self.h = STATE_INDEX["heading_error"]
+        self.rate = lim.torque_rate * mpc.sample_time
+        self.rate_rows = [j for j in range(N_INPUTS) if math.isfinite(self.rate[j])]
+        # softened limits, one slack each: (name, state index, linear, quadratic weight per stage)
+        self.soft = []
+        for name, deg in (("tilt", lim.tilt_deg), ("pendulum_pitch", lim.pendulum_pitch_deg)):
+            if math.isfinite(deg):
+                self.soft.append((name, STATE_INDEX[name], lim.state_penalty_linear, lim.state_penalty_quadratic))
+        if math.isfinite(lim.lean_deg):
+            self.soft.append(("lean", STATE_INDEX["lean"], lim.lean_penalty_linear, lim.lean_penalty_quadratic))
+        # variables z = [s (ns), V (nu N)], the slacks first (DAQP's simple bounds): one per softened
+        # limit over the horizon, and with a tail one more per limit over the tail -- its own, so that
+        # a tail the LQR cannot keep within a limit does not relax that limit inside the horizon (a
+        # shared slack let the pendulum swing to 50 deg in torque_limit_acceleration, measured)
+        ns_h = len(self.soft)
+        self.ns = ns_h * (2 if self.tail else 1)
+        self.nv = N_INPUTS * n
+        self.nz = self.ns + self.nv
+        # a violation s at every stage of the horizon costs what the per-stage L1 + L2 penalty of the
+        # sparse route charges; the tail's slack costs one stage's penalty, so that a tail the LQR
+        # cannot keep within a limit (from rest, the LQR alone would swing the pendulum to 58 deg)
+        # never buys its way out with a violation inside the horizon
+        stages = [n] + ([1] if self.tail else [])
+        self.h_slack = np.array([2.0 * m * q for m in stages for *_, q in self.soft])
+        self.g_slack = np.array([m * lin for m in stages for *_, lin, _ in self.soft])
+        self.state_slacks = [b for b, (name, *_) in enumerate(self.soft) if name != "lean"]  # the horizon's
+        self.lam = None
+
+    # ------------------------------------------------------------------ condensing
+    def _prediction(self, acl, bd, dev, c):
+        """``G`` as (N+1, nx, nu N) and the free response ``X0`` as (N+1, nx); *acl* and *bd* are one
+        model (2-D) or one per stage (3-D: a time-varying prediction, the nonlinear MPC's)."""
+        n, nx, nu = self.n, self.nx, self.nu
+        if acl.ndim == 2:
+            acl, bd = np.broadcast_to(acl, (n, nx, nx)), np.broadcast_to(bd, (n, nx, nu))
+        g = np.zeros((n + 1, nx, n * nu))
+        x0 = np.empty((n + 1, nx))
+        x0[0] = dev
+        for k in range(n):  # G[k+1] = Acl[k] G[k] + Bd[k] in column block k
+            g[k + 1, :, :k * nu] = acl[k] @ g[k, :, :k * nu]
+            g[k + 1, :, k * nu:(k + 1) * nu] = bd[k]
+            x0[k + 1] = acl[k] @ x0[k] + c[:, k]
+        return g, x0
+
+    def data(self, values):
+        """``(H, g, A, lba, uba)`` of the dense QP for the parameter values of the sparse problem."""
+        mpc = self.mpc
+        n, nx, nu = self.n, self.nx, self.nu
+        acl, bd, k = values["Acl"], values["Bd"], values["K"]
+        g, x0 = self._prediction(acl, bd, values["x_init"], values["c"])
+        self.last_prediction = (g, x0)
+        kg = np.einsum("ij,kjl->kil", k, g[:n]).reshape(n * nu, n * nu)
+        mu = np.eye(n * nu) - kg
+        u0 = -(x0[:n] @ k.T).reshape(n * nu)
+        # residual rows R V + r
+        xref, uref = values["xref"].T, values["uref"].T  # (n, nx), (n, nu)
+        wx, wu = mpc._wx, mpc._wu
+        rx = np.einsum("ij,kjl->kil", wx, g[:n]).reshape(n * nx, n * nu)
+        bx = ((x0[:n] - xref) @ wx.T).reshape(n * nx)
+        ru = np.einsum("ij,kjl->kil", wu, mu.reshape(n, nu, n * nu)).reshape(n * nu, n * nu)
+        bu = ((u0.reshape(n, nu) - uref) @ wu.T).reshape(n * nu)
+        w = float(values["heading_weight"])
+        rh = w * g[:n, self.h, :]
+        bh = w * x0[:n, self.h] - values["heading_target"]
+        lp = values["Lp"]
+        rt = lp @ g[n]
+        bt = lp @ x0[n] - values["terminal_target"]
+        r = np.vstack([rx, ru, rh, rt])
+        b = np.concatenate([bx, bu, bh, bt])
+        ns = self.ns
+        hmat = np.zeros((self.nz, self.nz))
+        hmat[ns:, ns:] = 2.0 * (r.T @ r)
+        hmat[:ns, :ns] = np.diag(self.h_slack)
+        gvec = np.concatenate([self.g_slack, 2.0 * (r.T @ b)])
+        # constraints: the slacks' simple bounds s >= 0 first, then the rows
+        rows, lo, hi = [], [np.zeros(ns)], [np.full(ns, np.inf)]
+        ext = lambda m_: np.hstack([np.zeros((m_.shape[0], ns)), m_])  # noqa: E731
+        rows.append(ext(mu))
+        lo.append(values["u_lo"].T.reshape(n * nu) - u0)
+        hi.append(values["u_hi"].T.reshape(n * nu) - u0)
+        mu3 = mu.reshape(n, nu, n * nu)
+        u03 = u0.reshape(n, nu)
+        steps = values.get("u_bar_steps")  # rates of a time-varying input linearisation point (NMPC)
+        for j in self.rate_rows:
+            d = mu3[:, j, :].copy()
+            d[1:] -= mu3[:-1, j, :]
+            off = u03[:, j].copy()
+            off[1:] -= u03[:-1, j]
+            off[0] -= values["u_prev"][j]
+            if steps is not None:
+                off += steps[j]
+            rows.append(ext(d))
+            lo.append(-self.rate[j] - off)
+            hi.append(self.rate[j] - off)
+        gt, x0t = self._tail(acl, g[n], x0[n], values["c"][:, -1])
+        ns_h = len(self.soft)
+        for block, (name, idx, *_) in enumerate(self.soft):
+            gs = np.vstack([g[1:, idx, :], gt[:, idx, :]])  # stages 1..n, then the LQR tail
+            off = np.concatenate([x0[1:, idx], x0t[:, idx]])
+            m_rows = len(off)
+            eye = np.zeros((m_rows, ns))
+            eye[:n, block] = 1.0
+            if self.tail:
+                eye[n:, ns_h + block] = 1.0  # the tail's own slack
+            lo_b, hi_b = values[f"{name}_lo"], values[f"{name}_hi"]
+            if self.tail:  # the tail keeps the last stage's bound
+                lo_b = np.concatenate([lo_b, np.full(self.tail, lo_b[-1])])
+                hi_b = np.concatenate([hi_b, np.full(self.tail, hi_b[-1])])
+            rows.append(np.hstack([-eye, gs]))  # x - s <= hi
+            lo.append(np.full(m_rows, -np.inf))
+            hi.append(hi_b - off)
+            rows.append(np.hstack([eye, gs]))  # x + s >= lo
+            lo.append(lo_b - off)
+            hi.append(np.full(m_rows, np.inf))
+        return hmat, gvec, np.vstack(rows), np.concatenate(lo), np.concatenate(hi)
+
+    def _tail(self, acl, g_n, x0_n, c_last):
+        """The constraint tail: ``tail`` further stages under the LQR alone (``v = 0``, the last
+        stage's model and offset), as ``(G (tail, nx, nu N), X0 (tail, nx))``."""
+        t = self.tail
+        a = acl if acl.ndim == 2 else acl[-1]
+        gt = np.empty((t, self.nx, g_n.shape[1]))
+        xt = np.empty((t, self.nx))
+        gk, xk = g_n, x0_n
+        for j in range(t):
+            gk, xk = a @ gk, a @ xk + c_last
+            gt[j], xt[j] = gk, xk
+        return gt, xt
+
+    # ------------------------------------------------------------------ solve
+    def solve_qp(self, values):
+        """Solve the QP of *values*: ``(z, status, iterations, solver_seconds)`` with ``z = [s, V]``
+        (None unless solved); :attr:`last_prediction` holds that step's ``(G, X0)``."""
+        import daqp
+
+        hmat, gvec, a, lo, hi = self.data(values)
+        big = 1e30  # DAQP's infinity
+        lo, hi = np.maximum(lo, -big), np.minimum(hi, big)
+        kw = dict(self.settings) if self.lam is None else {"dual_start": self.lam, **self.settings}
+        z, _, flag, info = daqp.solve(hmat, gvec, a, hi, lo, np.zeros(len(hi), dtype=np.int32), **kw)
+        iters, seconds = int(info.get("iterations", 0)), float(info.get("solve_time", math.nan))
+        if flag != 1:
+            self.lam = None
+            return None, _DAQP_STATUS.get(int(flag), f"daqp exit flag {flag}"), iters, seconds
+        self.lam = np.asarray(info["lam"], dtype=float)
+        z = np.asarray(z, dtype=float)
+        self.mpc._last_slack = max((float(z[b]) for b in self.state_slacks), default=0.0)
+        return z, "optimal", iters, seconds
+
+    def trajectories(self, z, k):
+        """The predicted deviations ``(X (N+1, nx), U (N, nu))`` of a solution *z* of :meth:`solve_qp`
+        (``U = V - K X``, *k* the prestabilising gain)."""
+        g, x0 = self.last_prediction
+        v = z[self.ns:]
+        x = g @ v + x0
+        return x, v.reshape(self.n, self.nu) - x[:self.n] @ k.T
+
+    def solve(self, values, u_lqr):
+        """One linear-MPC step; ``(u, status, iterations, solver_seconds)`` as the other routes return."""
+        z, status, iters, seconds = self.solve_qp(values)
+        if z is None:
+            return None, status, iters, seconds
+        return u_lqr + z[self.ns:self.ns + self.nu], status, iters, seconds
+
+
+_DAQP_STATUS = {2: "optimal_soft", -1: "infeasible", -2: "cycling", -3: "unbounded", -4: "max_iterations",
+                -5: "nonconvex", -6: "overdetermined_initial_active_set"}

@@ -1,0 +1,136 @@
+"""What a report stage produces and what a run records of it: images, outputs, stages, records.
+
+Kept apart from :mod:`spherectl.report.runner` (which runs the stages) and
+:mod:`spherectl.report.stages` (which computes them), so that both can use these records.
+"""
+
+from __future__ import annotations
+
+import base64
+from dataclasses import dataclass, field
+from typing import Callable
+
+__all__ = ["Image", "StageOutput", "Stage", "StageRecord"]
+
+
+@dataclass(frozen=True)
+class Image:
+    """One image of a stage.
+
+    Attributes
+    ----------
+    name : str
+        File-name stem, unique within the stage.
+    title : str
+        Caption shown in the page.
+    data : bytes
+        The encoded image.
+    mime : str
+        ``image/png`` or ``image/gif``.
+    """
+
+    name: str
+    title: str
+    data: bytes = field(repr=False)
+    mime: str = "image/png"
+
+    @property
+    def suffix(self) -> str:
+        """File suffix for :attr:`mime`."""
+        return ".gif" if self.mime == "image/gif" else ".png"
+
+    def to_dict(self) -> dict:
+        """Plain dict with the data as base64 (the cache format)."""
+        return {"name": self.name, "title": self.title, "mime": self.mime,
+                "base64": base64.b64encode(self.data).decode("ascii")}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Image":
+        """Inverse of :meth:`to_dict`."""
+        return cls(d["name"], d["title"], base64.b64decode(d["base64"]), d["mime"])
+
+
+@dataclass
+class StageOutput:
+    """What a stage computes.
+
+    Attributes
+    ----------
+    data : dict
+        JSON-ready numbers and tables (what ``report.json`` holds for the stage).
+    images : list of Image
+    criteria : list of dict
+        Pass/fail criteria, each ``{"name", "criterion", "passed"}`` (``passed`` True, False, or
+        None where the thesis gives a figure without a tolerance).
+    """
+
+    data: dict
+    images: list = field(default_factory=list)
+    criteria: list = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One stage of the report.
+
+    Attributes
+    ----------
+    name : str
+    title : str
+    params_used : tuple of str or None
+        Parameter fields the stage reads (None: all), for its cache key.
+    run : callable
+        ``run(params, settings, progress) -> StageOutput``; *progress* has ``total(n)`` and
+        ``step(text)``.
+    """
+
+    name: str
+    title: str
+    params_used: tuple | None
+    run: Callable
+
+
+@dataclass
+class StageRecord:
+    """One stage's result in a run.
+
+    Attributes
+    ----------
+    name, title : str
+    status : {"completed", "failed"}
+    reason : str
+        Why it failed (empty when completed).
+    key : str
+        Its cache key.
+    seconds : float
+        Wall time of the computation (of the original run when reused).
+    cached : bool
+        Reused from the cache in this run.
+    output : StageOutput or None
+    """
+
+    name: str
+    title: str
+    status: str
+    reason: str
+    key: str
+    seconds: float
+    cached: bool
+    output: StageOutput | None = None
+
+    @property
+    def passed(self) -> bool:
+        """Completed and no criterion failed."""
+        return self.status == "completed" and all(c["passed"] is not False for c in self.output.criteria)
+
+    def to_dict(self, *, images: str = "files") -> dict:
+        """Plain dict; *images* ``"files"`` lists each image's file, ``"base64"`` embeds it."""
+        out = {"name": self.name, "title": self.title, "status": self.status, "passed": self.passed,
+               "reason": self.reason, "key": self.key, "seconds": self.seconds, "cached": self.cached}
+        if self.output is not None:
+            out["data"] = self.output.data
+            out["criteria"] = self.output.criteria
+            out["images"] = [i.to_dict() if images == "base64" else
+                             {"name": i.name, "title": i.title, "mime": i.mime,
+                              "file": f"figures/{self.name}_{i.name}{i.suffix}"} for i in self.output.images]
+        return out

@@ -1,0 +1,306 @@
+"""The analysis report: stages, their cache, the summary, ``report.json`` and ``index.html``.
+
+``spherectl report`` (:mod:`spherectl.cli.report`) tells the whole story of one robot design in
+stages (:data:`STAGES`, computed in :mod:`spherectl.report.stages`):
+
+``model``      parameters and derived quantities (total mass, centre-of-mass displacement,
+               closed-form periods, the largest speed of straight rolling);
+``mobility``   the limits of thesis 2.6 (incline, step from rest, usable volume);
+``checks``     the thesis checks of chapter 5.3 and the closed forms (``spherectl check``);
+``scenarios``  the five thesis scenarios of chapter 5.3 measured against the thesis;
+``sweep``      eigenvalues of straight rolling over speed for each tilt mode, the onset speeds
+               and the shape of the mode that goes unstable;
+``lqr``        the gain-scheduled LQR (``controllers/lqr_cruise.toml``), its frozen-speed closed
+               loops, the speed range it stabilises, its loop margins and the closed-loop
+               verification on the nonlinear model, with the animation of the nutation case;
+``mpc``        the MPC of :mod:`spherectl.control.mpc.base`, verified by the same scenarios, when that module
+               is importable; otherwise the stage fails with the import error as its reason.
+
+**Cache.** Each finished stage is stored in ``DIR/cache/<stage>.json`` (atomically) under a key:
+the SHA-256 of the parameters the stage reads (every field, except ``mobility``, which reads
+only the masses, the pendulum offset and the shell radius), the settings it reads
+(:meth:`ReportSettings.for_stage`), the package version and a fingerprint of the package's
+source files (so an edited checkout does not reuse stale results). A re-run with the same key
+reuses the stage; ``fresh=True`` recomputes everything; a stage that failed is always re-run.
+
+**Failures.** A stage that raises is recorded as ``failed`` with the exception as its reason,
+shown in the page; the other stages still run.
+
+**Outputs** (each written atomically): ``DIR/report.json`` (:meth:`Report.to_dict`: every
+number the page shows, per stage, and the summary), ``DIR/index.html`` (one self-contained page,
+:mod:`spherectl.report.html`: figures embedded as base64 PNG, the animation as a base64 GIF),
+and every image also as a file under ``DIR/figures/``.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import time
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+
+from .._version import __version__
+from ..fileio import atomic_write_bytes, to_jsonable
+from ..model.params import RobotParams
+from . import stages as s
+from .html import render_html
+from .records import Image, Stage, StageOutput, StageRecord
+from .settings import DEFAULT_LQR_DESIGN, DEFAULT_MPC_DESIGN, ReportSettings
+
+__all__ = [
+    "DEFAULT_LQR_DESIGN",
+    "DEFAULT_MPC_DESIGN",
+    "STAGES",
+    "Image",
+    "StageOutput",
+    "Stage",
+    "StageRecord",
+    "ReportSettings",
+    "Report",
+    "stage_key",
+    "source_fingerprint",
+    "run_report",
+    "summarise",
+]
+
+_CACHE_FORMAT = 1
+_MOBILITY_FIELDS = ("shell_mass", "pendulum_mass", "pendulum_offset", "shell_radius")
+
+
+# ---------------------------------------------------------------------- keys
+@functools.lru_cache(maxsize=1)
+def source_fingerprint() -> str:
+    """SHA-256 of every Python source file of the package, in every subpackage (relative paths
+    and contents), computed once per process (the code a process runs does not change under it)."""
+    h = hashlib.sha256()
+    package = Path(__file__).resolve().parent.parent
+    for path in sorted(package.rglob("*.py")):
+        h.update(path.relative_to(package).as_posix().encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+def stage_key(stage: Stage, params: RobotParams, settings: ReportSettings, *, fingerprint: str | None = None) -> str:
+    """The cache key of *stage* for *params* and *settings* (module docstring)."""
+    p = params.to_dict()
+    if stage.params_used is not None:
+        p = {k: p[k] for k in stage.params_used}
+    payload = {"format": _CACHE_FORMAT, "stage": stage.name, "version": __version__,
+               "source": fingerprint or source_fingerprint(), "params": p, "settings": settings.for_stage(stage.name)}
+    return hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()
+
+
+# ---------------------------------------------------------------------- report
+@dataclass
+class Report:
+    """The result of :func:`run_report`.
+
+    Attributes
+    ----------
+    params : RobotParams
+    settings : ReportSettings
+    records : list of StageRecord
+        In the order of :data:`STAGES`.
+    out : Path
+        The output folder.
+    wall_seconds : float
+        Wall time of this run.
+    """
+
+    params: RobotParams
+    settings: ReportSettings
+    records: list
+    out: Path
+    wall_seconds: float = 0.0
+
+    @property
+    def ran(self) -> list[str]:
+        """Stages computed in this run (not reused)."""
+        return [r.name for r in self.records if not r.cached]
+
+    @property
+    def reused(self) -> list[str]:
+        """Stages reused from the cache."""
+        return [r.name for r in self.records if r.cached]
+
+    @property
+    def passed(self) -> bool:
+        """Every stage completed and no criterion failed."""
+        return all(r.passed for r in self.records)
+
+    def record(self, name: str) -> StageRecord:
+        """The record of stage *name*."""
+        for r in self.records:
+            if r.name == name:
+                return r
+        raise KeyError(f"{name!r} is not a stage of this report: {[r.name for r in self.records]}")
+
+    def to_dict(self) -> dict:
+        """The content of ``report.json``."""
+        return {"format": "spherectl.report", "format_version": 1, "spherectl_version": __version__,
+                "parameters": self.params.to_dict(), "settings": self.settings.to_dict(),
+                "summary": summarise(self.records),
+                "run": {"wall_seconds": self.wall_seconds, "ran": self.ran, "reused": self.reused},
+                "stages": {r.name: r.to_dict() for r in self.records}}
+
+
+def run_report(params: RobotParams, out: str | Path, settings: ReportSettings | None = None, *, fresh: bool = False,
+               progress: bool = True, stages=None) -> Report:
+    """Run the report's stages for *params* and write ``report.json`` and ``index.html`` into *out*.
+
+    Parameters
+    ----------
+    params : RobotParams
+    out : str or Path
+        Output folder (created); its ``cache/`` holds the finished stages.
+    settings : ReportSettings, optional
+        Default :class:`ReportSettings` (the full report).
+    fresh : bool
+        Recompute every stage, ignoring the cache.
+    progress : bool
+        A progress bar per stage (tqdm, on stderr).
+    stages : sequence of Stage, optional
+        Default :data:`STAGES` (tests substitute one).
+
+    Returns
+    -------
+    Report
+
+    Examples
+    --------
+    >>> import spherectl as sc
+    >>> from spherectl.report import ReportSettings, run_report
+    >>> report = run_report(sc.preset(), "out/report", ReportSettings.quick(), progress=False)  # doctest: +SKIP
+    >>> report.passed  # doctest: +SKIP
+    True
+    """
+    from tqdm import tqdm
+
+    settings = ReportSettings() if settings is None else settings
+    stages = STAGES if stages is None else tuple(stages)
+    out = Path(out)
+    (out / "cache").mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    fingerprint = source_fingerprint()
+    records = []
+    for stage in stages:
+        key = stage_key(stage, params, settings, fingerprint=fingerprint)
+        bar = tqdm(total=1, desc=f"{stage.name:<9s} {stage.title}", unit="step", disable=not progress, leave=True)
+        cached = None if fresh else _load_cached(out / "cache" / f"{stage.name}.json", key)
+        if cached is not None:
+            bar.set_postfix_str("reused")
+            bar.update(1)
+            bar.close()
+            records.append(cached)
+            continue
+        t0 = time.perf_counter()
+        try:
+            output = stage.run(params, settings, _Progress(bar))
+            record = StageRecord(stage.name, stage.title, "completed", "", key, time.perf_counter() - t0, False,
+                                 output)
+            bar.set_postfix_str("done" if record.passed else "criteria failed")
+        except Exception as exc:  # a failed stage is reported, and the others still run
+            reason = f"{type(exc).__name__}: {exc}"
+            where = traceback.extract_tb(exc.__traceback__)[-1]
+            record = StageRecord(stage.name, stage.title, "failed",
+                                 f"{reason} (at {Path(where.filename).name}:{where.lineno})", key,
+                                 time.perf_counter() - t0, False, None)
+            bar.set_postfix_str("FAILED")
+        bar.close()
+        _write_json(out / "cache" / f"{stage.name}.json", record.to_dict(images="base64"))
+        records.append(record)
+    report = Report(params, settings, records, out, time.perf_counter() - start)
+    for r in records:
+        for image in (r.output.images if r.output else []):
+            atomic_write_bytes(out / "figures" / f"{r.name}_{image.name}{image.suffix}", image.data)
+    data = report.to_dict()
+    _write_json(out / "report.json", data)
+    atomic_write_bytes(out / "index.html", render_html(report, data["summary"]).encode("utf-8"))
+    return report
+
+
+class _Progress:
+    """The handle a stage reports its progress through."""
+
+    def __init__(self, bar):
+        self._bar = bar
+
+    def total(self, n: int) -> None:
+        self._bar.reset(total=max(int(n), 1))
+
+    def step(self, text: str = "") -> None:
+        if text:
+            self._bar.set_postfix_str(text)
+        self._bar.update(1)
+
+
+def _load_cached(path: Path, key: str) -> StageRecord | None:
+    try:
+        d = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+    if d.get("key") != key or d.get("status") != "completed":
+        return None
+    output = StageOutput(d["data"], [Image.from_dict(i) for i in d["images"]], d["criteria"])
+    return StageRecord(d["name"], d["title"], "completed", "", key, d["seconds"], True, output)
+
+
+
+
+def _write_json(path: Path, data: dict) -> Path:
+    return atomic_write_bytes(path, (json.dumps(to_jsonable(data), indent=1, allow_nan=False) + "\n").encode())
+
+
+# ---------------------------------------------------------------------- summary
+def summarise(records) -> dict:
+    """The summary table on top of the page, from the stage records.
+
+    Returns a dict with ``stages`` (status per stage), ``onsets`` (per tilt mode the first
+    speed at which straight rolling loses stability, its mode and frequency), ``controllers``
+    (per controller: the speed range it stabilises, tracking and limit figures, or why it is
+    unavailable), ``mobility`` (incline and step limits), ``criteria`` (every pass/fail
+    criterion of every stage) and ``all_passed``.
+    """
+    by = {r.name: r for r in records}
+    summary = {"stages": [{"name": r.name, "title": r.title, "status": r.status, "passed": r.passed,
+                           "reason": r.reason, "cached": r.cached, "seconds": r.seconds} for r in records]}
+    sweep = by.get("sweep")
+    if sweep is not None and sweep.status == "completed":
+        summary["onsets"] = {mode: entry["first_loss"] for mode, entry in sweep.output.data["tilt_modes"].items()}
+    controllers = {}
+    for name in ("lqr", "mpc"):
+        r = by.get(name)
+        if r is None:
+            continue
+        if r.status == "completed":
+            controllers[name] = r.output.data["controller"]
+        else:
+            controllers[name] = {"label": name.upper(), "unavailable": r.reason}
+    summary["controllers"] = controllers
+    mob = by.get("mobility")
+    if mob is not None and mob.status == "completed":
+        lim = mob.output.data["limits"]
+        summary["mobility"] = {k: lim[k] for k in ("max_incline_deg", "max_step", "max_step_ratio",
+                                                   "usable_volume_fraction")}
+    summary["criteria"] = [{"stage": r.name, **c} for r in records if r.output for c in r.output.criteria]
+    summary["all_passed"] = all(r.passed for r in records)
+    return summary
+
+
+def _stages() -> tuple:
+    return (
+        Stage("model", "model summary: parameters and derived quantities", None, s.model_stage),
+        Stage("mobility", "mobility limits (thesis 2.6)", _MOBILITY_FIELDS, s.mobility_stage),
+        Stage("checks", "thesis checks (chapter 5.3) and closed forms", None, s.checks_stage),
+        Stage("scenarios", "thesis scenarios (chapter 5.3)", None, s.scenarios_stage),
+        Stage("sweep", "eigenvalue sweep per tilt mode, onset speeds", None, s.sweep_stage),
+        Stage("lqr", "LQR design and closed-loop verification", None, s.lqr_stage),
+        Stage("mpc", "MPC design and closed-loop verification", None, s.mpc_stage),
+    )
+
+
+STAGES: tuple = _stages()
+"""The report's stages, in order (module docstring)."""

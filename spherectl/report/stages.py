@@ -1,0 +1,424 @@
+"""The computations of the report's stages (:data:`spherectl.report.STAGES`).
+
+Each stage function takes ``(params, settings, progress)`` -- a
+:class:`~spherectl.model.params.RobotParams`, a :class:`~spherectl.report.ReportSettings` and a
+progress handle with ``total(n)`` and ``step(text)`` -- and returns a
+:class:`~spherectl.report.StageOutput`: JSON-ready data, images and pass/fail criteria. They
+call the same public functions as the individual commands (``spherectl check``, ``spherectl
+sweep``, ``spherectl design lqr``, ``spherectl mobility``), so the report's figures are theirs.
+Plots are the library's own, written to a scratch folder and read back as PNG bytes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from ..control.lqr_design import plot_eigenvalues
+from ..control.mpc.design import design_mpc, load_mpc_config
+from ..control.schedule import ScheduledLqr, design_schedule
+from ..control.verification import VerificationReport, loop_margins, run_scenario_named, verify
+from ..figures import figure_bytes, new_figure
+from ..mobility.limits import mobility_limits, plot_limit_geometry, plot_mobility_limits
+from ..model.params import RobotParams
+from ..model.sphere import simulation_model
+from ..simulation import thesis_checks as checks
+from ..simulation.animation import animate
+from ..simulation.scenarios import BUILTIN, fixed_pendulum_rocking_frequency, run_scenario
+from ..simulation.thesis_checks import pitch_wobble_frequency, rocking_frequency
+from ..stability.steady import max_straight_speed
+from ..stability.sweep import NEUTRAL_TOL, speed_sweep
+from ..testing.assertions import frozen_speed_eigenvalues
+from .records import Image, StageOutput
+from .settings import DEFAULT_MPC_DESIGN
+
+__all__ = [
+    "PARAM_UNITS",
+    "model_stage",
+    "mobility_stage",
+    "checks_stage",
+    "scenarios_stage",
+    "sweep_stage",
+    "lqr_stage",
+    "mpc_stage",
+    "controller_figures",
+    "stable_intervals",
+]
+
+PARAM_UNITS: dict[str, str] = {
+    "shell_mass": "kg", "shell_radius": "m", "shell_inertia": "kg m^2", "pendulum_mass": "kg",
+    "pendulum_offset": "m", "pendulum_inertia": "kg m^2", "gravity": "m/s^2", "drive_damping": "N m s/rad",
+    "tilt_damping": "N m s/rad", "rolling_damping": "N s/m", "spin_damping": "N m s/rad",
+}
+"""Unit of each :class:`~spherectl.model.params.RobotParams` field, for the parameter table."""
+
+
+# ---------------------------------------------------------------------- model and mobility
+def model_stage(params: RobotParams, settings, progress) -> StageOutput:
+    """Parameters with units and the derived quantities (masses, offsets, closed-form
+    frequencies, the largest speed of straight rolling)."""
+    progress.total(1)
+    p = params
+    iyy = p.pendulum_inertia[1] + p.pendulum_mass * p.pendulum_offset ** 2
+    weight = p.pendulum_mass * p.gravity * p.pendulum_offset
+    derived = {
+        "total_mass_kg": p.total_mass,
+        "com_displacement_m": p.com_displacement,
+        "com_displacement_over_radius": p.com_displacement / p.shell_radius,
+        "pendulum_weight_moment_nm": weight,
+        "pendulum_period_shell_held_s": 2 * math.pi * math.sqrt(iyy / weight) if weight > 0 else None,
+        "pitch_wobble_frequency_rad_s": pitch_wobble_frequency(p) if weight > 0 else None,
+        "rocking_frequency_tilt_locked_rad_s": rocking_frequency(p) if weight > 0 else None,
+        "rocking_frequency_pendulum_fixed_rad_s": fixed_pendulum_rocking_frequency(p) if weight > 0 else None,
+        "max_straight_speed_m_s": max_straight_speed(p),
+        "axisymmetric_shell": bool(p.shell_inertia[0] == p.shell_inertia[2]),
+    }
+    progress.step()
+    return StageOutput({"parameters": p.to_dict(), "units": PARAM_UNITS, "derived": derived})
+
+
+def mobility_stage(params: RobotParams, settings, progress) -> StageOutput:
+    """The limits of thesis 2.6 (:func:`~spherectl.mobility.mobility_limits`) with figures 2-17
+    and 2-18 for this robot."""
+    progress.total(2)
+    limits = mobility_limits(params)
+    images = [Image("limits", "maximum incline and step versus x/R (thesis figure 2-18), this robot marked",
+                    _png(plot_mobility_limits(limits)))]
+    progress.step("figure 2-18")
+    images.append(Image("geometry", "the limiting incline and step (thesis figure 2-17)",
+                        _png(plot_limit_geometry(limits.com_displacement, limits.shell_radius))))
+    progress.step("figure 2-17")
+    return StageOutput({"limits": limits.to_dict()}, images)
+
+
+# ---------------------------------------------------------------------- thesis
+def checks_stage(params: RobotParams, settings, progress) -> StageOutput:
+    """The thesis checks of :mod:`spherectl.simulation.thesis_checks` (as ``spherectl check`` runs them, or
+    shortened with ``settings.checks = "quick"``)."""
+    if settings.checks == "full":
+        steps = [(checks.pendulum_period, {}), (checks.energy_conservation, {}), (checks.small_oscillations, {}),
+                 (checks.errata_effects, {})]
+    else:
+        steps = [(checks.pendulum_period, {}), (checks.energy_conservation, {"duration": 2.0}),
+                 (checks.small_oscillations, {}), (checks.errata_effects, {"duration": 1.0})]
+    progress.total(len(steps) + 1)
+    results = []
+    for fn, kwargs in steps:
+        results.append(fn(params, **kwargs))
+        progress.step(fn.__name__)
+    with tempfile.TemporaryDirectory() as tmp:
+        checks.write_checks(results, params, tmp)
+        images = [Image(name, title, (Path(tmp) / f"{name}.png").read_bytes()) for name, title in
+                  (("pendulum_period", "pendulum period test (thesis figure 5-2)"),
+                   ("energy", "energy of the undamped complex motion (thesis figure 5-4)"))
+                  if (Path(tmp) / f"{name}.png").exists()]
+    progress.step("plots")
+    criteria = [{"name": f"check {r.name}", "criterion": r.description, "passed": bool(r.passed)} for r in results]
+    return StageOutput({"mode": settings.checks, "checks": [r.to_dict() for r in results]}, images, criteria)
+
+
+def scenarios_stage(params: RobotParams, settings, progress) -> StageOutput:
+    """The five thesis scenarios of chapter 5.3 (:func:`~spherectl.simulation.scenarios.run_scenario`),
+    each figure against the thesis's; the nutation run's time histories as a figure."""
+    if not settings.thesis_scenarios:
+        progress.total(1)
+        progress.step("not run")
+        return StageOutput({"run": False, "scenarios": []})
+    progress.total(len(BUILTIN))
+    summaries, criteria, images = [], [], []
+    for name in BUILTIN:
+        result = run_scenario(name, params)
+        summaries.append(result.summary())
+        for f in result.figures:
+            if f.reference is not None:
+                tol = f" within {100 * f.relative_tolerance:g} %" if f.relative_tolerance else ""
+                criteria.append({"name": f"{name}: {f.name}",
+                                 "criterion": f"{f.description}: measured {_num(f.value)} {f.unit}, reference "
+                                              f"{_num(f.reference)}{tol} ({f.source})", "passed": f.passed})
+        if name == "nutation" and len(result.trajectory.t) >= 2:
+            with tempfile.TemporaryDirectory() as tmp:
+                path = result.trajectory.plot_time_histories(Path(tmp) / "nutation.png")
+                images.append(Image("nutation", "open-loop nutation scenario (thesis figure 5-7): time histories",
+                                    path.read_bytes()))
+        progress.step(name)
+    return StageOutput({"run": True, "scenarios": summaries}, images, criteria)
+
+
+# ---------------------------------------------------------------------- stability
+def sweep_stage(params: RobotParams, settings, progress) -> StageOutput:
+    """Eigenvalue sweeps of straight rolling for the tilt modes ``locked``, ``passive`` and
+    ``servo`` (:func:`~spherectl.stability.sweep.speed_sweep`), their onsets and the shape of the mode
+    that loses stability first."""
+    start, stop, n = settings.sweep_speeds
+    speeds = np.linspace(start, stop, n)
+    modes = {"locked": {}, "passive": {}, "servo": {"servo_kp": settings.servo_kp, "servo_kd": settings.servo_kd}}
+    progress.total(len(modes))
+    data = {"speeds_m_s": [start, stop, n], "servo_gains": {"kp": settings.servo_kp, "kd": settings.servo_kd},
+            "tilt_modes": {}}
+    images = []
+    for mode, gains in modes.items():
+        sweep = speed_sweep(params, speeds, mode, **gains)
+        losses = [o for o in sweep.onsets if o.direction == "loses stability"]
+        first = losses[0].to_dict() if losses else None
+        data["tilt_modes"][mode] = {
+            "onsets": [o.to_dict() for o in sweep.onsets], "onset_speeds": sweep.onset_speeds,
+            "first_loss": first, "stable_at_lowest_speed": bool(sweep.growth_rates[0] <= NEUTRAL_TOL),
+            "growth_rate_at_highest_speed": float(sweep.growth_rates[-1]), "modes": sweep.modes(),
+        }
+        with tempfile.TemporaryDirectory() as tmp:
+            paths = sweep.plot(tmp, prefix=f"{mode}_")
+            images.append(Image(f"{mode}_eigenvalues", f"tilt {mode}: eigenvalues of straight rolling versus speed",
+                                paths["eigenvalues"].read_bytes()))
+        if losses:
+            images.append(Image(f"{mode}_mode_shape", f"tilt {mode}: shape of the {losses[0].label} mode at its "
+                                f"onset {losses[0].speed:.4g} m/s", _shape_png(losses[0], mode)))
+        progress.step(mode)
+    return StageOutput(data, images)
+
+
+# ---------------------------------------------------------------------- controllers
+def lqr_stage(params: RobotParams, settings, progress) -> StageOutput:
+    """The gain-scheduled LQR of ``settings.lqr_design``: design, frozen-speed stability at the
+    grid speeds and midpoints, the frozen-speed scan for the speed range it stabilises, loop
+    margins, closed-loop verification and the animation of the nutation case."""
+    config = settings.lqr_design
+    progress.total(4 + bool(settings.margins) + (settings.animation_seconds > 0))
+    schedule = design_schedule(params, config)
+    progress.step("design")
+    checks = schedule.stability()
+    images = [Image("eigenvalues", "frozen-speed closed loop (LQR) beside the open loop, grid speeds and midpoints",
+                    figure_bytes(plot_eigenvalues(checks)))]
+    scan = _stability_scan(schedule, settings)
+    images.append(Image("stability_scan", "largest real part of the frozen-speed closed loop versus speed",
+                        _scan_png(scan, "LQR", config.top_speed)))
+    progress.step("stability")
+    margins = loop_margins(schedule) if settings.margins else []
+    if settings.margins:
+        progress.step("margins")
+    model = simulation_model()
+    controller = ScheduledLqr(schedule.table(), model)
+    report = verify(controller, params, scenarios=settings.scenarios, description=f"ScheduledLqr {config.name}",
+                    margins=margins)
+    progress.step("verification")
+    with tempfile.TemporaryDirectory() as tmp:
+        paths = report.save(tmp)
+        for o in report.outcomes:
+            images.append(Image(f"verification_{o.name}", f"LQR, {o.name}: {o.description}", paths[o.name].read_bytes()))
+    if settings.animation_seconds > 0:
+        images.append(_animation(controller, params, report, settings))
+        progress.step("animation")
+    grid_stable = all(c.stable for c in checks)
+    criteria = [{"name": "LQR frozen-speed stability",
+                 "criterion": f"frozen-speed closed loop asymptotically stable (continuous and discrete) at every "
+                              f"grid speed and midpoint 0..{config.top_speed:g} m/s", "passed": grid_stable}]
+    criteria += [{"name": f"LQR {o.name}", "criterion": o.criterion, "passed": bool(o.passed)} for o in report.outcomes]
+    data = {
+        "design": {"name": config.name, "description": config.description, "grid_speeds": list(config.speeds),
+                   "sample_rate_hz": config.sample_rate, "torque_limits_nm": [config.drive_torque_limit,
+                                                                              config.tilt_torque_limit],
+                   "design_seconds": schedule.design_seconds},
+        "frozen_stability": [c.to_dict() for c in checks],
+        "stability_scan": scan,
+        "margins": margins,
+        "margin_summary": _margin_summary(margins),
+        "verification": report.to_dict(),
+        "controller": controller_figures("LQR", report, scan, (config.drive_torque_limit, config.tilt_torque_limit)),
+    }
+    return StageOutput(data, images, criteria)
+
+
+def mpc_stage(params: RobotParams, settings, progress) -> StageOutput:
+    """The MPC of ``controllers/mpc_cruise.toml`` (:mod:`spherectl.control.mpc.design`), verified by the
+    same scenarios as the LQR.
+
+    ``design_mpc`` builds it (its LQR file's schedule at the MPC's sample rate is the terminal
+    cost and the fallback). Its frozen-speed scan is that of this terminal LQR: with no limit
+    active the MPC's first input is the LQR's (the theorem of the :mod:`spherectl.control.mpc.base`
+    docstring). Each scenario also reports the solver statistics of its (last) run.
+    """
+    progress.total(3 + len(settings.scenarios))
+    config = load_mpc_config(DEFAULT_MPC_DESIGN)
+    schedule, mpc = design_mpc(params, config)
+    progress.step("design")
+    scan = _stability_scan(schedule, settings)
+    top = schedule.config.top_speed
+    images = [Image("stability_scan", "largest real part of the frozen-speed closed loop of the unconstrained MPC "
+                    f"(its terminal LQR at {config.sample_rate:g} Hz) versus speed", _scan_png(scan, "MPC", top))]
+    progress.step("stability")
+    limits = config.limits
+    outcomes, solver = [], {}
+    for name in settings.scenarios:
+        outcome = run_scenario_named(name, mpc, params)
+        outcomes.append(outcome)
+        solver[name] = mpc.log.statistics()
+        progress.step(name)
+    report = VerificationReport(f"{type(mpc).__name__} {config.name}: horizon {config.horizon} at "
+                                f"{config.sample_rate:g} Hz", outcomes)
+    with tempfile.TemporaryDirectory() as tmp:
+        paths = report.save(tmp)
+        for o in report.outcomes:
+            images.append(Image(f"verification_{o.name}", f"MPC, {o.name}: {o.description}", paths[o.name].read_bytes()))
+    progress.step("plots")
+    steps = int(sum(s["steps"] for s in solver.values()))
+    fallbacks = int(sum(s["fallbacks"] for s in solver.values()))
+    reasons: dict = {}
+    for s in solver.values():
+        for reason, count in s["fallback_reasons"].items():
+            reasons[reason] = reasons.get(reason, 0) + count
+    criteria = [{"name": "MPC solver", "criterion": f"every step solved by the QP, no fallback to the saturated LQR "
+                 f"(this run: {fallbacks} of {steps} steps fell back"
+                 + (f"; reasons: {', '.join(f'{k} ({v})' for k, v in reasons.items())}" if reasons else "") + ")",
+                 "passed": fallbacks == 0}]
+    criteria += [{"name": f"MPC {o.name}", "criterion": o.criterion, "passed": bool(o.passed)} for o in outcomes]
+    figures = controller_figures("MPC", report, scan, (limits.drive_torque, limits.tilt_torque))
+    figures["tracking"]["solver_max_median_solve_ms"] = 1e3 * max(s["median_s"] for s in solver.values())
+    figures["tracking"]["solver_max_p95_solve_ms"] = 1e3 * max(s["p95_s"] for s in solver.values())
+    figures["tracking"]["solver_fallbacks"] = f"{fallbacks} of {steps} steps"
+    data = {"design": {"controller": report.controller, "design_file": str(DEFAULT_MPC_DESIGN),
+                       "grid_speeds": list(schedule.config.speeds), "sample_rate_hz": config.sample_rate,
+                       "horizon": config.horizon, "limits": limits.to_dict()},
+            "stability_scan": scan, "solver": solver, "verification": report.to_dict(), "controller": figures}
+    return StageOutput(data, images, criteria)
+
+
+def controller_figures(label: str, report, scan: dict, limits) -> dict:
+    """The summary-table figures of one controller: the speed range it stabilises, tracking
+    and limit figures and the verdict of each scenario.
+
+    Parameters
+    ----------
+    label : str
+        Name shown in the table (``"LQR"``).
+    report : VerificationReport
+    scan : dict
+        From the frozen-speed scan (``intervals``, ``scan``).
+    limits : (float, float)
+        Drive and tilt torque limits [N m].
+    """
+    m = {o.name: o.metrics for o in report.outcomes}
+    tracking = {}
+    if "cruise_lean" in m:
+        tracking["cruise_lean_settling_time_s"] = m["cruise_lean"]["lean_settling_time_s"]
+    if "speed_steps" in m:
+        steps = [v for k, v in m["speed_steps"].items() if k.startswith("step_")]
+        tracking["speed_step_max_rise_time_s"] = max(s["rise_time_s"] for s in steps)
+        tracking["speed_step_max_overshoot_pct"] = max(s["overshoot_pct"] for s in steps)
+        tracking["speed_step_max_abs_steady_error_m_s"] = max(abs(s["steady_state_error"]) for s in steps)
+    if "heading_step" in m:
+        tracking["heading_step_settling_time_s"] = m["heading_step"]["heading_settling_time_s"]
+        tracking["heading_step_overshoot_pct"] = m["heading_step"]["heading_overshoot_pct"]
+    if "figure_eight" in m:
+        tracking["figure_eight_rms_heading_error_deg"] = m["figure_eight"]["rms_heading_error_deg"]
+    if "push" in m:
+        pushes = [v for k, v in m["push"].items() if k.startswith("push_")]
+        tracking["push_max_recovery_time_s"] = max(p["recovery_time_s"] for p in pushes)
+    if "mismatch" in m:
+        tracking["mismatch_stable_corners"] = f"{m['mismatch']['stable_corners']} of {m['mismatch']['corners']}"
+    peak = {"peak_drive_torque_nm": 0.0, "peak_tilt_torque_nm": 0.0, "peak_lean_deg": 0.0}
+    for o in report.outcomes:
+        for t in o.trajectories.values():
+            peak["peak_drive_torque_nm"] = max(peak["peak_drive_torque_nm"], float(np.max(np.abs(t.u[:, 0]))))
+            peak["peak_tilt_torque_nm"] = max(peak["peak_tilt_torque_nm"], float(np.max(np.abs(t.u[:, 1]))))
+            peak["peak_lean_deg"] = max(peak["peak_lean_deg"], float(np.max(np.abs(np.degrees(t.signals["lean"])))))
+    peak["drive_torque_limit_nm"], peak["tilt_torque_limit_nm"] = float(limits[0]), float(limits[1])
+    first = scan["intervals"][0] if scan["intervals"] else None
+    return {"label": label, "stabilised_speed_range_m_s": first, "stable_intervals_m_s": scan["intervals"],
+            "scan_m_s": scan["scan"], "tracking": tracking, "limits": peak,
+            "scenarios": {o.name: {"passed": bool(o.passed), "criterion": o.criterion} for o in report.outcomes}}
+
+
+def stable_intervals(speeds, stable) -> list[list[float]]:
+    """Contiguous runs of stable speeds as ``[[first, last], ...]`` [m/s] (grid points)."""
+    out, begin = [], None
+    for v, s in zip(speeds, stable):
+        if s and begin is None:
+            begin = v
+        if not s and begin is not None:
+            out.append([float(begin), float(prev)])
+            begin = None
+        prev = v
+    if begin is not None:
+        out.append([float(begin), float(prev)])
+    return out
+
+
+# ---------------------------------------------------------------------- helpers
+def _stability_scan(design, settings) -> dict:
+    start, stop, n = settings.stability_speeds
+    vmax = max_straight_speed(design.params)
+    stop = min(stop, 0.95 * vmax)
+    speeds = np.linspace(start, stop, n)
+    loops = frozen_speed_eigenvalues(design, speeds)
+    stable = [lp.stable() for lp in loops]
+    return {"scan": [float(start), float(stop), int(n)], "speeds": speeds.tolist(),
+            "max_real_continuous": [lp.max_real_continuous for lp in loops],
+            "max_abs_discrete": [lp.max_abs_discrete for lp in loops],
+            "max_real_open_loop": [lp.max_real_open_loop for lp in loops],
+            "stable": stable, "intervals": stable_intervals(speeds, stable)}
+
+
+def _margin_summary(margins: list) -> dict:
+    out = {}
+    for name in ("drive_torque", "tilt_torque"):
+        pm = [m[name]["phase_margin_deg"] for m in margins if m[name]["phase_margin_deg"] is not None]
+        dm = [m[name]["disk_margin"] for m in margins if m[name]["disk_margin"] is not None]
+        out[name] = {"min_phase_margin_deg": min(pm) if pm else None, "min_disk_margin": min(dm) if dm else None}
+    return out
+
+
+def _animation(controller, params, report, settings) -> Image:
+    outcome = next((o for o in report.outcomes if o.name == "cruise_lean"), None)
+    if outcome is None:
+        outcome = run_scenario_named("cruise_lean", controller, params)
+    traj = outcome.trajectories["cruise"]
+    keep = traj.t <= settings.animation_seconds + 1e-9
+    short = dataclasses.replace(traj, t=traj.t[keep], x=traj.x[keep], u=traj.u[keep], events=[])
+    with tempfile.TemporaryDirectory() as tmp:
+        path = animate(short, Path(tmp) / "nutation_closed_loop.gif", fps=settings.animation_fps, dpi=60)[0]
+        data = path.read_bytes()
+    return Image("nutation_closed_loop", f"closed loop (LQR), the nutation case: cruise at 3 m/s from a 5 deg lean, "
+                 f"first {settings.animation_seconds:g} s at {settings.animation_fps:g} frames/s", data, "image/gif")
+
+
+def _png(fig) -> bytes:
+    return figure_bytes(fig, dpi=90)
+
+
+def _shape_png(onset, mode: str) -> bytes:
+    names = list(onset.shape)
+    mods = [onset.shape[k][0] for k in names]
+    phases = [onset.shape[k][1] for k in names]
+    fig, ax = new_figure(figsize=(7, 3.2))
+    bars = ax.bar(names, mods, color="tab:purple")
+    for b, ph, mo in zip(bars, phases, mods):
+        if mo > 0.01:
+            ax.annotate(f"{ph:.0f} deg", (b.get_x() + b.get_width() / 2, mo), ha="center", va="bottom", fontsize=8)
+    ax.set(ylabel="|component| (largest = 1)", title=f"tilt {mode}: {onset.label} mode at {onset.speed:.4g} m/s, "
+           f"{abs(onset.eigenvalue.imag):.3g} rad/s (phase labelled)")
+    ax.tick_params(axis="x", rotation=30, labelsize=8)
+    ax.grid(True, axis="y", alpha=0.3)
+    return _png(fig)
+
+
+def _scan_png(scan: dict, label: str, top_speed: float) -> bytes:
+    fig, ax = new_figure(figsize=(7, 3.5))
+    ax.plot(scan["speeds"], scan["max_real_open_loop"], "x-", color="tab:red", ms=3, label="open loop")
+    ax.plot(scan["speeds"], scan["max_real_continuous"], "o-", color="tab:blue", ms=3, label=f"closed loop ({label})")
+    unstable = [v for v, s in zip(scan["speeds"], scan["stable"]) if not s]
+    if unstable:
+        ax.plot(unstable, [0.0] * len(unstable), "|", color="k", ms=12, label="closed loop not stable (incl. discrete)")
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.axvline(top_speed, color="0.5", ls=":", label="top of the design grid")
+    ax.set(xlabel="forward speed [m/s]", ylabel="largest real part [1/s]",
+           title="frozen-speed closed loop: largest real part")
+    ax.legend(fontsize=8)
+    ax.grid(True, alpha=0.3)
+    return _png(fig)
+
+
+def _num(value) -> str:
+    return f"{value:.6g}" if isinstance(value, float) else str(value)

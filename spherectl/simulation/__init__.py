@@ -1,0 +1,20 @@
+"""Nonlinear simulation: initial conditions, the controller interface, the simulator with its
+events, trajectories, animations, the thesis scenarios and checks (chapter 5).
+"""
+
+import lazy_loader as _lazy
+
+__getattr__, __dir__, __all__ = _lazy.attach(
+    __name__,
+    submodules=['animation', 'controller', 'initial', 'outputs', 'scenarios', 'simulator', 'thesis_checks', 'trajectory'],
+    submod_attrs={
+        'animation': ['animate', 'frame_states'],
+        'controller': ['Controller', 'SpeedHoldPD'],
+        'initial': ['InitialCondition', 'MAX_INITIAL_LEAN_DEG'],
+        'outputs': ['write_result'],
+        'scenarios': ['Scenario', 'ScenarioError', 'ScenarioResult', 'Figure', 'BUILTIN', 'MEASURES', 'SCENARIO_DIR', 'load_scenario', 'run_scenario', 'fixed_pendulum_rocking_frequency', 'fixed_pendulum_damping_ratio'],
+        'simulator': ['SimulationOptions', 'Simulator', 'METHODS', 'COMPILE_FLAGS'],
+        'thesis_checks': ['CheckResult', 'undamped', 'pendulum_period', 'energy_conservation', 'small_oscillations', 'chart_agreement', 'errata_effects', 'pitch_wobble_frequency', 'rocking_frequency', 'linearise_at_rest', 'run_checks'],
+        'trajectory': ['Event', 'Trajectory', 'SIGNALS', 'load_trajectory', 'STATUSES'],
+    },
+)

@@ -1,0 +1,28 @@
+"""The files of a scenario run: summary, trajectory (CSV, NPZ), plots and animation."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from ..fileio import atomic_write_text
+from .animation import animate
+from .scenarios import ScenarioResult
+
+__all__ = ["write_result"]
+
+
+def write_result(result: ScenarioResult, out_dir, *, animation: bool = True, fps: float | None = None) -> list[Path]:
+    """Write ``summary.json``, ``trajectory.csv``, ``trajectory.npz``, ``time_histories.png``,
+    ``path.png``, ``energy.png`` and (with *animation*) ``animation.gif`` into *out_dir*."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    t = result.trajectory
+    summary = atomic_write_text(out / "summary.json", json.dumps(result.summary(), indent=2, default=str))
+    written = [summary, t.to_csv(out / "trajectory.csv"), t.to_npz(out / "trajectory.npz")]
+    if len(t.t) >= 2:
+        written += [t.plot_time_histories(out / "time_histories.png"), t.plot_path(out / "path.png"),
+                    t.plot_energy(out / "energy.png")]
+        if animation:
+            written += animate(t, out / "animation.gif", fps=fps or result.scenario.fps)
+    return written

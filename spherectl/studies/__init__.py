@@ -1,0 +1,17 @@
+"""Batch studies: Monte Carlo and design-space studies of a task over sampled parameters, run on
+a backend (in-process, process pool, Dask), streamed to disk and resumable.
+"""
+
+import lazy_loader as _lazy
+
+__getattr__, __dir__, __all__ = _lazy.attach(
+    __name__,
+    submodules=['backends', 'results', 'run', 'study', 'tasks'],
+    submod_attrs={
+        'backends': ['Backend', 'InProcessBackend', 'ProcessPoolBackend', 'DaskBackend', 'BACKENDS', 'make_backend', 'default_workers'],
+        'results': ['RecordFile', 'RECORD_STATUSES', 'summarise', 'write_summary', 'plot_study', 'read_records', 'records_csv'],
+        'run': ['SampleJob', 'StudyRun', 'evaluate_sample', 'run_study', 'jobs_for'],
+        'study': ['StudyError', 'Factor', 'Sample', 'Study', 'SAMPLING_METHODS', 'DISTRIBUTIONS', 'load_study', 'study_from_dict', 'axis_value', 'sample_params'],
+        'tasks': ['TaskKind', 'TASKS', 'REQUIRED', 'register_task', 'task_kind', 'onset_speed_task', 'scenario_task', 'speed_hold_task', 'lqr_design_task', 'lqr_verification_task', 'mpc_verification_task'],
+    },
+)
