@@ -1,34 +1,114 @@
-"""Atomic file writes: results are written to a temporary name beside the target and renamed
-into place, so a reader (or a run interrupted mid-write) never sees a half-written file."""
+"""Atomic file writes and the one JSON convention.
+
+Results are written to a temporary name beside the target and renamed into place
+(:func:`atomic_path`), so a reader -- or a run interrupted mid-write -- never sees a half-written
+file. Every JSON file spherectl writes goes through :func:`to_json`: standard JSON only (never the
+``NaN``/``Infinity`` tokens), with numpy values, tuples, complex numbers and paths converted by
+:func:`to_jsonable` (NaN becomes ``null``, +-inf the strings ``"inf"``/``"-inf"``).
+"""
 
 from __future__ import annotations
 
+import contextlib
+import itertools
+import json
+import math
 import os
+import tomllib
 from pathlib import Path
+from typing import Callable, Iterator
 
-__all__ = ["atomic_write_bytes", "atomic_write_text", "read_toml", "to_jsonable", "flatten"]
+import numpy as np
+
+__all__ = ["atomic_path", "atomic_write_bytes", "atomic_write_text", "atomic_write_json", "write_json_atomic",
+           "to_json", "to_jsonable", "read_toml", "flatten"]
+
+_serial = itertools.count()
 
 
-def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
-    """Write *data* to *path* atomically (parent folders are created); return the path."""
+@contextlib.contextmanager
+def atomic_path(path: str | Path, *, durable: bool = False) -> Iterator[Path]:
+    """A temporary path beside *path* to write to; renamed onto *path* when the block ends
+    without an exception, removed otherwise. Parent folders are created.
+
+    The temporary name keeps *path*'s suffix (``.a.<pid>-<n>.tmp.png`` for ``a.png``), so a writer
+    that picks its format from the file name (matplotlib, an animation writer, a compiler) works.
+    With *durable* the file's data is flushed to the disk (``fsync``) before the rename, for files
+    a resumed run relies on.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> target = pathlib.Path(tempfile.mkdtemp()) / "out.txt"
+    >>> with atomic_path(target) as tmp:
+    ...     _ = tmp.write_text("done")
+    >>> target.read_text()
+    'done'
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}-{next(_serial)}.tmp{path.suffix}")
+    try:
+        yield tmp
+        if durable:
+            with open(tmp, "rb") as f:
+                os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def atomic_write_bytes(path: str | Path, data: bytes, *, durable: bool = False) -> Path:
+    """Write *data* to *path* atomically (parent folders are created); return the path."""
+    path = Path(path)
+    with atomic_path(path, durable=durable) as tmp:
+        tmp.write_bytes(data)
     return path
 
 
-def atomic_write_text(path: str | Path, text: str) -> Path:
+def atomic_write_text(path: str | Path, text: str, *, durable: bool = False) -> Path:
     """Write *text* (UTF-8) to *path* atomically; return the path."""
-    return atomic_write_bytes(path, text.encode("utf-8"))
+    return atomic_write_bytes(path, text.encode("utf-8"), durable=durable)
+
+
+def to_json(data, *, indent: int | None = None, sort_keys: bool = False,
+            default: Callable | None = None) -> str:
+    """*data* as standard JSON text (:func:`to_jsonable` first; ``allow_nan=False``).
+
+    *default* turns an object JSON does not know into one it does (``repr`` for free-form
+    metadata); without it such an object raises ``TypeError``.
+    """
+    return json.dumps(to_jsonable(data, default=default), indent=indent, sort_keys=sort_keys, allow_nan=False)
+
+
+def atomic_write_json(path: str | Path, data, *, indent: int | None = 1, sort_keys: bool = False,
+                      default: Callable | None = None, durable: bool = False) -> Path:
+    """Write *data* as standard JSON (:func:`to_json`, a final newline) to *path* atomically; return the path."""
+    return atomic_write_text(path, to_json(data, indent=indent, sort_keys=sort_keys, default=default) + "\n",
+                             durable=durable)
+
+
+def write_json_atomic(data: dict, path: str | Path) -> Path:
+    """``atomic_write_json(path, data, indent=2)`` with *data* first (the mobility analyses' public name).
+
+    Parameters
+    ----------
+    data : dict
+        Content (numpy values, non-finite numbers converted by :func:`to_jsonable`).
+    path : str or Path
+        Destination; its folder is created.
+
+    Returns
+    -------
+    Path
+        The written path.
+    """
+    return atomic_write_json(path, data, indent=2)
 
 
 def read_toml(path: str | Path, what: str, error: type[Exception] = ValueError) -> dict:
     """Parse the TOML file *path*; a missing or malformed file raises *error* with the message
     ``"<what> '<path>' does not exist"`` or ``"<what> '<path>' is not valid TOML: <reason>"``."""
-    import tomllib
-
     path = Path(path)
     try:
         return tomllib.loads(path.read_text())
@@ -38,20 +118,17 @@ def read_toml(path: str | Path, what: str, error: type[Exception] = ValueError) 
         raise error(f"{what} {str(path)!r} is not valid TOML: {exc}") from None
 
 
-def to_jsonable(value):
+def to_jsonable(value, *, default: Callable | None = None):
     """*value* with numpy arrays and scalars, tuples, complex numbers and paths turned into plain
     JSON types: NaN becomes ``None``, +-inf the strings ``"inf"``/``"-inf"``, a complex number
-    ``[real, imag]``, dict keys strings."""
-    import math
-
-    import numpy as np
-
+    ``[real, imag]``, dict keys strings. Any other object is left as it is, or, with *default*,
+    replaced by ``default(object)`` (``repr`` for free-form metadata)."""
     if isinstance(value, dict):
-        return {str(k): to_jsonable(v) for k, v in value.items()}
+        return {str(k): to_jsonable(v, default=default) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [to_jsonable(v) for v in value]
+        return [to_jsonable(v, default=default) for v in value]
     if isinstance(value, np.ndarray):
-        return to_jsonable(value.tolist())
+        return to_jsonable(value.tolist(), default=default)
     if isinstance(value, (np.floating, np.integer, np.bool_, np.complexfloating)):
         value = value.item()
     if isinstance(value, complex):
@@ -60,6 +137,8 @@ def to_jsonable(value):
         return None if math.isnan(value) else ("inf" if value > 0 else "-inf")
     if isinstance(value, Path):
         return str(value)
+    if default is not None and not isinstance(value, (str, int, float, bool, type(None))):
+        return default(value)
     return value
 
 

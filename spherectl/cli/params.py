@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ..model.params import save_params
 from .common import add_robot_arguments, robot_from_arguments
 
 __all__ = ["register", "run"]
@@ -19,8 +20,6 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     """Print the parameter set of *args* (and save it with ``--out``); exit status 0."""
-    from ..model.params import save_params
-
     robot = robot_from_arguments(args)
     for key, value in robot.to_dict().items():
         print(f"{key:<18s} = {value}")

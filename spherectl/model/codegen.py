@@ -28,6 +28,7 @@ import casadi as ca
 import numpy as np
 
 from ..exceptions import CompilerNotFoundError
+from ..fileio import atomic_path
 from .params import RobotParams
 from .sphere import SphereModel
 
@@ -98,15 +99,13 @@ def compile_functions(functions, *, name: str, flags: tuple[str, ...] = DEFAULT_
     library = cache / f"{name}_{key.hexdigest()[:24]}.so"
     compiled_now = False
     if not library.exists():
-        with tempfile.TemporaryDirectory(dir=cache) as tmp:
+        with tempfile.TemporaryDirectory() as tmp, atomic_path(library) as out:
             c_file = Path(tmp, f"{name}.c")
             c_file.write_text(source)
-            out = Path(tmp, f"{name}.so")
             proc = subprocess.run([cc, *flags, "-shared", "-fPIC", str(c_file), "-o", str(out), "-lm"],
                                   capture_output=True, text=True)
             if proc.returncode != 0:
                 raise RuntimeError(f"compiling {name} with {cc} {' '.join(flags)} failed:\n{proc.stderr[-2000:]}")
-            os.replace(out, library)
             compiled_now = True
     loaded = {fn.name(): ca.external(fn.name(), str(library)) for fn in functions}
     return loaded, library, compiled_now

@@ -18,9 +18,10 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
+import tomli_w
 
 from ..exceptions import ParameterError, did_you_mean
-from ..fileio import read_toml
+from ..fileio import atomic_write_text, read_toml
 
 __all__ = [
     "RobotParams",
@@ -336,16 +337,9 @@ def load_params(path: str | Path) -> RobotParams:
 
 def save_params(params: RobotParams, path: str | Path) -> Path:
     """Write *params* as TOML (atomically: a temporary file renamed into place)."""
-    import tomli_w
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
     text = "# spherectl robot parameters, SI units (see spherectl.RobotParams)\n"
     text += tomli_w.dumps({"robot": params.to_dict()})
-    tmp.write_text(text)
-    tmp.replace(path)
-    return path
+    return atomic_write_text(path, text)
 
 
 # ---------------------------------------------------------------------- command-line --set

@@ -6,19 +6,22 @@ visible), the pendulum as a cylinder hanging from the centre (radius ``r/10``, l
 an elapsed-time label. As the thesis did, the trajectory is resampled at the chosen frame rate
 by cubic splines (here of the whole simulation-chart state; the interpolated quaternion is
 renormalised). The camera follows the sphere. The GIF is always written (matplotlib's
-PillowWriter); an MP4 as well when ``ffmpeg`` is on the PATH. No display is needed (Agg).
+PillowWriter); an MP4 as well when ``ffmpeg`` is on the PATH. No display is needed: the figure is matplotlib's own ``Figure``, no pyplot, and the user's
+backend is left as it is.
 """
 
 from __future__ import annotations
 
 import math
-import os
 import shutil
 from pathlib import Path
 
 import numpy as np
+from scipy.interpolate import CubicSpline
 
 from ..exceptions import SimulationError
+from ..figures import new_figure
+from ..fileio import atomic_path
 from .trajectory import Trajectory
 
 __all__ = ["animate", "frame_states"]
@@ -27,8 +30,6 @@ __all__ = ["animate", "frame_states"]
 def frame_states(trajectory: Trajectory, fps: float) -> tuple[np.ndarray, np.ndarray]:
     """Frame times ``0, 1/fps, ...`` up to the end of the run and the spline-interpolated
     states at those times (quaternions renormalised)."""
-    from scipy.interpolate import CubicSpline
-
     if not (math.isfinite(fps) and fps > 0):
         raise SimulationError(f"fps = {fps!r} must be a finite number > 0")
     t = trajectory.t
@@ -66,11 +67,7 @@ def animate(trajectory: Trajectory, path, *, fps: float = 12.0, size: tuple[floa
     list of Path
         The files written.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter
+    from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter  # heavy (matplotlib): only for an animation
 
     path = Path(path)
     if path.suffix != ".gif":
@@ -99,7 +96,7 @@ def animate(trajectory: Trajectory, path, *, fps: float = 12.0, size: tuple[floa
     ang, hgt = np.meshgrid(np.linspace(0, 2 * math.pi, 13), np.array([0.0, -0.8 * r]))
     cyl = np.stack([0.1 * r * np.cos(ang), 0.1 * r * np.sin(ang), hgt], axis=-1)
 
-    fig = plt.figure(figsize=size, dpi=dpi)
+    fig, _ = new_figure(0, 0, figsize=size, dpi=dpi)
     ax = fig.add_subplot(111, projection="3d")
     ax.set_box_aspect((1, 1, 0.6))
     ax.set_axis_off()
@@ -135,17 +132,12 @@ def animate(trajectory: Trajectory, path, *, fps: float = 12.0, size: tuple[floa
         return shell_lines + [trace, label]
 
     anim = FuncAnimation(fig, draw, frames=n, blit=False)
-    written = []
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.gif")
-    anim.save(tmp, writer=PillowWriter(fps=fps))
-    os.replace(tmp, path)
-    written.append(path)
+    with atomic_path(path) as tmp:
+        anim.save(tmp, writer=PillowWriter(fps=fps))
+    written = [path]
     if shutil.which("ffmpeg"):
         mp4 = path.with_suffix(".mp4")
-        tmp = mp4.with_name(f".{mp4.stem}.{os.getpid()}.tmp.mp4")
-        anim.save(tmp, writer=FFMpegWriter(fps=fps))
-        os.replace(tmp, mp4)
+        with atomic_path(mp4) as tmp:
+            anim.save(tmp, writer=FFMpegWriter(fps=fps))
         written.append(mp4)
-    plt.close(fig)
     return written

@@ -7,7 +7,6 @@ the ``spherectl check`` command writes the results to ``checks.json`` and plots.
 
 from __future__ import annotations
 
-import json
 import math
 import platform
 from dataclasses import asdict, dataclass, field
@@ -16,8 +15,11 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 from scipy.special import ellipk
+from tqdm import tqdm
 
 from .._version import __version__
+from ..figures import new_figure, save_figure
+from ..fileio import atomic_write_json
 from ..model.charts import PhysicalState
 from ..model.integrator import integrate
 from ..model.params import RobotParams
@@ -271,8 +273,6 @@ def errata_effects(params: RobotParams, *, duration: float = 5.0) -> CheckResult
 # ---------------------------------------------------------------------- all
 def run_checks(params: RobotParams, *, progress: bool = True) -> list[CheckResult]:
     """Run every check (with a progress bar unless *progress* is False)."""
-    from tqdm import tqdm
-
     steps = [pendulum_period, energy_conservation, small_oscillations, errata_effects]
     results = []
     for step in tqdm(steps, desc="thesis checks", unit="check", disable=not progress):
@@ -283,13 +283,7 @@ def run_checks(params: RobotParams, *, progress: bool = True) -> list[CheckResul
 def write_checks(results: list[CheckResult], params: RobotParams, out_dir: str | Path) -> Path:
     """Write ``checks.json`` (atomically) and the plots ``pendulum_period.png`` and
     ``energy.png`` into *out_dir*."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     payload = {
         "spherectl_version": __version__,
         "casadi_version": ca.__version__,
@@ -299,29 +293,23 @@ def write_checks(results: list[CheckResult], params: RobotParams, out_dir: str |
         "all_passed": all(r.passed for r in results),
         "checks": [r.to_dict() for r in results],
     }
-    tmp = out / "checks.json.tmp"
-    tmp.write_text(json.dumps(payload, indent=2))
-    tmp.replace(out / "checks.json")
+    atomic_write_json(out / "checks.json", payload, indent=2)
     by_name = {r.name: r for r in results}
     if "pendulum_period" in by_name:
         s = by_name["pendulum_period"].series
-        fig, ax = plt.subplots(figsize=(7, 3.5))
+        fig, ax = new_figure(figsize=(7, 3.5))
         ax.plot(s["t"], s["pendulum_angle_deg"])
         ax.set(xlabel="time [s]", ylabel="pendulum angle [deg]",
                title=f"Pendulum period test (thesis fig. 5-2): T = "
                      f"{by_name['pendulum_period'].figures['measured_period_s']:.4f} s")
         ax.grid(True)
-        fig.tight_layout()
-        fig.savefig(out / "pendulum_period.png", dpi=110)
-        plt.close(fig)
+        save_figure(fig, out / "pendulum_period.png", dpi=110)
     if "energy_conservation" in by_name:
         s = by_name["energy_conservation"].series
-        fig, ax = plt.subplots(figsize=(7, 3.5))
+        fig, ax = new_figure(figsize=(7, 3.5))
         ax.plot(s["t"], (s["energy_J"] - s["energy_J"][0]) / s["energy_J"][0])
         ax.set(xlabel="time [s]", ylabel="relative energy change [-]",
                title="Undamped complex motion (thesis fig. 5-4)")
         ax.grid(True)
-        fig.tight_layout()
-        fig.savefig(out / "energy.png", dpi=110)
-        plt.close(fig)
+        save_figure(fig, out / "energy.png", dpi=110)
     return out / "checks.json"

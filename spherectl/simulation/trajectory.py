@@ -16,7 +16,6 @@ import functools
 import io
 import json
 import math
-import os
 import platform
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,6 +25,8 @@ import numpy as np
 
 from .._version import __version__
 from ..exceptions import SimulationError, did_you_mean
+from ..figures import figure_or_file, new_figure
+from ..fileio import atomic_write_bytes, to_json, to_jsonable
 from ..model.params import RobotParams
 from ..model.sphere import ModelSpec, build_model
 
@@ -156,7 +157,7 @@ class Trajectory:
             "events": [{"name": e.name, "time": e.time, "description": e.description} for e in self.events],
             "versions": {"spherectl": __version__, "casadi": ca.__version__, "numpy": np.__version__,
                          "python": platform.python_version()},
-            "run": _jsonable(self.metadata),
+            "run": to_jsonable(self.metadata, default=repr),
         }
 
     def to_csv(self, path) -> Path:
@@ -167,28 +168,26 @@ class Trajectory:
         columns += [(f"state:{v.name} [{v.unit}]", self.x[:, i]) for i, v in enumerate(model.state)]
         columns += [(f"input:{v.name} [{v.unit}]", self.u[:, i]) for i, v in enumerate(model.inputs)]
         buf = io.StringIO()
-        buf.write("# " + json.dumps(self.full_metadata()) + "\n")
+        buf.write("# " + to_json(self.full_metadata()) + "\n")
         buf.write(",".join(name for name, _ in columns) + "\n")
         data = np.column_stack([c for _, c in columns]) if len(self.t) else np.zeros((0, len(columns)))
         np.savetxt(buf, data, delimiter=",", fmt="%.17g")
-        _atomic_write(path, buf.getvalue().encode())
-        return path
+        return atomic_write_bytes(path, buf.getvalue().encode())
 
     def to_npz(self, path) -> Path:
         """Write the states, inputs, times, constants and JSON metadata as NPZ (atomic)."""
         path = Path(path)
         buf = io.BytesIO()
         np.savez(buf, t=self.t, x=self.x, u=self.u, constants=self.constants,
-                 metadata=np.array(json.dumps(self.full_metadata())))
-        _atomic_write(path, buf.getvalue())
-        return path
+                 metadata=np.array(to_json(self.full_metadata())))
+        return atomic_write_bytes(path, buf.getvalue())
 
     # ------------------------------------------------------------------ plots
-    def plot_time_histories(self, path) -> Path:
-        """Lean, heading, pendulum pitch and tilt, speed and yaw rate, torques (PNG, atomic)."""
-        plt = _pyplot()
+    def plot_time_histories(self, path=None):
+        """Lean, heading, pendulum pitch and tilt, speed and yaw rate, torques: the Figure, or
+        written to *path* (PNG, atomic) and the path returned."""
         s, t = self.signals, self.t
-        fig, axes = plt.subplots(3, 2, figsize=(10, 7.5), sharex=True)
+        fig, axes = new_figure(3, 2, figsize=(10, 7.5), sharex=True)
         panels = [
             ("attitude [deg]", [("lean", "lean"), ("heading", "heading")]),
             ("pendulum [deg]", [("pendulum_pitch", "pendulum pitch"), ("tilt", "tilt")]),
@@ -208,12 +207,11 @@ class Trajectory:
         for ax in axes[-1]:
             ax.set_xlabel("time [s]")
         fig.suptitle(f"{self.metadata.get('scenario', 'simulation')}: {self.status} ({self.reason})", fontsize=9)
-        return _save(fig, path)
+        return figure_or_file(fig, path)
 
-    def plot_path(self, path) -> Path:
-        """The centre's path on the ground, seen from above (PNG, atomic)."""
-        plt = _pyplot()
-        fig, ax = plt.subplots(figsize=(6, 6))
+    def plot_path(self, path=None):
+        """The centre's path on the ground, seen from above: the Figure, or written to *path*."""
+        fig, ax = new_figure(figsize=(6, 6))
         s = self.signals
         ax.plot(s["x"], s["y"], lw=1.2)
         ax.plot(s["x"][:1], s["y"][:1], "go", label="start")
@@ -222,20 +220,19 @@ class Trajectory:
         ax.set_aspect("equal", adjustable="datalim")
         ax.grid(True)
         ax.legend()
-        return _save(fig, path)
+        return figure_or_file(fig, path)
 
-    def plot_energy(self, path) -> Path:
-        """Energy and the power-balance residual (PNG, atomic)."""
-        plt = _pyplot()
+    def plot_energy(self, path=None):
+        """Energy and the power-balance residual: the Figure, or written to *path*."""
         s = self.signals
-        fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+        fig, (a1, a2) = new_figure(2, 1, figsize=(7, 5), sharex=True)
         a1.plot(self.t, s["energy"])
         a1.set(ylabel="energy [J]", title="total mechanical energy")
         a2.plot(self.t, s["power_balance_residual"])
         a2.set(xlabel="time [s]", ylabel="dE/dt - power balance [W]")
         for ax in (a1, a2):
             ax.grid(True)
-        return _save(fig, path)
+        return figure_or_file(fig, path)
 
 
 # ---------------------------------------------------------------------- signals
@@ -347,47 +344,3 @@ def load_trajectory(path) -> Trajectory:
     params = RobotParams(**meta["parameters"])
     events = [Event(e["name"], e["time"], e["description"]) for e in meta["events"]]
     return Trajectory(spec, params, c, t, x, u, meta["status"], meta["reason"], events, meta.get("run", {}))
-
-
-# ---------------------------------------------------------------------- private
-def _jsonable(value):
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, (np.floating, np.integer)):
-        return value.item()
-    if isinstance(value, (str, int, float, bool)) or value is None:
-        return value
-    return repr(value)
-
-
-def _atomic_write(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
-
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _save(fig, path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")
-    fig.tight_layout()
-    fig.savefig(tmp, dpi=100)
-    import matplotlib.pyplot as plt
-
-    plt.close(fig)
-    os.replace(tmp, path)
-    return path

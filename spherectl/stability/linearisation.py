@@ -30,13 +30,13 @@ meaningless matrix (Floquet multipliers are the right tool there).
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 from pathlib import Path
 
 import numpy as np
 
+from ..fileio import atomic_write_json
 from .batched import batch_model
 from .steady import OperatingPoint, check_tilt_mode, require_axisymmetric
 
@@ -122,12 +122,7 @@ class LinearModel:
 
     def save(self, path: str | Path) -> Path:
         """Write the model as JSON (atomically)."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(json.dumps(self.to_dict(), indent=2))
-        tmp.replace(path)
-        return path
+        return atomic_write_json(path, self.to_dict(), indent=2)
 
 
 def linearise(operating_point: OperatingPoint, tilt_mode: str = "locked", *, servo_kp: float | None = None,

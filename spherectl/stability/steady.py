@@ -41,7 +41,6 @@ the reduced state (1/s^2), normally below 1e-12.
 from __future__ import annotations
 
 import functools
-import json
 import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -50,6 +49,7 @@ import casadi as ca
 import numpy as np
 
 from ..exceptions import ModelSpecError, NotAnEquilibriumError, ParameterError, SteadyMotionError, did_you_mean
+from ..fileio import atomic_write_json
 from ..model.params import RobotParams
 from ..model.sphere import ModelSpec, build_model
 
@@ -179,12 +179,7 @@ class OperatingPoint:
 
     def save(self, path: str | Path) -> Path:
         """Write the operating point as JSON (atomically)."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(json.dumps(self.to_dict(), indent=2))
-        tmp.replace(path)
-        return path
+        return atomic_write_json(path, self.to_dict(), indent=2)
 
 
 # ---------------------------------------------------------------------- checks
