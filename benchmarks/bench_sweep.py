@@ -32,7 +32,9 @@ from spherectl.model.crosscheck import (
     route_state_from_analysis,
 )
 from spherectl.stability.steady import straight_guess
-from spherectl.stability.sweep import _growth, _reduced_jacobians, _straight_batch
+from spherectl.stability.modes import largest_growth as _growth
+from spherectl.stability.rolling_batch import reduced_jacobians as _reduced_jacobians
+from spherectl.stability.rolling_batch import straight_rolling_batch as _straight_batch
 
 
 def _best(fn, repeat=5):

@@ -9,7 +9,7 @@ import pytest
 
 import spherectl as sc
 from spherectl.simulation.thesis_checks import undamped
-from spherectl.stability.sweep import _track
+from spherectl.stability.modes import track_modes
 
 
 def test_sweep_eigenvalues_are_those_of_linearise(thesis):
@@ -29,7 +29,7 @@ def test_tracking_follows_continuity_not_sort_order():
     shuffled = np.sort(values.real, axis=1).astype(complex)  # sorted: the labels swap at s = 0
     vecs = vectors.copy()
     vecs[s > 0] = vecs[s > 0][:, :, ::-1]
-    tracked, _ = _track(shuffled, vecs)
+    tracked, _ = track_modes(shuffled, vecs)
     assert np.allclose(np.abs(np.diff(tracked[:, 0].real)), 0.05)  # each track keeps its slope
     assert np.allclose(np.abs(np.diff(tracked[:, 1].real)), 0.05)
 

@@ -25,7 +25,7 @@ __all__ = ["register", "parse_axis", "run"]
 
 
 def parse_axis(text: str) -> tuple[str, np.ndarray]:
-    """``AXIS=START:STOP:N`` -> ``(AXIS, values)``; AXIS one of :data:`~spherectl.stability.sweep.PARAMETER_AXES`."""
+    """``AXIS=START:STOP:N`` -> ``(AXIS, values)``; AXIS one of :data:`~spherectl.stability.axes.PARAMETER_AXES`."""
     if "=" not in text:
         raise ParameterError(f"--param {text!r} must look like AXIS=START:STOP:N, e.g. "
                              "pendulum_offset=0.05:0.2:20; axes: " + ", ".join(PARAMETER_AXES))

@@ -31,7 +31,8 @@ from ..simulation.animation import animate
 from ..simulation.scenarios import BUILTIN, fixed_pendulum_rocking_frequency, run_scenario
 from ..simulation.thesis_checks import pitch_wobble_frequency, rocking_frequency
 from ..stability.steady import max_straight_speed
-from ..stability.sweep import NEUTRAL_TOL, speed_sweep
+from ..stability.modes import NEUTRAL_TOL
+from ..stability.sweep import speed_sweep
 from ..testing.assertions import frozen_speed_eigenvalues
 from .records import Image, StageOutput
 from .settings import DEFAULT_MPC_DESIGN

@@ -57,7 +57,8 @@ from ..simulation.initial import InitialCondition
 from ..simulation.scenarios import BUILTIN, ScenarioError, load_scenario, run_scenario
 from ..simulation.simulator import SimulationOptions, Simulator
 from ..stability.axes import SWEEP_TILT_MODES
-from ..stability.sweep import NEUTRAL_TOL, speed_sweep
+from ..stability.modes import NEUTRAL_TOL
+from ..stability.sweep import speed_sweep
 
 __all__ = [
     "TaskKind",

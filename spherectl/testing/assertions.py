@@ -42,7 +42,8 @@ from ..control.verification import run_scenario_named
 from ..exceptions import ParameterError, did_you_mean
 from ..stability.linearisation import LinearModel, linearise
 from ..stability.steady import OperatingPoint, max_straight_speed, straight_rolling
-from ..stability.sweep import NEUTRAL_TOL, speed_sweep
+from ..stability.modes import NEUTRAL_TOL
+from ..stability.sweep import speed_sweep
 
 __all__ = [
     "FrozenLoop",
@@ -169,7 +170,7 @@ def assert_stable(system, *, margin: float = 0.0, tilt_mode: str = "locked", ser
         Tilt servo gains for ``tilt_mode="servo"``.
     neutral_tol : float, optional
         [1/s] eigenvalues of smaller modulus are neutral (a family of steady motions) and left
-        out; default :data:`~spherectl.stability.sweep.NEUTRAL_TOL`.
+        out; default :data:`~spherectl.stability.modes.NEUTRAL_TOL`.
 
     Returns
     -------
