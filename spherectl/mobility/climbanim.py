@@ -3,7 +3,7 @@
 The view is the planar model's: world X forward to the right, Z up, the step's edge at ``(0, h)``.
 The shell is a circle with a spoke that turns with it, the pendulum a line to its centre of mass,
 and the CMG pair's net momentum ``2 L sin(delta)`` an arrow along the axle drawn as a bar.
-Headless: the caller picks the backend (Agg in scripts); nothing here blocks.
+Headless: matplotlib's own ``Figure`` (no pyplot), the user's backend left as it is; nothing here blocks.
 """
 
 from __future__ import annotations
@@ -14,6 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from ..exceptions import ParameterError
+from ..figures import new_figure
+from ..fileio import atomic_path
 from .stepclimb import StepClimbResult
 
 __all__ = ["draw_climb_frame", "animate_climb", "plot_climb_snapshots"]
@@ -77,22 +79,18 @@ def animate_climb(result: StepClimbResult, path: str | Path, *, frames: int = 40
     Path
         The written file.
     """
-    import matplotlib.pyplot as plt
-    from matplotlib.animation import FuncAnimation, PillowWriter
+    from matplotlib.animation import FuncAnimation, PillowWriter  # heavy (matplotlib): only for an animation
 
     if not (isinstance(frames, int) and 2 <= frames <= 1000):
         raise ParameterError(f"frames = {frames!r} must be an integer in [2, 1000]")
     if not (isinstance(fps, int) and 1 <= fps <= 100):
         raise ParameterError(f"fps = {fps!r} must be an integer in [1, 100]")
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     indices = np.unique(np.linspace(0, len(result.time) - 1, frames).round().astype(int))
-    fig, ax = plt.subplots(figsize=(4.5, 3.5))
+    fig, ax = new_figure(figsize=(4.5, 3.5))
     anim = FuncAnimation(fig, lambda k: draw_climb_frame(ax, result, int(indices[k])), frames=len(indices))
-    tmp = path.with_name(f".{path.stem}.tmp.gif")
-    anim.save(tmp, writer=PillowWriter(fps=fps))
-    plt.close(fig)
-    tmp.replace(path)
+    with atomic_path(path) as tmp:
+        anim.save(tmp, writer=PillowWriter(fps=fps))
     return path
 
 
@@ -112,13 +110,13 @@ def plot_climb_snapshots(result: StepClimbResult, *, count: int = 6, fig=None):
     -------
     matplotlib.figure.Figure
     """
-    import matplotlib.pyplot as plt
-
     if not (isinstance(count, int) and 1 <= count <= 20):
         raise ParameterError(f"count = {count!r} must be an integer in [1, 20]")
     if fig is None:
-        fig = plt.figure(figsize=(2.6 * count, 2.6))
-    axes = np.atleast_1d(fig.subplots(1, count))
+        fig, axes = new_figure(1, count, figsize=(2.6 * count, 2.6))
+    else:
+        axes = fig.subplots(1, count)
+    axes = np.atleast_1d(axes)
     for ax, index in zip(axes, np.linspace(0, len(result.time) - 1, count).round().astype(int)):
         draw_climb_frame(ax, result, int(index))
     return fig

@@ -23,16 +23,15 @@ Units: lengths in metres, angles in radians unless a name ends in ``_deg``.
 
 from __future__ import annotations
 
-import json
 import math
-import os
 from dataclasses import asdict, dataclass
-from pathlib import Path
 
 import numpy as np
 from scipy.optimize import brentq
 
 from ..exceptions import ParameterError
+from ..figures import new_figure
+from ..fileio import write_json_atomic  # noqa: F401  (public here since the mobility analyses)
 from ..model.params import RobotParams
 
 __all__ = [
@@ -256,10 +255,8 @@ def plot_mobility_limits(limits: MobilityLimits | None = None, *, ax=None, mark_
     -------
     matplotlib.figure.Figure
     """
-    import matplotlib.pyplot as plt
-
     if ax is None:
-        fig, ax = plt.subplots(figsize=(7, 4.5))
+        fig, ax = new_figure(figsize=(7, 4.5))
     else:
         fig = ax.figure
     ratio = np.linspace(0.0, 0.999, 400)
@@ -304,12 +301,11 @@ def plot_limit_geometry(displacement: float, radius: float, *, fig=None):
     -------
     matplotlib.figure.Figure
     """
-    import matplotlib.pyplot as plt
-
     x, r = _check_xr(displacement, radius)
     if fig is None:
-        fig = plt.figure(figsize=(9, 4))
-    ax_a, ax_b = fig.subplots(1, 2)
+        fig, (ax_a, ax_b) = new_figure(1, 2, figsize=(9, 4))
+    else:
+        ax_a, ax_b = fig.subplots(1, 2)
     theta = max_incline(x, r)
     # (a) incline: contact at the origin, centre along the slope normal, CM straight above contact
     normal = np.array([-math.sin(theta), math.cos(theta)])
@@ -339,30 +335,6 @@ def plot_limit_geometry(displacement: float, radius: float, *, fig=None):
         ax.set_yticks([])
     fig.suptitle("Mobility limits (thesis fig. 2-17)")
     return fig
-
-
-# ---------------------------------------------------------------------- output
-def write_json_atomic(data: dict, path: str | Path) -> Path:
-    """Write *data* as indented JSON to *path* atomically (temporary file, then rename).
-
-    Parameters
-    ----------
-    data : dict
-        JSON-serialisable content.
-    path : str or Path
-        Destination; its folder is created.
-
-    Returns
-    -------
-    Path
-        The written path.
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(data, indent=2, sort_keys=False) + "\n")
-    tmp.replace(path)
-    return path
 
 
 # ---------------------------------------------------------------------- helpers

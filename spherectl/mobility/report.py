@@ -12,7 +12,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..exceptions import ParameterError
+from ..figures import save_figure
+from ..fileio import atomic_write_json
 from ..model.params import RobotParams
+from .climbmodel import StepClimbSetup, cmg_climb_setup, static_friction_bound
 from .cmg import CMGPair, prototype_cmg, prototype_cmg_figures
 from .limits import (
     MobilityLimits,
@@ -22,15 +25,8 @@ from .limits import (
     plot_limit_geometry,
     plot_mobility_limits,
     usable_volume_fraction,
-    write_json_atomic,
 )
-from .stepclimb import (
-    StepClimbSetup,
-    cmg_climb_setup,
-    max_climbable_step,
-    simulate_step_climb,
-    static_friction_bound,
-)
+from .stepclimb import max_climbable_step, simulate_step_climb
 
 __all__ = ["MobilityReport", "mobility_report", "write_mobility_outputs", "THESIS_MOBILITY_FIGURES"]
 
@@ -83,7 +79,7 @@ def mobility_report(params: RobotParams, *, cmg: CMGPair | None = None, steps=(0
     steps : sequence of float
         Step heights [m] climbed with the CMG manoeuvre (and tried without the pair).
     gimbal_amplitude : float
-        [rad], the sweep's amplitude (:func:`~spherectl.mobility.stepclimb.cmg_climb_setup`).
+        [rad], the sweep's amplitude (:func:`~spherectl.mobility.climbmodel.cmg_climb_setup`).
     sweep_time : float
         [s], the sweep's duration.
     quick : bool
@@ -159,24 +155,13 @@ def write_mobility_outputs(report: "MobilityReport", out: str | Path) -> list[Pa
     list of Path
         The written files.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    written = []
     limits = report.limits
-    fig = plot_mobility_limits(limits)
-    written.append(_save(fig, out / "mobility_limits.png"))
-    fig = plot_limit_geometry(limits.com_displacement, limits.shell_radius)
-    written.append(_save(fig, out / "limit_geometry.png"))
+    written = [atomic_write_json(out / "mobility.json", report.data, indent=2),
+               _save(plot_mobility_limits(limits), out / "mobility_limits.png"),
+               _save(plot_limit_geometry(limits.com_displacement, limits.shell_radius), out / "limit_geometry.png")]
     for result in report.climbs:
-        fig = result.plot()
-        written.append(_save(fig, out / f"climb_{1000 * result.step_height:.0f}mm.png"))
-    plt.close("all")
-    written.insert(0, write_json_atomic(report.data, out / "mobility.json"))
+        written.append(_save(result.plot(), out / f"climb_{1000 * result.step_height:.0f}mm.png"))
     return written
 
 
@@ -202,7 +187,4 @@ def _thesis_reference() -> dict:
 
 
 def _save(fig, path: Path) -> Path:
-    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
-    fig.savefig(tmp, dpi=90)
-    tmp.replace(path)
-    return path
+    return save_figure(fig, path, dpi=90, tight=False)
