@@ -9,7 +9,9 @@ import numpy as np
 import pytest
 
 import spherectl as sc
-from spherectl.control.mpc.base import LinearMpc, MpcLimits, PreviewReference, previewed
+from spherectl.control.mpc.base import LinearMpc
+from spherectl.control.mpc.limits import MpcLimits
+from spherectl.control.mpc.prediction import PreviewReference, previewed
 from spherectl.control.mpc.design import MpcConfig, limit_violations, load_mpc_config
 
 FREE = MpcLimits(1e6, 1e6)  # torque limits that never bind, nothing else limited

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 import spherectl as sc
-from spherectl.control.mpc.base import LinearMpc, MpcLimits
+from spherectl.control.mpc.base import LinearMpc
+from spherectl.control.mpc.limits import MpcLimits
 from spherectl.control.mpc.nonlinear import NonlinearMpc
 
 

@@ -11,7 +11,7 @@ import pytest
 
 import spherectl as sc
 from spherectl.control.lqr import DESIGN_STATES
-from spherectl.control.schedule import measure
+from spherectl.control.scheduled_lqr import measure
 from spherectl.control.verification import run_scenario_named
 
 CONFIG = "controllers/lqr_cruise.toml"

@@ -16,12 +16,14 @@ DOCS = {
  'simulation': ('Nonlinear simulation: initial conditions, the controller interface, the simulator with its\n'
                 'events, trajectories, animations, the thesis scenarios and checks (chapter 5).'),
  'stability': ('Steady motions (straight rolling, steady turns), linearisation about them, batched compiled\n'
-               'evaluation, and eigenvalue sweeps over speed and parameters with mode tracking.'),
+               'evaluation, eigenvalue sweeps over speed (sweep) and onset maps over parameters (onset_map), with\n'
+               'mode tracking and labels (modes) and onset speeds (onset).'),
  'control': ('Controllers for the drive and tilt torques: LQR and its gain schedule over speed, references,\n'
              'closed-loop verification on the nonlinear model, and the MPCs (:mod:`spherectl.control.mpc`).'),
- 'control/mpc': ('Model predictive control of drive and tilt, one module per route: the base class with its\n'
-                 'limits and logs, the sparse routes (cvxpy, direct OSQP), the condensed DAQP route, the nonlinear\n'
-                 'MPC, and the design pipeline that verifies an MPC beside the LQR.'),
+ 'control/mpc': ('Model predictive control of drive and tilt, one module per route: the shared receding-horizon\n'
+                 'step and the linear MPC (base), its limits, step records and prediction model, the sparse routes\n'
+                 '(cvxpy, direct OSQP), the condensed DAQP route, the nonlinear MPC, and the design pipeline that\n'
+                 'verifies an MPC beside the LQR.'),
  'mobility': ('Beyond flat ground: mobility limits (thesis 2.6), control moment gyroscopes (3.1.4, 3.2) and\n'
               'planar step climbing with and without CMGs.'),
  'studies': ('Batch studies: Monte Carlo and design-space studies of a task over sampled parameters, run on\n'

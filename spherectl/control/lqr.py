@@ -48,6 +48,7 @@ import numpy as np
 import scipy.linalg
 
 from ..exceptions import ParameterError, did_you_mean
+from ..fileio import to_jsonable
 from ..stability.linearisation import linearise
 from ..stability.steady import OperatingPoint
 
@@ -195,7 +196,7 @@ class LqrWeights:
     def to_dict(self) -> dict:
         """Plain dict: ``Q``, ``R`` as nested lists, names and the source."""
         return {"state_names": list(DESIGN_STATES), "input_names": list(DESIGN_INPUTS),
-                "Q": self.Q.tolist(), "R": self.R.tolist(), "source": _jsonable(self.source)}
+                "Q": self.Q.tolist(), "R": self.R.tolist(), "source": to_jsonable(self.source)}
 
 
 @dataclass(frozen=True)
@@ -566,19 +567,3 @@ def _sample_time(value) -> float:
     if not (math.isfinite(ts) and ts > 0):
         raise ParameterError(f"sample_time = {value!r} s is not allowed: it must be a finite number > 0")
     return ts
-
-
-def _jsonable(value):
-    """Plain JSON types for design files: +-inf as ``"inf"``/``"-inf"``, numpy arrays and scalars
-    as lists and numbers (NaN is left as is). Shared with :mod:`spherectl.control.schedule`."""
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, float) and math.isinf(value):
-        return "inf" if value > 0 else "-inf"
-    if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
-    if isinstance(value, (np.floating, np.integer, np.bool_)):
-        return value.item()
-    return value

@@ -1,7 +1,7 @@
 """The LQR design run that ``spherectl design lqr`` writes: schedule, frozen-speed checks, margins, verification.
 
 :func:`run_lqr_design` designs the gain-scheduled LQR of a design file
-(:class:`~spherectl.control.schedule.LqrConfig`, e.g. ``controllers/lqr_cruise.toml``), checks the
+(:class:`~spherectl.control.lqr_config.LqrConfig`, e.g. ``controllers/lqr_cruise.toml``), checks the
 frozen-speed closed loop at every grid speed and midpoint, computes the loop margins, runs the
 closed-loop verification scenarios on the nonlinear model (:mod:`spherectl.control.verification`)
 and writes, atomically:
@@ -27,7 +27,9 @@ from ..exceptions import ParameterError, did_you_mean
 from ..figures import new_figure, save_figure
 from ..model.params import RobotParams
 from ..model.sphere import simulation_model
-from .schedule import GainSchedule, LqrConfig, ScheduledLqr, design_schedule
+from .lqr_config import LqrConfig
+from .schedule import GainSchedule, design_schedule
+from .scheduled_lqr import ScheduledLqr
 from .verification import SCENARIOS, VerificationReport, loop_margins, verify
 
 __all__ = ["LqrDesignRun", "run_lqr_design", "plot_eigenvalues"]

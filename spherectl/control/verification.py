@@ -4,7 +4,7 @@ Every scenario runs the *nonlinear* simulation-chart model (:class:`~spherectl.s
 torque drive and torque tilt) with a controller in the loop at its own sample rate. The scenarios
 know nothing about how the controller works: they take any
 :class:`~spherectl.simulation.controller.Controller` whose reference is a
-:class:`~spherectl.control.schedule.Reference` (speed [m/s], heading [rad], yaw-rate feedforward
+:class:`~spherectl.control.scheduled_lqr.Reference` (speed [m/s], heading [rad], yaw-rate feedforward
 [rad/s]), so an MPC is verified by the same code.
 
 Scenarios (:data:`SCENARIOS`; each returns a :class:`ScenarioOutcome` with metrics, a criterion
@@ -21,7 +21,7 @@ and pass/fail):
 ``figure_eight``
     At 2 m/s a left loop then a right loop (heading ramps at +-2 pi / loop_time, with that yaw
     rate as feedforward): RMS and peak heading tracking error. The figure-eight is a *planned
-    path*: its reference is handed over with its preview (:func:`~spherectl.control.mpc.base.previewed`), so a
+    path*: its reference is handed over with its preview (:func:`~spherectl.control.mpc.prediction.previewed`), so a
     predictive controller sees the reversal coming over its horizon; a controller that cannot use a
     preview (the LQR) reads the present value only, as in the other scenarios, which are operator
     commands (steps) nobody knows in advance.
@@ -46,7 +46,6 @@ not installed here, so only the single-loop disk margins are given.
 from __future__ import annotations
 
 import itertools
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -57,7 +56,7 @@ import numpy as np
 
 from ..exceptions import ParameterError, did_you_mean
 from ..figures import new_figure, save_figure
-from ..fileio import atomic_write_bytes, to_jsonable
+from ..fileio import atomic_write_json, to_jsonable
 from ..model.params import RobotParams
 from ..model.sphere import ModelSpec, SphereModel, build_model, simulation_model
 from ..simulation.controller import Controller
@@ -65,8 +64,8 @@ from ..simulation.initial import InitialCondition
 from ..simulation.simulator import SimulationOptions, Simulator
 from ..simulation.trajectory import Trajectory
 from .lqr import DESIGN_INPUTS
-from .mpc.base import previewed
-from .schedule import Reference
+from .mpc.prediction import previewed
+from .scheduled_lqr import Reference
 
 __all__ = [
     "plot_outcome",
@@ -150,8 +149,7 @@ class VerificationReport:
     def save(self, out_dir: str | Path, *, plots: bool = True) -> dict[str, Path]:
         """Write ``verification.json`` and (by default) one time-history plot per scenario."""
         out = Path(out_dir)
-        paths = {"verification": atomic_write_bytes(out / "verification.json",
-                                               json.dumps(self.to_dict(), indent=1).encode())}
+        paths = {"verification": atomic_write_json(out / "verification.json", self.to_dict(), indent=1)}
         if plots:
             for o in self.outcomes:
                 paths[o.name] = plot_outcome(o, out / f"verification_{o.name}.png")

@@ -8,7 +8,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..control.schedule import LqrConfig, load_lqr_config
+from ..control.lqr_config import LqrConfig, load_lqr_config
 from ..control.verification import SCENARIOS
 from ..data import builtin_path
 from ..exceptions import ParameterError

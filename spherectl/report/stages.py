@@ -20,7 +20,8 @@ import numpy as np
 
 from ..control.lqr_design import plot_eigenvalues
 from ..control.mpc.design import design_mpc, load_mpc_config
-from ..control.schedule import ScheduledLqr, design_schedule
+from ..control.schedule import design_schedule
+from ..control.scheduled_lqr import ScheduledLqr
 from ..control.verification import VerificationReport, loop_margins, run_scenario_named, verify
 from ..figures import figure_bytes, new_figure
 from ..mobility.limits import mobility_limits, plot_limit_geometry, plot_mobility_limits

@@ -1,5 +1,6 @@
 """Steady motions (straight rolling, steady turns), linearisation about them, batched compiled
-evaluation, and eigenvalue sweeps over speed and parameters with mode tracking.
+evaluation, eigenvalue sweeps over speed (sweep) and onset maps over parameters (onset_map), with
+mode tracking and labels (modes) and onset speeds (onset).
 """
 
 import lazy_loader as _lazy

@@ -47,7 +47,9 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from ..control.mpc.design import design_mpc, load_mpc_config
-from ..control.schedule import ScheduledLqr, design_schedule, load_lqr_config
+from ..control.lqr_config import load_lqr_config
+from ..control.schedule import design_schedule
+from ..control.scheduled_lqr import ScheduledLqr
 from ..control.verification import SCENARIOS, run_scenario_named
 from ..exceptions import ParameterError, StudyError, did_you_mean
 from ..model.params import RobotParams

@@ -426,8 +426,8 @@ def assert_closed_loop_meets(controller, params, scenario: str = "cruise_lean", 
     Parameters
     ----------
     controller : Controller
-        Any controller taking a :class:`~spherectl.control.schedule.Reference` (e.g.
-        :class:`~spherectl.control.schedule.ScheduledLqr`).
+        Any controller taking a :class:`~spherectl.control.scheduled_lqr.Reference` (e.g.
+        :class:`~spherectl.control.scheduled_lqr.ScheduledLqr`).
     params : RobotParams
         The plant simulated.
     scenario : str

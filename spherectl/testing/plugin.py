@@ -12,7 +12,7 @@ Fixtures (session scope; every value is immutable):
 
 ``thesis_params``      :func:`spherectl.preset` ``("thesis")`` (appendix C);
 ``prototype_params``   :func:`spherectl.preset` ``("prototype")`` (chapter 3.2);
-``lqr_cruise_config``  the :class:`~spherectl.control.schedule.LqrConfig` of ``controllers/lqr_cruise.toml``.
+``lqr_cruise_config``  the :class:`~spherectl.control.lqr_config.LqrConfig` of ``controllers/lqr_cruise.toml``.
 
 The control layer is imported only when ``lqr_cruise_config`` is used, so the plugin costs
 little in test runs that do not use it.
@@ -44,5 +44,5 @@ def prototype_params():
 @pytest.fixture(scope="session")
 def lqr_cruise_config():
     """The built-in cruise LQR design ``lqr_cruise`` (``controllers/lqr_cruise.toml``) as a
-    :class:`~spherectl.control.schedule.LqrConfig`, read from the installed package's data."""
+    :class:`~spherectl.control.lqr_config.LqrConfig`, read from the installed package's data."""
     return control.load_lqr_config(builtin_path("controllers", "lqr_cruise"))

@@ -1,18 +1,23 @@
-"""Model predictive control of drive and tilt, one module per route: the base class with its
-limits and logs, the sparse routes (cvxpy, direct OSQP), the condensed DAQP route, the nonlinear
-MPC, and the design pipeline that verifies an MPC beside the LQR.
+"""Model predictive control of drive and tilt, one module per route: the shared receding-horizon
+step and the linear MPC (base), its limits, step records and prediction model, the sparse routes
+(cvxpy, direct OSQP), the condensed DAQP route, the nonlinear MPC, and the design pipeline that
+verifies an MPC beside the LQR.
 """
 
 import lazy_loader as _lazy
 
 __getattr__, __dir__, __all__ = _lazy.attach(
     __name__,
-    submodules=['base', 'condensed', 'design', 'nonlinear', 'plots'],
+    submodules=['base', 'condensed', 'design', 'limits', 'nonlinear', 'plots', 'prediction', 'records', 'sparse'],
     submod_attrs={
-        'base': ['ROUTES', 'SOLVERS', 'ROUTE_SOLVERS', 'check_route_solver', 'MPC_ROUTES', 'QP_SOLVERS', 'MpcLimits', 'PreviewReference', 'previewed', 'StepRecord', 'SolveLog', 'ModelTable', 'model_table', 'LinearMpc'],
+        'base': ['ROUTES', 'SOLVERS', 'ROUTE_SOLVERS', 'check_route_solver', 'MPC_ROUTES', 'QP_SOLVERS', 'LinearMpc'],
         'condensed': ['CONDENSED_SOLVERS', 'CondensedQp'],
         'design': ['MPC_KINDS', 'LIMIT_SCENARIOS', 'MpcConfig', 'load_mpc_config', 'design_mpc', 'limit_violations', 'compare_on_limits', 'MpcDesignRun', 'run_mpc_design'],
+        'limits': ['MpcLimits'],
         'nonlinear': ['NLP_SOLVERS', 'NonlinearMpc'],
         'plots': ['plot_limit_comparison', 'plot_solve_times'],
+        'prediction': ['PreviewReference', 'previewed', 'ModelTable', 'model_table', 'sqrt_psd'],
+        'records': ['StepRecord', 'SolveLog'],
+        'sparse': ['SparseQp', 'DirectOsqp'],
     },
 )

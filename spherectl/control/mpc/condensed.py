@@ -1,6 +1,6 @@
 """The linear MPC's QP condensed onto the inputs and solved by a dense active-set method.
 
-The sparse problem of :mod:`spherectl.control.mpc.base` carries every predicted state as a variable (about 460
+The sparse problem of :mod:`spherectl.control.mpc.sparse` carries every predicted state as a variable (about 460
 variables and 1000 rows at horizon 30); OSQP's ADMM needs 25-500 iterations of ~50 us on it, which
 sets its 2.5 ms median and 11 ms 95th percentile. Here the states are eliminated instead
 (*condensing*): with the LQR-prestabilised prediction ``x[k+1] = Acl x[k] + Bd v[k] + c[k]``

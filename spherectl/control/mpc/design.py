@@ -6,7 +6,7 @@
 the MPC file --, ``sample_rate`` [Hz], ``horizon``, and for ``linear`` ``route`` and ``solver``
 (:data:`~spherectl.control.mpc.base.ROUTES`, :data:`~spherectl.control.mpc.base.SOLVERS`), for ``nonlinear`` ``solver``
 (:data:`~spherectl.control.mpc.nonlinear.NLP_SOLVERS`)), a ``[limits]`` table (the fields of
-:class:`~spherectl.control.mpc.base.MpcLimits`) and an optional ``[verification]`` table (``scenarios``: the
+:class:`~spherectl.control.mpc.limits.MpcLimits`) and an optional ``[verification]`` table (``scenarios``: the
 LQR issue's :data:`~spherectl.control.verification.SCENARIOS` to run, ``limit_scenarios``: names of
 :data:`LIMIT_SCENARIOS`). The LQR schedule is designed again at the MPC's sample rate (its
 terminal cost and fallback must belong to the MPC's sample time).
@@ -29,7 +29,6 @@ limit, zero when honoured), on the recorded plant samples and the applied inputs
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,17 +38,21 @@ import numpy as np
 
 from ...exceptions import ParameterError, did_you_mean
 from ...figures import save_figure
-from ...fileio import atomic_write_bytes, read_toml, to_jsonable
+from ...fileio import atomic_write_json, read_toml
 from ...model.params import RobotParams
 from ...model.sphere import simulation_model
 from ...simulation.controller import Controller
 from ...simulation.initial import InitialCondition
 from ...simulation.simulator import SimulationOptions, Simulator
-from ..schedule import GainSchedule, Reference, ScheduledLqr, design_schedule, load_lqr_config
+from ..lqr_config import load_lqr_config
+from ..schedule import GainSchedule, design_schedule
+from ..scheduled_lqr import Reference, ScheduledLqr
 from ..verification import SCENARIOS, plot_outcome, verify
-from .base import SOLVERS, LinearMpc, MpcLimits, check_route_solver, previewed
+from .base import SOLVERS, LinearMpc, check_route_solver
+from .limits import MpcLimits
 from .nonlinear import NLP_SOLVERS, NonlinearMpc
 from .plots import plot_limit_comparison, plot_solve_times
+from .prediction import previewed
 
 __all__ = ["MPC_KINDS", "LIMIT_SCENARIOS", "MpcConfig", "load_mpc_config", "design_mpc", "limit_violations",
            "compare_on_limits", "MpcDesignRun", "run_mpc_design"]
@@ -323,7 +326,7 @@ def run_mpc_design(params: RobotParams, config: MpcConfig, out: str | Path) -> M
                          "limits, tilt and pendulum-pitch limits as exact-penalty soft constraints (L1 weight "
                          "state_penalty_linear above their multipliers: the hard solution whenever one exists, and "
                          "always feasible), soft lean limit with penalties lean_penalty_linear, lean_penalty_quadratic")
-    files = [atomic_write_bytes(out / "design.json", json.dumps(to_jsonable(design), indent=1).encode())]
+    files = [atomic_write_json(out / "design.json", design, indent=1)]
     report = verify(mpc, params, scenarios=config.scenarios, description=f"{type(mpc).__name__} {config.name}")
     stats_all = mpc.log.statistics() if report.outcomes else {}
     comparison = compare_on_limits(mpc, schedule, params, config.limits, config.limit_scenarios)
@@ -333,7 +336,7 @@ def run_mpc_design(params: RobotParams, config: MpcConfig, out: str | Path) -> M
                     "scenarios": [o.to_dict() for o in report.outcomes],
                     "solve_time_last_scenario": stats_all,
                     "limit_scenarios": {k: {"mpc": v["mpc"], "lqr": v["lqr"]} for k, v in comparison.items()}}
-    files.append(atomic_write_bytes(out / "verification.json", json.dumps(to_jsonable(verification), indent=1).encode()))
+    files.append(atomic_write_json(out / "verification.json", verification, indent=1))
     for o in report.outcomes:
         files.append(plot_outcome(o, out / f"verification_{o.name}.png"))
     for name, v in comparison.items():

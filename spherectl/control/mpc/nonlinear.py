@@ -51,8 +51,10 @@ from ...model.codegen import CompilerNotFoundError, compile_model
 from ...model.sphere import ModelSpec, SphereModel, build_model
 from ..lqr import N_INPUTS, N_STATES, STATE_INDEX
 from ..schedule import GainSchedule
-from .base import MpcLimits, _MpcBase, _sqrt_psd
+from .base import _MpcBase
 from .condensed import CondensedQp
+from .limits import MpcLimits
+from .prediction import sqrt_psd
 
 __all__ = ["NLP_SOLVERS", "NonlinearMpc"]
 
@@ -93,7 +95,7 @@ class NonlinearMpc(_MpcBase):
     Attributes
     ----------
     log : SolveLog
-        One :class:`~spherectl.control.mpc.base.StepRecord` per call since :meth:`reset`.
+        One :class:`~spherectl.control.mpc.records.StepRecord` per call since :meth:`reset`.
     """
 
     _heading_about_turn = False  # the nonlinear model integrates the heading itself
@@ -191,7 +193,7 @@ class NonlinearMpc(_MpcBase):
                 ubg.append(np.full(n, rate[j]))
         if soft:
             lean, s_lean = X[STATE_INDEX["lean"], 1:].T, S[0, :].T
-            bound = self._tightened(lim.lean_deg)
+            bound = self.limits.tightened(lim.lean_deg)
             g += [lean - s_lean, -lean - s_lean]
             lbg += [np.full(2 * n, -np.inf)]
             ubg += [np.full(2 * n, bound)]
@@ -200,7 +202,7 @@ class NonlinearMpc(_MpcBase):
             value, s_row = X[STATE_INDEX[name], 1:].T, S[row, :].T
             g += [value - s_row, -value - s_row]
             lbg += [np.full(2 * n, -np.inf)]
-            ubg += [np.full(2 * n, self._tightened(deg))]
+            ubg += [np.full(2 * n, self.limits.tightened(deg))]
             cost += lim.state_penalty_linear * ca.sum1(s_row) + lim.state_penalty_quadratic * ca.sumsqr(s_row)
         g = ca.vertcat(*g)
         lbg, ubg = np.concatenate(lbg), np.concatenate(ubg)
@@ -376,7 +378,7 @@ class NonlinearMpc(_MpcBase):
         vref = (self.table.shell_radius * x0[STATE_INDEX["axle_rate"]]) - c[STATE_INDEX["speed_error_integral"], :] / ts
         ad, bd, p_term, hw = self.models.at(speed)
         k = self.table.gain(speed)
-        lp = _sqrt_psd(p_term)
+        lp = sqrt_psd(p_term)
         w = hw * self._wh
         if self._warm is None:
             zbar = np.repeat(z0[:, None], n + 1, axis=1)
@@ -387,7 +389,7 @@ class NonlinearMpc(_MpcBase):
             ubar = np.hstack([up[:, 1:], up[:, -1:]])
         zbar[:, 0] = z0
         lim = self.limits.torque
-        bounds = {name: self._tightened(deg) for name, deg in (("tilt", self.limits.tilt_deg),
+        bounds = {name: self.limits.tightened(deg) for name, deg in (("tilt", self.limits.tilt_deg),
                                                                ("pendulum_pitch", self.limits.pendulum_pitch_deg),
                                                                ("lean", self.limits.lean_deg)) if math.isfinite(deg)}
         iterations, seconds = 0, 0.0

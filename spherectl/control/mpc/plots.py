@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from ...figures import new_figure
-from .base import MpcLimits
+from .limits import MpcLimits
 
 __all__ = ["plot_limit_comparison", "plot_solve_times"]
 
