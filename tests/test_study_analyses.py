@@ -67,7 +67,7 @@ def test_mpc_task_runs_and_names_bad_keys(tmp_path):
     with pytest.raises(sc.StudyError, match=r"\[task\] design: design file '.*nowhere.toml' does not exist"):
         sc.study_from_dict({"space": {"method": "grid", "parameters": {"pendulum_mass": {"values": [15.0]}}},
                             "task": {"kind": "mpc_verification", "design": "nowhere.toml"}})
-    from spherectl.studies.tasks import mpc_verification_task
+    from spherectl.studies.controller_tasks import mpc_verification_task
 
     settings = {"design": str(design), "scenarios": ["cruise_lean"], "options": {"cruise_lean": {"duration": 3.0}},
                 "design_for": "nominal"}

@@ -27,6 +27,8 @@ parameters and the failure region (parameter pairs coloured by outcome).
 
 from __future__ import annotations
 
+import csv
+import io
 import json
 import math
 import os
@@ -36,6 +38,8 @@ from typing import Any, Iterable
 
 import numpy as np
 
+from ..figures import new_figure, save_figure
+from ..fileio import atomic_write_json
 from .study import Study, StudyError
 
 __all__ = [
@@ -188,16 +192,11 @@ def summarise(study: Study, records: Iterable[dict]) -> dict:
 
 def write_summary(summary: dict, out_dir: str | Path) -> Path:
     """Write *summary* as ``summary.json`` in *out_dir* (a temporary file renamed into place)."""
-    path = Path(out_dir) / "summary.json"
-    _atomic_write(path, json.dumps(summary, indent=2, allow_nan=False) + "\n")
-    return path
+    return atomic_write_json(Path(out_dir) / "summary.json", summary, indent=2, durable=True)
 
 
 def records_csv(study: Study, records: Iterable[dict]) -> str:
     """The records as CSV: index, status, the parameters, the figures, the error."""
-    import csv
-    import io
-
     records = sorted(records, key=lambda r: r["index"])
     names: list[str] = []
     for r in records:
@@ -235,13 +234,7 @@ def plot_study(study: Study, records: Iterable[dict], out_dir: str | Path, *, cr
         ``"histograms"``, ``"scatter_matrix"``, ``"failure_region"`` -> the PNG files written
         (a plot with nothing to show is left out).
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     records = sorted(records, key=lambda r: r["index"])
     ok = [r for r in records if r["status"] == "ok"]
     numeric = []
@@ -255,7 +248,7 @@ def plot_study(study: Study, records: Iterable[dict], out_dir: str | Path, *, cr
     if numeric:
         cols = min(3, len(numeric))
         rows = math.ceil(len(numeric) / cols)
-        fig, grid = plt.subplots(rows, cols, figsize=(4 * cols, 3 * rows), squeeze=False)
+        fig, grid = new_figure(rows, cols, figsize=(4 * cols, 3 * rows), squeeze=False)
         for ax, name in zip(grid.flat, numeric):
             vals = [r["figures"][name] for r in ok if _is_number(r["figures"].get(name))]
             ax.hist(vals, bins=min(40, max(5, int(math.sqrt(len(vals))))), color="tab:blue", alpha=0.8)
@@ -264,9 +257,9 @@ def plot_study(study: Study, records: Iterable[dict], out_dir: str | Path, *, cr
         for ax in list(grid.flat)[len(numeric):]:
             ax.axis("off")
         fig.suptitle(f"{study.name}: {len(ok)} of {len(records)} samples evaluated")
-        paths["histograms"] = _save(fig, out / "histograms.png")
+        paths["histograms"] = save_figure(fig, out / "histograms.png")
 
-        fig, grid = plt.subplots(len(numeric), len(axes), figsize=(3 * len(axes), 2.6 * len(numeric)), squeeze=False)
+        fig, grid = new_figure(len(numeric), len(axes), figsize=(3 * len(axes), 2.6 * len(numeric)), squeeze=False)
         for i, name in enumerate(numeric):
             for j, axis in enumerate(axes):
                 pts = [(r["parameters"][axis], r["figures"][name]) for r in ok if _is_number(r["figures"].get(name))]
@@ -279,7 +272,7 @@ def plot_study(study: Study, records: Iterable[dict], out_dir: str | Path, *, cr
                 if j == 0:
                     ax.set_ylabel(_label(study, name))
         fig.suptitle(f"{study.name}: figures against parameters")
-        paths["scatter_matrix"] = _save(fig, out / "scatter_matrix.png")
+        paths["scatter_matrix"] = save_figure(fig, out / "scatter_matrix.png")
 
     if axes:
         outcome = [_outcome(r, criterion) for r in records]
@@ -287,7 +280,7 @@ def plot_study(study: Study, records: Iterable[dict], out_dir: str | Path, *, cr
         pairs = pairs[:9]
         cols = min(3, len(pairs))
         rows = math.ceil(len(pairs) / cols)
-        fig, grid = plt.subplots(rows, cols, figsize=(4 * cols, 3.4 * rows), squeeze=False)
+        fig, grid = new_figure(rows, cols, figsize=(4 * cols, 3.4 * rows), squeeze=False)
         styles = {"evaluated": ("tab:green", "o"), "holds": ("tab:green", "o"), "does not hold": ("tab:orange", "s"), "failed": ("tab:red", "x"),
                   "invalid": ("0.5", "+")}
         for ax, (a, b) in zip(grid.flat, pairs):
@@ -305,7 +298,7 @@ def plot_study(study: Study, records: Iterable[dict], out_dir: str | Path, *, cr
         grid.flat[0].legend(fontsize=7)
         what = f" ({criterion})" if criterion else ""
         fig.suptitle(f"{study.name}: failure region{what}")
-        paths["failure_region"] = _save(fig, out / "failure_region.png")
+        paths["failure_region"] = save_figure(fig, out / "failure_region.png")
     return paths
 
 
@@ -367,24 +360,3 @@ def _label(study: Study, name: str) -> str:
     meaning = study.figure_units.get(name, "")
     unit = meaning.split(":", 1)[0] if ":" in meaning else ""
     return f"{name} [{unit}]" if unit and unit not in ("-", "bool") else name
-
-
-def _save(fig, path: Path) -> Path:
-    import matplotlib.pyplot as plt
-
-    fig.tight_layout()
-    tmp = path.with_name(path.name + ".tmp.png")
-    fig.savefig(tmp, dpi=100)
-    plt.close(fig)
-    tmp.replace(path)
-    return path
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    tmp.replace(path)

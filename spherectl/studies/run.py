@@ -33,6 +33,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from ..exceptions import ParameterError
+from ..fileio import atomic_write_json, atomic_write_text
 from ..model.params import RobotParams
 from .backends import Backend, make_backend
 from .results import RecordFile, plot_study, records_csv, summarise, write_summary
@@ -242,7 +243,7 @@ def run_study(study: Study, out_dir: str | Path, *, backend: str | Backend = "pr
         summary = summarise(study, records)
         summary["backend"] = description
         files = {"study": out / "study.json", "records": store.path, "summary": write_summary(summary, out)}
-        _write_text(out / "records.csv", records_csv(study, records))
+        atomic_write_text(out / "records.csv", records_csv(study, records), durable=True)
         files["csv"] = out / "records.csv"
         if plots:
             files.update(plot_study(study, records, out, criterion=criterion))
@@ -290,16 +291,7 @@ def _claim(study: Study, out: Path) -> None:
     if (out / "records.jsonl").exists():
         raise StudyError(f"{out} has records.jsonl but no study.json: it is not a folder this program wrote; use a "
                          "new --out folder")
-    _write_text(path, json.dumps(study.to_dict(), indent=2, allow_nan=False) + "\n")
-
-
-def _write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    tmp.replace(path)
+    atomic_write_json(path, study.to_dict(), indent=2, durable=True)
 
 
 class _Lock:

@@ -64,7 +64,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..exceptions import ParameterError, StudyError, did_you_mean
-from ..fileio import read_toml
+from ..fileio import read_toml, to_jsonable
 from ..model.params import RobotParams, robot_from_sources
 from ..stability.axes import PARAMETER_AXES, apply_parameter
 from .tasks import TASKS, task_kind
@@ -252,7 +252,7 @@ class Study:
     def _identity(self) -> dict:
         return {"base": self.base.to_dict(), "method": self.method, "n_samples": self.n_samples,
                 "seed": self.seed, "factors": [f.to_dict() for f in self.factors], "task": self.task,
-                "settings": _jsonable(self.settings), "keep": list(self.keep)}
+                "settings": to_jsonable(self.settings), "keep": list(self.keep)}
 
 
 # ====================================================================== loading
@@ -554,15 +554,3 @@ def _integer(value, key, where, *, low: int) -> int:
 
 def _task_names():
     return list(TASKS)
-
-
-def _jsonable(value):
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return repr(value)
-    if isinstance(value, Path):
-        return str(value)
-    return value
