@@ -8,7 +8,7 @@ On the ``prototype`` preset: the pendulum alone just below and just above the cl
 then the CMG manoeuvre (gimbals swept from +15 to -15 degrees in 0.8 s, pendulum held forward)
 out of a 10 cm hole and up a 13 cm step, each also without the pair. Writes ``cmg_step_climb.json``
 (outcomes, climb times, required friction coefficients), a time-series plot and snapshots per CMG
-climb, and ``climb_130mm.gif``. Headless (Agg, PillowWriter); public API only.
+climb, and ``climb_130mm.gif``. Headless (matplotlib's own figures, no pyplot; PillowWriter); public API only.
 """
 
 from __future__ import annotations
@@ -16,12 +16,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-
-import spherectl as sc  # noqa: E402
+import spherectl as sc
+from spherectl.figures import save_figure
 
 
 def main(argv=None) -> int:
@@ -46,9 +42,8 @@ def main(argv=None) -> int:
         without = sc.simulate_step_climb(params, setup.replace(cmg=None), samples_per_second=rate)
         data["cmg"][name] = {"with_cmg": result.summary(), "without_cmg": without.summary(),
                              "static_friction_bound": sc.static_friction_bound(h, params.shell_radius)}
-        result.plot().savefig(args.out / f"{name}_timeseries.png", dpi=80)
-        sc.plot_climb_snapshots(result, count=6).savefig(args.out / f"{name}_snapshots.png", dpi=80)
-        plt.close("all")
+        save_figure(result.plot(), args.out / f"{name}_timeseries.png", dpi=80, tight=False)
+        save_figure(sc.plot_climb_snapshots(result, count=6), args.out / f"{name}_snapshots.png", dpi=80, tight=False)
         print(f"{name}: with CMGs {result.outcome} in {result.climb_time} s, needs mu >= "
               f"{result.required_friction:.2f}; without CMGs {without.outcome}")
         if name == "step_130mm":

@@ -15,12 +15,12 @@ Run:  python analyses/design_space.py --out results/design_space [--samples 2000
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
 
 import spherectl as sc
+from spherectl.fileio import atomic_write_json
 
 
 def main(argv=None) -> dict:
@@ -80,9 +80,7 @@ def main(argv=None) -> dict:
                "spearman_onset_vs_parameter": sensitivity,
                "highest_onset_designs": (run.summary["worst"] or {}).get("samples", []),
                "backend": run.backend, "seconds": run.seconds}
-    tmp = args.out / "design_space.json.tmp"
-    tmp.write_text(json.dumps(summary, indent=2) + "\n")
-    tmp.replace(args.out / "design_space.json")
+    atomic_write_json(args.out / "design_space.json", summary, indent=2)
     print(f"{study.n_samples} designs ({run.backend}, {run.seconds:.1f} s): {run.summary['counts']}; "
           f"{stable} stable up to {args.max_speed:g} m/s"
           + (f"; onset from {onset.min():.4g} to {onset.max():.4g} m/s (median {np.median(onset):.4g})" if onset.size else ""))

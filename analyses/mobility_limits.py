@@ -6,7 +6,7 @@ Usage::
 
 Writes ``mobility_limits.json`` (the limits of the robot, the figure 2-16 volume fractions beside
 the thesis's, and the prototype figures of 3.2.2), ``fig_2_16_volume.png``, ``fig_2_17.png`` and
-``fig_2_18.png``. Headless (Agg); public API only.
+``fig_2_18.png``. Headless (matplotlib's own figures, no pyplot); public API only.
 """
 
 from __future__ import annotations
@@ -15,13 +15,10 @@ import argparse
 import math
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-import spherectl as sc  # noqa: E402
+import spherectl as sc
+from spherectl.figures import new_figure, save_figure
 
 
 def main(argv=None) -> int:
@@ -37,7 +34,7 @@ def main(argv=None) -> int:
 
     ratios = np.linspace(0.0, 0.95, n)
     fractions = np.array([sc.usable_volume_fraction(k, 1.0) for k in ratios])
-    fig, (ax_curve, ax_caps) = plt.subplots(1, 2, figsize=(10, 4))
+    fig, (ax_curve, ax_caps) = new_figure(1, 2, figsize=(10, 4))
     ax_curve.plot(ratios, 100 * fractions)
     thesis = sc.THESIS_MOBILITY_FIGURES["volume_fraction"]
     for label, k in {"1/3": 1 / 3, "1/2": 1 / 2, "2/3": 2 / 3}.items():
@@ -59,10 +56,10 @@ def main(argv=None) -> int:
     ax_caps.set_aspect("equal")
     ax_caps.axis("off")
     fig.suptitle("Usable volume for a CM displacement (thesis fig. 2-16; massless shell, uniform mass)")
-    fig.savefig(args.out / "fig_2_16_volume.png", dpi=90)
-    sc.plot_limit_geometry(limits.com_displacement, limits.shell_radius).savefig(args.out / "fig_2_17.png", dpi=90)
-    sc.plot_mobility_limits(limits).savefig(args.out / "fig_2_18.png", dpi=90)
-    plt.close("all")
+    save_figure(fig, args.out / "fig_2_16_volume.png", dpi=90, tight=False)
+    save_figure(sc.plot_limit_geometry(limits.com_displacement, limits.shell_radius), args.out / "fig_2_17.png",
+                dpi=90, tight=False)
+    save_figure(sc.plot_mobility_limits(limits), args.out / "fig_2_18.png", dpi=90, tight=False)
 
     data = {
         "preset": args.preset,

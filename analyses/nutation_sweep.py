@@ -13,12 +13,12 @@ Run:  python analyses/nutation_sweep.py --out results/nutation [--quick]
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
 
 import spherectl as sc
+from spherectl.fileio import atomic_write_json, atomic_write_text
 
 DAMPERS = ("drive_damping", "tilt_damping", "rolling_damping", "spin_damping")
 
@@ -75,11 +75,8 @@ def main(argv=None) -> dict:
                          f"{variant.growth_rates[-1]:.4g} 1/s")
         lines.append("")
         report["tilt_modes"][tilt] = entry
-    args.out.mkdir(parents=True, exist_ok=True)
-    for name, text in (("nutation.json", json.dumps(report, indent=1)), ("nutation.md", "\n".join(lines) + "\n")):
-        tmp = args.out / (name + ".tmp")
-        tmp.write_text(text)
-        tmp.replace(args.out / name)
+    atomic_write_json(args.out / "nutation.json", report, indent=1)
+    atomic_write_text(args.out / "nutation.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
     return report
 

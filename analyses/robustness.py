@@ -24,10 +24,10 @@ Run:  python analyses/robustness.py --out results/robustness [--samples 1000] [-
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import spherectl as sc
+from spherectl.fileio import atomic_write_json, atomic_write_text
 
 DESIGN = Path(__file__).resolve().parent.parent / "controllers" / "lqr_cruise.toml"
 MPC_DESIGN = Path(__file__).resolve().parent.parent / "controllers" / "mpc_cruise.toml"
@@ -110,11 +110,8 @@ def main(argv=None) -> dict:
             lo, hi = c["ci95"]
             print(f"  P({name}) = {c['probability']:.3f}  (95 % {lo:.3f} .. {hi:.3f}, {c['evaluated']} valid samples; "
                   f"{c['probability_all_samples']:.3f} of all)")
-    args.out.mkdir(parents=True, exist_ok=True)
-    tmp = args.out / "robustness.json.tmp"
-    tmp.write_text(json.dumps(report, indent=2) + "\n")
-    tmp.replace(args.out / "robustness.json")
-    (args.out / "robustness.md").write_text(_markdown(report))
+    atomic_write_json(args.out / "robustness.json", report, indent=2)
+    atomic_write_text(args.out / "robustness.md", _markdown(report))
     return report
 
 

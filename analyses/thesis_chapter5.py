@@ -10,11 +10,10 @@ animation with ``--animation``). Uses only the public API of spherectl; never bl
 from __future__ import annotations
 
 import argparse
-import json
-import os
 from pathlib import Path
 
 import spherectl as sc
+from spherectl.fileio import atomic_write_json, atomic_write_text
 from spherectl.simulation import write_result
 
 
@@ -53,10 +52,8 @@ def main(argv=None) -> dict:
             lines.append(f"| {f.name} | {_fmt(f.value)} | {f.unit} | {_fmt(f.reference)}{tol} | {f.source} | {verdict} |")
         lines.append("")
     report["all_met"] = all(s["passed"] is not False for s in report["scenarios"])
-    for fname, text in (("report.json", json.dumps(report, indent=2, default=str)), ("report.md", "\n".join(lines))):
-        tmp = args.out / f".{fname}.{os.getpid()}.tmp"
-        tmp.write_text(text)
-        tmp.replace(args.out / fname)
+    atomic_write_json(args.out / "report.json", report, indent=2, default=str)
+    atomic_write_text(args.out / "report.md", "\n".join(lines))
     print("\n".join(lines))
     print(f"wrote {args.out / 'report.md'}")
     return report

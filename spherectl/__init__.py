@@ -15,6 +15,8 @@ The package is layered; each layer imports only from the ones below it (enforced
 Every public name is re-exported here and imported on first use, so ``import spherectl`` is cheap.
 """
 
+import importlib
+
 import lazy_loader as _lazy
 
 from ._version import __version__  # noqa: F401  (the package face)
@@ -78,8 +80,6 @@ __all__ = sorted(set(_names) - set(_SUBPACKAGES) | set(_ALIASES))
 
 def __getattr__(name: str):
     if name in _ALIASES:
-        import importlib
-
         module, attr = _ALIASES[name]
         value = getattr(importlib.import_module(f"{__name__}.{module}"), attr)
         globals()[name] = value

@@ -81,13 +81,11 @@ def test_no_import_circles_between_modules():
     assert not cycles, cycles[:5]
 
 
-@pytest.mark.xfail(reason="in progress: the five longest modules are being split", strict=False)
 def test_no_module_over_the_size_limit():
     long = {str(p.relative_to(PACKAGE)): n for p in _modules() if (n := len(p.read_text().splitlines())) > MAX_LINES}
     assert not long, f"modules over {MAX_LINES} lines: {long}"
 
 
-@pytest.mark.xfail(reason="in progress: local imports being hoisted or explained", strict=False)
 def test_no_function_local_imports_of_the_package():
     """Circles are broken by moving shared names down, never hidden by importing inside a function;
     a function-local import of another library is only for a heavy optional dependency, with its

@@ -494,7 +494,7 @@ def loop_margins(schedule, *, omega=None) -> list[dict]:
     method of ``stability_margins`` is not used: on these loops (integrators on the unit circle,
     order 10) it gave results that disagree with the frequency response.
     """
-    import control
+    import control  # heavy (0.7 s with scipy.signal): only for the loop margins
 
     ts = schedule.config.sample_time
     if omega is None:

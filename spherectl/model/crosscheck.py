@@ -216,9 +216,9 @@ def build_sympy_route(symbolic_jacobian: bool = True, jacobian_budget_s: float =
     ImportError
         If sympy is not installed.
     """
-    try:
+    try:  # sympy is heavy (0.4 s) and optional (the test extra): imported only for the cross-check
         import sympy as sp
-        from sympy.physics import mechanics as me
+        from sympy.physics import mechanics as me  # (see above)
     except ImportError as exc:  # pragma: no cover - depends on the environment
         raise ImportError(
             "spherectl.model.crosscheck needs sympy: pip install 'spherectl[test]'"

@@ -42,6 +42,8 @@ import traceback
 from dataclasses import dataclass
 from pathlib import Path
 
+from tqdm import tqdm
+
 from .._version import __version__
 from ..fileio import atomic_write_bytes, to_jsonable
 from ..model.params import RobotParams
@@ -177,8 +179,6 @@ def run_report(params: RobotParams, out: str | Path, settings: ReportSettings | 
     >>> report.passed  # doctest: +SKIP
     True
     """
-    from tqdm import tqdm
-
     settings = ReportSettings() if settings is None else settings
     stages = STAGES if stages is None else tuple(stages)
     out = Path(out)

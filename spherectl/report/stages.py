@@ -22,7 +22,7 @@ from ..control.lqr_design import plot_eigenvalues
 from ..control.mpc.design import design_mpc, load_mpc_config
 from ..control.schedule import design_schedule
 from ..control.scheduled_lqr import ScheduledLqr
-from ..control.verification import VerificationReport, loop_margins, run_scenario_named, verify
+from ..control.verification import VerificationReport, loop_margins, plot_outcome, run_scenario_named, verify
 from ..figures import figure_bytes, new_figure
 from ..mobility.limits import mobility_limits, plot_limit_geometry, plot_mobility_limits
 from ..model.params import RobotParams
@@ -112,12 +112,13 @@ def checks_stage(params: RobotParams, settings, progress) -> StageOutput:
     for fn, kwargs in steps:
         results.append(fn(params, **kwargs))
         progress.step(fn.__name__)
-    with tempfile.TemporaryDirectory() as tmp:
-        checks.write_checks(results, params, tmp)
-        images = [Image(name, title, (Path(tmp) / f"{name}.png").read_bytes()) for name, title in
-                  (("pendulum_period", "pendulum period test (thesis figure 5-2)"),
-                   ("energy", "energy of the undamped complex motion (thesis figure 5-4)"))
-                  if (Path(tmp) / f"{name}.png").exists()]
+    by_name = {r.name: r for r in results}
+    images = [Image(name, title, figure_bytes(plot(by_name[check]), dpi=110)) for name, check, plot, title in
+              (("pendulum_period", "pendulum_period", checks.plot_pendulum_period,
+                "pendulum period test (thesis figure 5-2)"),
+               ("energy", "energy_conservation", checks.plot_energy,
+                "energy of the undamped complex motion (thesis figure 5-4)"))
+              if check in by_name]
     progress.step("plots")
     criteria = [{"name": f"check {r.name}", "criterion": r.description, "passed": bool(r.passed)} for r in results]
     return StageOutput({"mode": settings.checks, "checks": [r.to_dict() for r in results]}, images, criteria)
@@ -142,10 +143,8 @@ def scenarios_stage(params: RobotParams, settings, progress) -> StageOutput:
                                  "criterion": f"{f.description}: measured {_num(f.value)} {f.unit}, reference "
                                               f"{_num(f.reference)}{tol} ({f.source})", "passed": f.passed})
         if name == "nutation" and len(result.trajectory.t) >= 2:
-            with tempfile.TemporaryDirectory() as tmp:
-                path = result.trajectory.plot_time_histories(Path(tmp) / "nutation.png")
-                images.append(Image("nutation", "open-loop nutation scenario (thesis figure 5-7): time histories",
-                                    path.read_bytes()))
+            images.append(Image("nutation", "open-loop nutation scenario (thesis figure 5-7): time histories",
+                                figure_bytes(result.trajectory.plot_time_histories())))
         progress.step(name)
     return StageOutput({"run": True, "scenarios": summaries}, images, criteria)
 
@@ -171,10 +170,8 @@ def sweep_stage(params: RobotParams, settings, progress) -> StageOutput:
             "first_loss": first, "stable_at_lowest_speed": bool(sweep.growth_rates[0] <= NEUTRAL_TOL),
             "growth_rate_at_highest_speed": float(sweep.growth_rates[-1]), "modes": sweep.modes(),
         }
-        with tempfile.TemporaryDirectory() as tmp:
-            paths = sweep.plot(tmp, prefix=f"{mode}_")
-            images.append(Image(f"{mode}_eigenvalues", f"tilt {mode}: eigenvalues of straight rolling versus speed",
-                                paths["eigenvalues"].read_bytes()))
+        images.append(Image(f"{mode}_eigenvalues", f"tilt {mode}: eigenvalues of straight rolling versus speed",
+                            figure_bytes(sweep.plot_eigenvalues(), dpi=110)))
         if losses:
             images.append(Image(f"{mode}_mode_shape", f"tilt {mode}: shape of the {losses[0].label} mode at its "
                                 f"onset {losses[0].speed:.4g} m/s", _shape_png(losses[0], mode)))
@@ -206,10 +203,8 @@ def lqr_stage(params: RobotParams, settings, progress) -> StageOutput:
     report = verify(controller, params, scenarios=settings.scenarios, description=f"ScheduledLqr {config.name}",
                     margins=margins)
     progress.step("verification")
-    with tempfile.TemporaryDirectory() as tmp:
-        paths = report.save(tmp)
-        for o in report.outcomes:
-            images.append(Image(f"verification_{o.name}", f"LQR, {o.name}: {o.description}", paths[o.name].read_bytes()))
+    for o in report.outcomes:
+        images.append(Image(f"verification_{o.name}", f"LQR, {o.name}: {o.description}", figure_bytes(plot_outcome(o))))
     if settings.animation_seconds > 0:
         images.append(_animation(controller, params, report, settings))
         progress.step("animation")
@@ -260,10 +255,8 @@ def mpc_stage(params: RobotParams, settings, progress) -> StageOutput:
         progress.step(name)
     report = VerificationReport(f"{type(mpc).__name__} {config.name}: horizon {config.horizon} at "
                                 f"{config.sample_rate:g} Hz", outcomes)
-    with tempfile.TemporaryDirectory() as tmp:
-        paths = report.save(tmp)
-        for o in report.outcomes:
-            images.append(Image(f"verification_{o.name}", f"MPC, {o.name}: {o.description}", paths[o.name].read_bytes()))
+    for o in report.outcomes:
+        images.append(Image(f"verification_{o.name}", f"MPC, {o.name}: {o.description}", figure_bytes(plot_outcome(o))))
     progress.step("plots")
     steps = int(sum(s["steps"] for s in solver.values()))
     fallbacks = int(sum(s["fallbacks"] for s in solver.values()))

@@ -35,6 +35,8 @@ from typing import Callable
 
 import casadi as ca
 import numpy as np
+from scipy.integrate import solve_ivp
+from tqdm import tqdm
 
 from ..exceptions import SimulationError, did_you_mean
 from ..model.codegen import CompilerNotFoundError, Evaluator, compile_functions
@@ -208,8 +210,6 @@ class Simulator:
             raise SimulationError(f"the initial state has non-finite entries: {x0.tolist()}")
         run = _Run()
         start = time.perf_counter()
-        from tqdm import tqdm
-
         bar = tqdm(total=float(duration), unit="s sim", delay=2.0, disable=not progress,
                    bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s simulated [{elapsed}]")
         try:
@@ -308,8 +308,6 @@ class Simulator:
             bar.update(ts)
 
     def _run_scipy(self, run: _Run, x0, duration, u_of_t: Callable, bar) -> None:
-        from scipy.integrate import solve_ivp
-
         method = self.options.method if self.options.method in _SCIPY_METHODS else "lsoda"
         ev = Evaluator(self.model, self.params, self.constants, compiled=self.options.compiled
                        and self.evaluation == "compiled C")

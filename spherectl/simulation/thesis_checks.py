@@ -18,7 +18,7 @@ from scipy.special import ellipk
 from tqdm import tqdm
 
 from .._version import __version__
-from ..figures import new_figure, save_figure
+from ..figures import figure_or_file, new_figure
 from ..fileio import atomic_write_json
 from ..model.charts import PhysicalState
 from ..model.integrator import integrate
@@ -38,6 +38,8 @@ __all__ = [
     "rocking_frequency",
     "linearise_at_rest",
     "run_checks",
+    "plot_pendulum_period",
+    "plot_energy",
 ]
 
 
@@ -296,20 +298,30 @@ def write_checks(results: list[CheckResult], params: RobotParams, out_dir: str |
     atomic_write_json(out / "checks.json", payload, indent=2)
     by_name = {r.name: r for r in results}
     if "pendulum_period" in by_name:
-        s = by_name["pendulum_period"].series
-        fig, ax = new_figure(figsize=(7, 3.5))
-        ax.plot(s["t"], s["pendulum_angle_deg"])
-        ax.set(xlabel="time [s]", ylabel="pendulum angle [deg]",
-               title=f"Pendulum period test (thesis fig. 5-2): T = "
-                     f"{by_name['pendulum_period'].figures['measured_period_s']:.4f} s")
-        ax.grid(True)
-        save_figure(fig, out / "pendulum_period.png", dpi=110)
+        plot_pendulum_period(by_name["pendulum_period"], out / "pendulum_period.png")
     if "energy_conservation" in by_name:
-        s = by_name["energy_conservation"].series
-        fig, ax = new_figure(figsize=(7, 3.5))
-        ax.plot(s["t"], (s["energy_J"] - s["energy_J"][0]) / s["energy_J"][0])
-        ax.set(xlabel="time [s]", ylabel="relative energy change [-]",
-               title="Undamped complex motion (thesis fig. 5-4)")
-        ax.grid(True)
-        save_figure(fig, out / "energy.png", dpi=110)
+        plot_energy(by_name["energy_conservation"], out / "energy.png")
     return out / "checks.json"
+
+
+def plot_pendulum_period(result: CheckResult, path: str | Path | None = None):
+    """The pendulum angle of the period test (thesis figure 5-2), from :func:`pendulum_period`: the
+    Figure, or written to *path* and the path returned."""
+    s = result.series
+    fig, ax = new_figure(figsize=(7, 3.5))
+    ax.plot(s["t"], s["pendulum_angle_deg"])
+    ax.set(xlabel="time [s]", ylabel="pendulum angle [deg]",
+           title=f"Pendulum period test (thesis fig. 5-2): T = {result.figures['measured_period_s']:.4f} s")
+    ax.grid(True)
+    return figure_or_file(fig, path, dpi=110)
+
+
+def plot_energy(result: CheckResult, path: str | Path | None = None):
+    """The relative energy change of the undamped complex motion (thesis figure 5-4), from
+    :func:`energy_conservation`: the Figure, or written to *path* and the path returned."""
+    s = result.series
+    fig, ax = new_figure(figsize=(7, 3.5))
+    ax.plot(s["t"], (s["energy_J"] - s["energy_J"][0]) / s["energy_J"][0])
+    ax.set(xlabel="time [s]", ylabel="relative energy change [-]", title="Undamped complex motion (thesis fig. 5-4)")
+    ax.grid(True)
+    return figure_or_file(fig, path, dpi=110)

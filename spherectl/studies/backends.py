@@ -28,6 +28,8 @@ import multiprocessing
 import os
 from abc import ABC, abstractmethod
 from collections import deque
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Callable, Iterator, Sequence
 
 from ..exceptions import ParameterError, did_you_mean
@@ -141,11 +143,12 @@ class ProcessPoolBackend(Backend):
 
     def start(self) -> None:
         """Start the pool (workers are created on the first calls)."""
-        from concurrent.futures import ProcessPoolExecutor
-
         context = multiprocessing.get_context(self.start_method)
         if self.start_method == "forkserver":
-            context.set_forkserver_preload(["spherectl", "spherectl.study_run"])
+            # only the cheap package face: a preloaded module that imports numpy starts BLAS threads in
+            # the server, and a process forked from one with threads can deadlock (a test run hung so
+            # with spherectl.studies.run preloaded; the old name spherectl.study_run no longer existed)
+            context.set_forkserver_preload(["spherectl"])
         self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=context)
 
     def close(self) -> None:
@@ -161,9 +164,6 @@ class ProcessPoolBackend(Backend):
         suspects run again one at a time, so the call that kills a worker on its own is the one
         reported (with the error), and the others finish normally.
         """
-        from concurrent.futures import FIRST_COMPLETED, wait
-        from concurrent.futures.process import BrokenProcessPool
-
         if self._pool is None:
             self.start()
         queue = deque(items)
@@ -240,7 +240,7 @@ class DaskBackend(Backend):
 
     def start(self) -> None:
         """Start the local cluster (loopback only) or connect to the scheduler."""
-        from distributed import Client, LocalCluster
+        from distributed import Client, LocalCluster  # heavy (0.3 s) and only for the dask backend
 
         try:
             if self.scheduler is None:
@@ -272,7 +272,7 @@ class DaskBackend(Backend):
 
     def map_unordered(self, function, items):
         """Submit at most ``window`` calls at a time; yield each as it finishes."""
-        from distributed import as_completed
+        from distributed import as_completed  # heavy (0.3 s) and only for the dask backend
 
         if self._client is None:
             self.start()

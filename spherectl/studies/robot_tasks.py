@@ -260,7 +260,7 @@ ONSET_SPEED_TASK = TaskKind(
     figures={
         "onset_speed": "m/s: lowest speed of the range at which straight rolling is unstable (the first loss of "
                        "stability, or the lowest speed if unstable there already); None if stable throughout",
-        "onset_mode": "-: label of the mode that goes unstable there (spherectl.stability.sweep)",
+        "onset_mode": "-: label of the mode that goes unstable there (spherectl.stability.modes)",
         "onset_frequency": "rad/s: its frequency at the onset (None if real or no onset)",
         "stable_at_lowest_speed": "bool: stable at the range's lowest speed",
         "stable_over_range": "bool: stable at every speed of the grid",

@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any, Callable, Mapping
 
 import numpy as np
+from tqdm import tqdm
 
 from ..exceptions import ParameterError
 from ..fileio import atomic_write_json, atomic_write_text
@@ -217,8 +218,6 @@ def run_study(study: Study, out_dir: str | Path, *, backend: str | Backend = "pr
             backend, workers=workers, scheduler=scheduler)
         description = engine.describe()
         if pending:
-            from tqdm import tqdm
-
             bar = tqdm(total=len(samples), initial=len(done), unit="sample", disable=not progress,
                        desc=study.name, dynamic_ncols=True, smoothing=0.1)
             failures = sum(1 for r in previous if r["status"] != "ok")

@@ -130,7 +130,7 @@ class Factor:
 
     def ppf(self, u: np.ndarray) -> np.ndarray:
         """Values at the quantiles *u* in (0, 1) (the inverse distribution function)."""
-        from scipy.stats import norm
+        from scipy.stats import norm  # heavy (0.4 s): only for a normal factor
 
         u = np.asarray(u, dtype=float)
         if self.distribution == "uniform":
@@ -224,7 +224,7 @@ class Study:
         else:
             d = len(self.factors)
             if self.method == "latin_hypercube":
-                from scipy.stats import qmc
+                from scipy.stats import qmc  # heavy (0.4 s): only for Latin hypercube sampling
 
                 u = qmc.LatinHypercube(d=d, rng=np.random.default_rng(self.seed)).random(self.n_samples)
             else:

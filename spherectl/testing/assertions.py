@@ -210,7 +210,7 @@ def assert_stable(system, *, margin: float = 0.0, tilt_mode: str = "locked", ser
 
 
 def _state_matrix(system, tilt_mode, servo_kp, servo_kd):
-    import control
+    import control  # heavy (0.7 s with scipy.signal): only to read a python-control StateSpace
 
     if isinstance(system, OperatingPoint):
         system = linearise(system, tilt_mode, servo_kp=servo_kp, servo_kd=servo_kd)

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import math
 
+import daqp
 import numpy as np
 
 from ...exceptions import ParameterError
@@ -206,8 +207,6 @@ class CondensedQp:
     def solve_qp(self, values):
         """Solve the QP of *values*: ``(z, status, iterations, solver_seconds)`` with ``z = [s, V]``
         (None unless solved); :attr:`last_prediction` holds that step's ``(G, X0)``."""
-        import daqp
-
         hmat, gvec, a, lo, hi = self.data(values)
         big = 1e30  # DAQP's infinity
         lo, hi = np.maximum(lo, -big), np.minimum(hi, big)
