@@ -276,9 +276,11 @@ class PlanarClimbModel:
 
     # ------------------------------------------------------------ kinematics
     def eps(self, theta: float, phase: str) -> float:
+        """The contact angle ``eps`` [rad] of ``c - P`` above the horizontal-backward direction."""
         return _HALF_PI if phase == "floor" else self.eps0 + theta - self.theta_touch
 
     def centre(self, theta: float, phase: str) -> np.ndarray:
+        """The shell centre ``(X, Z)`` [m] at shell rotation *theta* in *phase*."""
         if phase == "floor":
             return np.array([self.centre_x0 + self.R * theta, self.R])
         e = self.eps(theta, phase)
@@ -286,6 +288,7 @@ class PlanarClimbModel:
 
     # ------------------------------------------------------------ references
     def pendulum_reference(self, t: float) -> tuple[float, float, float]:
+        """The pendulum servo's reference angle [rad] and its first two derivatives at time *t* [s]."""
         g0, g1, T = self.gamma0, self.s.pendulum_angle, self.s.pendulum_ramp_time
         if T == 0.0:
             return g1, 0.0, 0.0
@@ -293,6 +296,8 @@ class PlanarClimbModel:
         return g0 + (g1 - g0) * s, (g1 - g0) * ds / T, (g1 - g0) * dds / T**2
 
     def gimbal_reference(self, t: float) -> tuple[float, float, float]:
+        """The gimbal servo's reference angle [rad] and its first two derivatives at time *t* [s]
+        (the net momentum ``2 L sin(delta)`` moved along a quintic smoothstep)."""
         s0, s1 = math.sin(self.s.gimbal_start), math.sin(self.s.gimbal_end)
         T = self.s.gimbal_sweep_time
         u, du, ddu = _smoothstep((t - self.s.gimbal_delay) / T)
@@ -404,6 +409,7 @@ class PlanarClimbModel:
         return v_after, impulse
 
     def edge_rows(self) -> np.ndarray:
+        """The velocity constraints of pivoting on the edge, rows on ``(c_x, c_z, theta, gamma, delta)`` rates."""
         se, ce = math.sin(self.eps0), math.cos(self.eps0)
         return np.array([[1.0, 0.0, -self.R * se, 0.0, 0.0], [0.0, 1.0, -self.R * ce, 0.0, 0.0]])
 

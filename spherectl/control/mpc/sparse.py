@@ -72,7 +72,7 @@ class SparseQp:
                 cons += [du <= rate[j], du >= -rate[j]]
         slacks = []
         for name, deg in (("tilt", lim.tilt_deg), ("pendulum_pitch", lim.pendulum_pitch_deg)):
-            if math.isfinite(deg):  # exact-penalty soft constraints (module docstring)
+            if math.isfinite(deg):  # exact-penalty soft constraints (spherectl.control.mpc.base)
                 p_lo, p_hi = cp.Parameter(n, name=f"{name}_lo"), cp.Parameter(n, name=f"{name}_hi")
                 par[f"{name}_lo"], par[f"{name}_hi"] = p_lo, p_hi
                 s = cp.Variable(n, name=f"{name}_slack")  # s >= 0 as a constraint: keeps the variable's id
