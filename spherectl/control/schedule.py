@@ -50,6 +50,7 @@ import numpy as np
 
 from ..exceptions import ParameterError, did_you_mean
 from ..fileio import atomic_write_bytes, read_toml
+from ..interop.statefbk import schedule_statefbk
 from ..model.params import RobotParams
 from ..model.rotations import np_euler_zxy, np_quat_to_matrix, np_rot_x, np_rot_z
 from ..model.sphere import SphereModel
@@ -576,6 +577,13 @@ class ScheduledLqr(Controller):
         self.integral = 0.0
         self._held_heading: float | None = None
         self.saturated_samples = 0
+
+    def to_statefbk(self):
+        """This controller's law as python-control's gain-scheduled state feedback
+        (``create_statefbk_iosystem`` with ``gainsched_indices``), from the same table and gains:
+        :func:`spherectl.interop.statefbk.schedule_statefbk`, which says what differs (continuous,
+        unsaturated)."""
+        return schedule_statefbk(self.table, discrete=self.discrete)
 
     def __call__(self, t: float, x: np.ndarray, reference) -> np.ndarray:
         """Torques ``(drive_torque, tilt_torque)`` [N m] for state *x* and *reference*."""

@@ -5,8 +5,9 @@ pendulum frame P is the shell frame turned by the drive angle about y and then b
 about the new x. All sweeps make variants with :func:`dataclasses.replace` (or
 :meth:`RobotParams.replace`), which re-runs the validation.
 
-The numeric vector handed to the symbolic model is :meth:`RobotParams.to_vector`, in the order of
-:data:`PARAM_NAMES`; the model is built once with these as symbolic inputs.
+The numeric vector handed to the symbolic model is :meth:`RobotParams.to_vector` (inverse:
+:meth:`RobotParams.from_vector`), in the order of :data:`PARAM_NAMES` with :data:`PARAM_UNITS`; the
+model is built once with these as symbolic inputs, each a CasADi symbol named after its parameter.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ __all__ = [
     "RobotParams",
     "PRESETS",
     "PARAM_NAMES",
+    "PARAM_UNITS",
     "preset",
     "load_params",
     "save_params",
@@ -135,6 +137,27 @@ class RobotParams:
             dtype=float,
         )
 
+    @classmethod
+    def from_vector(cls, vector) -> "RobotParams":
+        """Inverse of :meth:`to_vector`: the parameters of a 15-vector in :data:`PARAM_NAMES` order
+        (validated like any construction: a bad entry raises :class:`ParameterError` naming it)."""
+        try:
+            values = np.asarray(vector, dtype=float)
+        except (TypeError, ValueError):
+            raise ParameterError(f"parameter vector {vector!r} must be {len(PARAM_NAMES)} numbers in the order "
+                                 f"of PARAM_NAMES ({', '.join(PARAM_NAMES)})") from None
+        if values.shape != (len(PARAM_NAMES),):
+            raise ParameterError(f"parameter vector has shape {values.shape}; it must be {len(PARAM_NAMES)} numbers "
+                                 f"in the order of PARAM_NAMES ({', '.join(PARAM_NAMES)})")
+        for name, value in zip(PARAM_NAMES, values):
+            if not math.isfinite(value):
+                raise ParameterError(f"{name} = {value!r} (parameter vector entry {PARAM_NAMES.index(name)}) is not "
+                                     "allowed: it must be a finite number")
+        v = [float(x) for x in values]
+        return cls(shell_mass=v[0], shell_radius=v[1], shell_inertia=tuple(v[2:5]), pendulum_mass=v[5],
+                   pendulum_offset=v[6], pendulum_inertia=tuple(v[7:10]), gravity=v[10], drive_damping=v[11],
+                   tilt_damping=v[12], rolling_damping=v[13], spin_damping=v[14])
+
     def to_dict(self) -> dict[str, Any]:
         """Plain dict (lists for the vector fields), as written to TOML and JSON."""
         return {
@@ -203,6 +226,16 @@ PARAM_NAMES: tuple[str, ...] = (
     "rolling_damping",
     "spin_damping",
 )
+
+PARAM_UNITS: dict[str, str] = {
+    "shell_mass": "kg", "shell_radius": "m", "shell_inertia_xx": "kg m^2", "shell_inertia_yy": "kg m^2",
+    "shell_inertia_zz": "kg m^2", "pendulum_mass": "kg", "pendulum_offset": "m", "pendulum_inertia_xx": "kg m^2",
+    "pendulum_inertia_yy": "kg m^2", "pendulum_inertia_zz": "kg m^2", "gravity": "m/s^2",
+    "drive_damping": "N m s/rad", "tilt_damping": "N m s/rad", "rolling_damping": "N s/m",
+    "spin_damping": "N m s/rad",
+}
+"""The SI unit of each entry of the parameter vector (:data:`PARAM_NAMES`), as :class:`RobotParams` documents."""
+
 
 # ---------------------------------------------------------------------- helpers
 def _as_scalar(name: str, value: Any) -> float:

@@ -40,6 +40,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
+from .params import PARAM_NAMES
 from .rotations import rot_x, rot_y, vee
 
 __all__ = ["SymbolicParams", "Kinematics", "derive_kinematics", "gravity_vector", "time_derivative", "E_Z"]
@@ -49,13 +50,16 @@ E_Z = ca.DM([0.0, 0.0, 1.0])
 
 @dataclass(frozen=True)
 class SymbolicParams:
-    """The robot parameters as CasADi symbols (one SX vector ``p`` in PARAM_NAMES order)."""
+    """The robot parameters as CasADi symbols: one SX vector ``p`` in :data:`PARAM_NAMES` order whose
+    elements are scalar symbols *named* after the parameters, so that every Function built on it
+    shows the names (``model.dynamics.sx_in("p")`` prints ``[shell_mass, shell_radius, ...]``).
+    The names change no generated C (symbols are addressed by position), hence no compiled cache."""
 
     p: ca.SX
 
     @classmethod
     def create(cls) -> "SymbolicParams":
-        return cls(ca.SX.sym("p", 15))
+        return cls(ca.vertcat(*[ca.SX.sym(name) for name in PARAM_NAMES]))
 
     ms = property(lambda self: self.p[0], doc="shell mass Ms [kg]")
     r = property(lambda self: self.p[1], doc="shell radius r [m]")

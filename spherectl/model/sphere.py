@@ -20,6 +20,14 @@ material point at the contact, zero when rolling without slip; ``centre_height_r
 ``contact_point``) and ``kinematics`` (``shell_omega``, ``pendulum_omega``, ``centre_velocity``,
 ``drive_angle``, ``tilt``, ``drive_rate``, ``tilt_rate``).
 
+**Named parameters.** ``p`` stays one 15-vector (so every caller, buffer binding and compiled
+library keeps working), but its elements are CasADi symbols named after :data:`PARAM_NAMES`, so a
+Function shows them itself: ``model.dynamics.sx_in("p")`` prints ``[shell_mass, shell_radius,
+..., spin_damping]``, also after ``Function.save``/``Function.load``. The Function ``parameters``
+builds ``p`` by name (one named input per parameter, units :data:`PARAM_UNITS`):
+``model.parameters(shell_mass=1.0, ...)["p"]``; :meth:`RobotParams.to_vector` and
+:meth:`RobotParams.from_vector` convert in Python.
+
 Joint modes (DESIGN.md section 4, for the drive and the tilt joint alike): ``torque`` (the
 motor torque is an input), ``passive`` (no motor torque, damping only), ``servo`` (motor torque
 ``-kp (angle - reference) - kd rate``), ``locked`` (the angle held by an ideal servo: a holonomic
@@ -50,7 +58,7 @@ from ..exceptions import ModelSpecError, did_you_mean
 from .charts import CHARTS, PhysicalState, Variable
 from .flywheels import rotor_pair
 from .mechanics import Body, kane_equations, lagrange_equations, ldl_solve
-from .params import RobotParams
+from .params import PARAM_NAMES, RobotParams
 from .physics import SymbolicParams, derive_kinematics, gravity_vector
 
 __all__ = ["ModelSpec", "SphereModel", "build_model", "simulation_model", "JOINT_MODES", "ERRATA"]
@@ -148,6 +156,7 @@ class SphereModel:
     geometry: ca.Function
     kinematics: ca.Function
     cmg: ca.Function | None = None  # rotor angular momentum and energies, for models with the CMG pair
+    parameters: ca.Function | None = None  # named parameters (one input each, PARAM_NAMES) -> the vector p
     build_seconds: float = 0.0
     _from_physical: object = field(default=None, repr=False)
 
@@ -477,6 +486,8 @@ def build_model(spec: ModelSpec = ModelSpec()) -> SphereModel:
         geometry=geometry,
         kinematics=kinematics,
         cmg=cmg_function,
+        parameters=ca.Function("parameters", [P.p[i] for i in range(len(PARAM_NAMES))], [P.p], list(PARAM_NAMES),
+                               ["p"]),
         build_seconds=time.perf_counter() - start,
         _from_physical=from_physical,
     )

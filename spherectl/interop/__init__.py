@@ -1,0 +1,15 @@
+"""python-control and CasADi interoperability: the nonlinear model as a python-control system, the
+gain schedule as python-control's gain-scheduled state feedback, the CasADi Functions saved for
+plain CasADi.
+"""
+
+import lazy_loader as _lazy
+
+__getattr__, __dir__, __all__ = _lazy.attach(
+    __name__,
+    submodules=['nlsys', 'statefbk'],
+    submod_attrs={
+        'nlsys': ['SIGNALS', 'MEASURED_SIGNALS', 'to_nlsys', 'signal_function'],
+        'statefbk': ['HOLD_DISTANCE', 'FEEDBACK_STATES', 'REFERENCE_INPUTS', 'schedule_gains', 'schedule_statefbk', 'schedule_reference', 'closed_loop'],
+    },
+)
