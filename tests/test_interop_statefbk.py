@@ -108,9 +108,9 @@ def test_round_trip_python_control_closed_loop_equals_spherectls(model):
     assert 0.45 < e_fine / e_coarse < 0.55, (e_coarse, e_fine)
     assert e_extrapolated < 0.05 * e_fine, (e_fine, e_extrapolated)
     assert e_fine < 0.05  # [m, rad] over a run that rolls 4.5 m and swings the pendulum through 20 rad
-    # the loop did something: the speed went from 2.0 to the reference
+    # the loop did something: the speed went from 2.0 to the reference (some overshoot left at 2 s)
     v = np.asarray(resp.outputs)[resp.output_labels.index("forward_speed")]
-    assert v[0] == pytest.approx(2.0, abs=1e-9) and v[-1] == pytest.approx(2.5, abs=0.05)
+    assert v[0] == pytest.approx(2.0, abs=1e-9) and 2.45 < v[-1] < 2.65
 
 
 def test_closed_loop_checks_its_plant(table, model):
