@@ -1,12 +1,21 @@
-"""Atomic file writes: results are written to a temporary name beside the target and renamed
-into place, so a reader (or a run interrupted mid-write) never sees a half-written file."""
+"""Atomic file writes and the JSON conventions.
+
+Results are written to a temporary name beside the target and renamed into place, so a reader (or
+a run interrupted mid-write) never sees a half-written file. Every JSON file spherectl writes
+follows one set of conventions (:func:`to_jsonable`; ``docs/json.md``) and says so in its
+``conventions`` field (:data:`JSON_CONVENTIONS`); :func:`write_json` does both.""" 
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
 
-__all__ = ["atomic_write_bytes", "atomic_write_text", "read_toml", "to_jsonable", "flatten"]
+__all__ = ["JSON_CONVENTIONS", "atomic_write_bytes", "atomic_write_text", "read_toml", "to_jsonable", "json_text",
+           "write_json", "flatten"]
+
+JSON_CONVENTIONS = ("spherectl-json-1, docs/json.md: SI units, angles in rad; NaN as null; +-infinity as the strings "
+                    "\"inf\"/\"-inf\"; a complex number as [real, imag]; arrays as nested lists, first index outermost")
+"""The ``conventions`` field of every JSON file spherectl writes: the name and page of the conventions."""
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
@@ -61,6 +70,24 @@ def to_jsonable(value):
     if isinstance(value, Path):
         return str(value)
     return value
+
+
+def json_text(data, *, indent: int | None = 1, conventions: bool = True) -> str:
+    """*data* (a dict) as JSON text by the conventions (:func:`to_jsonable`; strict JSON, no NaN
+    literals), with ``conventions`` (:data:`JSON_CONVENTIONS`) right after ``format`` (or first)."""
+    import json
+
+    if conventions and isinstance(data, dict) and "conventions" not in data:
+        items = list(data.items())
+        at = next((i + 1 for i, (k, _) in enumerate(items) if k == "format_version"),
+                  next((i + 1 for i, (k, _) in enumerate(items) if k == "format"), 0))
+        data = dict(items[:at] + [("conventions", JSON_CONVENTIONS)] + items[at:])
+    return json.dumps(to_jsonable(data), indent=indent, allow_nan=False)
+
+
+def write_json(path: str | Path, data, *, indent: int | None = 1, conventions: bool = True) -> Path:
+    """Write *data* as JSON (:func:`json_text`) to *path* atomically; return the path."""
+    return atomic_write_text(path, json_text(data, indent=indent, conventions=conventions) + "\n")
 
 
 def flatten(mapping: dict, prefix: str = ""):

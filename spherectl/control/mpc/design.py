@@ -39,7 +39,7 @@ import numpy as np
 
 from ...exceptions import ParameterError, did_you_mean
 from ...figures import save_figure
-from ...fileio import atomic_write_bytes, read_toml, to_jsonable
+from ...fileio import JSON_CONVENTIONS, atomic_write_bytes, read_toml, to_jsonable
 from ...model.params import RobotParams
 from ...model.sphere import simulation_model
 from ...simulation.controller import Controller
@@ -50,6 +50,7 @@ from ..verification import SCENARIOS, plot_outcome, verify
 from .base import SOLVERS, LinearMpc, MpcLimits, check_route_solver, previewed
 from .nonlinear import NLP_SOLVERS, NonlinearMpc
 from .plots import plot_limit_comparison, plot_solve_times
+from .problem import design_check_steps, qp_description
 
 __all__ = ["MPC_KINDS", "LIMIT_SCENARIOS", "MpcConfig", "load_mpc_config", "design_mpc", "limit_violations",
            "compare_on_limits", "MpcDesignRun", "run_mpc_design"]
@@ -314,7 +315,8 @@ def run_mpc_design(params: RobotParams, config: MpcConfig, out: str | Path) -> M
     ``design.json``, ``verification.json``, ``verification_*.png``, ``limits_*.png``, ``solve_times.png``."""
     schedule, mpc = design_mpc(params, config)
     out = Path(out)
-    design = {"format": "spherectl.mpc_design", "format_version": 1, "config": config.to_dict(),
+    design = {"format": "spherectl.mpc_design", "format_version": 2, "conventions": JSON_CONVENTIONS,
+              "config": config.to_dict(),
               "controller": type(mpc).__name__, "sample_time": mpc.sample_time,
               "params": params.to_dict(),
               "lqr_schedule": schedule.to_dict()}
@@ -322,7 +324,17 @@ def run_mpc_design(params: RobotParams, config: MpcConfig, out: str | Path) -> M
                          "weights, terminal cost the LQR's discrete Riccati solution, hard torque and torque-rate "
                          "limits, tilt and pendulum-pitch limits as exact-penalty soft constraints (L1 weight "
                          "state_penalty_linear above their multipliers: the hard solution whenever one exists, and "
-                         "always feasible), soft lean limit with penalties lean_penalty_linear, lean_penalty_quadratic")
+                         "always feasible), soft lean limit with penalties lean_penalty_linear, lean_penalty_quadratic; "
+                         "written out in full under 'qp' (format_version 2)")
+    if config.kind == "linear" and config.route == "condensed":  # the QP, rebuildable without spherectl
+        design["qp"] = qp_description(mpc)
+        design["qp"]["check_steps"] = design_check_steps(
+            mpc, params, [(name, ic, previewed(ref)) for name in config.limit_scenarios
+                          for ic, _, ref in [_scenario(name)]])
+    else:
+        design["qp"] = None
+        design["qp_note"] = ("written out for the linear MPC on route 'condensed' only (the sparse routes carry a "
+                             "slack per stage, the nonlinear MPC a QP that changes every step)")
     files = [atomic_write_bytes(out / "design.json", json.dumps(to_jsonable(design), indent=1).encode())]
     report = verify(mpc, params, scenarios=config.scenarios, description=f"{type(mpc).__name__} {config.name}")
     stats_all = mpc.log.statistics() if report.outcomes else {}
