@@ -7,10 +7,11 @@ The package is layered; each layer imports only from the ones below it (enforced
     report | studies        the main job (staged, cached page) | batch studies (Monte Carlo, design space)
     testing                 pytest assertions and fixtures that pin a design
     control | mobility      LQR, gain schedule, MPC, verification | mobility limits, CMGs, step climbs
+    interop                 the model and the gain schedule as python-control systems
     stability               steady motions, linearisation, eigenvalue sweeps
     simulation              simulator, controllers' interface, trajectories, scenarios, thesis checks
     model                   parameters, equations of motion (Kane, Lagrange), charts, code generation
-    exceptions, fileio, figures, _version
+    exceptions, fileio (atomic writes, the JSON conventions), figures, progress, _version
 
 Every public name is re-exported here and imported on first use, so ``import spherectl`` is cheap.
 """
@@ -19,14 +20,16 @@ import lazy_loader as _lazy
 
 from ._version import __version__  # noqa: F401  (the package face)
 
-_SUBPACKAGES = ["cli", "control", "mobility", "model", "report", "simulation", "stability", "studies", "testing",
-                "exceptions", "fileio", "figures"]
+_SUBPACKAGES = ["cli", "control", "interop", "mobility", "model", "report", "simulation", "stability", "studies",
+                "testing", "exceptions", "fileio", "figures", "progress"]
 
 _EXPORTS = {
     'model.charts': ['CHARTS', 'PhysicalState', 'Variable'],
     'exceptions': ['ModelSpecError', 'ParameterError', 'SimulationError'],
     'model.sphere': ['ERRATA', 'JOINT_MODES', 'ModelSpec', 'SphereModel', 'build_model'],
-    'model.params': ['PARAM_NAMES', 'PRESETS', 'RobotParams', 'load_params', 'preset', 'save_params'],
+    'model.params': ['PARAM_NAMES', 'PARAM_UNITS', 'PRESETS', 'RobotParams', 'load_params', 'preset', 'save_params'],
+    'interop.nlsys': ['MEASURED_SIGNALS', 'to_nlsys'],
+    'interop.statefbk': ['closed_loop', 'schedule_reference', 'schedule_statefbk'],
     'stability.linearisation': ['CYCLIC_STATES', 'LinearModel', 'linearise'],
     'stability.steady': ['TILT_MODES', 'NotAnEquilibriumError', 'OperatingPoint', 'SteadyMotionError', 'max_straight_speed', 'steady_turn', 'straight_rolling'],
     'stability.sweep': ['NEUTRAL_TOL', 'Onset', 'ParameterSweep', 'SpeedSweep', 'growth_rate', 'parameter_sweep', 'speed_sweep'],

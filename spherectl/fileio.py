@@ -72,9 +72,10 @@ def to_jsonable(value):
     return value
 
 
-def json_text(data, *, indent: int | None = 1, conventions: bool = True) -> str:
+def json_text(data, *, indent: int | None = 1, conventions: bool = True, default=None) -> str:
     """*data* (a dict) as JSON text by the conventions (:func:`to_jsonable`; strict JSON, no NaN
-    literals), with ``conventions`` (:data:`JSON_CONVENTIONS`) right after ``format`` (or first)."""
+    literals), with ``conventions`` (:data:`JSON_CONVENTIONS`) after ``format_version`` or ``format``
+    (else first); *default* converts what is still not JSON, as in :func:`json.dumps`."""
     import json
 
     if conventions and isinstance(data, dict) and "conventions" not in data:
@@ -82,7 +83,7 @@ def json_text(data, *, indent: int | None = 1, conventions: bool = True) -> str:
         at = next((i + 1 for i, (k, _) in enumerate(items) if k == "format_version"),
                   next((i + 1 for i, (k, _) in enumerate(items) if k == "format"), 0))
         data = dict(items[:at] + [("conventions", JSON_CONVENTIONS)] + items[at:])
-    return json.dumps(to_jsonable(data), indent=indent, allow_nan=False)
+    return json.dumps(to_jsonable(data), indent=indent, allow_nan=False, default=default)
 
 
 def write_json(path: str | Path, data, *, indent: int | None = 1, conventions: bool = True) -> Path:

@@ -40,7 +40,7 @@ LinearMpc ModelTable MpcLimits PreviewReference SolveLog StepRecord model_table 
 MPC_KINDS MpcConfig compare_on_limits design_mpc limit_violations load_mpc_config NLP_SOLVERS NonlinearMpc
 """.split()
 
-LAYERS = ("model", "simulation", "stability", "control", "mobility", "testing", "report", "studies", "cli")
+LAYERS = ("model", "simulation", "stability", "interop", "control", "mobility", "testing", "report", "studies", "cli")
 MAX_LINES = 600
 
 

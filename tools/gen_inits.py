@@ -22,6 +22,9 @@ DOCS = {
  'control/mpc': ('Model predictive control of drive and tilt, one module per route: the base class with its\n'
                  'limits and logs, the sparse routes (cvxpy, direct OSQP), the condensed DAQP route, the nonlinear\n'
                  'MPC, and the design pipeline that verifies an MPC beside the LQR.'),
+ 'interop': ('python-control and CasADi interoperability: the nonlinear model as a python-control system, the\n'
+             'gain schedule as python-control\'s gain-scheduled state feedback, the CasADi Functions saved for\n'
+             'plain CasADi.'),
  'mobility': ('Beyond flat ground: mobility limits (thesis 2.6), control moment gyroscopes (3.1.4, 3.2) and\n'
               'planar step climbing with and without CMGs.'),
  'studies': ('Batch studies: Monte Carlo and design-space studies of a task over sampled parameters, run on\n'

@@ -1,8 +1,13 @@
-"""``spherectl model``: describe a model's state, inputs and constants."""
+"""``spherectl model``: describe a model's state, inputs and constants; ``--export DIR`` saves its CasADi
+Functions for plain CasADi (:func:`spherectl.interop.casadi_files.save_casadi`)."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
+from ..interop.casadi_files import save_casadi
 from ..model.sphere import ERRATA, JOINT_MODES, ModelSpec, build_model
+from .common import add_robot_arguments, robot_from_arguments
 
 __all__ = ["register", "run"]
 
@@ -15,6 +20,10 @@ def register(subparsers) -> None:
     p.add_argument("--tilt", default="torque", help=f"tilt joint mode: {', '.join(JOINT_MODES)}")
     p.add_argument("--errata", nargs="*", default=[], metavar="NAME",
                    help=f"thesis errata to switch on (thesis chart): {', '.join(ERRATA)}")
+    p.add_argument("--export", type=Path, default=None, metavar="DIR",
+                   help="save every CasADi Function (Function.save, <name>.casadi) and model.json (names, units, "
+                        "the robot's parameters by name) into DIR, for use with plain CasADi")
+    add_robot_arguments(p)
     p.set_defaults(func=run)
 
 
@@ -24,4 +33,7 @@ def run(args) -> int:
     built = build_model(spec)
     print(built.describe())
     print(f"derived and compiled in {built.build_seconds:.3f} s")
+    if args.export is not None:
+        for path in save_casadi(built, args.export, robot_from_arguments(args)):
+            print(f"wrote {path}")
     return 0

@@ -49,7 +49,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..exceptions import ParameterError, did_you_mean
-from ..fileio import atomic_write_bytes, read_toml
+from ..fileio import atomic_write_bytes, read_toml, write_json
 from ..interop.statefbk import schedule_statefbk
 from ..model.params import RobotParams
 from ..model.rotations import np_euler_zxy, np_quat_to_matrix, np_rot_x, np_rot_z
@@ -63,7 +63,6 @@ from .lqr import (
     STATE_DEFINITIONS,
     LqrDesign,
     LqrWeights,
-    _jsonable,
     augmented_model,
     design_lqr,
     turn_trim_slopes,
@@ -433,7 +432,10 @@ class GainSchedule:
             "control_law": ("u = u0(v_ref) - K(v) x_dev; x_dev = design states minus the operating point at the "
                             "reference speed v_ref (heading_error = wrap(heading - heading_ref), "
                             "speed_error_integral = integral (v - v_ref) dt); K linearly interpolated in the measured "
-                            "forward speed v; torques clipped to the limits"),
+                            "forward speed v; torques clipped to the limits. With a yaw-rate reference w [rad/s] the "
+                            "operating point is the steady turn to first order: x0 = x0(v_ref) + w turn_state_slope(v_ref), "
+                            "u0 = u0(v_ref) + w turn_input_slope(v_ref), the slopes (per rad/s of yaw rate, in the units "
+                            "of state_names and input_names) interpolated in v_ref like the trim"),
             "state_names": list(DESIGN_STATES),
             "input_names": list(DESIGN_INPUTS),
             "state_definitions": {k: {"unit": u, "definition": d} for k, (u, d) in STATE_DEFINITIONS.items()},
@@ -450,7 +452,7 @@ class GainSchedule:
 
     def save(self, path: str | Path) -> Path:
         """Write ``design.json`` (atomically)."""
-        return atomic_write_bytes(Path(path), json.dumps(_jsonable(self.to_dict()), indent=1).encode())
+        return write_json(Path(path), self.to_dict())
 
 
 def design_schedule(params: RobotParams, config: LqrConfig) -> GainSchedule:

@@ -57,7 +57,7 @@ import numpy as np
 
 from ..exceptions import ParameterError, did_you_mean
 from ..figures import new_figure, save_figure
-from ..fileio import atomic_write_bytes, to_jsonable
+from ..fileio import atomic_write_bytes, json_text, to_jsonable
 from ..model.params import RobotParams
 from ..model.sphere import ModelSpec, SphereModel, build_model, simulation_model
 from ..simulation.controller import Controller
@@ -151,7 +151,7 @@ class VerificationReport:
         """Write ``verification.json`` and (by default) one time-history plot per scenario."""
         out = Path(out_dir)
         paths = {"verification": atomic_write_bytes(out / "verification.json",
-                                               json.dumps(self.to_dict(), indent=1).encode())}
+                                               json_text(self.to_dict()).encode())}
         if plots:
             for o in self.outcomes:
                 paths[o.name] = plot_outcome(o, out / f"verification_{o.name}.png")

@@ -33,6 +33,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from ..exceptions import ParameterError
+from ..fileio import json_text
 from ..model.params import RobotParams
 
 __all__ = [
@@ -360,7 +361,7 @@ def write_json_atomic(data: dict, path: str | Path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(data, indent=2, sort_keys=False) + "\n")
+    tmp.write_text(json_text(data, indent=2) + "\n")
     tmp.replace(path)
     return path
 

@@ -43,7 +43,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .._version import __version__
-from ..fileio import atomic_write_bytes, to_jsonable
+from ..fileio import atomic_write_bytes, json_text, to_jsonable
+from ..progress import progress_bar
 from ..model.params import RobotParams
 from . import stages as s
 from .html import render_html
@@ -161,7 +162,8 @@ def run_report(params: RobotParams, out: str | Path, settings: ReportSettings | 
     fresh : bool
         Recompute every stage, ignoring the cache.
     progress : bool
-        A progress bar per stage (tqdm, on stderr).
+        Progress per stage on stderr: a tqdm bar on a terminal, one line per step otherwise
+        (:func:`spherectl.progress.progress_bar`).
     stages : sequence of Stage, optional
         Default :data:`STAGES` (tests substitute one).
 
@@ -177,8 +179,6 @@ def run_report(params: RobotParams, out: str | Path, settings: ReportSettings | 
     >>> report.passed  # doctest: +SKIP
     True
     """
-    from tqdm import tqdm
-
     settings = ReportSettings() if settings is None else settings
     stages = STAGES if stages is None else tuple(stages)
     out = Path(out)
@@ -188,7 +188,7 @@ def run_report(params: RobotParams, out: str | Path, settings: ReportSettings | 
     records = []
     for stage in stages:
         key = stage_key(stage, params, settings, fingerprint=fingerprint)
-        bar = tqdm(total=1, desc=f"{stage.name:<9s} {stage.title}", unit="step", disable=not progress, leave=True)
+        bar = progress_bar(1, desc=f"{stage.name:<9s} {stage.title}", unit="step", disable=not progress, leave=True)
         cached = None if fresh else _load_cached(out / "cache" / f"{stage.name}.json", key)
         if cached is not None:
             bar.set_postfix_str("reused")
@@ -251,7 +251,7 @@ def _load_cached(path: Path, key: str) -> StageRecord | None:
 
 
 def _write_json(path: Path, data: dict) -> Path:
-    return atomic_write_bytes(path, (json.dumps(to_jsonable(data), indent=1, allow_nan=False) + "\n").encode())
+    return atomic_write_bytes(path, (json_text(data) + "\n").encode())
 
 
 # ---------------------------------------------------------------------- summary

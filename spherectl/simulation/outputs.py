@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from ..fileio import atomic_write_text
+from ..fileio import atomic_write_text, json_text
 from .animation import animate
 from .scenarios import ScenarioResult
 
@@ -18,7 +18,7 @@ def write_result(result: ScenarioResult, out_dir, *, animation: bool = True, fps
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t = result.trajectory
-    summary = atomic_write_text(out / "summary.json", json.dumps(result.summary(), indent=2, default=str))
+    summary = atomic_write_text(out / "summary.json", json_text(result.summary(), indent=2, default=str))
     written = [summary, t.to_csv(out / "trajectory.csv"), t.to_npz(out / "trajectory.npz")]
     if len(t.t) >= 2:
         written += [t.plot_time_histories(out / "time_histories.png"), t.plot_path(out / "path.png"),

@@ -40,6 +40,7 @@ from ..exceptions import SimulationError, did_you_mean
 from ..model.codegen import CompilerNotFoundError, Evaluator, compile_functions
 from ..model.params import RobotParams
 from ..model.sphere import SphereModel
+from ..progress import progress_bar
 from .controller import Controller
 from .trajectory import Event, Trajectory
 
@@ -191,7 +192,8 @@ class Simulator:
         reference : optional
             Passed to the controller (a constant, or a callable of time).
         progress : bool
-            Show a tqdm progress bar if the run takes longer than two seconds.
+            Show progress if the run takes longer than two seconds (a tqdm bar on a terminal,
+            plain lines otherwise: :func:`spherectl.progress.progress_bar`).
         metadata : dict, optional
             Extra entries for the trajectory's metadata (scenario name, initial condition, ...).
 
@@ -208,10 +210,8 @@ class Simulator:
             raise SimulationError(f"the initial state has non-finite entries: {x0.tolist()}")
         run = _Run()
         start = time.perf_counter()
-        from tqdm import tqdm
-
-        bar = tqdm(total=float(duration), unit="s sim", delay=2.0, disable=not progress,
-                   bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s simulated [{elapsed}]")
+        bar = progress_bar(float(duration), desc="simulate", unit="s simulated", delay=2.0, disable=not progress,
+                           bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s simulated [{elapsed}]")
         try:
             active = [name for name, g in self._event_functions() if g(x0) >= 0.0]
             if active:

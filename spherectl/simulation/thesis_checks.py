@@ -17,6 +17,8 @@ import casadi as ca
 import numpy as np
 from scipy.special import ellipk
 
+from ..fileio import json_text
+from ..progress import progress_iter
 from .._version import __version__
 from ..model.charts import PhysicalState
 from ..model.integrator import integrate
@@ -271,11 +273,9 @@ def errata_effects(params: RobotParams, *, duration: float = 5.0) -> CheckResult
 # ---------------------------------------------------------------------- all
 def run_checks(params: RobotParams, *, progress: bool = True) -> list[CheckResult]:
     """Run every check (with a progress bar unless *progress* is False)."""
-    from tqdm import tqdm
-
     steps = [pendulum_period, energy_conservation, small_oscillations, errata_effects]
     results = []
-    for step in tqdm(steps, desc="thesis checks", unit="check", disable=not progress):
+    for step in progress_iter(steps, desc="thesis checks", unit="check", disable=not progress):
         results.append(step(params))
     return results
 
@@ -300,7 +300,7 @@ def write_checks(results: list[CheckResult], params: RobotParams, out_dir: str |
         "checks": [r.to_dict() for r in results],
     }
     tmp = out / "checks.json.tmp"
-    tmp.write_text(json.dumps(payload, indent=2))
+    tmp.write_text(json_text(payload, indent=2))
     tmp.replace(out / "checks.json")
     by_name = {r.name: r for r in results}
     if "pendulum_period" in by_name:

@@ -26,6 +26,7 @@ import numpy as np
 
 from .._version import __version__
 from ..exceptions import SimulationError, did_you_mean
+from ..fileio import JSON_CONVENTIONS
 from ..model.params import RobotParams
 from ..model.sphere import ModelSpec, build_model
 
@@ -145,6 +146,7 @@ class Trajectory:
         model = self.model
         return {
             "format": "spherectl-trajectory-1",
+            "conventions": JSON_CONVENTIONS,
             "spec": {"chart": self.spec.chart, "drive": self.spec.drive, "tilt": self.spec.tilt,
                      "errata": list(self.spec.errata), "cmg": self.spec.cmg, "incline": self.spec.incline},
             "parameters": self.params.to_dict(),

@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..fileio import json_text
 from .batched import batch_model
 from .steady import OperatingPoint, check_tilt_mode, require_axisymmetric
 
@@ -125,7 +126,7 @@ class LinearModel:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(json.dumps(self.to_dict(), indent=2))
+        tmp.write_text(json_text(self.to_dict(), indent=2))
         tmp.replace(path)
         return path
 

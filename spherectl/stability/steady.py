@@ -50,6 +50,7 @@ import casadi as ca
 import numpy as np
 
 from ..exceptions import ModelSpecError, NotAnEquilibriumError, ParameterError, SteadyMotionError, did_you_mean
+from ..fileio import json_text
 from ..model.params import RobotParams
 from ..model.sphere import ModelSpec, build_model
 
@@ -182,7 +183,7 @@ class OperatingPoint:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(json.dumps(self.to_dict(), indent=2))
+        tmp.write_text(json_text(self.to_dict(), indent=2))
         tmp.replace(path)
         return path
 

@@ -51,6 +51,8 @@ from scipy.optimize import brentq, linear_sum_assignment
 
 from .._version import __version__
 from ..exceptions import ParameterError
+from ..fileio import json_text
+from ..progress import progress_iter
 from ..model.params import RobotParams
 from .axes import SWEEP_TILT_MODES, apply_parameter, axis_label, axis_meaning, check_axis_name
 from .batched import batch_model
@@ -226,7 +228,7 @@ class SpeedSweep:
         out = Path(out_dir)
         payload = self.to_dict()
         payload.update(extra or {})
-        return {"json": _write(out / "sweep.json", json.dumps(payload, indent=1)),
+        return {"json": _write(out / "sweep.json", json_text(payload)),
                 "csv": _write(out / "sweep.csv", self.csv_text())}
 
     def plot(self, out_dir: str | Path, *, prefix: str = "") -> dict[str, Path]:
@@ -334,7 +336,7 @@ class ParameterSweep:
     def save(self, out_dir: str | Path, *, name: str = "map") -> dict[str, Path]:
         """Write ``<name>.json`` and ``<name>.csv`` into *out_dir* (atomically)."""
         out = Path(out_dir)
-        return {"json": _write(out / f"{name}.json", json.dumps(self.to_dict(), indent=1)),
+        return {"json": _write(out / f"{name}.json", json_text(self.to_dict())),
                 "csv": _write(out / f"{name}.csv", self.csv_text())}
 
     def plot(self, out_dir: str | Path, *, name: str = "map") -> Path:
@@ -461,9 +463,7 @@ def parameter_sweep(params: RobotParams, axes, speeds, tilt_mode: str = "locked"
     n_pts, n_sp = pmat.shape[0], speeds.size
     growth = np.empty((n_pts, n_sp))
     chunk = max(1, 20_000 // n_sp)
-    from tqdm import tqdm
-
-    for lo in tqdm(range(0, n_pts, chunk), desc=f"map ({tilt_mode})", unit="chunk", disable=not progress):
+    for lo in progress_iter(range(0, n_pts, chunk), desc=f"map ({tilt_mode})", unit="chunk", disable=not progress):
         hi = min(n_pts, lo + chunk)
         p_rows = np.repeat(pmat[lo:hi], n_sp, axis=0)
         v_rows = np.tile(speeds, hi - lo)

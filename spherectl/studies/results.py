@@ -36,6 +36,7 @@ from typing import Any, Iterable
 
 import numpy as np
 
+from ..fileio import json_text
 from .study import Study, StudyError
 
 __all__ = [
@@ -189,7 +190,7 @@ def summarise(study: Study, records: Iterable[dict]) -> dict:
 def write_summary(summary: dict, out_dir: str | Path) -> Path:
     """Write *summary* as ``summary.json`` in *out_dir* (a temporary file renamed into place)."""
     path = Path(out_dir) / "summary.json"
-    _atomic_write(path, json.dumps(summary, indent=2, allow_nan=False) + "\n")
+    _atomic_write(path, json_text(summary, indent=2) + "\n")
     return path
 
 

@@ -33,6 +33,8 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from ..exceptions import ParameterError
+from ..fileio import json_text
+from ..progress import progress_bar
 from ..model.params import RobotParams
 from .backends import Backend, make_backend
 from .results import RecordFile, plot_study, records_csv, summarise, write_summary
@@ -216,9 +218,7 @@ def run_study(study: Study, out_dir: str | Path, *, backend: str | Backend = "pr
             backend, workers=workers, scheduler=scheduler)
         description = engine.describe()
         if pending:
-            from tqdm import tqdm
-
-            bar = tqdm(total=len(samples), initial=len(done), unit="sample", disable=not progress,
+            bar = progress_bar(len(samples), initial=len(done), unit="sample", disable=not progress,
                        desc=study.name, dynamic_ncols=True, smoothing=0.1)
             failures = sum(1 for r in previous if r["status"] != "ok")
             try:
@@ -290,7 +290,7 @@ def _claim(study: Study, out: Path) -> None:
     if (out / "records.jsonl").exists():
         raise StudyError(f"{out} has records.jsonl but no study.json: it is not a folder this program wrote; use a "
                          "new --out folder")
-    _write_text(path, json.dumps(study.to_dict(), indent=2, allow_nan=False) + "\n")
+    _write_text(path, json_text(study.to_dict(), indent=2) + "\n")
 
 
 def _write_text(path: Path, text: str) -> None:

@@ -7,12 +7,13 @@ import lazy_loader as _lazy
 
 __getattr__, __dir__, __all__ = _lazy.attach(
     __name__,
-    submodules=['base', 'condensed', 'design', 'nonlinear', 'plots'],
+    submodules=['base', 'condensed', 'design', 'nonlinear', 'plots', 'problem'],
     submod_attrs={
         'base': ['ROUTES', 'SOLVERS', 'ROUTE_SOLVERS', 'check_route_solver', 'MPC_ROUTES', 'QP_SOLVERS', 'MpcLimits', 'PreviewReference', 'previewed', 'StepRecord', 'SolveLog', 'ModelTable', 'model_table', 'LinearMpc'],
         'condensed': ['CONDENSED_SOLVERS', 'CondensedQp'],
         'design': ['MPC_KINDS', 'LIMIT_SCENARIOS', 'MpcConfig', 'load_mpc_config', 'design_mpc', 'limit_violations', 'compare_on_limits', 'MpcDesignRun', 'run_mpc_design'],
         'nonlinear': ['NLP_SOLVERS', 'NonlinearMpc'],
         'plots': ['plot_limit_comparison', 'plot_solve_times'],
+        'problem': ['QP_FORMULATION', 'qp_description', 'check_step', 'design_check_steps'],
     },
 )

@@ -39,7 +39,7 @@ import numpy as np
 
 from ...exceptions import ParameterError, did_you_mean
 from ...figures import save_figure
-from ...fileio import JSON_CONVENTIONS, atomic_write_bytes, read_toml, to_jsonable
+from ...fileio import JSON_CONVENTIONS, atomic_write_bytes, json_text, read_toml, to_jsonable
 from ...model.params import RobotParams
 from ...model.sphere import simulation_model
 from ...simulation.controller import Controller
@@ -335,7 +335,7 @@ def run_mpc_design(params: RobotParams, config: MpcConfig, out: str | Path) -> M
         design["qp"] = None
         design["qp_note"] = ("written out for the linear MPC on route 'condensed' only (the sparse routes carry a "
                              "slack per stage, the nonlinear MPC a QP that changes every step)")
-    files = [atomic_write_bytes(out / "design.json", json.dumps(to_jsonable(design), indent=1).encode())]
+    files = [atomic_write_bytes(out / "design.json", json_text(design).encode())]
     report = verify(mpc, params, scenarios=config.scenarios, description=f"{type(mpc).__name__} {config.name}")
     stats_all = mpc.log.statistics() if report.outcomes else {}
     comparison = compare_on_limits(mpc, schedule, params, config.limits, config.limit_scenarios)
@@ -345,7 +345,7 @@ def run_mpc_design(params: RobotParams, config: MpcConfig, out: str | Path) -> M
                     "scenarios": [o.to_dict() for o in report.outcomes],
                     "solve_time_last_scenario": stats_all,
                     "limit_scenarios": {k: {"mpc": v["mpc"], "lqr": v["lqr"]} for k, v in comparison.items()}}
-    files.append(atomic_write_bytes(out / "verification.json", json.dumps(to_jsonable(verification), indent=1).encode()))
+    files.append(atomic_write_bytes(out / "verification.json", json_text(verification).encode()))
     for o in report.outcomes:
         files.append(plot_outcome(o, out / f"verification_{o.name}.png"))
     for name, v in comparison.items():
