@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -9,6 +10,7 @@ import pytest
 from scipy.integrate import quad
 
 import spherectl as sc
+from spherectl.fileio import JSON_CONVENTIONS
 
 
 @pytest.mark.parametrize("ratio", [0.1, 1 / 3, 0.5, 2 / 3, 0.9])
@@ -100,4 +102,6 @@ def test_plots_mark_the_robot(tmp_path):
     fig = sc.plot_limit_geometry(limits.com_displacement, limits.shell_radius)
     assert "1.44 cm" in fig.axes[1].get_title()
     path = sc.write_json_atomic({"a": np.float64(1.0).item()}, tmp_path / "sub" / "x.json")
-    assert path.read_text().strip() == '{\n  "a": 1.0\n}' and not list(path.parent.glob(".*tmp"))
+    # the JSON conventions (docs/json.md) are named first, then the data
+    assert path.read_text().strip() == '{\n  "conventions": ' + json.dumps(JSON_CONVENTIONS) + ',\n  "a": 1.0\n}'
+    assert not list(path.parent.glob(".*tmp"))
