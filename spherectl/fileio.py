@@ -7,6 +7,7 @@ follows one set of conventions (:func:`to_jsonable`; ``docs/json.md``) and says 
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 
@@ -76,8 +77,6 @@ def json_text(data, *, indent: int | None = 1, conventions: bool = True, default
     """*data* (a dict) as JSON text by the conventions (:func:`to_jsonable`; strict JSON, no NaN
     literals), with ``conventions`` (:data:`JSON_CONVENTIONS`) after ``format_version`` or ``format``
     (else first); *default* converts what is still not JSON, as in :func:`json.dumps`."""
-    import json
-
     if conventions and isinstance(data, dict) and "conventions" not in data:
         items = list(data.items())
         at = next((i + 1 for i, (k, _) in enumerate(items) if k == "format_version"),

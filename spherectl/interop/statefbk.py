@@ -33,6 +33,10 @@ error; compare it with a ScheduledLqr at a fine sample time, with continuous gai
 (``discrete=False``), limits that do not bind and small heading errors
 (``tests/test_interop_statefbk.py``: the difference vanishes at first order in the sample time).
 
+The table is read by its attributes (``speeds``, ``K_discrete``, ``K_continuous``, ``trim``): this
+module sits below :mod:`spherectl.control` and never imports it (``"ScheduleTable"`` in the
+signatures names the type without importing it).
+
 **Schedule.** ``points`` are the grid speeds [m/s]. python-control's 1-D interpolation
 (``scipy.interpolate.interp1d``) raises outside the grid, where the table *holds* its end gains,
 so the grid is padded with one point :data:`HOLD_DISTANCE` beyond each end carrying the end gain:
@@ -42,15 +46,11 @@ interpolating between equal gains holds them.
 from __future__ import annotations
 
 import warnings
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..exceptions import ParameterError
 from .nlsys import MEASURED_SIGNALS
-
-if TYPE_CHECKING:  # the table's type only; interop sits below control
-    from ..control.schedule import ScheduleTable
 
 __all__ = ["HOLD_DISTANCE", "FEEDBACK_STATES", "REFERENCE_INPUTS", "schedule_gains", "schedule_statefbk",
            "schedule_reference", "closed_loop"]
