@@ -11,7 +11,6 @@ import pytest
 import spherectl as sc
 from spherectl.control.lqr import DESIGN_STATES
 from spherectl.interop import FEEDBACK_STATES, MEASURED_SIGNALS, closed_loop, schedule_reference, to_nlsys
-from tests.conftest import random_physical_state
 
 
 @pytest.fixture(scope="module")

@@ -46,7 +46,6 @@ not installed here, so only the single-loop disk margins are given.
 from __future__ import annotations
 
 import itertools
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path

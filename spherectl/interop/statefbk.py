@@ -34,8 +34,8 @@ error; compare it with a ScheduledLqr at a fine sample time, with continuous gai
 (``tests/test_interop_statefbk.py``: the difference vanishes at first order in the sample time).
 
 The table is read by its attributes (``speeds``, ``K_discrete``, ``K_continuous``, ``trim``): this
-module sits below :mod:`spherectl.control` and never imports it (``"ScheduleTable"`` in the
-signatures names the type without importing it).
+module sits below :mod:`spherectl.control` and never imports it (``ScheduleTable`` in the
+docstrings names the type; nothing imports it).
 
 **Schedule.** ``points`` are the grid speeds [m/s]. python-control's 1-D interpolation
 (``scipy.interpolate.interp1d``) raises outside the grid, where the table *holds* its end gains,
@@ -70,7 +70,7 @@ FEEDBACK_STATES: tuple[str, ...] = _PLANT_STATES + ("heading", "speed_error_inte
 """The ``x`` of the exported state feedback, in the order of the gain's columns (module docstring)."""
 
 
-def schedule_gains(table: "ScheduleTable", *, discrete: bool = True) -> tuple[np.ndarray, np.ndarray]:
+def schedule_gains(table, *, discrete: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """``(gains (n+2, 2, 10), points (n+2,))``: the table's gains over :data:`FEEDBACK_STATES` on
     the grid padded at both ends with the held end gains (module docstring)."""
     k = np.asarray(table.K_discrete if discrete else table.K_continuous, dtype=float)
@@ -83,7 +83,7 @@ def schedule_gains(table: "ScheduleTable", *, discrete: bool = True) -> tuple[np
     return gains, points
 
 
-def schedule_statefbk(table: "ScheduleTable", *, discrete: bool = True, name: str = "scheduled_lqr"):
+def schedule_statefbk(table, *, discrete: bool = True, name: str = "scheduled_lqr"):
     """python-control's gain-scheduled state feedback of *table*, with its speed-error integrator
     (module docstring).
 
@@ -128,7 +128,7 @@ def schedule_statefbk(table: "ScheduleTable", *, discrete: bool = True, name: st
                                 outputs=list(_INPUTS), name=name)
 
 
-def schedule_reference(table: "ScheduleTable", *, name: str = "schedule_reference"):
+def schedule_reference(table, *, name: str = "schedule_reference"):
     """The operating point of *table* as a static python-control system: inputs
     :data:`REFERENCE_INPUTS`, outputs ``xd_<s>`` (:data:`FEEDBACK_STATES`), ``ud_drive_torque`` and
     ``ud_tilt_torque``: ``table.trim(speed_ref, yaw_rate_ref)`` (straight rolling, or the steady
@@ -146,7 +146,7 @@ def schedule_reference(table: "ScheduleTable", *, name: str = "schedule_referenc
                          outputs=[f"xd_{s}" for s in FEEDBACK_STATES] + [f"ud_{u}" for u in _INPUTS], name=name)
 
 
-def closed_loop(plant, table: "ScheduleTable", *, discrete: bool = True, name: str = "closed_loop"):
+def closed_loop(plant, table, *, discrete: bool = True, name: str = "closed_loop"):
     """*plant* (``to_nlsys(simulation-chart model with torque drive and tilt, params,
     outputs="measured")``), the reference generator and the scheduled controller of *table*,
     interconnected by signal names.

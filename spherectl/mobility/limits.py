@@ -23,7 +23,6 @@ Units: lengths in metres, angles in radians unless a name ends in ``_deg``.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from dataclasses import asdict, dataclass

@@ -43,7 +43,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .._version import __version__
-from ..fileio import atomic_write_bytes, json_text, to_jsonable
+from ..fileio import atomic_write_bytes, json_text
 from ..progress import progress_bar
 from ..model.params import RobotParams
 from . import stages as s

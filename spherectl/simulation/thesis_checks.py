@@ -7,7 +7,6 @@ the ``spherectl check`` command writes the results to ``checks.json`` and plots.
 
 from __future__ import annotations
 
-import json
 import math
 import platform
 from dataclasses import asdict, dataclass, field

@@ -30,7 +30,6 @@ meaningless matrix (Floquet multipliers are the right tool there).
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 from pathlib import Path

@@ -41,7 +41,6 @@ the reduced state (1/s^2), normally below 1e-12.
 from __future__ import annotations
 
 import functools
-import json
 import math
 from dataclasses import asdict, dataclass
 from pathlib import Path

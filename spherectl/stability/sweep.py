@@ -40,7 +40,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import math
 import platform
 from dataclasses import dataclass, field
@@ -52,8 +51,8 @@ from scipy.optimize import brentq, linear_sum_assignment
 from .._version import __version__
 from ..exceptions import ParameterError
 from ..fileio import json_text
-from ..progress import progress_iter
 from ..model.params import RobotParams
+from ..progress import progress_iter
 from .axes import SWEEP_TILT_MODES, apply_parameter, axis_label, axis_meaning, check_axis_name
 from .batched import batch_model
 from .linearisation import reduced_indices

@@ -29,7 +29,6 @@ limit, zero when honoured), on the recorded plant samples and the applied inputs
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,7 +38,7 @@ import numpy as np
 
 from ...exceptions import ParameterError, did_you_mean
 from ...figures import save_figure
-from ...fileio import JSON_CONVENTIONS, atomic_write_bytes, json_text, read_toml, to_jsonable
+from ...fileio import JSON_CONVENTIONS, atomic_write_bytes, json_text, read_toml
 from ...model.params import RobotParams
 from ...model.sphere import simulation_model
 from ...simulation.controller import Controller
