@@ -16,6 +16,8 @@ The package is layered; each layer imports only from the ones below it (enforced
 Every public name is re-exported here and imported on first use, so ``import spherectl`` is cheap.
 """
 
+import importlib
+
 import lazy_loader as _lazy
 
 from ._version import __version__  # noqa: F401  (the package face)
@@ -32,7 +34,10 @@ _EXPORTS = {
     'interop.statefbk': ['closed_loop', 'schedule_reference', 'schedule_statefbk'],
     'stability.linearisation': ['CYCLIC_STATES', 'LinearModel', 'linearise'],
     'stability.steady': ['TILT_MODES', 'NotAnEquilibriumError', 'OperatingPoint', 'SteadyMotionError', 'max_straight_speed', 'steady_turn', 'straight_rolling'],
-    'stability.sweep': ['NEUTRAL_TOL', 'Onset', 'ParameterSweep', 'SpeedSweep', 'growth_rate', 'parameter_sweep', 'speed_sweep'],
+    'stability.modes': ['NEUTRAL_TOL'],
+    'stability.onset': ['Onset', 'growth_rate'],
+    'stability.onset_map': ['ParameterSweep', 'parameter_sweep'],
+    'stability.sweep': ['SpeedSweep', 'speed_sweep'],
     'stability.axes': ['PARAMETER_AXES', 'apply_parameter'],
     'simulation.animation': ['animate'],
     'simulation.controller': ['Controller', 'SpeedHoldPD'],
@@ -42,18 +47,26 @@ _EXPORTS = {
     'simulation.trajectory': ['SIGNALS', 'Event', 'Trajectory', 'load_trajectory'],
     'mobility.climbanim': ['animate_climb', 'draw_climb_frame', 'plot_climb_snapshots'],
     'mobility.cmg': ['CMGPair', 'CMGPower', 'THESIS_CMG_FIGURES', 'flywheel_energy', 'flywheel_momentum', 'pair_gimbal_rate_for_torque', 'pair_momentum', 'pair_output_torque', 'pair_power', 'precession_torque', 'prototype_cmg', 'prototype_cmg_figures', 'rpm_to_rad_per_s', 'tilt_rate_for_torque'],
-    'mobility.limits': ['MobilityLimits', 'cap_centroid_depth', 'cap_height_for_displacement', 'max_incline', 'max_step_from_rest', 'mobility_limits', 'plot_limit_geometry', 'plot_mobility_limits', 'usable_volume_fraction', 'write_json_atomic'],
+    'mobility.limits': ['MobilityLimits', 'cap_centroid_depth', 'cap_height_for_displacement', 'max_incline', 'max_step_from_rest', 'mobility_limits', 'plot_limit_geometry', 'plot_mobility_limits', 'usable_volume_fraction'],
+    'fileio': ['write_json_atomic'],
     'mobility.report': ['THESIS_MOBILITY_FIGURES', 'MobilityReport', 'mobility_report', 'write_mobility_outputs'],
-    'mobility.stepclimb': ['OUTCOMES', 'StepClimbResult', 'StepClimbSetup', 'cmg_climb_setup', 'max_climbable_step', 'simulate_step_climb', 'static_friction_bound'],
+    'mobility.climbmodel': ['StepClimbSetup', 'cmg_climb_setup', 'static_friction_bound'],
+    'mobility.stepclimb': ['OUTCOMES', 'StepClimbResult', 'max_climbable_step', 'simulate_step_climb'],
     'studies.backends': ['BACKENDS', 'Backend', 'DaskBackend', 'InProcessBackend', 'ProcessPoolBackend', 'make_backend'],
     'studies.study': ['DISTRIBUTIONS', 'SAMPLING_METHODS', 'Factor', 'Sample', 'Study', 'StudyError', 'axis_value', 'load_study', 'study_from_dict'],
     'studies.results': ['RecordFile', 'plot_study', 'read_records', 'summarise'],
     'studies.run': ['SampleJob', 'StudyRun', 'evaluate_sample', 'run_study'],
-    'studies.tasks': ['TASKS', 'TaskKind', 'register_task'],
+    'studies.taskkind': ['TaskKind'],
+    'studies.tasks': ['TASKS', 'register_task'],
     'control.lqr': ['DESIGN_INPUTS', 'DESIGN_STATES', 'AugmentedModel', 'LqrDesign', 'LqrWeights', 'augmented_model', 'continuous_lqr', 'design_lqr', 'discrete_gain', 'discrete_lqr', 'turn_trim_slopes'],
-    'control.schedule': ['FrozenCheck', 'GainSchedule', 'LqrConfig', 'Reference', 'ScheduledLqr', 'ScheduleTable', 'design_schedule', 'load_lqr_config', 'load_schedule'],
+    'control.lqr_config': ['LqrConfig', 'load_lqr_config'],
+    'control.schedule': ['FrozenCheck', 'GainSchedule', 'ScheduleTable', 'design_schedule', 'load_schedule'],
+    'control.scheduled_lqr': ['Reference', 'ScheduledLqr'],
     'control.verification': ['ScenarioOutcome', 'VerificationReport', 'loop_margins', 'push_state', 'verify'],
-    'control.mpc.base': ['MPC_ROUTES', 'QP_SOLVERS', 'LinearMpc', 'ModelTable', 'MpcLimits', 'PreviewReference', 'SolveLog', 'StepRecord', 'model_table', 'previewed'],
+    'control.mpc.base': ['MPC_ROUTES', 'QP_SOLVERS', 'LinearMpc'],
+    'control.mpc.limits': ['MpcLimits'],
+    'control.mpc.prediction': ['ModelTable', 'PreviewReference', 'model_table', 'previewed'],
+    'control.mpc.records': ['SolveLog', 'StepRecord'],
     'control.mpc.design': ['LIMIT_SCENARIOS', 'MPC_KINDS', 'MpcConfig', 'compare_on_limits', 'design_mpc', 'limit_violations', 'load_mpc_config'],
     'control.mpc.nonlinear': ['NLP_SOLVERS', 'NonlinearMpc'],
 }
@@ -70,8 +83,6 @@ __all__ = sorted(set(_names) - set(_SUBPACKAGES) | set(_ALIASES))
 
 def __getattr__(name: str):
     if name in _ALIASES:
-        import importlib
-
         module, attr = _ALIASES[name]
         value = getattr(importlib.import_module(f"{__name__}.{module}"), attr)
         globals()[name] = value

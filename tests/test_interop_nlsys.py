@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import spherectl as sc
-from spherectl.control.schedule import measure
+from spherectl.control.scheduled_lqr import measure
 from spherectl.interop import MEASURED_SIGNALS, SIGNALS, to_nlsys
 from tests.conftest import random_physical_state
 

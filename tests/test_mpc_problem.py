@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 import spherectl as sc
-from spherectl.control.mpc.base import LinearMpc, previewed
+from spherectl.control.mpc.base import LinearMpc
+from spherectl.control.mpc.prediction import previewed
 from spherectl.control.mpc.design import LIMIT_SCENARIOS, _OPTIONS, _scenario, design_mpc, load_mpc_config
 from spherectl.control.mpc.problem import check_step, design_check_steps, qp_description
 

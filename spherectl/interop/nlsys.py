@@ -66,7 +66,7 @@ SIGNALS: dict[str, tuple[str, str]] = {
 
 MEASURED_SIGNALS: tuple[str, ...] = ("lean", "pendulum_pitch", "tilt", "lean_rate", "axle_rate", "normal_rate",
                                      "pendulum_pitch_rate", "tilt_rate", "heading", "forward_speed")
-"""What the scheduled LQR measures (:func:`spherectl.control.schedule.measure`), in the order of
+"""What the scheduled LQR measures (:func:`spherectl.control.scheduled_lqr.measure`), in the order of
 the inputs of its python-control form (:func:`spherectl.interop.statefbk.schedule_statefbk`)."""
 
 

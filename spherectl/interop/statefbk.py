@@ -14,7 +14,7 @@ point at the reference (inputs ``xd_<state>``, ``ud_drive_torque``, ``ud_tilt_to
 :func:`schedule_reference` from ``speed_ref`` [m/s], ``heading_ref`` [rad] and ``yaw_rate_ref``
 [rad/s]; ``xd_heading = heading_ref``, so ``x - xd`` holds ``heading - heading_ref``) and ``v`` the
 measured forward speed, the scheduling variable. ``K(v)`` is the table's gain, its columns in the
-table's order, interpolated linearly in ``v``. This is :class:`~spherectl.control.schedule.ScheduledLqr`'s
+table's order, interpolated linearly in ``v``. This is :class:`~spherectl.control.scheduled_lqr.ScheduledLqr`'s
 law ``u = u0(v_ref) - K(v) x_dev`` term for term. The controller's other inputs are the measured
 signals of ``to_nlsys(..., outputs="measured")`` (:data:`~spherectl.interop.nlsys.MEASURED_SIGNALS`,
 by name) and ``speed_ref`` (for the integrator).

@@ -43,7 +43,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .._version import __version__
-from ..fileio import atomic_write_bytes, json_text
+from ..fileio import atomic_write_bytes, atomic_write_json
 from ..progress import progress_bar
 from ..model.params import RobotParams
 from . import stages as s
@@ -251,7 +251,7 @@ def _load_cached(path: Path, key: str) -> StageRecord | None:
 
 
 def _write_json(path: Path, data: dict) -> Path:
-    return atomic_write_bytes(path, (json_text(data) + "\n").encode())
+    return atomic_write_json(path, data, indent=1)
 
 
 # ---------------------------------------------------------------------- summary

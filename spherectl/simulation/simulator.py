@@ -35,6 +35,7 @@ from typing import Callable
 
 import casadi as ca
 import numpy as np
+from scipy.integrate import solve_ivp
 
 from ..exceptions import SimulationError, did_you_mean
 from ..model.codegen import CompilerNotFoundError, Evaluator, compile_functions
@@ -308,8 +309,6 @@ class Simulator:
             bar.update(ts)
 
     def _run_scipy(self, run: _Run, x0, duration, u_of_t: Callable, bar) -> None:
-        from scipy.integrate import solve_ivp
-
         method = self.options.method if self.options.method in _SCIPY_METHODS else "lsoda"
         ev = Evaluator(self.model, self.params, self.constants, compiled=self.options.compiled
                        and self.evaluation == "compiled C")

@@ -42,7 +42,8 @@ from ..control.verification import run_scenario_named
 from ..exceptions import ParameterError, did_you_mean
 from ..stability.linearisation import LinearModel, linearise
 from ..stability.steady import OperatingPoint, max_straight_speed, straight_rolling
-from ..stability.sweep import NEUTRAL_TOL, speed_sweep
+from ..stability.modes import NEUTRAL_TOL
+from ..stability.sweep import speed_sweep
 
 __all__ = [
     "FrozenLoop",
@@ -169,7 +170,7 @@ def assert_stable(system, *, margin: float = 0.0, tilt_mode: str = "locked", ser
         Tilt servo gains for ``tilt_mode="servo"``.
     neutral_tol : float, optional
         [1/s] eigenvalues of smaller modulus are neutral (a family of steady motions) and left
-        out; default :data:`~spherectl.stability.sweep.NEUTRAL_TOL`.
+        out; default :data:`~spherectl.stability.modes.NEUTRAL_TOL`.
 
     Returns
     -------
@@ -209,7 +210,7 @@ def assert_stable(system, *, margin: float = 0.0, tilt_mode: str = "locked", ser
 
 
 def _state_matrix(system, tilt_mode, servo_kp, servo_kd):
-    import control
+    import control  # heavy (0.7 s with scipy.signal): only to read a python-control StateSpace
 
     if isinstance(system, OperatingPoint):
         system = linearise(system, tilt_mode, servo_kp=servo_kp, servo_kd=servo_kd)
@@ -425,8 +426,8 @@ def assert_closed_loop_meets(controller, params, scenario: str = "cruise_lean", 
     Parameters
     ----------
     controller : Controller
-        Any controller taking a :class:`~spherectl.control.schedule.Reference` (e.g.
-        :class:`~spherectl.control.schedule.ScheduledLqr`).
+        Any controller taking a :class:`~spherectl.control.scheduled_lqr.Reference` (e.g.
+        :class:`~spherectl.control.scheduled_lqr.ScheduledLqr`).
     params : RobotParams
         The plant simulated.
     scenario : str

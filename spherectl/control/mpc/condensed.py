@@ -1,6 +1,6 @@
 """The linear MPC's QP condensed onto the inputs and solved by a dense active-set method.
 
-The sparse problem of :mod:`spherectl.control.mpc.base` carries every predicted state as a variable (about 460
+The sparse problem of :mod:`spherectl.control.mpc.sparse` carries every predicted state as a variable (about 460
 variables and 1000 rows at horizon 30); OSQP's ADMM needs 25-500 iterations of ~50 us on it, which
 sets its 2.5 ms median and 11 ms 95th percentile. Here the states are eliminated instead
 (*condensing*): with the LQR-prestabilised prediction ``x[k+1] = Acl x[k] + Bd v[k] + c[k]``
@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import math
 
+import daqp
 import numpy as np
 
 from ...exceptions import ParameterError
@@ -206,8 +207,6 @@ class CondensedQp:
     def solve_qp(self, values):
         """Solve the QP of *values*: ``(z, status, iterations, solver_seconds)`` with ``z = [s, V]``
         (None unless solved); :attr:`last_prediction` holds that step's ``(G, X0)``."""
-        import daqp
-
         hmat, gvec, a, lo, hi = self.data(values)
         big = 1e30  # DAQP's infinity
         lo, hi = np.maximum(lo, -big), np.minimum(hi, big)

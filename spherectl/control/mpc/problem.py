@@ -26,7 +26,7 @@ from ...exceptions import ParameterError
 from ...model.sphere import simulation_model
 from ...simulation.initial import InitialCondition
 from ..lqr import DESIGN_INPUTS, DESIGN_STATES, STATE_INDEX
-from ..schedule import Reference, _measure, _wrap
+from ..scheduled_lqr import Reference, measure_state, wrap_angle
 from .base import LinearMpc
 
 __all__ = ["QP_FORMULATION", "qp_description", "check_step", "design_check_steps"]
@@ -96,7 +96,7 @@ def qp_description(mpc: LinearMpc) -> dict:
                                   lim.state_penalty_quadratic),
                                  ("lean", lim.lean_deg, lim.lean_penalty_linear, lim.lean_penalty_quadratic)):
         if math.isfinite(deg):
-            soft.append({"state": name, "limit_deg": deg, "bound_rad": mpc._tightened(deg),
+            soft.append({"state": name, "limit_deg": deg, "bound_rad": mpc.limits.tightened(deg),
                          "slack_linear_per_stage": float(lin), "slack_quadratic_per_stage": float(quad)})
     return {
         "formulation": QP_FORMULATION,
@@ -136,13 +136,13 @@ def check_step(mpc: LinearMpc, x, reference, *, t: float = 0.0, label: str = "",
     u = mpc(t, x, reference)
     record = mpc.log.records[-1]
     stages = mpc._stage_references(t, reference)
-    m = _measure(x, mpc._idx, mpc.table.shell_radius)
+    m = measure_state(x, mpc._idx, mpc.table.shell_radius)
     x0, u0 = mpc.table.trim(stages[0].speed, stages[0].yaw_rate)
     dev = np.array([m[s] if s in m else 0.0 for s in DESIGN_STATES]) - x0
     h0 = m["heading"] if stages[0].heading is None else stages[0].heading
-    dev[STATE_INDEX["pendulum_pitch"]] = _wrap(dev[STATE_INDEX["pendulum_pitch"]])
+    dev[STATE_INDEX["pendulum_pitch"]] = wrap_angle(dev[STATE_INDEX["pendulum_pitch"]])
     lim = mpc.table.heading_error_limit
-    dev[STATE_INDEX["heading_error"]] = float(np.clip(_wrap(m["heading"] - h0), -lim, lim))
+    dev[STATE_INDEX["heading_error"]] = float(np.clip(wrap_angle(m["heading"] - h0), -lim, lim))
     dev[STATE_INDEX["speed_error_integral"]] = float(integral)
     unconstrained = u0 - mpc.table.gain(m["forward_speed"]) @ dev
     mpc.reset()
@@ -157,7 +157,7 @@ def design_check_steps(mpc: LinearMpc, params, scenarios) -> list[dict]:
     """The steps ``design.json`` carries under ``qp.check_steps``.
 
     * The first step of each limit scenario of *scenarios* (``(name, initial condition, reference
-      function of time)``, the function as the simulator calls it, :func:`~spherectl.control.mpc.base.previewed`):
+      function of time)``, the function as the simulator calls it, :func:`~spherectl.control.mpc.prediction.previewed`):
       the torque each run applied first. (A first step may move each torque only ``rate * Ts``
       from the operating torque, which these do: the rate limit decides them.)
     * ``tilt_stop``: at 3 m/s, tilted 10 deg and tilting on at 10 deg/s towards the 12 deg stop,
