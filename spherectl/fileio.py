@@ -2,9 +2,12 @@
 
 Results are written to a temporary name beside the target and renamed into place
 (:func:`atomic_path`), so a reader -- or a run interrupted mid-write -- never sees a half-written
-file. Every JSON file spherectl writes goes through :func:`to_json`: standard JSON only (never the
-``NaN``/``Infinity`` tokens), with numpy values, tuples, complex numbers and paths converted by
-:func:`to_jsonable` (NaN becomes ``null``, +-inf the strings ``"inf"``/``"-inf"``).
+file. Every JSON file spherectl writes goes through :func:`to_json` (files: :func:`atomic_write_json`):
+standard JSON only (never the ``NaN``/``Infinity`` tokens), with numpy values, tuples, complex numbers
+and paths converted by :func:`to_jsonable` (NaN becomes ``null``, +-inf the strings
+``"inf"``/``"-inf"``), and a dict says so in its ``conventions`` field (:data:`JSON_CONVENTIONS`,
+``docs/json.md``). :func:`json_text` and :func:`write_json` are the same two functions under the
+names the interop work (issue 21) gave them.
 """
 
 from __future__ import annotations
@@ -20,8 +23,12 @@ from typing import Callable, Iterator
 
 import numpy as np
 
-__all__ = ["atomic_path", "atomic_write_bytes", "atomic_write_text", "atomic_write_json", "write_json_atomic",
-           "to_json", "to_jsonable", "read_toml", "flatten"]
+__all__ = ["JSON_CONVENTIONS", "atomic_path", "atomic_write_bytes", "atomic_write_text", "atomic_write_json",
+           "write_json_atomic", "write_json", "to_json", "json_text", "to_jsonable", "read_toml", "flatten"]
+
+JSON_CONVENTIONS = ("spherectl-json-1, docs/json.md: SI units, angles in rad; NaN as null; +-infinity as the strings "
+                    "\"inf\"/\"-inf\"; a complex number as [real, imag]; arrays as nested lists, first index outermost")
+"""The ``conventions`` field of every JSON file spherectl writes: the name and page of the conventions."""
 
 _serial = itertools.count()
 
@@ -72,20 +79,45 @@ def atomic_write_text(path: str | Path, text: str, *, durable: bool = False) -> 
 
 
 def to_json(data, *, indent: int | None = None, sort_keys: bool = False,
-            default: Callable | None = None) -> str:
+            default: Callable | None = None, conventions: bool = True) -> str:
     """*data* as standard JSON text (:func:`to_jsonable` first; ``allow_nan=False``).
 
+    A dict without a ``conventions`` key gets one (:data:`JSON_CONVENTIONS`) after its
+    ``format_version`` or ``format`` entry, else first; *conventions* False leaves *data* as it is.
     *default* turns an object JSON does not know into one it does (``repr`` for free-form
     metadata); without it such an object raises ``TypeError``.
+
+    Examples
+    --------
+    >>> to_json({"format": "x", "a": float("nan")})  # doctest: +ELLIPSIS
+    '{"format": "x", "conventions": "spherectl-json-1, docs/json.md: ...", "a": null}'
+    >>> to_json({"a": 1.5}, conventions=False)
+    '{"a": 1.5}'
     """
+    if conventions and isinstance(data, dict) and "conventions" not in data:
+        items = list(data.items())
+        keys = [k for k, _ in items]
+        at = keys.index("format_version") + 1 if "format_version" in keys else (
+            keys.index("format") + 1 if "format" in keys else 0)
+        data = dict(items[:at] + [("conventions", JSON_CONVENTIONS)] + items[at:])
     return json.dumps(to_jsonable(data, default=default), indent=indent, sort_keys=sort_keys, allow_nan=False)
 
 
+def json_text(data, *, indent: int | None = 1, conventions: bool = True, default: Callable | None = None) -> str:
+    """:func:`to_json` with ``indent=1`` by default (the interop work's name for it)."""
+    return to_json(data, indent=indent, default=default, conventions=conventions)
+
+
 def atomic_write_json(path: str | Path, data, *, indent: int | None = 1, sort_keys: bool = False,
-                      default: Callable | None = None, durable: bool = False) -> Path:
-    """Write *data* as standard JSON (:func:`to_json`, a final newline) to *path* atomically; return the path."""
-    return atomic_write_text(path, to_json(data, indent=indent, sort_keys=sort_keys, default=default) + "\n",
-                             durable=durable)
+                      default: Callable | None = None, durable: bool = False, conventions: bool = True) -> Path:
+    """Write *data* as standard JSON (:func:`to_json`, with the ``conventions`` field, a final
+    newline) to *path* atomically; return the path."""
+    text = to_json(data, indent=indent, sort_keys=sort_keys, default=default, conventions=conventions)
+    return atomic_write_text(path, text + "\n", durable=durable)
+
+
+write_json = atomic_write_json
+"""``write_json(path, data, indent=1, conventions=True)``: the interop work's name for :func:`atomic_write_json`."""
 
 
 def write_json_atomic(data: dict, path: str | Path) -> Path:

@@ -259,7 +259,10 @@ class GainSchedule:
             "control_law": ("u = u0(v_ref) - K(v) x_dev; x_dev = design states minus the operating point at the "
                             "reference speed v_ref (heading_error = wrap(heading - heading_ref), "
                             "speed_error_integral = integral (v - v_ref) dt); K linearly interpolated in the measured "
-                            "forward speed v; torques clipped to the limits"),
+                            "forward speed v; torques clipped to the limits. With a yaw-rate reference w [rad/s] the "
+                            "operating point is the steady turn to first order: x0 = x0(v_ref) + w turn_state_slope(v_ref), "
+                            "u0 = u0(v_ref) + w turn_input_slope(v_ref), the slopes (per rad/s of yaw rate, in the units "
+                            "of state_names and input_names) interpolated in v_ref like the trim"),
             "state_names": list(DESIGN_STATES),
             "input_names": list(DESIGN_INPUTS),
             "state_definitions": {k: {"unit": u, "definition": d} for k, (u, d) in STATE_DEFINITIONS.items()},

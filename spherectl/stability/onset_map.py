@@ -17,12 +17,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from ..exceptions import ParameterError, SteadyMotionError
 from ..figures import figure_or_file, new_figure
 from ..fileio import atomic_write_json, atomic_write_text
 from ..model.params import RobotParams
+from ..progress import progress_iter
 from .axes import apply_parameter, axis_label, axis_meaning, check_axis_name
 from .modes import NEUTRAL_TOL
 from .onset import ONSET_XTOL, check_speeds, check_sweep_mode, crossing_labels, onset_roots
@@ -167,7 +167,7 @@ def parameter_sweep(params: RobotParams, axes, speeds, tilt_mode: str = "locked"
     n_pts, n_sp = pmat.shape[0], speeds.size
     growth = np.empty((n_pts, n_sp))
     chunk = max(1, 20_000 // n_sp)
-    for lo in tqdm(range(0, n_pts, chunk), desc=f"map ({tilt_mode})", unit="chunk", disable=not progress):
+    for lo in progress_iter(range(0, n_pts, chunk), desc=f"map ({tilt_mode})", unit="chunk", disable=not progress):
         hi = min(n_pts, lo + chunk)
         p_rows = np.repeat(pmat[lo:hi], n_sp, axis=0)
         v_rows = np.tile(speeds, hi - lo)

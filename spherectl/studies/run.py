@@ -31,11 +31,11 @@ from pathlib import Path
 from typing import Any, Callable, Mapping
 
 import numpy as np
-from tqdm import tqdm
 
 from ..exceptions import ParameterError
 from ..fileio import atomic_write_json, atomic_write_text
 from ..model.params import RobotParams
+from ..progress import progress_bar
 from .backends import Backend, make_backend
 from .results import RecordFile, plot_study, records_csv, summarise, write_summary
 from .study import Sample, Study, StudyError, sample_params
@@ -218,8 +218,8 @@ def run_study(study: Study, out_dir: str | Path, *, backend: str | Backend = "pr
             backend, workers=workers, scheduler=scheduler)
         description = engine.describe()
         if pending:
-            bar = tqdm(total=len(samples), initial=len(done), unit="sample", disable=not progress,
-                       desc=study.name, dynamic_ncols=True, smoothing=0.1)
+            bar = progress_bar(len(samples), initial=len(done), unit="sample", disable=not progress,
+                               desc=study.name, dynamic_ncols=True, smoothing=0.1)
             failures = sum(1 for r in previous if r["status"] != "ok")
             try:
                 with engine:
