@@ -1,10 +1,18 @@
-"""Every script in analyses/ runs (quick mode) into a temporary folder and writes its results."""
+"""Every script in analyses/ runs (quick mode) into a temporary folder and writes its results, and
+the onset speeds it reports are the ones found independently (``tests/onset_reference.py``) and
+the ones the README states."""
 
 from __future__ import annotations
 
 import importlib.util
 import json
 from pathlib import Path
+
+import numpy as np
+import pytest
+
+import spherectl as sc
+from tests.onset_reference import first_onset, onset_crossings
 
 ANALYSES = Path(__file__).resolve().parent.parent / "analyses"
 
@@ -26,6 +34,22 @@ def test_nutation_sweep(tmp_path):
     for tilt in ("locked", "passive", "servo"):
         assert (tmp_path / tilt / "sweep.json").exists() and (tmp_path / tilt / "eigenvalues_vs_speed.png").exists()
     assert (tmp_path / "nutation.md").read_text().startswith("# Stability")
+    # the onsets: README table (4 decimals) and the independent root of the growth rate
+    p = sc.preset()
+    readme = {"locked": 0.0720, "passive": 0.1435, "servo": 0.1613}
+    for tilt, value in readme.items():
+        gains = {"servo_kp": 20.0, "servo_kd": 1.0} if tilt == "servo" else {}
+        first = saved["tilt_modes"][tilt]["onsets"][0]
+        assert first["direction"] == "loses stability"
+        assert first["speed"] == pytest.approx(value, abs=5e-5), tilt
+        assert first["speed"] == pytest.approx(first_onset(p, tilt, 0.3, **gains), abs=1e-6), tilt
+    # without the spin damping the locked-tilt robot is unstable only between 2.22 and 8.25 m/s
+    spinless = saved["tilt_modes"]["locked"]["without"]["spin_damping"]["onsets"]
+    found = [(o["speed"], o["direction"]) for o in spinless]
+    reference = onset_crossings(p.replace(spin_damping=0.0), "locked", 0.002, 10.0, n=40)
+    assert [d for _, d in found] == [d for _, d in reference] == ["loses stability", "regains stability"]
+    np.testing.assert_allclose([v for v, _ in found], [v for v, _ in reference], atol=2e-5)
+    np.testing.assert_allclose([v for v, _ in found], [2.22, 8.25], atol=5e-3)
 
 
 def test_design_map(tmp_path):
@@ -35,3 +59,14 @@ def test_design_map(tmp_path):
         data = json.loads((tmp_path / f"{name}.json").read_text())
         assert data["kind"] == "parameter_map" and len(data["onset_speed"]) == 6
         assert (tmp_path / f"{name}.png").exists()
+    # a point of the offset map, recomputed: pendulum_offset 0.095 m, mass ratio 13.2 at the
+    # preset's total mass (16 kg)
+    data = json.loads((tmp_path / "offset_vs_mass_ratio.json").read_text())
+    offsets, ratios = data["axes"][0]["values"], data["axes"][1]["values"]
+    assert offsets[2] == pytest.approx(0.095) and ratios[2] == pytest.approx(13.2)
+    total = sc.preset().total_mass
+    point = sc.preset().replace(pendulum_offset=0.095, pendulum_mass=total * 13.2 / 14.2, shell_mass=total / 14.2)
+    assert data["onset_speed"][2][2] == pytest.approx(first_onset(point, "locked", 0.3), abs=1e-6)
+    # the onset rises with the offset and with the mass ratio over the map (README: heavier, lower pendulum)
+    onset = np.array(data["onset_speed"])
+    assert np.all(np.diff(onset, axis=0) > 0) and np.all(np.diff(onset, axis=1) > 0)

@@ -1,5 +1,7 @@
 """Cross-check of the CasADi "analysis chart" model against an independent sympy derivation."""
 
+import time
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -39,9 +41,15 @@ def _random_states(rng, n):
     return out
 
 
+BUILD_WALL_SECONDS: dict[str, float] = {}
+
+
 @pytest.fixture(scope="module")
 def route():
-    return build_sympy_route()
+    start = time.perf_counter()
+    built = build_sympy_route()
+    BUILD_WALL_SECONDS["symbolic"] = time.perf_counter() - start
+    return built
 
 
 @pytest.fixture(scope="module")
@@ -111,8 +119,24 @@ def test_jacobian_matches_casadi_and_finite_differences(route, casadi_route):
         np.testing.assert_allclose(jac, jac_fd, rtol=1e-6, atol=1e-6 * scale)
 
 
-def test_route_metadata(route):
-    assert route.derive_seconds > 0 and route.lambdify_seconds > 0
+def test_route_timings_add_up_and_the_jacobian_method_is_what_it_says(route):
+    # the phases it times are the build's wall time, measured around it here, less the set-up
+    wall = BUILD_WALL_SECONDS["symbolic"]
+    assert 0.5 * wall <= route.derive_seconds + route.lambdify_seconds <= wall
+    assert 0.0 < route.jacobian_seconds <= route.lambdify_seconds
     assert route.jacobian_method == "symbolic"
-    with pytest.raises(ValueError):
+    # a zero budget for the symbolic Jacobian: it is differentiated, found over budget, and the
+    # route says so and falls back to central differences of its own rhs
+    fd = build_sympy_route(jacobian_budget_s=0.0)
+    assert fd.jacobian_method == "finite-difference" and fd.jacobian_seconds > 0.0
+    rng = np.random.default_rng(3)
+    state, torques = _random_states(rng, 1)[0], rng.uniform(-3, 3, 2)
+    np.testing.assert_array_equal(fd.rhs(state, THESIS, torques), route.rhs(state, THESIS, torques))
+    np.testing.assert_array_equal(fd.jacobian(state, THESIS, torques),
+                                  finite_difference_jacobian(fd.rhs, state, THESIS, torques))
+    # the symbolic one is not a finite difference: it differs from it by the truncation error only
+    sym, num = route.jacobian(state, THESIS, torques), fd.jacobian(state, THESIS, torques)
+    scale = float(np.max(np.abs(sym)))
+    assert 0.0 < float(np.max(np.abs(sym - num))) < 1e-6 * scale
+    with pytest.raises(ValueError, match=r"expected state \(12\), params \(15\), torques \(2\); got 11"):
         route.rhs(np.zeros(11), THESIS, [0, 0])
