@@ -62,10 +62,63 @@ def test_wobble_matches_the_rigid_rocking_closed_forms(results):
 
 def test_turn_wobble_turns_and_wobbles(results):
     r = results["turn-wobble"]
-    assert r.figure("turn_radius_median").value > 0.5
+    s, t = r.trajectory.signals, r.trajectory.t
+    window = t >= 0.5
+    # the median turn radius, recomputed from the recorded path: forward speed from the centre's
+    # displacement, yaw rate from the heading's, both by central differences (10 ms samples)
+    heading = s["heading"]
+    forward = np.gradient(s["x"], t) * np.cos(heading) + np.gradient(s["y"], t) * np.sin(heading)
+    radius = forward / np.gradient(heading, t)
+    assert r.figure("turn_radius_median").value == pytest.approx(float(np.median(radius[window])), rel=1e-3)
+    assert r.figure("turn_radius_median").value == pytest.approx(2.28, abs=0.005)  # the README's figure
+    # the wobble is the lean/nutation mode of the 5 deg turn: its frequency is that of the
+    # linearisation about the steady turn at the window's median speed (measured 3.22 against
+    # 3.13 rad/s; the speed grows from 0.3 to 1.85 m/s over the window, the mode's frequency with it
+    # from 2.41 to 3.66 rad/s), well above the sideways rocking at rest (2.36 rad/s)
+    speed = float(np.median(s["forward_speed"][window]))
+    turn = sc.steady_turn(r.params, speed, tilt=math.radians(5.0))
+    ev = np.linalg.eigvals(sc.linearise(turn, "locked").A)
+    growing = ev[(ev.imag > 0) & (ev.real > 0)]
+    assert len(growing) == 1  # the one unstable oscillatory mode: the nutation
+    omega = r.figure("lean_oscillation_frequency").value
+    assert omega == pytest.approx(float(growing[0].imag), rel=0.05)
+    assert omega > 1.25 * r.figure("lean_oscillation_frequency").reference
     assert r.figure("lean_oscillation_amplitude").value > 1.0
     assert r.figure("curvature_oscillation").value > 0.1
-    assert r.figure("lean_oscillation_frequency").value is not None
+
+
+def test_turn_measure_on_a_steady_turn_is_its_closed_form(tmp_path):
+    """Started on the steady turn (tilt locked at 5 deg, 1 m/s, its drive torque held), the robot
+    stays on it for the 2 s simulated: the turn radius measured is R = v / yaw_rate of the steady
+    turn to 1e-7, and nothing wobbles."""
+    p = sc.preset()
+    turn = sc.steady_turn(p, 1.0, tilt=math.radians(5.0))
+    assert turn.turn_radius == pytest.approx(turn.speed / turn.yaw_rate, rel=1e-12)
+    path = tmp_path / "steady_turn.toml"
+    path.write_text(f"""duration = 2.0
+measure = "turn_wobble"
+[model]
+drive = "torque"
+tilt = "locked"
+[initial]
+speed = {turn.speed!r}
+lean_deg = {math.degrees(turn.lean)!r}
+pendulum_pitch_deg = {math.degrees(turn.pendulum_pitch)!r}
+tilt_deg = 5.0
+yaw_rate_deg_s = {math.degrees(turn.yaw_rate)!r}
+[inputs]
+drive_torque = {turn.drive_torque!r}
+[options]
+rtol = 1e-10
+atol = 1e-10
+""")
+    r = sc.run_scenario(path)
+    assert r.trajectory.status == "completed"
+    assert r.figure("turn_radius_median").value == pytest.approx(turn.turn_radius, rel=1e-7)
+    assert r.figure("turn_radius_min").value == pytest.approx(turn.turn_radius, rel=1e-7)
+    assert r.figure("curvature_oscillation").value < 1e-7
+    assert r.figure("speed_oscillation").value < 1e-8
+    assert r.figure("lean_oscillation_amplitude").value < 1e-6
 
 
 def test_nutation_follows_the_axle_through_the_flip(results):

@@ -72,6 +72,10 @@ def test_mpc_task_runs_and_names_bad_keys(tmp_path):
     settings = {"design": str(design), "scenarios": ["cruise_lean"], "options": {"cruise_lean": {"duration": 3.0}},
                 "design_for": "nominal"}
     out = mpc_verification_task(sc.preset().replace(pendulum_mass=13.0), settings, nominal=sc.preset())
-    assert out["all_passed"] is out["cruise_lean_passed"]
-    # the MPC's solve log is read: a count of its 50 Hz steps over 3 s
-    assert isinstance(out["cruise_lean.fallbacks"], int) and 0 <= out["cruise_lean.fallbacks"] <= 150
+    # a 13 kg pendulum against the nominal 15 kg design: the MPC settles the 5 deg lean (measured
+    # 2.2 s) and never falls back to the LQR (the README's 1000-sample study: no fallbacks)
+    assert out["cruise_lean_passed"] is True and out["all_passed"] is True
+    assert out["cruise_lean.fallbacks"] == 0
+    assert 1.0 < out["cruise_lean.lean_settling_time_s"] < 3.0
+    assert out["cruise_lean.peak_lean_deg"] == pytest.approx(5.0, rel=1e-9)
+    assert abs(out["cruise_lean.final_speed_error_m_s"]) < 0.01
