@@ -117,6 +117,27 @@ def test_second_order_step_overshoot_rise_and_settling(zeta, wn):
     assert m["settling_time_s"] == pytest.approx(t_settle, abs=dt)
 
 
+def test_overshoot_is_of_the_reference_not_of_the_final_value():
+    # a second-order step that settles 10 % past the reference: overshoot and error both of y1
+    zeta, wn, dt = 0.5, 3.0, 1e-3
+    t = np.arange(0.0, 15.0, dt)
+    peak = 1.1 * (1 + math.exp(-zeta * math.pi / math.sqrt(1 - zeta ** 2)))
+    m = step_metrics(t, 2.0 + 3.0 * 1.1 * second_order(t, zeta, wn), 2.0, 5.0, 0.0)
+    assert m["overshoot_pct"] == pytest.approx(100 * (peak - 1.0), rel=1e-4)
+    assert m["steady_state_error"] == pytest.approx(0.3, rel=1e-6)
+    assert m["settling_time_s"] == math.inf  # never within 2 % of the reference
+
+
+def test_ideal_step_rises_and_settles_at_once():
+    # y jumps to y1 at a sample time: rise and settling are zero, measured from that sample
+    dt = 1e-3
+    t = np.arange(0.0, 3.0, dt)
+    t_step = t[700]
+    m = step_metrics(t, np.where(t >= t_step, 4.0, 1.0), 1.0, 4.0, t_step)
+    assert m["rise_time_s"] == 0.0 and m["settling_time_s"] == 0.0 and m["overshoot_pct"] == 0.0
+    assert m["steady_state_error"] == 0.0
+
+
 def test_settling_time_is_the_entry_into_the_band_for_good():
     dt = 1e-3
     t = np.arange(0.0, 10.0, dt)
