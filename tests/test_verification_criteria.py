@@ -244,6 +244,18 @@ def test_cruise_lean_settling_before_the_end_pinned(replay, side):
         assert o.metrics["lean_settling_time_s"] == math.inf
 
 
+@pytest.mark.parametrize("inside_samples, passed", [(1, False), (2, True)])
+def test_cruise_lean_must_settle_before_the_end(replay, inside_samples, passed):
+    # inside the band only from the last sample (settling time = the duration itself): not settled
+    # before the end; from the sample before it: settled
+    dt = 0.02
+    replay(_cruise(lambda t: np.where(t < t[-1] - (inside_samples - 0.5) * dt, 5.0, 0.0), dt=dt))
+    o = run_scenario_named("cruise_lean", CONTROLLER, sc.preset())
+    assert o.passed is passed
+    assert o.metrics["lean_settling_time_s"] == pytest.approx(THRESHOLDS["cruise_lean"]["duration_s"]
+                                                              - (inside_samples - 1) * dt, abs=1e-9)
+
+
 def test_cruise_lean_fails_a_run_that_did_not_complete(replay):
     replay(_cruise(lambda t: np.zeros_like(t), status="event"))
     assert not run_scenario_named("cruise_lean", CONTROLLER, sc.preset()).passed
