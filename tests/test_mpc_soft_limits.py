@@ -31,7 +31,7 @@ import pytest
 import spherectl as sc
 from spherectl.control import Reference, measure
 from spherectl.control.lqr import DESIGN_STATES
-from spherectl.control.mpc import LinearMpc, MpcLimits
+from spherectl.control.mpc import CondensedQp, LinearMpc, MpcLimits
 
 SPEED = 3.0
 ROUTES = [("condensed", "daqp"), ("osqp_direct", "osqp"), ("cvxpy", "clarabel")]
@@ -40,9 +40,9 @@ TOL_U = 2e-5
 
 CASES = {
     # limit, its [deg], the initial state beyond it, penalty weights (linear, quadratic)
-    "tilt": ("tilt_deg", 2.0, {"tilt_deg": 6.0}, (1.0, 10.0)),
-    "pendulum_pitch": ("pendulum_pitch_deg", 3.0, {"pendulum_pitch_deg": 8.0}, (1.0, 10.0)),
-    "lean": ("lean_deg", 1.0, {"lean_deg": 3.0}, (1.0, 10.0)),
+    "tilt": ("tilt_deg", 2.0, {"tilt_deg": 6.0}, (2.0, 10.0)),
+    "pendulum_pitch": ("pendulum_pitch_deg", 3.0, {"pendulum_pitch_deg": 8.0}, (2.0, 10.0)),
+    "lean": ("lean_deg", 1.0, {"lean_deg": 3.0}, (2.0, 10.0)),
 }
 
 
@@ -152,8 +152,9 @@ def test_horizon_one_routes_equal_the_documented_penalty(schedule, model, case):
         cost, slack = _documented_cost_horizon_one(schedule, dev, x_trim, u, case, w1, w2)
         assert slack == pytest.approx(s_ref[0], abs=1e-6), route
         assert cost == pytest.approx(cost_ref, rel=1e-6), route
-        if case != "lean":  # the recorded slack is that of the tilt and pitch limits
-            assert rec.state_slack == pytest.approx(s_ref[0], abs=1e-6), route
+        # the recorded slack is that of the tilt and pitch limits only
+        expected = 0.0 if case == "lean" else s_ref[0]
+        assert rec.state_slack == pytest.approx(expected, abs=1e-6), route
 
 
 @pytest.mark.parametrize("case", ["tilt", "lean"])
@@ -195,3 +196,16 @@ def test_constraint_tail_slack_costs_one_stage(schedule, model):
     u = mpc(0.0, x0, Reference(SPEED, 0.0))
     assert mpc.log.records[-1].status == "optimal"
     np.testing.assert_allclose(u, u_ref, atol=TOL_U)
+
+
+def test_condensed_qp_defaults_build_the_plain_problem(schedule, model):
+    # built directly with its defaults: DAQP with its own iteration limit, no tail, one slack per
+    # softened limit; the same problem as the MPC's own (tail 0) for the same step
+    mpc = LinearMpc(schedule, model, MpcLimits(10.0, 10.0, tilt_deg=2.0, lean_deg=5.0), horizon=4)
+    qp = CondensedQp(mpc)
+    assert qp.solver_name == "daqp" and qp.settings == {} and qp.tail == 0
+    assert qp.ns == 2 and qp.nz == 2 + 2 * 4
+    assert CondensedQp(mpc, iter_limit=7, tail=3).settings == {"iter_limit": 7}
+    assert CondensedQp(mpc, tail=3).ns == 4  # the tail's own slack per limit
+    with pytest.raises(sc.ParameterError):
+        CondensedQp(mpc, solver="osqp")

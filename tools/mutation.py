@@ -4,12 +4,16 @@ Not part of CI (too slow); run before closing a behaviour-changing issue::
 
     pip install -e '.[test,mutation]'
     python tools/mutation.py mutmut [PATTERN ...]      # mutmut run over [tool.mutmut] (pyproject.toml)
+    python tools/mutation.py recheck                   # mutmut's survivors against the whole relevant tests
     python tools/mutation.py hand [--only NAME ...]    # the hand-made mutants below, one at a time
     python tools/mutation.py summary                   # kill rates and survivors of both, as Markdown
 
 ``mutmut``: the modules and the tests are those of ``[tool.mutmut]`` in ``pyproject.toml``; PATTERN
 selects mutants by name (``"spherectl.control.verification.x_step_metrics*"``), so a long run can
-go in chunks (results accumulate in ``mutants/``). ``hand``: each mutant of :data:`HAND_MUTANTS` is
+go in chunks (results accumulate in ``mutants/``). ``recheck``: each mutant mutmut saw survive is run
+again (``MUTANT_UNDER_TEST``) against :data:`RECHECK_TESTS` -- the selection plus the slow closed-loop
+modules left out of it -- with the tests as they are now (copied into ``mutants/tests``), so a
+survivor killed by a later test or by a slow module is told apart from a real survivor. ``hand``: each mutant of :data:`HAND_MUTANTS` is
 one textual replacement in one library file, applied to a copy of the working tree (in a temporary
 folder, so the checkout is never changed); the tests named for it run there with ``-x``, and the
 first failing test is recorded as the killer. Results go to ``.mutation/hand.json``; ``summary``
@@ -32,6 +36,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 OUT = ROOT / ".mutation"
+OUT_MUTMUT = ROOT / "mutants"
 COPY = ("spherectl", "tests", "controllers", "examples", "analyses", "pyproject.toml")
 
 
@@ -54,6 +59,8 @@ T_CRIT = "tests/test_verification_criteria.py"
 T_PRED = "tests/test_closed_loop_prediction.py"
 T_DET = "tests/test_detuned_controllers.py"
 T_SOFT = "tests/test_mpc_soft_limits.py"
+RECHECK_TESTS = (T_CRIT, T_PRED, T_SOFT, "tests/test_verification.py", "tests/test_schedule.py", "tests/test_lqr.py",
+                 "tests/test_testing.py", "tests/test_mpc.py", T_DET, "tests/test_nmpc.py")
 
 HAND_MUTANTS: tuple[HandMutant, ...] = (
     HandMutant("cruise_band_x10", "threshold loosened tenfold", V, "band = 0.05 * lean_deg", "band = 0.5 * lean_deg",
@@ -195,31 +202,46 @@ def run_mutmut(patterns, max_children=None) -> int:
     return subprocess.run(cmd, cwd=ROOT).returncode
 
 
-def mutmut_results() -> dict[str, str]:
-    """Mutant name -> status from ``mutmut results --all true``."""
-    proc = subprocess.run([sys.executable, "-m", "mutmut", "results", "--all", "true"], cwd=ROOT,
-                          capture_output=True, text=True)
-    out = {}
-    for line in proc.stdout.splitlines():
-        if ":" in line:
-            name, status = line.rsplit(":", 1)
-            out[name.strip()] = status.strip()
+def mutmut_results() -> dict[str, int | None]:
+    """Mutant name -> the exit code of its tests (0: survived, None: not run), from ``mutants/*.meta``."""
+    out: dict[str, int | None] = {}
+    for meta in sorted(OUT_MUTMUT.glob("**/*.py.meta")):
+        out.update(json.loads(meta.read_text())["exit_code_by_key"])
     return out
+
+
+def recheck() -> list[dict]:
+    """Run every survivor of the last mutmut run against :data:`RECHECK_TESTS`."""
+    shutil.rmtree(OUT_MUTMUT / "tests")
+    shutil.copytree(ROOT / "tests", OUT_MUTMUT / "tests", ignore=shutil.ignore_patterns("__pycache__"))
+    OUT.mkdir(exist_ok=True)
+    results = []
+    for name in sorted(k for k, v in mutmut_results().items() if v == 0):
+        env = dict(os.environ, MUTANT_UNDER_TEST=name, PYTHONPATH=str(OUT_MUTMUT))
+        proc = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "-rf",
+                               *RECHECK_TESTS], cwd=OUT_MUTMUT, env=env, capture_output=True, text=True)
+        failed = re.findall(r"^(?:FAILED|ERROR) (\S+)", proc.stdout, flags=re.M)
+        results.append({"name": name, "killed": proc.returncode != 0, "killed_by": (failed or [""])[0]})
+        print(f"{name}: {'killed by ' + results[-1]['killed_by'] if proc.returncode else 'SURVIVED'}", flush=True)
+        (OUT / "recheck.json").write_text(json.dumps(results, indent=1))
+    return results
 
 
 def summary() -> str:
     """Markdown of the last results of both kinds."""
     lines = []
     res = mutmut_results()
-    if res:
-        counts: dict[str, int] = {}
-        for status in res.values():
-            counts[status] = counts.get(status, 0) + 1
-        tested = {k: v for k, v in res.items() if v in ("killed", "survived", "timeout", "segfault", "suspicious")}
-        killed = sum(1 for v in tested.values() if v in ("killed", "timeout", "segfault"))
-        lines.append(f"mutmut: {killed} of {len(tested)} tested mutants killed "
-                     f"({100 * killed / max(1, len(tested)):.1f} %); statuses {counts}")
-        lines += [f"- survived: `{k}`" for k, v in sorted(res.items()) if v == "survived"]
+    tested = {k: v for k, v in res.items() if v is not None}
+    if tested:
+        survived = sorted(k for k, v in tested.items() if v == 0)
+        path = OUT / "recheck.json"
+        rechecked = {r["name"]: r for r in json.loads(path.read_text())} if path.exists() else {}
+        later = [k for k in survived if rechecked.get(k, {}).get("killed")]
+        lines.append(f"mutmut: {len(tested)} of {len(res)} generated mutants run; {len(tested) - len(survived)} killed "
+                     f"by the selected tests ({100 * (len(tested) - len(survived)) / len(tested):.1f} %), "
+                     f"{len(later)} more by the recheck ({100 * (len(tested) - len(survived) + len(later)) / len(tested):.1f} %)")
+        lines += [f"- `{k}`: " + (f"killed by `{rechecked[k]['killed_by']}`" if k in later else "SURVIVED")
+                  for k in survived]
     path = OUT / "hand.json"
     if path.exists():
         hand = json.loads(path.read_text())
@@ -238,10 +260,14 @@ def main(argv=None) -> int:
     p_m.add_argument("--max-children", type=int, default=None)
     p_h = sub.add_parser("hand", help="the hand-made mutants")
     p_h.add_argument("--only", nargs="*", default=None)
+    sub.add_parser("recheck", help="mutmut's survivors against RECHECK_TESTS")
     sub.add_parser("summary", help="print the results as Markdown")
     args = parser.parse_args(argv)
     if args.command == "mutmut":
         return run_mutmut(args.patterns, args.max_children)
+    if args.command == "recheck":
+        recheck()
+        return 0
     if args.command == "hand":
         results = run_hand(args.only)
         return 0 if all(r["killed"] for r in results) else 1
