@@ -39,10 +39,13 @@ TOL_U = 2e-5
 """[N m] agreement of first moves (the solvers run at 1e-9)."""
 
 CASES = {
-    # limit, its [deg], the initial state beyond it, penalty weights (linear, quadratic)
-    "tilt": ("tilt_deg", 2.0, {"tilt_deg": 6.0}, (2.0, 10.0)),
-    "pendulum_pitch": ("pendulum_pitch_deg", 3.0, {"pendulum_pitch_deg": 8.0}, (2.0, 10.0)),
-    "lean": ("lean_deg", 1.0, {"lean_deg": 3.0}, (2.0, 10.0)),
+    # the state limited, its limit, the limit [deg], the initial state beyond it (above the upper
+    # bound, or below the lower one), penalty weights (linear, quadratic)
+    "tilt": ("tilt", "tilt_deg", 2.0, {"tilt_deg": 6.0}, (2.0, 10.0)),
+    "tilt_below": ("tilt", "tilt_deg", 2.0, {"tilt_deg": -6.0}, (2.0, 10.0)),
+    "pendulum_pitch": ("pendulum_pitch", "pendulum_pitch_deg", 3.0, {"pendulum_pitch_deg": 8.0}, (2.0, 10.0)),
+    "lean": ("lean", "lean_deg", 1.0, {"lean_deg": 3.0}, (2.0, 10.0)),
+    "lean_below": ("lean", "lean_deg", 1.0, {"lean_deg": -3.0}, (2.0, 10.0)),
 }
 
 
@@ -54,8 +57,8 @@ def schedule():
 
 
 def _limits(case, w1, w2):
-    field, deg, _, _ = CASES[case]
-    if case == "lean":
+    state, field, deg, _, _ = CASES[case]
+    if state == "lean":
         return MpcLimits(1e6, 1e6, lean_deg=deg, lean_penalty_linear=w1, lean_penalty_quadratic=w2)
     return MpcLimits(1e6, 1e6, **{field: deg}, state_penalty_linear=w1, state_penalty_quadratic=w2)
 
@@ -79,8 +82,8 @@ def independent_qp(schedule, dev, x_trim, case, horizon, w1, w2, *, condensed, t
     qd, rd = design.weights.Q * ts, design.weights.R * ts
     ad, bd, p = design.Ad, design.Bd, design.P_discrete
     _, u_trim = schedule.table().trim(SPEED)
-    field, deg, _, _ = CASES[case]
-    i = DESIGN_STATES.index(case)
+    state, field, deg, _, _ = CASES[case]
+    i = DESIGN_STATES.index(state)
     bound = math.radians(deg) * (1.0 - 0.05)  # the default state_margin
     n = horizon
     x, u = cp.Variable((n + 1, len(DESIGN_STATES))), cp.Variable((n, 2))
@@ -111,7 +114,7 @@ def independent_qp(schedule, dev, x_trim, case, horizon, w1, w2, *, condensed, t
 
 def _x0(model, case):
     p = sc.preset()
-    kw = dict(CASES[case][2])
+    kw = dict(CASES[case][3])
     op = sc.straight_rolling(p, SPEED)
     kw.setdefault("pendulum_pitch_deg", math.degrees(op.pendulum_pitch))
     return sc.InitialCondition(speed=SPEED, **kw).state(model, p)
@@ -124,8 +127,8 @@ def _documented_cost_horizon_one(schedule, dev, x_trim, u, case, w1, w2):
     _, u_trim = schedule.table().trim(SPEED)
     du = u - u_trim
     x1 = design.Ad @ dev + design.Bd @ du
-    i = DESIGN_STATES.index(case)
-    slack = max(0.0, abs(x_trim[i] + x1[i]) - math.radians(CASES[case][1]) * 0.95)
+    i = DESIGN_STATES.index(CASES[case][0])
+    slack = max(0.0, abs(x_trim[i] + x1[i]) - math.radians(CASES[case][2]) * 0.95)
     cost = (dev @ design.weights.Q @ dev * ts + du @ design.weights.R @ du * ts + x1 @ design.P_discrete @ x1
             + w1 * slack + w2 * slack ** 2)
     return cost, slack
@@ -135,7 +138,7 @@ def _documented_cost_horizon_one(schedule, dev, x_trim, u, case, w1, w2):
 def test_horizon_one_routes_equal_the_documented_penalty(schedule, model, case):
     x0 = _x0(model, case)
     dev, x_trim = _deviation(schedule, model, x0)
-    w1, w2 = CASES[case][3]
+    w1, w2 = CASES[case][4]
     u_ref, s_ref, cost_ref = independent_qp(schedule, dev, x_trim, case, 1, w1, w2, condensed=True)
     assert s_ref[0] > math.radians(1.0)  # an unavoidable violation, by more than a degree
     # the weights decide: halving either moves the optimum far beyond the tolerance
@@ -153,16 +156,16 @@ def test_horizon_one_routes_equal_the_documented_penalty(schedule, model, case):
         assert slack == pytest.approx(s_ref[0], abs=1e-6), route
         assert cost == pytest.approx(cost_ref, rel=1e-6), route
         # the recorded slack is that of the tilt and pitch limits only
-        expected = 0.0 if case == "lean" else s_ref[0]
+        expected = 0.0 if CASES[case][0] == "lean" else s_ref[0]
         assert rec.state_slack == pytest.approx(expected, abs=1e-6), route
 
 
-@pytest.mark.parametrize("case", ["tilt", "lean"])
+@pytest.mark.parametrize("case", ["tilt", "lean_below"])
 def test_longer_horizon_each_route_solves_its_documented_problem(schedule, model, case):
     horizon = 6
     x0 = _x0(model, case)
     dev, x_trim = _deviation(schedule, model, x0)
-    w1, w2 = CASES[case][3]
+    w1, w2 = CASES[case][4]
     per_stage = independent_qp(schedule, dev, x_trim, case, horizon, w1, w2, condensed=False)
     largest = independent_qp(schedule, dev, x_trim, case, horizon, w1, w2, condensed=True)
     assert np.max(np.abs(per_stage[0] - largest[0])) > 100 * TOL_U  # the two formulations differ here
@@ -174,7 +177,7 @@ def test_longer_horizon_each_route_solves_its_documented_problem(schedule, model
         assert rec.status == "optimal" and not rec.fallback, route
         u_ref, s_ref, _ = largest if route == "condensed" else per_stage
         np.testing.assert_allclose(u, u_ref, atol=TOL_U, err_msg=route)
-        if case != "lean":
+        if CASES[case][0] != "lean":
             assert rec.state_slack == pytest.approx(float(np.max(s_ref)), abs=1e-6), route
 
 
@@ -184,7 +187,7 @@ def test_constraint_tail_slack_costs_one_stage(schedule, model):
     horizon, tail = 3, 10
     x0 = _x0(model, "tilt")
     dev, x_trim = _deviation(schedule, model, x0)
-    w1, w2 = CASES["tilt"][3]
+    w1, w2 = CASES["tilt"][4]
     u_ref, _, _ = independent_qp(schedule, dev, x_trim, "tilt", horizon, w1, w2, condensed=True, tail=tail)
     u_no_tail, _, _ = independent_qp(schedule, dev, x_trim, "tilt", horizon, w1, w2, condensed=True)
     u_heavy_tail, _, _ = independent_qp(schedule, dev, x_trim, "tilt", horizon, w1, w2, condensed=True, tail=tail,
