@@ -151,6 +151,7 @@ def test_horizon_one_routes_equal_the_documented_penalty(schedule, model, case):
         u = mpc(0.0, x0, Reference(SPEED, 0.0))
         rec = mpc.log.records[-1]
         assert rec.status == "optimal" and not rec.fallback, route
+        assert rec.iterations >= 1 and 0.0 < rec.solver_seconds < 1.0, route  # the solver's own report
         np.testing.assert_allclose(u, u_ref, atol=TOL_U, err_msg=route)
         cost, slack = _documented_cost_horizon_one(schedule, dev, x_trim, u, case, w1, w2)
         assert slack == pytest.approx(s_ref[0], abs=1e-6), route

@@ -513,6 +513,21 @@ def test_mismatch_speed_error_pinned(replay, side):
     assert o.metrics["mass+_inertia+_damping+"]["final_speed_error_m_s"] == pytest.approx(-error, rel=1e-9)
 
 
+def test_mismatch_runs_the_corners_of_its_fraction(replay):
+    p = sc.preset()
+    seen = []
+
+    def make(params, duration):
+        seen.append(params)
+        return _cruise(lambda t: np.where(t < 1.0, 5.0, 0.0))(params, duration)
+
+    replay(make)
+    o = run_scenario_named("mismatch", CONTROLLER, p, fraction=0.1, corners=["mass+_inertia-_damping+"])
+    assert o.passed and o.metrics["corners"] == 1
+    assert seen == [dict(mismatch_corners(p, 0.1))["mass+_inertia-_damping+"]]
+    assert seen[0].pendulum_mass == pytest.approx(1.1 * p.pendulum_mass, rel=1e-12)
+
+
 def test_mismatch_fails_a_corner_whose_lean_does_not_settle(replay):
     p = sc.preset()
     light = dict(mismatch_corners(p))["mass-_inertia-_damping-"]
