@@ -20,6 +20,7 @@ texts of :mod:`spherectl.control.verification`.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -28,6 +29,7 @@ from scipy.optimize import brentq
 
 import spherectl as sc
 from spherectl.control import verification
+from spherectl.control.mpc import MpcLimits, limit_violations
 from spherectl.control.verification import mismatch_corners, run_scenario_named, settling_time, step_metrics
 from spherectl.model.sphere import simulation_model
 from spherectl.simulation.controller import Controller
@@ -168,16 +170,16 @@ CONTROLLER = _NoController()
 
 
 def recorded(t, *, speed=0.0, heading_deg=0.0, lean_deg=0.0, drive=0.0, tilt=0.0, status="completed",
-             params=None) -> sc.Trajectory:
-    """A trajectory whose states have the given forward speed, heading and lean at each time
-    (each an array over *t* or a number), and the given torques."""
+             params=None, tilt_deg=0.0, pendulum_pitch_deg=0.0) -> sc.Trajectory:
+    """A trajectory whose states have the given forward speed, heading, lean, tilt and pendulum
+    pitch at each time (each an array over *t* or a number), and the given torques."""
     model = simulation_model()
     p = sc.preset() if params is None else params
     n = len(t)
     col = lambda v: np.broadcast_to(np.asarray(v, dtype=float), (n,))  # noqa: E731
-    v, h, le = col(speed), col(heading_deg), col(lean_deg)
-    x = np.array([sc.InitialCondition(speed=v[k], heading_deg=h[k], lean_deg=le[k]).state(model, p)
-                  for k in range(n)])
+    v, h, le, tl, pp = col(speed), col(heading_deg), col(lean_deg), col(tilt_deg), col(pendulum_pitch_deg)
+    x = np.array([sc.InitialCondition(speed=v[k], heading_deg=h[k], lean_deg=le[k], tilt_deg=tl[k],
+                                      pendulum_pitch_deg=pp[k]).state(model, p) for k in range(n)])
     u = np.column_stack([col(drive), col(tilt)])
     return sc.Trajectory(spec=model.spec, params=p, constants=np.zeros(len(model.constants)), t=np.asarray(t),
                          x=x, u=u, status=status, reason="recorded")
@@ -572,3 +574,45 @@ def test_assert_closed_loop_meets_fails_on_the_criterion_alone(replay):
         assert_closed_loop_meets(CONTROLLER, sc.preset(), "cruise_lean")
     replay(_cruise(lambda t: np.full_like(t, 0.2)))
     assert assert_closed_loop_meets(CONTROLLER, sc.preset(), "cruise_lean").passed
+
+
+# ---------------------------------------------------------------------- the MPC's hard limits
+LIMITS = MpcLimits(10.0, 8.0, drive_torque_rate=150.0, tilt_torque_rate=100.0, tilt_deg=12.0,
+                   pendulum_pitch_deg=30.0)
+TS_MPC = 0.02
+
+
+def _limit_run(*, tilt=0.0, pitch=0.0, drive=0.0, tilt_torque=0.0, drive_step=0.0, tilt_step=0.0):
+    """1 s at 200 Hz with the peaks given; the torques held per 20 ms sample, stepping once by the
+    given amounts."""
+    t = np.arange(0.0, 1.0 + 0.0025, 0.005)
+    bump = np.where((t > 0.4) & (t < 0.45), 1.0, 0.0)
+    held = np.floor(t / TS_MPC + 1e-9) >= 30  # from the 31st controller sample on
+    return recorded(t, tilt_deg=tilt * bump, pendulum_pitch_deg=pitch * bump,
+                    drive=drive * bump + drive_step * held, tilt=tilt_torque * bump + tilt_step * held)
+
+
+@pytest.mark.parametrize("side", [-1, 1])
+@pytest.mark.parametrize("limit", ["tilt_deg", "pendulum_pitch_deg", "drive_torque", "tilt_torque",
+                                   "drive_torque_rate", "tilt_torque_rate"])
+def test_limit_violations_pinned(limit, side):
+    # state limits: honoured to 1e-9 deg, so 1e-3 of the limit beyond is a violation; torques and
+    # their rates: honoured to 1e-4 of the limit (the QP's tolerance), so 5e-5 passes and 2e-4 fails
+    value = getattr(LIMITS, limit)
+    factor = (1 + side * 1e-3) if limit.endswith("_deg") else (1 + 5e-5 if side < 0 else 1 + 2e-4)
+    kw = {"tilt_deg": "tilt", "pendulum_pitch_deg": "pitch", "drive_torque": "drive", "tilt_torque": "tilt_torque",
+          "drive_torque_rate": "drive_step", "tilt_torque_rate": "tilt_step"}[limit]
+    amount = value * factor * (TS_MPC if limit.endswith("_rate") else 1.0)
+    limits = LIMITS if limit.endswith("_rate") else dataclasses.replace(LIMITS, drive_torque_rate=math.inf,
+                                                                         tilt_torque_rate=math.inf)
+    m = limit_violations(_limit_run(**{kw: amount}), limits, TS_MPC)
+    assert m["hard_limits_honoured"] is (side < 0), m["violations"]
+    key = {"tilt_deg": "tilt_deg", "pendulum_pitch_deg": "pendulum_pitch_deg", "drive_torque": "drive_torque_nm",
+           "tilt_torque": "tilt_torque_nm", "drive_torque_rate": "drive_torque_rate_nm_s",
+           "tilt_torque_rate": "tilt_torque_rate_nm_s"}[limit]
+    expected = value * (factor - 1)
+    assert m["violations"][key] == pytest.approx(max(0.0, expected), rel=1e-6, abs=1e-9)
+    peak = {"tilt_deg": "peak_tilt_deg", "pendulum_pitch_deg": "peak_pendulum_pitch_deg",
+            "drive_torque": "peak_drive_torque_nm", "tilt_torque": "peak_tilt_torque_nm",
+            "drive_torque_rate": "peak_drive_torque_rate_nm_s", "tilt_torque_rate": "peak_tilt_torque_rate_nm_s"}[limit]
+    assert m[peak] == pytest.approx(value * factor, rel=1e-9)

@@ -4,7 +4,7 @@ Not part of CI (too slow); run before closing a behaviour-changing issue::
 
     pip install -e '.[test,mutation]'
     python tools/mutation.py mutmut [PATTERN ...]      # mutmut run over [tool.mutmut] (pyproject.toml)
-    python tools/mutation.py recheck                   # mutmut's survivors against the whole relevant tests
+    python tools/mutation.py recheck [--only PATTERN]  # mutmut's survivors against the slow modules too
     python tools/mutation.py hand [--only NAME ...]    # the hand-made mutants below, one at a time
     python tools/mutation.py summary                   # kill rates and survivors of both, as Markdown
 
@@ -59,8 +59,16 @@ T_CRIT = "tests/test_verification_criteria.py"
 T_PRED = "tests/test_closed_loop_prediction.py"
 T_DET = "tests/test_detuned_controllers.py"
 T_SOFT = "tests/test_mpc_soft_limits.py"
-RECHECK_TESTS = (T_CRIT, T_PRED, T_SOFT, "tests/test_verification.py", "tests/test_schedule.py", "tests/test_lqr.py",
-                 "tests/test_testing.py", "tests/test_mpc.py", T_DET, "tests/test_nmpc.py")
+RECHECK_TESTS: dict[str, tuple[str, ...]] = {
+    "spherectl.control.verification": (T_CRIT, "tests/test_verification.py", T_DET),
+    "spherectl.control.schedule": (T_PRED, "tests/test_schedule.py", T_DET, "tests/test_mpc.py"),
+    "spherectl.control.lqr": ("tests/test_lqr.py", T_PRED, "tests/test_schedule.py"),
+    "spherectl.control.mpc": (T_SOFT, T_PRED, "tests/test_mpc.py", "tests/test_nmpc.py"),
+    "spherectl.testing": (T_CRIT, "tests/test_testing.py"),
+}
+"""The tests a survivor of a module is run against again: that module's fast behaviour tests and the
+slow closed-loop modules that the mutmut selection leaves out."""
+
 
 HAND_MUTANTS: tuple[HandMutant, ...] = (
     HandMutant("cruise_band_x10", "threshold loosened tenfold", V, "band = 0.05 * lean_deg", "band = 0.5 * lean_deg",
@@ -151,6 +159,11 @@ HAND_MUTANTS: tuple[HandMutant, ...] = (
                "step = self.sample_time * (speed - stages[0].speed) / self.table.shell_radius", (T_PRED,)),
     HandMutant("anti_windup_inverted", "anti-windup wrong", S, "(np.sign(push) == np.sign(u_raw))",
                "(np.sign(push) != np.sign(u_raw))", ("tests/test_schedule.py",)),
+    HandMutant("limit_tolerance_x10", "threshold loosened tenfold", "spherectl/control/mpc/design.py",
+               '"drive_torque_nm": 1e-4 * limits.drive_torque', '"drive_torque_nm": 1e-3 * limits.drive_torque',
+               (T_CRIT,)),
+    HandMutant("limit_rate_per_output_sample", "metric from the wrong samples", "spherectl/control/mpc/design.py",
+               "held = u[::step]", "held = u", (T_CRIT,)),
     HandMutant("closed_loop_bound_x10", "assertion bound loosened tenfold", A, "(hi is not None and not value <= hi)",
                "(hi is not None and not value <= 10 * hi)", (T_CRIT,)),
     HandMutant("closed_loop_ignores_criterion", "assertion logic", A, "    if not outcome.passed:\n        runs",
@@ -215,21 +228,28 @@ def mutmut_results() -> dict[str, int | None]:
     return out
 
 
-def recheck() -> list[dict]:
-    """Run every survivor of the last mutmut run against :data:`RECHECK_TESTS`."""
+def recheck(only=None) -> list[dict]:
+    """Run the survivors of the last mutmut run (those matching the fnmatch patterns *only*, default
+    all) against their module's :data:`RECHECK_TESTS`, with the tests as they are now."""
+    import fnmatch
+
     shutil.rmtree(OUT_MUTMUT / "tests")
     shutil.copytree(ROOT / "tests", OUT_MUTMUT / "tests", ignore=shutil.ignore_patterns("__pycache__"))
     OUT.mkdir(exist_ok=True)
-    results = []
+    path = OUT / "recheck.json"
+    results = {r["name"]: r for r in json.loads(path.read_text())} if path.exists() else {}
     for name in sorted(k for k, v in mutmut_results().items() if v == 0):
+        if only and not any(fnmatch.fnmatchcase(name, pat) for pat in only):
+            continue
+        tests = next(t for prefix, t in RECHECK_TESTS.items() if name.startswith(prefix))
         env = dict(os.environ, MUTANT_UNDER_TEST=name, PYTHONPATH=str(OUT_MUTMUT))
-        proc = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "-rf",
-                               *RECHECK_TESTS], cwd=OUT_MUTMUT, env=env, capture_output=True, text=True)
+        proc = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "-rf", *tests],
+                              cwd=OUT_MUTMUT, env=env, capture_output=True, text=True)
         failed = re.findall(r"^(?:FAILED|ERROR) (\S+)", proc.stdout, flags=re.M)
-        results.append({"name": name, "killed": proc.returncode != 0, "killed_by": (failed or [""])[0]})
-        print(f"{name}: {'killed by ' + results[-1]['killed_by'] if proc.returncode else 'SURVIVED'}", flush=True)
-        (OUT / "recheck.json").write_text(json.dumps(results, indent=1))
-    return results
+        results[name] = {"name": name, "killed": proc.returncode != 0, "killed_by": (failed or [""])[0]}
+        print(f"{name}: {'killed by ' + results[name]['killed_by'] if proc.returncode else 'SURVIVED'}", flush=True)
+        path.write_text(json.dumps(list(results.values()), indent=1))
+    return list(results.values())
 
 
 def summary() -> str:
@@ -265,13 +285,14 @@ def main(argv=None) -> int:
     p_m.add_argument("--max-children", type=int, default=None)
     p_h = sub.add_parser("hand", help="the hand-made mutants")
     p_h.add_argument("--only", nargs="*", default=None)
-    sub.add_parser("recheck", help="mutmut's survivors against RECHECK_TESTS")
+    p_r = sub.add_parser("recheck", help="mutmut's survivors against RECHECK_TESTS")
+    p_r.add_argument("--only", nargs="*", default=None, help="fnmatch patterns of mutant names")
     sub.add_parser("summary", help="print the results as Markdown")
     args = parser.parse_args(argv)
     if args.command == "mutmut":
         return run_mutmut(args.patterns, args.max_children)
     if args.command == "recheck":
-        recheck()
+        recheck(args.only)
         return 0
     if args.command == "hand":
         results = run_hand(args.only)
