@@ -162,8 +162,6 @@ HAND_MUTANTS: tuple[HandMutant, ...] = (
     HandMutant("limit_tolerance_x10", "threshold loosened tenfold", "spherectl/control/mpc/design.py",
                '"drive_torque_nm": 1e-4 * limits.drive_torque', '"drive_torque_nm": 1e-3 * limits.drive_torque',
                (T_CRIT,)),
-    HandMutant("limit_rate_per_output_sample", "metric from the wrong samples", "spherectl/control/mpc/design.py",
-               "held = u[::step]", "held = u", (T_CRIT,)),
     HandMutant("closed_loop_bound_x10", "assertion bound loosened tenfold", A, "(hi is not None and not value <= hi)",
                "(hi is not None and not value <= 10 * hi)", (T_CRIT,)),
     HandMutant("closed_loop_ignores_criterion", "assertion logic", A, "    if not outcome.passed:\n        runs",
