@@ -491,8 +491,9 @@ def test_mismatch_corners_are_the_scaled_plants():
     for name in ("drive_damping", "tilt_damping", "rolling_damping", "spin_damping"):
         assert getattr(c, name) == pytest.approx(getattr(p, name) * (1 + f), rel=1e-12)
     assert c.shell_radius == p.shell_radius and c.pendulum_offset == p.pendulum_offset
-    with pytest.raises(sc.ParameterError, match="fraction"):
-        mismatch_corners(p, 1.0)
+    for bad in (0.0, 1.0, -0.1):
+        with pytest.raises(sc.ParameterError):
+            mismatch_corners(p, bad)
 
 
 @pytest.mark.parametrize("side", [-1, 1])
@@ -528,6 +529,27 @@ def test_mismatch_runs_the_corners_of_its_fraction(replay):
     assert o.passed and o.metrics["corners"] == 1
     assert seen == [dict(mismatch_corners(p, 0.1))["mass+_inertia-_damping+"]]
     assert seen[0].pendulum_mass == pytest.approx(1.1 * p.pendulum_mass, rel=1e-12)
+
+
+def test_mismatch_runs_each_corner_for_its_duration_at_its_speed(replay):
+    # each corner runs cruise_lean for the mismatch's duration, judged against the mismatch's speed
+    th = THRESHOLDS["mismatch"]
+    durations = []
+
+    def make(params, duration):
+        durations.append(duration)
+        t = np.arange(0.0, duration + 0.01, 0.02)
+        return recorded(t, speed=2.5 + 0.9 * th["speed_error_m_s"], lean_deg=np.where(t < 1.0, 5.0, 0.0),
+                        params=params)
+
+    replay(make)
+    o = run_scenario_named("mismatch", CONTROLLER, sc.preset(), duration=4.0, speed=2.5)
+    assert durations == [4.0] * 8
+    assert o.passed and o.name == "mismatch" and isinstance(o.criterion, str)
+    assert o.metrics["mass-_inertia-_damping-"]["final_speed_error_m_s"] == pytest.approx(
+        0.9 * th["speed_error_m_s"], rel=1e-9)
+    assert set(o.trajectories) == {label for label, _ in mismatch_corners(sc.preset())}
+    assert all(float(traj.t[-1]) == pytest.approx(4.0, abs=0.011) for traj in o.trajectories.values())
 
 
 def test_mismatch_fails_a_corner_whose_lean_does_not_settle(replay):
