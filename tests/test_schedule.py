@@ -93,6 +93,17 @@ def test_controller_saturates_and_keeps_integrator(schedule, model):
         ctrl(0.0, x, 7.0)
 
 
+def test_reference_speed_range_is_the_grid_closed(schedule, model):
+    # the grid's ends are references it takes (standstill and the top speed, 6 m/s); beyond them not
+    ctrl = sc.ScheduledLqr(schedule.table(), model)
+    x = sc.InitialCondition(speed=1.0).state(model, sc.preset())
+    for speed in (0.0, 6.0):
+        assert np.all(np.isfinite(ctrl(0.0, x, sc.Reference(speed, 0.0))))
+    for speed in (-0.01, 6.01):
+        with pytest.raises(sc.ParameterError):
+            ctrl(0.0, x, sc.Reference(speed, 0.0))
+
+
 def test_design_json_round_trip(schedule, model, tmp_path):
     path = schedule.save(tmp_path / "design.json")
     data = json.loads(path.read_text())

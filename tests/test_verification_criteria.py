@@ -638,3 +638,23 @@ def test_limit_violations_pinned(limit, side):
             "drive_torque": "peak_drive_torque_nm", "tilt_torque": "peak_tilt_torque_nm",
             "drive_torque_rate": "peak_drive_torque_rate_nm_s", "tilt_torque_rate": "peak_tilt_torque_rate_nm_s"}[limit]
     assert m[peak] == pytest.approx(value * factor, rel=1e-9)
+
+
+def test_assert_closed_loop_meets_passes_options_and_inclusive_bounds(replay):
+    durations = []
+
+    def make(params, duration):
+        durations.append(duration)
+        return _cruise(lambda t: np.where(t < 1.0, 5.0, 0.0))(params, duration)
+
+    replay(make)
+    outcome = assert_closed_loop_meets(CONTROLLER, sc.preset())  # cruise_lean by default
+    assert outcome.name == "cruise_lean" and durations == [10.0]
+    peak = outcome.metrics["peak_lean_deg"]
+    # the options reach the scenario; a bound equal to the metric holds (the bounds are closed)
+    outcome = assert_closed_loop_meets(CONTROLLER, sc.preset(), "cruise_lean", duration=4.0,
+                                       bounds={"peak_lean_deg": (peak, peak)})
+    assert durations[-1] == 4.0 and float(outcome.trajectories["cruise"].t[-1]) == pytest.approx(4.0, abs=0.011)
+    for bad in (5.0, (1.0,), (1.0, 2.0, 3.0)):
+        with pytest.raises(sc.ParameterError):
+            assert_closed_loop_meets(CONTROLLER, sc.preset(), bounds={"peak_lean_deg": bad})
