@@ -31,7 +31,7 @@ import pytest
 import spherectl as sc
 from spherectl.control import Reference, measure
 from spherectl.control.lqr import DESIGN_STATES
-from spherectl.control.mpc import CondensedQp, LinearMpc, MpcLimits
+from spherectl.control.mpc import CondensedQp, LinearMpc, MpcLimits, previewed
 
 SPEED = 3.0
 ROUTES = [("condensed", "daqp"), ("osqp_direct", "osqp"), ("cvxpy", "clarabel")]
@@ -73,10 +73,13 @@ def _deviation(schedule, model, x):
     return dev, x_trim
 
 
-def independent_qp(schedule, dev, x_trim, case, horizon, w1, w2, *, condensed, tail=0, tail_stages=1):
+def independent_qp(schedule, dev, x_trim, case, horizon, w1, w2, *, condensed, tail=0, tail_stages=1,
+                   stage_speeds=None):
     """The documented QP written from the design data; ``(u0 + u[0], slack value(s), cost)``. With
     *tail* stages the limit also holds along ``x[N+j] = (Ad - Bd K)^j x[N]``, with its own slack
-    at one stage's weight (condensed route only)."""
+    at one stage's weight (condensed route only). *stage_speeds* (``N + 1`` of them): a previewed
+    speed reference, whose stage operating points relative to the first stage's are the targets,
+    and whose change feeds the integrator, ``c[k] = Ts (v_ref[0] - v_ref[k])``."""
     design = schedule.designs[list(schedule.speeds).index(SPEED)]
     ts = schedule.config.sample_time
     qd, rd = design.weights.Q * ts, design.weights.R * ts
@@ -88,14 +91,20 @@ def independent_qp(schedule, dev, x_trim, case, horizon, w1, w2, *, condensed, t
     n = horizon
     x, u = cp.Variable((n + 1, len(DESIGN_STATES))), cp.Variable((n, 2))
     s = cp.Variable(1 if condensed else n, nonneg=True)
+    table = schedule.table()
+    speeds = [SPEED] * (n + 1) if stage_speeds is None else list(stage_speeds)
+    x_ref = np.array([table.trim(v)[0] - table.trim(speeds[0])[0] for v in speeds])
+    u_ref = np.array([table.trim(v)[1] - table.trim(speeds[0])[1] for v in speeds])
+    c = np.zeros((n, len(DESIGN_STATES)))
+    c[:, DESIGN_STATES.index("speed_error_integral")] = [ts * (speeds[0] - v) for v in speeds[:n]]
     cons = [x[0] == dev]
     cost = 0
     for k in range(n):
-        cons.append(x[k + 1] == ad @ x[k] + bd @ u[k])
-        cost += cp.quad_form(x[k], qd) + cp.quad_form(u[k], rd)
+        cons.append(x[k + 1] == ad @ x[k] + bd @ u[k] + c[k])
+        cost += cp.quad_form(x[k] - x_ref[k], qd) + cp.quad_form(u[k] - u_ref[k], rd)
         sk = s[0] if condensed else s[k]
         cons += [x_trim[i] + x[k + 1, i] <= bound + sk, x_trim[i] + x[k + 1, i] >= -bound - sk]
-    cost += cp.quad_form(x[n], 0.5 * (p + p.T))
+    cost += cp.quad_form(x[n] - x_ref[n], 0.5 * (p + p.T))
     stages = n if condensed else 1
     penalty = stages * (w1 * cp.sum(s) + w2 * cp.sum_squares(s))
     if tail:
@@ -103,7 +112,7 @@ def independent_qp(schedule, dev, x_trim, case, horizon, w1, w2, *, condensed, t
         s_tail = cp.Variable(nonneg=True)
         x_tail = x[n]
         for _ in range(tail):
-            x_tail = acl @ x_tail
+            x_tail = acl @ x_tail + c[n - 1]
             cons += [x_trim[i] + x_tail[i] <= bound + s_tail, x_trim[i] + x_tail[i] >= -bound - s_tail]
         penalty = penalty + tail_stages * (w1 * s_tail + w2 * cp.square(s_tail))
     prob = cp.Problem(cp.Minimize(cost + penalty), cons)
@@ -213,3 +222,26 @@ def test_condensed_qp_defaults_build_the_plain_problem(schedule, model):
     assert CondensedQp(mpc, tail=3).ns == 4  # the tail's own slack per limit
     with pytest.raises(sc.ParameterError):
         CondensedQp(mpc, solver="osqp")
+
+
+def test_previewed_speed_change_with_the_tail(schedule, model):
+    # the speed reference steps 3 -> 3.5 m/s two stages ahead: stage targets, the integrator's
+    # offsets c[k] = Ts (v_ref[0] - v_ref[k]) along the horizon and the LQR tail, on every route
+    horizon, tail = 4, 10
+    x0 = _x0(model, "tilt")
+    dev, x_trim = _deviation(schedule, model, x0)
+    w1, w2 = CASES["tilt"][4]
+    ts = schedule.config.sample_time
+    reference = previewed(lambda t: Reference(SPEED if t < 1.5 * ts else 3.5, 0.0))
+    stage_speeds = [SPEED, SPEED] + [3.5] * (horizon - 1)
+    flat = independent_qp(schedule, dev, x_trim, "tilt", horizon, w1, w2, condensed=True, tail=tail)[0]
+    for route, solver in ROUTES:
+        kw = {"constraint_tail": tail} if route == "condensed" else {}
+        expected = independent_qp(schedule, dev, x_trim, "tilt", horizon, w1, w2, condensed=route == "condensed",
+                                  stage_speeds=stage_speeds, **({"tail": tail} if route == "condensed" else {}))[0]
+        mpc = LinearMpc(schedule, model, _limits("tilt", w1, w2), horizon=horizon, route=route, solver=solver,
+                        eps=1e-9, max_iter=50000, **kw)
+        u = mpc(0.0, x0, reference(0.0))
+        assert mpc.log.records[-1].status == "optimal", route
+        np.testing.assert_allclose(u, expected, atol=TOL_U, err_msg=route)
+    assert np.max(np.abs(expected - flat)) > 100 * TOL_U  # the preview matters
