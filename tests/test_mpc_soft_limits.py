@@ -225,23 +225,25 @@ def test_condensed_qp_defaults_build_the_plain_problem(schedule, model):
 
 
 def test_previewed_speed_change_with_the_tail(schedule, model):
-    # the speed reference steps 3 -> 3.5 m/s two stages ahead: stage targets, the integrator's
-    # offsets c[k] = Ts (v_ref[0] - v_ref[k]) along the horizon and the LQR tail, on every route
-    horizon, tail = 4, 10
-    x0 = _x0(model, "tilt")
+    # the speed reference steps 3 -> 4 m/s two stages ahead, the pendulum beyond its pitch limit:
+    # stage targets, the integrator's offsets c[k] = Ts (v_ref[0] - v_ref[k]) along the horizon and
+    # along the LQR tail (whose pitch the integrator drives), on every route
+    horizon, tail = 4, 30
+    x0 = _x0(model, "pendulum_pitch")
     dev, x_trim = _deviation(schedule, model, x0)
-    w1, w2 = CASES["tilt"][4]
+    w1, w2 = CASES["pendulum_pitch"][4]
     ts = schedule.config.sample_time
-    reference = previewed(lambda t: Reference(SPEED if t < 1.5 * ts else 3.5, 0.0))
-    stage_speeds = [SPEED, SPEED] + [3.5] * (horizon - 1)
-    flat = independent_qp(schedule, dev, x_trim, "tilt", horizon, w1, w2, condensed=True, tail=tail)[0]
+    reference = previewed(lambda t: Reference(SPEED if t < 1.5 * ts else 4.0, 0.0))
+    stage_speeds = [SPEED, SPEED] + [4.0] * (horizon - 1)
+    flat = independent_qp(schedule, dev, x_trim, "pendulum_pitch", horizon, w1, w2, condensed=True, tail=tail)[0]
     for route, solver in ROUTES:
         kw = {"constraint_tail": tail} if route == "condensed" else {}
-        expected = independent_qp(schedule, dev, x_trim, "tilt", horizon, w1, w2, condensed=route == "condensed",
+        expected = independent_qp(schedule, dev, x_trim, "pendulum_pitch", horizon, w1, w2, condensed=route == "condensed",
                                   stage_speeds=stage_speeds, **({"tail": tail} if route == "condensed" else {}))[0]
-        mpc = LinearMpc(schedule, model, _limits("tilt", w1, w2), horizon=horizon, route=route, solver=solver,
+        mpc = LinearMpc(schedule, model, _limits("pendulum_pitch", w1, w2), horizon=horizon, route=route, solver=solver,
                         eps=1e-9, max_iter=50000, **kw)
         u = mpc(0.0, x0, reference(0.0))
         assert mpc.log.records[-1].status == "optimal", route
         np.testing.assert_allclose(u, expected, atol=TOL_U, err_msg=route)
     assert np.max(np.abs(expected - flat)) > 100 * TOL_U  # the preview matters
+    # and the tail's own offset does (measured 0.13 N m with the integrator's offset reversed there)
