@@ -93,6 +93,39 @@ def test_controller_saturates_and_keeps_integrator(schedule, model):
         ctrl(0.0, x, 7.0)
 
 
+@pytest.mark.parametrize("discrete", [True, False])
+def test_control_law_by_hand(schedule, model, discrete):
+    # u = u0(v_ref) - K(v) x_dev with x_dev by hand from measure(); the heading error clipped to
+    # +-30 deg on either side; a heading reference of None holds the heading of the first call
+    p = sc.preset()
+    table = schedule.table().replace(limits=(1e6, 1e6))
+    ctrl = sc.ScheduledLqr(table, model, discrete=discrete)
+    lim = math.radians(30.0)
+
+    def by_hand(x, v_ref, heading_ref):
+        m = measure(x, model, p)
+        x0, u0 = table.trim(v_ref)
+        dev = np.array([m[s] if s in m else 0.0 for s in DESIGN_STATES]) - x0
+        dev[DESIGN_STATES.index("heading_error")] = np.clip(m["heading"] - heading_ref, -lim, lim)
+        dev[DESIGN_STATES.index("speed_error_integral")] = 0.0
+        return u0 - table.gain(m["forward_speed"], discrete=discrete) @ dev
+
+    for heading_deg in (-60.0, -20.0, 20.0, 60.0):
+        x = sc.InitialCondition(speed=2.2, heading_deg=heading_deg, lean_deg=1.0).state(model, p)
+        ctrl.reset()
+        np.testing.assert_allclose(ctrl(0.0, x, sc.Reference(2.5, 0.0)), by_hand(x, 2.5, 0.0), rtol=1e-12, atol=1e-12)
+    x_first = sc.InitialCondition(speed=2.2, heading_deg=10.0).state(model, p)
+    x_later = sc.InitialCondition(speed=2.2, heading_deg=25.0).state(model, p)
+    ctrl.reset()
+    np.testing.assert_allclose(ctrl(0.0, x_first, sc.Reference(2.2, None)), by_hand(x_first, 2.2, math.radians(10.0)),
+                               rtol=1e-12, atol=1e-12)
+    ctrl.integral = 0.0  # the by-hand law has no integral
+    np.testing.assert_allclose(ctrl(0.005, x_later, sc.Reference(2.2, None)), by_hand(x_later, 2.2, math.radians(10.0)),
+                               rtol=1e-12, atol=1e-12)
+    # the two gains differ enough for the choice to show
+    assert np.max(np.abs(table.gain(2.2) - table.gain(2.2, discrete=False))) > 1e-3
+
+
 def test_reference_speed_range_is_the_grid_closed(schedule, model):
     # the grid's ends are references it takes (standstill and the top speed, 6 m/s); beyond them not
     ctrl = sc.ScheduledLqr(schedule.table(), model)
