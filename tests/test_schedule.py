@@ -137,6 +137,21 @@ def test_reference_speed_range_is_the_grid_closed(schedule, model):
             ctrl(0.0, x, sc.Reference(speed, 0.0))
 
 
+@pytest.mark.parametrize("pitch_offset_deg, integrates", [(-20.0, True), (20.0, False)])
+def test_clamp_stops_only_the_integration_into_saturation(schedule, model, pitch_offset_deg, integrates):
+    # 0.1 m/s too slow with the pendulum 20 deg off its trim: the drive saturates at +10 N m (behind
+    # the pendulum), where the integrator's step lowers the torque: it integrates; or at -10 N m,
+    # where the step would push further into saturation: it does not
+    p = sc.preset()
+    ctrl = sc.ScheduledLqr(schedule.table(), model)
+    pitch = math.degrees(sc.straight_rolling(p, 1.0).pendulum_pitch) + pitch_offset_deg
+    u = ctrl(0.0, sc.InitialCondition(speed=0.9, pendulum_pitch_deg=pitch).state(model, p), sc.Reference(1.0, 0.0))
+    assert abs(u[0]) == 10.0 and ctrl.saturated_samples == 1
+    assert ctrl.integral == pytest.approx(0.005 * (0.9 - 1.0) if integrates else 0.0, rel=1e-9, abs=1e-15)
+    ctrl(0.005, sc.InitialCondition(speed=1.0).state(model, p), sc.Reference(1.0, 0.0))  # unsaturated
+    assert ctrl.saturated_samples == 1
+
+
 def test_design_json_round_trip(schedule, model, tmp_path):
     path = schedule.save(tmp_path / "design.json")
     data = json.loads(path.read_text())

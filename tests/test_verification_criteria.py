@@ -260,7 +260,22 @@ def test_cruise_lean_must_settle_before_the_end(replay, inside_samples, passed):
 
 def test_cruise_lean_fails_a_run_that_did_not_complete(replay):
     replay(_cruise(lambda t: np.zeros_like(t), status="event"))
-    assert not run_scenario_named("cruise_lean", CONTROLLER, sc.preset()).passed
+    o = run_scenario_named("cruise_lean", CONTROLLER, sc.preset())
+    assert not o.passed and o.metrics["lean_settling_time_s"] == math.inf  # no settling time of a failed run
+
+
+def test_cruise_lean_final_values_are_the_last_samples(replay):
+    # lean and speed still changing at the end: the final figures are those of the last sample
+    th = THRESHOLDS["cruise_lean"]
+
+    def make(params, duration):
+        t = np.arange(0.0, duration + 0.01, 0.02)
+        return recorded(t, speed=th["speed"] + 0.001 * t, lean_deg=0.02 * (duration - t) + 0.01, params=params)
+
+    replay(make)
+    m = run_scenario_named("cruise_lean", CONTROLLER, sc.preset()).metrics
+    assert m["final_lean_deg"] == pytest.approx(0.01, abs=1e-9)
+    assert m["final_speed_error_m_s"] == pytest.approx(0.001 * th["duration_s"], rel=1e-6)
 
 
 def test_cruise_lean_rms_and_torque_metrics_closed_form(replay):
