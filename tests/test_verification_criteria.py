@@ -150,6 +150,7 @@ def test_settling_time_is_the_entry_into_the_band_for_good():
     last = t[np.nonzero(np.abs(e) > 0.05)[0][-1] + 1]
     assert settling_time(t, e, 0.05) == last and last > 4.0
     assert settling_time(t, np.full_like(t, 0.099), 0.1) == 0.0  # inside from the start
+    assert settling_time(t, np.full_like(t, 0.25), 0.25) == 0.0  # the band is closed: |e| <= band
     assert settling_time(t, np.full_like(t, 0.101), 0.1) == math.inf
     spike = np.zeros_like(t)
     spike[-1] = 1.0  # outside at the last sample: it has not settled

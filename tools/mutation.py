@@ -236,15 +236,16 @@ def mutmut_results() -> dict[str, int | None]:
     return out
 
 
-def recheck(only=None) -> list[dict]:
+def recheck(only=None, out_name: str = "recheck.json", copy_tests: bool = True) -> list[dict]:
     """Run the survivors of the last mutmut run (those matching the fnmatch patterns *only*, default
     all) against their module's :data:`RECHECK_TESTS`, with the tests as they are now."""
     import fnmatch
 
-    shutil.rmtree(OUT_MUTMUT / "tests")
-    shutil.copytree(ROOT / "tests", OUT_MUTMUT / "tests", ignore=shutil.ignore_patterns("__pycache__"))
+    if copy_tests:
+        shutil.rmtree(OUT_MUTMUT / "tests")
+        shutil.copytree(ROOT / "tests", OUT_MUTMUT / "tests", ignore=shutil.ignore_patterns("__pycache__"))
     OUT.mkdir(exist_ok=True)
-    path = OUT / "recheck.json"
+    path = OUT / out_name
     results = {r["name"]: r for r in json.loads(path.read_text())} if path.exists() else {}
     for name in sorted(k for k, v in mutmut_results().items() if v == 0):
         if only and not any(fnmatch.fnmatchcase(name, pat) for pat in only):
@@ -267,8 +268,7 @@ def summary() -> str:
     tested = {k: v for k, v in res.items() if v is not None}
     if tested:
         survived = sorted(k for k, v in tested.items() if v == 0)
-        path = OUT / "recheck.json"
-        rechecked = {r["name"]: r for r in json.loads(path.read_text())} if path.exists() else {}
+        rechecked = {r["name"]: r for path in sorted(OUT.glob("recheck*.json")) for r in json.loads(path.read_text())}
         later = [k for k in survived if rechecked.get(k, {}).get("killed")]
         lines.append(f"mutmut: {len(tested)} of {len(res)} generated mutants run; {len(tested) - len(survived)} killed "
                      f"by the selected tests ({100 * (len(tested) - len(survived)) / len(tested):.1f} %), "
@@ -295,12 +295,14 @@ def main(argv=None) -> int:
     p_h.add_argument("--only", nargs="*", default=None)
     p_r = sub.add_parser("recheck", help="mutmut's survivors against RECHECK_TESTS")
     p_r.add_argument("--only", nargs="*", default=None, help="fnmatch patterns of mutant names")
+    p_r.add_argument("--out", default="recheck.json", help="results file in .mutation/ (one per parallel run)")
+    p_r.add_argument("--keep-tests", action="store_true", help="do not copy tests/ into mutants/ again")
     sub.add_parser("summary", help="print the results as Markdown")
     args = parser.parse_args(argv)
     if args.command == "mutmut":
         return run_mutmut(args.patterns, args.max_children)
     if args.command == "recheck":
-        recheck(args.only)
+        recheck(args.only, args.out, not args.keep_tests)
         return 0
     if args.command == "hand":
         results = run_hand(args.only)
