@@ -5,7 +5,7 @@ from __future__ import annotations
 import difflib
 
 __all__ = ["ParameterError", "ModelSpecError", "SimulationError", "SteadyMotionError", "NotAnEquilibriumError",
-           "ScenarioError", "StudyError", "CompilerNotFoundError", "did_you_mean"]
+           "ScenarioError", "StudyError", "CompilerNotFoundError", "EnvironmentFailure", "did_you_mean"]
 
 
 class ParameterError(ValueError):
@@ -34,6 +34,11 @@ class ScenarioError(ParameterError):
 
 class StudyError(ParameterError):
     """A study file, or a study's output folder, is wrong: the message names the key and the fix."""
+
+
+class EnvironmentFailure(OSError):
+    """The environment, not the input, failed: an output folder that cannot be created or written, a
+    full disk, a missing permission. The command ends with one line and exit status 3."""
 
 
 class CompilerNotFoundError(RuntimeError):

@@ -13,6 +13,8 @@ names the interop work (issue 21) gave them.
 from __future__ import annotations
 
 import contextlib
+import errno
+import fcntl
 import itertools
 import json
 import math
@@ -23,12 +25,19 @@ from typing import Callable, Iterator
 
 import numpy as np
 
+from .exceptions import EnvironmentFailure
+
 __all__ = ["JSON_CONVENTIONS", "atomic_path", "atomic_write_bytes", "atomic_write_text", "atomic_write_json",
-           "write_json_atomic", "write_json", "to_json", "json_text", "to_jsonable", "read_toml", "flatten"]
+           "write_json_atomic", "write_json", "to_json", "json_text", "to_jsonable", "read_toml", "flatten",
+           "check_out_dir", "DirLock", "MAX_TOML_INTEGER"]
 
 JSON_CONVENTIONS = ("spherectl-json-1, docs/json.md: SI units, angles in rad; NaN as null; +-infinity as the strings "
                     "\"inf\"/\"-inf\"; a complex number as [real, imag]; arrays as nested lists, first index outermost")
 """The ``conventions`` field of every JSON file spherectl writes: the name and page of the conventions."""
+
+MAX_TOML_INTEGER = 2**53
+"""Largest integer magnitude a spherectl TOML file may hold (every such number is a float in the
+model; a larger one, such as a 400-digit integer, cannot become one exactly)."""
 
 _serial = itertools.count()
 
@@ -139,15 +148,113 @@ def write_json_atomic(data: dict, path: str | Path) -> Path:
 
 
 def read_toml(path: str | Path, what: str, error: type[Exception] = ValueError) -> dict:
-    """Parse the TOML file *path*; a missing or malformed file raises *error* with the message
-    ``"<what> '<path>' does not exist"`` or ``"<what> '<path>' is not valid TOML: <reason>"``."""
+    """Parse the TOML file *path*; every way it can be wrong raises *error* with one line.
+
+    ``"<what> '<path>' does not exist"``, ``"... is a directory, not a file"``, ``"... is not UTF-8
+    text"`` (random bytes, UTF-16), ``"... is not valid TOML: <reason>"``, or, for an integer of
+    magnitude above :data:`MAX_TOML_INTEGER` (a 400-digit number), the key holding it.
+    """
     path = Path(path)
+    if path.is_dir():
+        raise error(f"{what} {str(path)!r} is a directory, not a file; give the path of a .toml file")
     try:
-        return tomllib.loads(path.read_text())
-    except (FileNotFoundError, IsADirectoryError):
+        raw = path.read_bytes()
+    except FileNotFoundError:
         raise error(f"{what} {str(path)!r} does not exist") from None
+    except OSError as exc:
+        raise error(f"{what} {str(path)!r} cannot be read: {exc.strerror or exc}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise error(f"{what} {str(path)!r} is not UTF-8 text (byte {exc.start}); save it as UTF-8 TOML") from None
+    try:
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise error(f"{what} {str(path)!r} is not valid TOML: {exc}") from None
+    except ValueError as exc:  # an integer beyond Python's digit limit
+        raise error(f"{what} {str(path)!r} is not valid TOML: {exc}".splitlines()[0]) from None
+    _check_integers(data, f"{what} {str(path)!r}", error)
+    return data
+
+
+def _check_integers(value, where: str, error: type[Exception], key: str = "") -> None:
+    if isinstance(value, dict):
+        for k, v in value.items():
+            _check_integers(v, where, error, f"{key}.{k}" if key else str(k))
+    elif isinstance(value, list):
+        for i, v in enumerate(value):
+            _check_integers(v, where, error, f"{key}[{i}]")
+    elif isinstance(value, int) and not isinstance(value, bool) and abs(value) > MAX_TOML_INTEGER:
+        digits = len(str(abs(value)))
+        raise error(f"{where}: {key} = an integer of {digits} digits is not allowed: integers must lie within "
+                    f"+-2**53 ({MAX_TOML_INTEGER})")
+
+
+def check_out_dir(path: str | Path, *, what: str = "--out", error: type[Exception] = ValueError) -> Path:
+    """Make sure the output folder *path* exists (it is created) and a file can be written in it,
+    before any work. An existing file at *path* raises *error* (bad input); a folder that cannot be
+    created or written (permissions, a read-only or full file system) raises
+    :class:`~spherectl.exceptions.EnvironmentFailure`; both with one line naming *path*."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise error(f"{what} {str(path)!r} is an existing file, not a folder; give a folder path (it is created)")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise EnvironmentFailure(f"{what} {str(path)!r} cannot be created: {exc.strerror or exc}") from None
+    probe = path / f".write-test.{os.getpid()}-{next(_serial)}.tmp"
+    try:
+        with open(probe, "wb") as f:
+            f.write(b"x")
+    except OSError as exc:
+        raise EnvironmentFailure(f"{what} {str(path)!r} is not writable: {exc.strerror or exc}") from None
+    finally:
+        with contextlib.suppress(OSError):
+            probe.unlink()
+    return path
+
+
+class DirLock:
+    """An exclusive, non-blocking ``flock`` on ``<folder>/.lock``, held for a block.
+
+    The operating system releases it when the process dies (a SIGKILLed run never leaves the folder
+    locked). On a clean exit the lock file is removed; a run that finds the file replaced while it
+    waited retries on the new one, so removing it never lets two runs in.
+    """
+
+    def __init__(self, folder: str | Path, *, error: type[Exception] = ValueError, who: str = "another run"):
+        self.path = Path(folder) / ".lock"
+        self.error = error
+        self.who = who
+        self._fd = None
+
+    def __enter__(self) -> "DirLock":
+        while True:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError as exc:
+                os.close(fd)
+                if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN):
+                    raise self.error(f"{self.path.parent} is in use by {self.who}; wait for it to end or use "
+                                     "another --out folder") from None
+                raise
+            try:
+                same = os.fstat(fd).st_ino == os.stat(self.path).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                self._fd = fd
+                return self
+            os.close(fd)
+
+    def __exit__(self, *exc) -> None:
+        if self._fd is not None:
+            with contextlib.suppress(OSError):
+                self.path.unlink()
+            fcntl.flock(self._fd, fcntl.LOCK_UN)
+            os.close(self._fd)
+            self._fd = None
 
 
 def to_jsonable(value, *, default: Callable | None = None):

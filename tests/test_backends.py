@@ -7,6 +7,9 @@ import logging
 import pytest
 
 import spherectl as sc
+from spherectl.studies.tasks import allow_plugin
+
+allow_plugin("tests.study_helpers")  # the test task functions: a study may name them only once allowed
 
 
 def _study(task=None, n=12):

@@ -16,6 +16,9 @@ import pytest
 
 import spherectl as sc
 from spherectl.studies.results import RecordFile
+from spherectl.studies.tasks import allow_plugin
+
+allow_plugin("tests.study_helpers")  # the test task functions: a study may name them only once allowed
 
 ROOT = Path(__file__).resolve().parent.parent
 SPEEDS = [0.0, 0.25, 0.5, 1.0]
@@ -286,7 +289,7 @@ def test_killed_study_resumes_with_every_sample_exactly_once(tmp_path):
     out = tmp_path / "out"
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     proc = subprocess.Popen([sys.executable, "-m", "spherectl.cli", "batch", str(study_file), "--out", str(out),
-                             "--backend", "inprocess", "--quiet", "--no-plots"], cwd=ROOT, env=env,
+                             "--backend", "inprocess", "--quiet", "--no-plots", "--allow-plugin", "tests.study_helpers"], cwd=ROOT, env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
     records = out / "records.jsonl"
     deadline = time.monotonic() + 60

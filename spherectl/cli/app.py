@@ -4,33 +4,77 @@ Every subcommand that uses a robot takes ``--preset NAME``, ``--params FILE.toml
 number of ``--set field=value`` (vector fields as ``--set pendulum_inertia=0.05,0.05,0.05``),
 applied in that order (:func:`spherectl.model.params.robot_from_sources`).
 
-Exit status: 0 success; 1 a result that failed its criteria (see each command); 2 bad input,
-reported as one line naming the field, the value and what is allowed, never a traceback.
+Exit status (:data:`EXIT_STATUSES`): 0 success; 1 a result that failed its criteria (see each
+command; ``report`` only with ``--strict``); 2 bad input, reported as one line naming the field,
+the value and what is allowed, never a traceback; 3 an environment failure (an output folder that
+cannot be created or written, a full disk, no permission), also one line.
+
+Before a subcommand does any work, its ``--out`` folder is created and tried with a write
+(:func:`spherectl.fileio.check_out_dir`) and, except for ``batch`` (whose study run locks it
+itself), locked (:class:`spherectl.fileio.DirLock`), so two runs never write into one folder.
+A folder this command created is removed again when the command fails on bad input and left it empty.
 """
 
 from __future__ import annotations
 
 import argparse
+import re
 import sys
+from pathlib import Path
 
 from .._version import __version__
-from ..exceptions import ModelSpecError, ParameterError, SimulationError
+from ..exceptions import EnvironmentFailure, ModelSpecError, ParameterError, SimulationError
+from ..fileio import DirLock, check_out_dir
 from . import batch, check, design, mobility, model, params, report, simulate, sweep
 
-__all__ = ["main", "build_parser", "COMMANDS"]
+__all__ = ["main", "build_parser", "COMMANDS", "EXIT_STATUSES", "OneLineParser", "join_negative_values"]
 
 COMMANDS = (check, params, model, sweep, simulate, mobility, batch, design, report)
 """The subcommand modules, each with ``register(subparsers)`` (which adds its parser and sets
 ``func``, a callable taking the parsed arguments and returning the exit status)."""
 
+EXIT_STATUSES = {0: "success", 1: "a result failed its criteria (report: only with --strict)",
+                 2: "bad input (one line naming the field, the value and what is allowed)",
+                 3: "environment failure (output folder not creatable or writable, disk full, permissions)"}
+"""The exit statuses of ``spherectl``, as its ``--help`` lists them."""
+
+_LOCKS_ITSELF = ("batch",)
+_NEGATIVE = re.compile(r"^-(\d|\.\d|inf|nan)", re.IGNORECASE)
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line (``spherectl CMD: error: ...``) and exit status 2."""
+
+    def error(self, message: str):  # noqa: D102 -- argparse's hook
+        text = " ".join(message.split())
+        self.exit(2, f"{self.prog}: error: {text} (see {self.prog} --help)\n")
+
+
+def join_negative_values(argv: list[str]) -> list[str]:
+    """``--speeds -5:5:11`` -> ``--speeds=-5:5:11``: a value that starts with a minus sign and a
+    number after a long option is that option's value (argparse would read it as an option)."""
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        arg = argv[i]
+        if (arg.startswith("--") and "=" not in arg and len(arg) > 2 and i + 1 < len(argv)
+                and _NEGATIVE.match(argv[i + 1])):
+            out.append(f"{arg}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(arg)
+        i += 1
+    return out
+
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``spherectl`` command, with every subcommand."""
-    parser = argparse.ArgumentParser(
+    epilog = "exit status: " + "; ".join(f"{k} {v}" for k, v in EXIT_STATUSES.items())
+    parser = OneLineParser(
         prog="spherectl", description="spherectl: dynamics, stability analysis and control design of pendulum-driven spherical robots.",
-        epilog="exit status: 0 success, 1 a result that failed its criteria, 2 bad input")
+        epilog=epilog)
     parser.add_argument("--version", action="version", version=f"spherectl {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=OneLineParser)
     for command in COMMANDS:
         command.register(sub)
     return parser
@@ -39,12 +83,52 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``spherectl`` console command; returns the exit status."""
     parser = build_parser()
+    argv = join_negative_values(list(sys.argv[1:] if argv is None else argv))
     args = parser.parse_args(argv)
+    out = getattr(args, "out", None)
+    created = out is not None and not Path(out).exists()
+    status = 2
     try:
-        return args.func(args)
+        if out is None:
+            return args.func(args)
+        check_out_dir(out, error=ParameterError)
+        if args.command in _LOCKS_ITSELF:
+            status = args.func(args)
+        else:
+            with DirLock(out, error=ParameterError, who=f"another spherectl {args.command}"):
+                status = args.func(args)
+        return status
     except (ParameterError, ModelSpecError, SimulationError) as exc:
-        print(f"spherectl {args.command}: error: {exc}", file=sys.stderr)
+        _say(args, exc)
         return 2
+    except (OSError, MemoryError) as exc:
+        _say(args, _environment_message(exc))
+        status = 3
+        return 3
+    finally:
+        if created and status == 2:
+            _remove_if_empty(Path(out))
+
+
+def _say(args, message) -> None:
+    text = " ".join(str(message).split())
+    print(f"spherectl {args.command}: error: {text}", file=sys.stderr)
+
+
+def _environment_message(exc: BaseException) -> str:
+    if isinstance(exc, MemoryError):
+        return "out of memory; make the grid or the run smaller"
+    if isinstance(exc, EnvironmentFailure) or not isinstance(exc, OSError) or exc.strerror is None:
+        return f"environment failure: {exc}"
+    where = f" ({exc.filename})" if exc.filename else ""
+    return f"environment failure: {exc.strerror}{where}"
+
+
+def _remove_if_empty(path: Path) -> None:
+    try:
+        path.rmdir()
+    except OSError:
+        pass
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -2,7 +2,7 @@
 
 ``spherectl batch STUDY.toml --out DIR [--workers N] [--scheduler ADDRESS]
 [--backend inprocess|processes|dask] [--preset NAME] [--params FILE] [--set FIELD=VALUE ...]
-[--criterion FIGURE] [--no-plots] [--quiet]``
+[--criterion FIGURE] [--no-plots] [--allow-plugin MODULE ...] [--quiet]``
 
 The study file's schema is in :mod:`spherectl.studies.study`; what lands in ``DIR`` (``study.json``,
 ``records.jsonl`` streamed as samples finish, ``summary.json``, ``records.csv``, plots) in
@@ -10,7 +10,9 @@ The study file's schema is in :mod:`spherectl.studies.study`; what lands in ``DI
 robot a study starts from is ``--preset``/``--params``, then the study's ``[robot]`` table (a
 ``preset`` there replaces the command's), then ``--set``. Backends: ``processes`` (the default,
 one worker per core), ``inprocess``, ``dask`` (a loopback ``LocalCluster`` it starts itself, or
-the scheduler at ``--scheduler``, which implies it).
+the scheduler at ``--scheduler``, which implies it; an unreachable one fails within seconds).
+A study names a registered task kind; a user task comes from an installed ``spherectl.tasks``
+entry point or from a module allowed with ``--allow-plugin MODULE`` (``kind = "MODULE:function"``).
 """
 
 from __future__ import annotations
@@ -39,6 +41,8 @@ def run(args: argparse.Namespace) -> int:
     if backend == "inprocess" and args.workers not in (None, 1):
         raise ParameterError(f"--workers {args.workers}: the inprocess backend runs one sample at a time; use "
                              "--backend processes or dask")
+    for module in args.allow_plugin:
+        studies.allow_plugin(module)
     base = robot_from_arguments(args, assignments=False)
     study = studies.load_study(design_file(args.study, "studies"), base=base, assignments=args.assignments)
     print(f"study {study.name!r}: {study.n_samples} samples ({study.method}) of task {study.task!r} over "
@@ -79,6 +83,9 @@ def register(subparsers) -> None:
     p.add_argument("--criterion", default=None, metavar="FIGURE",
                    help="a boolean figure marking the failure region in the plots")
     p.add_argument("--no-plots", action="store_true", help="skip the plots")
+    p.add_argument("--allow-plugin", action="append", default=[], metavar="MODULE",
+                   help="let the study name MODULE:function as its task kind (repeatable); a study file "
+                        "alone never imports code")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     add_robot_arguments(p)
     p.set_defaults(func=run)

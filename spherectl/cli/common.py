@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..bounds import check_bound
 from ..data import builtin_names, builtin_path
 from ..exceptions import ParameterError
 from ..model.params import PRESETS, RobotParams, robot_from_sources
@@ -47,6 +48,7 @@ def parse_range(text: str, *, what: str = "--speeds") -> np.ndarray:
         raise ParameterError(f"{what} {text!r}: STOP must be a finite number greater than START")
     if n < 2:
         raise ParameterError(f"{what} {text!r}: N = {n} must be at least 2")
+    check_bound("points", n, f"{what} {text!r}: N")
     return np.linspace(start, stop, n)
 
 
@@ -54,6 +56,9 @@ def design_file(text: str | Path, kind: str = "controllers") -> Path:
     """A design (or study) file argument: a path, or the name of a built-in file of *kind*
     (``lqr_cruise``, ``mpc_cruise``, ...), so an installed package runs its own designs."""
     path = Path(text)
+    if path.is_dir():
+        raise ParameterError(f"{text!r} is a directory; give a design or study .toml file or a built-in "
+                             f"{kind[:-1]} name ({', '.join(builtin_names(kind))})")
     if path.is_file() or path.suffix == ".toml" and path.parent != Path("."):
         return path
     try:

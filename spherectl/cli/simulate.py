@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 from .. import simulation
+from ..bounds import bound
 from ..data import builtin_names
+from ..exceptions import ParameterError
 from .common import add_robot_arguments, robot_from_arguments
 
 __all__ = ["register", "run"]
@@ -22,6 +25,8 @@ def register(subparsers) -> None:
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
     p.add_argument("--no-animation", action="store_true", help="skip the GIF/MP4 animation")
     p.add_argument("--fps", type=float, default=None, help="animation frame rate (default: the scenario's)")
+    p.add_argument("--max-frames", type=int, default=None, metavar="N",
+                   help="most frames an animation may have (default 400; checked before simulating)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -29,9 +34,21 @@ def register(subparsers) -> None:
 def run(args) -> int:
     """Run the scenario; exit status 0, or 1 when the run failed or a figure missed its reference."""
     scenario = simulation.load_scenario(args.scenario)
+    if args.fps is not None and not (math.isfinite(args.fps) and args.fps > 0):
+        raise ParameterError(f"--fps {args.fps!r} must be a finite number of frames per second > 0")
+    max_frames = int(bound("frames")) if args.max_frames is None else args.max_frames
+    if max_frames < 1:
+        raise ParameterError(f"--max-frames {max_frames} must be at least 1")
+    if not args.no_animation:
+        frames = math.floor(scenario.duration * (args.fps or scenario.fps) + 1e-9) + 1
+        if frames > max_frames:
+            raise ParameterError(f"the animation of {scenario.duration:g} s at {args.fps or scenario.fps:g} "
+                                 f"frames/s needs {frames} frames, more than --max-frames {max_frames}: raise "
+                                 "--max-frames, lower --fps, or pass --no-animation")
     result = simulation.run_scenario(scenario, robot_from_arguments(args, assignments=False), assignments=args.assignments,
                           progress=not args.quiet)
-    written = simulation.write_result(result, args.out, animation=not args.no_animation, fps=args.fps)
+    written = simulation.write_result(result, args.out, animation=not args.no_animation, fps=args.fps,
+                                      max_frames=max_frames)
     t = result.trajectory
     print(f"{scenario.name}: {t.status} ({t.reason}); {t.t[-1]:.3f} s simulated in "
           f"{t.metadata['wall_seconds']:.3f} s")

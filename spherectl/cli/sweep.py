@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..bounds import check_bound
 from ..exceptions import ParameterError
 from .. import stability
 from ..stability.axes import PARAMETER_AXES, SWEEP_TILT_MODES, check_axis_name
@@ -44,6 +45,12 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError(f"--param given {len(axes)} times: a map takes one or two axes")
     if len({name for name, _ in axes}) != len(axes):
         raise ParameterError("--param: the two axes must be different parameters")
+    if axes:
+        check_bound("map_points", speeds.size * int(np.prod([v.size for _, v in axes])),
+                    "--param axes x --speeds: the map's point count")
+    for flag, value in (("--servo-kp", args.servo_kp), ("--servo-kd", args.servo_kd)):
+        if value is not None and not (np.isfinite(value) and value >= 0):
+            raise ParameterError(f"{flag} {value!r} must be a finite number >= 0")
     gains = dict(servo_kp=args.servo_kp, servo_kd=args.servo_kd)
     sweep = stability.speed_sweep(params, speeds, args.tilt, **gains)
     out = Path(args.out)

@@ -39,6 +39,15 @@ __all__ = [
 
 VECTOR_FIELDS = ("shell_inertia", "pendulum_inertia")
 
+UPPER_LIMITS: dict[str, tuple[float, str]] = {
+    "shell_mass": (1e6, "kg"), "pendulum_mass": (1e6, "kg"), "shell_radius": (100.0, "m"),
+    "pendulum_offset": (100.0, "m"), "shell_inertia": (1e8, "kg m^2"), "pendulum_inertia": (1e8, "kg m^2"),
+    "gravity": (1000.0, "m/s^2"), "drive_damping": (1e6, "N m s/rad"), "tilt_damping": (1e6, "N m s/rad"),
+    "rolling_damping": (1e6, "N s/m"), "spin_damping": (1e6, "N m s/rad"),
+}
+"""The largest value each field may take: far beyond any robot, small enough that every derived
+quantity (total mass, inertia sums, torques ``M g d``) stays finite (1e308 kg would make them inf)."""
+
 
 @dataclass(frozen=True)
 class RobotParams:
@@ -58,7 +67,8 @@ class RobotParams:
         ``Mp`` [kg], mass of the pendulum.
     pendulum_offset : float
         ``d`` [m], distance from the shell centre to the pendulum's centre of mass, along the
-        pendulum's -z axis; ``0 <= d < r``.
+        pendulum's -z axis; ``0 < d < r`` (at ``d = 0`` the pendulum exerts no gravity torque: no
+        drive, and the stability and climbing formulas divide by ``d``).
     pendulum_inertia : tuple of 3 floats
         ``(Ixx, Iyy, Izz)p`` [kg m^2], principal inertias of the pendulum about its own centre
         of mass, in the pendulum frame.
@@ -104,18 +114,28 @@ class RobotParams:
                     f"{name} = {getattr(self, name)!r} is not allowed: a damping coefficient "
                     "must be >= 0 (use 0 for none)"
                 )
+        for name, (limit, unit) in UPPER_LIMITS.items():
+            values = getattr(self, name)
+            for i, value in enumerate(values if name in VECTOR_FIELDS else (values,)):
+                label = f"{name}[{i}]" if name in VECTOR_FIELDS else name
+                if value > limit:
+                    raise ParameterError(
+                        f"{label} = {value!r} {unit} is not allowed: it must be <= {limit:g} {unit} "
+                        "(the range the model is checked for)"
+                    )
         for name in VECTOR_FIELDS:
             _check_inertia(name, getattr(self, name))
         d, r = self.pendulum_offset, self.shell_radius
-        if d < 0.0:
+        if d <= 0.0:
             raise ParameterError(
                 f"pendulum_offset = {d!r} is not allowed: it is the distance of the pendulum's "
-                "centre of mass below the shell centre, 0 <= pendulum_offset < shell_radius"
+                "centre of mass below the shell centre, 0 < pendulum_offset < shell_radius (at 0 the "
+                "pendulum cannot drive the robot)"
             )
         if d >= r:
             raise ParameterError(
                 f"pendulum_offset = {d!r} m puts the pendulum's centre of mass outside the shell "
-                f"(shell_radius = {r!r} m): it must satisfy 0 <= pendulum_offset < shell_radius"
+                f"(shell_radius = {r!r} m): it must satisfy 0 < pendulum_offset < shell_radius"
             )
 
     # ------------------------------------------------------------------ conversions
@@ -425,6 +445,8 @@ def robot_from_sources(base: RobotParams | None = None, *, preset: str | None = 
     if file is not None:
         robot = load_params(file)
     for table in tables:
+        if not isinstance(table, Mapping):
+            raise ParameterError(f"a parameter table must be a table of field = value, got {table!r}")
         table = dict(table)
         name = table.pop("preset", None)
         if name is not None:

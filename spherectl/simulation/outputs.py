@@ -11,7 +11,8 @@ from .scenarios import ScenarioResult
 __all__ = ["write_result"]
 
 
-def write_result(result: ScenarioResult, out_dir, *, animation: bool = True, fps: float | None = None) -> list[Path]:
+def write_result(result: ScenarioResult, out_dir, *, animation: bool = True, fps: float | None = None,
+                 max_frames: int = 400) -> list[Path]:
     """Write ``summary.json``, ``trajectory.csv``, ``trajectory.npz``, ``time_histories.png``,
     ``path.png``, ``energy.png`` and (with *animation*) ``animation.gif`` into *out_dir*."""
     out = Path(out_dir)
@@ -23,5 +24,5 @@ def write_result(result: ScenarioResult, out_dir, *, animation: bool = True, fps
         written += [t.plot_time_histories(out / "time_histories.png"), t.plot_path(out / "path.png"),
                     t.plot_energy(out / "energy.png")]
         if animation:
-            written += animate(t, out / "animation.gif", fps=fps or result.scenario.fps)
+            written += animate(t, out / "animation.gif", fps=fps or result.scenario.fps, max_frames=max_frames)
     return written

@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from ..bounds import check_bound
 from ..data import builtin_path
 from ..exceptions import ParameterError, ScenarioError, SimulationError, did_you_mean
 from ..fileio import read_toml
@@ -232,6 +233,7 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario
     duration = data.get("duration")
     if isinstance(duration, bool) or not isinstance(duration, (int, float)) or not (0 < duration < math.inf):
         raise ScenarioError(f"{where}: duration = {duration!r} must be a number of seconds > 0")
+    check_bound("duration", duration, f"{where}: duration")
     measure = _string(data, "measure", where, default="none")
     if measure not in MEASURES:
         raise ScenarioError(f"{where}: measure = {measure!r} is not a measurement{did_you_mean(measure, MEASURES)}; "

@@ -23,9 +23,13 @@ flight when it is interrupted.
 
 from __future__ import annotations
 
+import ctypes
 import logging
 import multiprocessing
 import os
+import signal
+import socket
+import sys
 from abc import ABC, abstractmethod
 from collections import deque
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -42,6 +46,8 @@ __all__ = [
     "BACKENDS",
     "make_backend",
     "default_workers",
+    "die_with_parent",
+    "check_scheduler_reachable",
 ]
 
 BACKENDS: tuple[str, ...] = ("inprocess", "processes", "dask")
@@ -149,7 +155,7 @@ class ProcessPoolBackend(Backend):
             # the server, and a process forked from one with threads can deadlock (a test run hung so
             # with spherectl.studies.run preloaded; the old name spherectl.study_run no longer existed)
             context.set_forkserver_preload(["spherectl"])
-        self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=context)
+        self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=context, initializer=die_with_parent)
 
     def close(self) -> None:
         """Shut the pool down, cancelling calls not started."""
@@ -297,6 +303,42 @@ class DaskBackend(Backend):
             yield item, result, None
 
 
+def die_with_parent() -> None:
+    """Ask Linux to SIGKILL this process when its parent dies (``prctl(PR_SET_PDEATHSIG)``).
+
+    The initializer of every pool worker: a worker's parent is the forkserver (or the command), which
+    itself ends when the command dies, so a SIGKILLed ``spherectl batch`` leaves no worker behind
+    (and the resource tracker, whose pipe the workers held, then ends too). Elsewhere a no-op.
+    """
+    if not sys.platform.startswith("linux"):
+        return
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    if os.getppid() == 1:  # the parent died before the call
+        os._exit(1)
+
+
+_PR_SET_PDEATHSIG = 1
+
+
+def check_scheduler_reachable(address: str, timeout: float = 3.0) -> None:
+    """Open (and close) a TCP connection to the Dask scheduler *address* (``tcp://host:port`` or
+    ``host:port``) within *timeout* seconds, so an unreachable one fails at once, before any file is
+    written; else :class:`ParameterError` with one line."""
+    text = str(address)
+    rest = text.split("://", 1)[1] if "://" in text else text
+    host, _, port = rest.rpartition(":")
+    host = host.strip("[]")
+    if not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise ParameterError(f"--scheduler {text!r} must look like tcp://HOST:PORT, e.g. tcp://10.0.0.5:8786")
+    try:
+        with socket.create_connection((host, int(port)), timeout=timeout):
+            pass
+    except OSError as exc:
+        raise ParameterError(f"--scheduler {text}: the Dask scheduler cannot be reached within {timeout:g} s "
+                             f"({exc.strerror or exc}); start it or check the address") from None
+
+
 def make_backend(name: str = "processes", *, workers: int | None = None, scheduler: str | None = None,
                  window: int | None = None) -> Backend:
     """The backend *name* (:data:`BACKENDS`) with *workers* workers.
@@ -312,4 +354,6 @@ def make_backend(name: str = "processes", *, workers: int | None = None, schedul
         return InProcessBackend(1 if workers is None else workers, window)
     if name == "processes":
         return ProcessPoolBackend(workers, window)
+    if scheduler is not None:
+        check_scheduler_reachable(scheduler)
     return DaskBackend(workers, scheduler, window)

@@ -21,7 +21,6 @@ The work of one sample is :func:`evaluate_sample`, a module-level function of on
 
 from __future__ import annotations
 
-import fcntl
 import json
 import math
 import os
@@ -32,8 +31,8 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from ..exceptions import ParameterError
-from ..fileio import atomic_write_json, atomic_write_text
+from ..exceptions import ParameterError, did_you_mean
+from ..fileio import DirLock, atomic_write_json, atomic_write_text
 from ..model.params import RobotParams
 from ..progress import progress_bar
 from .backends import Backend, make_backend
@@ -41,7 +40,7 @@ from .results import RecordFile, plot_study, records_csv, summarise, write_summa
 from .study import Sample, Study, StudyError, sample_params
 from .tasks import task_kind
 
-__all__ = ["SampleJob", "StudyRun", "evaluate_sample", "run_study", "jobs_for"]
+__all__ = ["SampleJob", "StudyRun", "evaluate_sample", "run_study", "jobs_for", "check_criterion"]
 
 
 @dataclass(frozen=True)
@@ -152,6 +151,17 @@ def jobs_for(study: Study, samples: list[Sample] | None = None) -> list[SampleJo
             for s in (study.samples() if samples is None else samples)]
 
 
+def check_criterion(study: Study, criterion: str | None) -> None:
+    """Refuse, before any sample runs, a *criterion* that is not a figure the study's task returns
+    (its kept figures, or the kind's declared ones); one the kind does not declare is let through."""
+    if criterion is None:
+        return
+    names = list(study.keep) or task_kind(study.task).figure_names(study.settings)
+    if names is not None and criterion not in names:
+        raise StudyError(f"--criterion {criterion!r} is not a figure of task {study.task!r}"
+                         f"{did_you_mean(criterion, names)}; figures: {', '.join(names)}")
+
+
 def run_study(study: Study, out_dir: str | Path, *, backend: str | Backend = "processes", workers: int | None = None,
               scheduler: str | None = None, progress: bool = True, plots: bool = True, fsync: bool = True,
               criterion: str | None = None) -> StudyRun:
@@ -197,10 +207,13 @@ def run_study(study: Study, out_dir: str | Path, *, backend: str | Backend = "pr
     """
     if scheduler is not None and backend == "processes":
         backend = "dask"
+    check_criterion(study, criterion)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    with _Lock(out / ".lock"):
+    engine = backend if isinstance(backend, Backend) else make_backend(
+        backend, workers=workers, scheduler=scheduler)  # an unreachable scheduler fails here, before any file
+    with DirLock(out, error=StudyError, who="another run of a study"):
         _claim(study, out)
         store = RecordFile(out / "records.jsonl", fsync=fsync)
         samples = study.samples()
@@ -214,8 +227,6 @@ def run_study(study: Study, out_dir: str | Path, *, backend: str | Backend = "pr
         done = {r["index"] for r in previous}
         pending = [s for s in samples if s.index not in done]
         records = list(previous)
-        engine = backend if isinstance(backend, Backend) else make_backend(
-            backend, workers=workers, scheduler=scheduler)
         description = engine.describe()
         if pending:
             bar = progress_bar(len(samples), initial=len(done), unit="sample", disable=not progress,
@@ -291,27 +302,3 @@ def _claim(study: Study, out: Path) -> None:
         raise StudyError(f"{out} has records.jsonl but no study.json: it is not a folder this program wrote; use a "
                          "new --out folder")
     atomic_write_json(path, study.to_dict(), indent=2, durable=True)
-
-
-class _Lock:
-    """An exclusive, non-blocking ``flock`` on a file, released on exit (or when the process dies)."""
-
-    def __init__(self, path: Path):
-        self.path = path
-        self._fd = None
-
-    def __enter__(self):
-        self._fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
-        try:
-            fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            os.close(self._fd)
-            self._fd = None
-            raise StudyError(f"{self.path.parent} is in use by another run of a study; wait for it to end or use "
-                             "another --out folder") from None
-        return self
-
-    def __exit__(self, *exc):
-        fcntl.flock(self._fd, fcntl.LOCK_UN)
-        os.close(self._fd)
-        self._fd = None

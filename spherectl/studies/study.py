@@ -30,7 +30,7 @@ Schema::
     # grid: values = [...] or points = N with a range (low/high, relative or absolute)
 
     [task]
-    kind = "onset_speed"             # a task kind (spherectl.studies.tasks.TASKS) or "module:function"
+    kind = "onset_speed"             # a task kind (spherectl.studies.tasks.TASKS, an entry point, or MODULE:function with --allow-plugin MODULE)
     tilt_mode = "locked"             # the kind's settings
     speeds = { start = 0.0, stop = 2.0, num = 9 }
 
@@ -182,7 +182,7 @@ class Study:
         Number of samples (the grid's size for a grid).
     seed : int
     task : str
-        The task kind (a registry name or ``"module:function"``).
+        The task kind (a registry name, an entry-point name, or ``"module:function"`` of an allowed plugin).
     settings : dict
         The task's settings, checked and completed with its defaults.
     keep : tuple of str
