@@ -19,6 +19,7 @@ BOUNDS: dict[str, tuple[float, str]] = {
     "points": (20000.0, "points in one speed grid or --param axis"),
     "map_points": (250000.0, "points of an onset map (product of its axes and speeds)"),
     "frames": (400.0, "frames in one animation"),
+    "samples": (2e6, "output samples of one simulated trajectory"),
 }
 """Name -> (default, what it counts); the variable is ``SPHERECTL_MAX_<NAME>``."""
 

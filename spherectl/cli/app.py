@@ -39,6 +39,7 @@ EXIT_STATUSES = {0: "success", 1: "a result failed its criteria (report: only wi
 """The exit statuses of ``spherectl``, as its ``--help`` lists them."""
 
 _LOCKS_ITSELF = ("batch",)
+_FILE_OUT = ("params",)  # --out names a file: its folder is checked, the file is written atomically
 _NEGATIVE = re.compile(r"^-(\d|\.\d|inf|nan)", re.IGNORECASE)
 
 
@@ -91,10 +92,18 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if out is None:
             return args.func(args)
-        check_out_dir(out, error=ParameterError)
-        if args.command in _LOCKS_ITSELF:
+        if args.command in _FILE_OUT:
+            if Path(out).is_dir():
+                raise ParameterError(f"--out {str(out)!r} is a directory; give the path of the .toml file to write")
+            created = not Path(out).parent.exists()
+            out = Path(out).parent
+            check_out_dir(out, error=ParameterError)
+            status = args.func(args)
+        elif args.command in _LOCKS_ITSELF:
+            check_out_dir(out, error=ParameterError)
             status = args.func(args)
         else:
+            check_out_dir(out, error=ParameterError)
             with DirLock(out, error=ParameterError, who=f"another spherectl {args.command}"):
                 status = args.func(args)
         return status

@@ -37,7 +37,7 @@ def run(args) -> int:
     if not 0.0 < args.gimbal_amplitude < 90.0:  # NaN fails it too
         raise ParameterError(f"--gimbal-amplitude {args.gimbal_amplitude!r} must satisfy 0 < A < 90 degrees")
     if not (math.isfinite(args.sweep_time) and 0.0 < args.sweep_time <= 60.0):
-        raise ParameterError(f"--sweep-time {args.sweep_time!r} must be a finite number of seconds, 0 < S <= 60")
+        raise ParameterError(f"--sweep-time {args.sweep_time!r} must be > 0 seconds, finite and at most 60")
     for h in args.steps:
         if not (math.isfinite(h) and 0.0 < h < 2 * params.shell_radius):
             raise ParameterError(f"--steps {h!r} must be a step height in metres, 0 < H < the shell's diameter "

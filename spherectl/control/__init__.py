@@ -9,11 +9,11 @@ __getattr__, __dir__, __all__ = _lazy.attach(
     submodules=['lqr', 'lqr_config', 'lqr_design', 'schedule', 'scheduled_lqr', 'verification', 'mpc'],
     submod_attrs={
         'lqr': ['STATE_INDEX', 'N_STATES', 'N_INPUTS', 'DESIGN_STATES', 'DESIGN_INPUTS', 'STATE_DEFINITIONS', 'INPUT_DEFINITIONS', 'LqrWeights', 'AugmentedModel', 'LqrDesign', 'augmented_model', 'zoh', 'continuous_lqr', 'discrete_lqr', 'design_lqr', 'discrete_gain', 'turn_trim_slopes'],
-        'lqr_config': ['ANTI_WINDUP_MODES', 'LqrConfig', 'load_lqr_config'],
+        'lqr_config': ['ANTI_WINDUP_MODES', 'LQR_DESIGN_SCHEMA', 'LqrConfig', 'load_lqr_config'],
         'lqr_design': ['LqrDesignRun', 'run_lqr_design', 'plot_eigenvalues'],
         'schedule': ['ScheduleTable', 'FrozenCheck', 'GainSchedule', 'design_schedule', 'load_schedule'],
         'scheduled_lqr': ['Reference', 'ScheduledLqr', 'measure', 'state_indices', 'measure_state', 'wrap_angle'],
         'verification': ['plot_outcome', 'SCENARIOS', 'ScenarioOutcome', 'VerificationReport', 'verify', 'run_scenario_named', 'push_state', 'mismatch_corners', 'loop_margins', 'settling_time', 'step_metrics'],
-        'mpc': ['CONDENSED_SOLVERS', 'CondensedQp', 'DirectOsqp', 'LIMIT_SCENARIOS', 'LinearMpc', 'MPC_KINDS', 'MPC_ROUTES', 'ModelTable', 'MpcConfig', 'MpcDesignRun', 'MpcLimits', 'NLP_SOLVERS', 'NonlinearMpc', 'PreviewReference', 'QP_FORMULATION', 'QP_SOLVERS', 'ROUTES', 'ROUTE_SOLVERS', 'SOLVERS', 'SolveLog', 'SparseQp', 'StepRecord', 'check_route_solver', 'check_step', 'compare_on_limits', 'design_check_steps', 'design_mpc', 'limit_violations', 'load_mpc_config', 'model_table', 'plot_limit_comparison', 'plot_solve_times', 'previewed', 'qp_description', 'run_mpc_design', 'sqrt_psd'],
+        'mpc': ['CONDENSED_SOLVERS', 'CondensedQp', 'DirectOsqp', 'LIMIT_SCENARIOS', 'LinearMpc', 'MPC_DESIGN_SCHEMA', 'MPC_KINDS', 'MPC_LIMITS_SCHEMA', 'MPC_ROUTES', 'MPC_VERIFICATION_SCHEMA', 'ModelTable', 'MpcConfig', 'MpcDesignRun', 'MpcLimits', 'NLP_SOLVERS', 'NonlinearMpc', 'PreviewReference', 'QP_FORMULATION', 'QP_SOLVERS', 'ROUTES', 'ROUTE_SOLVERS', 'SOLVERS', 'SolveLog', 'SparseQp', 'StepRecord', 'check_route_solver', 'check_step', 'compare_on_limits', 'design_check_steps', 'design_mpc', 'limit_violations', 'load_mpc_config', 'model_table', 'plot_limit_comparison', 'plot_solve_times', 'previewed', 'qp_description', 'run_mpc_design', 'sqrt_psd'],
     },
 )

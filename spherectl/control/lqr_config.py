@@ -18,13 +18,29 @@ import tomli_w
 
 from ..exceptions import ParameterError, did_you_mean
 from ..fileio import atomic_write_bytes, read_toml
+from ..schema import check_table, number, number_list, require_table, string
 from ..model.params import RobotParams
 from .lqr import LqrWeights
 
-__all__ = ["ANTI_WINDUP_MODES", "LqrConfig", "load_lqr_config"]
+__all__ = ["ANTI_WINDUP_MODES", "LQR_DESIGN_SCHEMA", "LqrConfig", "load_lqr_config"]
 
 ANTI_WINDUP_MODES: tuple[str, ...] = ("clamp", "none")
 """``clamp``: conditional integration (stop integrating into saturation); ``none``: always integrate."""
+
+
+LQR_DESIGN_SCHEMA = {
+    "name": string(required=True),
+    "description": string(),
+    "sample_rate": number("Hz", 0.0, 1e5, low_open=True, required=True),
+    "speeds": number_list("m/s", 0.0, 100.0, min_len=2, required=True),
+    "heading_min_speed": number("m/s", 0.0, 100.0, required=True),
+    "drive_torque_limit": number("N m", 0.0, 1e6, low_open=True, required=True),
+    "tilt_torque_limit": number("N m", 0.0, 1e6, low_open=True, required=True),
+    "heading_error_limit_deg": number("deg", 0.0, 180.0, low_open=True),
+    "anti_windup": string(ANTI_WINDUP_MODES),
+}
+"""The ``[design]`` table of an LQR design file (:mod:`spherectl.schema`); the cross-field rules
+(a grid from 0, strictly increasing; heading_min_speed within it) are :class:`LqrConfig`'s."""
 
 
 @dataclass(frozen=True)
@@ -127,16 +143,25 @@ class LqrConfig:
                                      "tables: [design], [weights]")
         if "design" not in data or "weights" not in data:
             raise ParameterError(f"{source} needs the tables [design] and [weights]")
-        names = [f.name for f in fields(cls) if f.name != "weights"]
-        for key in data["design"]:
-            if key not in names:
-                raise ParameterError(f"{source}: [design] {key!r} is not a setting{did_you_mean(key, names)}; "
-                                     f"settings: {', '.join(names)}")
-        missing = [n for n in ("name", "sample_rate", "speeds", "heading_min_speed", "drive_torque_limit",
-                               "tilt_torque_limit") if n not in data["design"]]
-        if missing:
-            raise ParameterError(f"{source}: [design] is missing {', '.join(missing)}")
-        return cls(weights=dict(data["weights"]), **dict(data["design"]))
+        design = check_table(data["design"], LQR_DESIGN_SCHEMA, where=source, name="design")
+        weights = require_table(data["weights"], "weights", source)
+        for key, value in weights.items():
+            if key in ("allowed_deviation", "allowed_input"):
+                table_ = require_table(value, f"weights.{key}", source)
+                for k, v in table_.items():
+                    if not (v == "inf" or isinstance(v, (int, float)) and not isinstance(v, bool)):
+                        raise ParameterError(f"{source}: [weights.{key}] {k} = {v!r} must be a number > 0 "
+                                             "(or \"inf\" for no weight)")
+            elif key in ("Q", "R"):
+                if not (isinstance(value, list) and value and all(
+                        isinstance(row, list) and all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                                      and math.isfinite(x) for x in row) for row in value)):
+                    raise ParameterError(f"{source}: [weights] {key} = {value!r} must be a square matrix, a list "
+                                         "of rows of finite numbers")
+        try:
+            return cls(weights=weights, **design)
+        except ParameterError as exc:
+            raise ParameterError(f"{source}: {exc}") from None
 
     def save_toml(self, path: str | Path) -> Path:
         """Write this design as TOML (atomically)."""

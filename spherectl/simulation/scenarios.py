@@ -36,13 +36,14 @@ from typing import Any
 import numpy as np
 
 from ..bounds import check_bound
+from ..schema import boolean, check_table, integer, number, string
 from ..data import builtin_path
 from ..exceptions import ParameterError, ScenarioError, SimulationError, did_you_mean
 from ..fileio import read_toml
 from ..model.params import RobotParams, robot_from_sources
 from ..model.sphere import JOINT_MODES, ModelSpec, build_model
 from .initial import InitialCondition
-from .simulator import SimulationOptions, Simulator
+from .simulator import METHODS, SimulationOptions, Simulator
 from .thesis_checks import pendulum_period, rocking_frequency
 from .trajectory import Trajectory
 
@@ -71,6 +72,17 @@ _TABLES = ("model", "parameters", "constants", "initial", "inputs", "options", "
 
 
 # ---------------------------------------------------------------------- closed forms
+OPTIONS_SCHEMA = {
+    "method": string(METHODS), "rtol": number("", 0.0, 1.0, low_open=True), "atol": number("", 0.0, 1.0, low_open=True),
+    "output_step": number("s", 0.0, 10.0, low_open=True), "rk4_substeps": integer(1, 1000),
+    "lean_limit_deg": number("deg", 0.0, 90.0, low_open=True, high_open=True),
+    "pendulum_limit_deg": number("deg", 0.0, 180.0, low_open=True, high_open=True),
+    "stop_at_events": boolean(), "event_time_tolerance": number("s", 0.0, 1.0, low_open=True),
+    "max_steps": integer(1, 10**8), "compiled": boolean(),
+}
+"""A scenario's ``[options]`` table (:class:`~spherectl.simulation.simulator.SimulationOptions`)."""
+
+
 def fixed_pendulum_rocking_frequency(params: RobotParams) -> float:
     """Small-oscillation frequency [rad/s] of the rocking with the pendulum fixed in the shell.
 
@@ -273,12 +285,10 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario
         _number(value, f"[inputs] {key}", where)
     try:
         initial = InitialCondition.from_mapping(data["initial"], where="initial")
-        option_fields = [f.name for f in fields(SimulationOptions)]
-        for key in data.get("options", {}):
-            if key not in option_fields:
-                raise ScenarioError(f"{where}: [options] {key!r} is not a simulation option"
-                                    f"{did_you_mean(key, option_fields)}; options: {', '.join(option_fields)}")
-        options = SimulationOptions(**data.get("options", {}))
+        option_values = check_table(data.get("options", {}), OPTIONS_SCHEMA, where=where, name="options")
+        options = SimulationOptions(**option_values)
+        check_bound("samples", float(duration) / options.output_step,
+                    f"{where}: duration / [options] output_step (trajectory samples)")
     except (ParameterError, SimulationError, TypeError) as exc:
         if isinstance(exc, ScenarioError):
             raise

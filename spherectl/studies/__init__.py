@@ -12,7 +12,7 @@ __getattr__, __dir__, __all__ = _lazy.attach(
         'controller_tasks': ['lqr_design_task', 'lqr_verification_task', 'mpc_verification_task', 'LQR_DESIGN_TASK', 'LQR_VERIFICATION_TASK', 'MPC_VERIFICATION_TASK'],
         'results': ['RecordFile', 'RECORD_STATUSES', 'summarise', 'write_summary', 'plot_study', 'read_records', 'records_csv'],
         'robot_tasks': ['onset_speed_task', 'scenario_task', 'speed_hold_task', 'ONSET_SPEED_TASK', 'SCENARIO_TASK', 'SPEED_HOLD_TASK'],
-        'run': ['SampleJob', 'StudyRun', 'evaluate_sample', 'run_study', 'jobs_for'],
+        'run': ['SampleJob', 'StudyRun', 'evaluate_sample', 'run_study', 'jobs_for', 'check_criterion'],
         'study': ['StudyError', 'Factor', 'Sample', 'Study', 'SAMPLING_METHODS', 'DISTRIBUTIONS', 'load_study', 'study_from_dict', 'axis_value', 'sample_params'],
         'taskkind': ['REQUIRED', 'TaskKind'],
         'tasks': ['TASKS', 'ALLOWED_PLUGINS', 'ENTRY_POINT_GROUP', 'register_task', 'task_kind', 'allow_plugin'],

@@ -12,7 +12,7 @@ __getattr__, __dir__, __all__ = _lazy.attach(
     submod_attrs={
         'base': ['ROUTES', 'SOLVERS', 'ROUTE_SOLVERS', 'check_route_solver', 'MPC_ROUTES', 'QP_SOLVERS', 'LinearMpc'],
         'condensed': ['CONDENSED_SOLVERS', 'CondensedQp'],
-        'design': ['MPC_KINDS', 'LIMIT_SCENARIOS', 'MpcConfig', 'load_mpc_config', 'design_mpc', 'limit_violations', 'compare_on_limits', 'MpcDesignRun', 'run_mpc_design'],
+        'design': ['MPC_KINDS', 'LIMIT_SCENARIOS', 'MPC_DESIGN_SCHEMA', 'MPC_LIMITS_SCHEMA', 'MPC_VERIFICATION_SCHEMA', 'MpcConfig', 'load_mpc_config', 'design_mpc', 'limit_violations', 'compare_on_limits', 'MpcDesignRun', 'run_mpc_design'],
         'limits': ['MpcLimits'],
         'nonlinear': ['NLP_SOLVERS', 'NonlinearMpc'],
         'plots': ['plot_limit_comparison', 'plot_solve_times'],

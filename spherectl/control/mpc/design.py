@@ -39,6 +39,7 @@ import numpy as np
 from ...exceptions import ParameterError, did_you_mean
 from ...figures import save_figure
 from ...fileio import JSON_CONVENTIONS, atomic_write_json, read_toml
+from ...schema import check_table, integer, number, string, string_list
 from ...model.params import RobotParams
 from ...model.sphere import simulation_model
 from ...simulation.controller import Controller
@@ -55,7 +56,7 @@ from .plots import plot_limit_comparison, plot_solve_times
 from .prediction import previewed
 from .problem import design_check_steps, qp_description
 
-__all__ = ["MPC_KINDS", "LIMIT_SCENARIOS", "MpcConfig", "load_mpc_config", "design_mpc", "limit_violations",
+__all__ = ["MPC_KINDS", "LIMIT_SCENARIOS", "MPC_DESIGN_SCHEMA", "MPC_LIMITS_SCHEMA", "MPC_VERIFICATION_SCHEMA", "MpcConfig", "load_mpc_config", "design_mpc", "limit_violations",
            "compare_on_limits", "MpcDesignRun", "run_mpc_design"]
 
 MPC_KINDS: tuple[str, ...] = ("linear", "nonlinear")
@@ -63,6 +64,32 @@ MPC_KINDS: tuple[str, ...] = ("linear", "nonlinear")
 
 LIMIT_SCENARIOS: tuple[str, ...] = ("tilt_limit_turn", "torque_limit_acceleration", "pendulum_swing")
 """Scenarios in which the limits bind (module docstring)."""
+
+MPC_DESIGN_SCHEMA = {
+    "name": string(required=True), "kind": string(MPC_KINDS, required=True), "lqr_file": string(required=True),
+    "sample_rate": number("Hz", 0.0, 1e5, low_open=True, required=True), "horizon": integer(1, 2000, required=True),
+    "route": string(), "solver": string(), "constraint_tail": integer(0, 500), "description": string(),
+}
+"""The ``[design]`` table of an MPC design file (:mod:`spherectl.schema`); route and solver are
+checked against each other by :class:`MpcConfig`."""
+
+MPC_LIMITS_SCHEMA = {
+    "drive_torque": number("N m", 0.0, 1e6, low_open=True, required=True),
+    "tilt_torque": number("N m", 0.0, 1e6, low_open=True, required=True),
+    "drive_torque_rate": number("N m/s", 0.0, 1e9, low_open=True, allow_inf=True),
+    "tilt_torque_rate": number("N m/s", 0.0, 1e9, low_open=True, allow_inf=True),
+    "tilt_deg": number("deg", 0.0, 90.0, low_open=True, allow_inf=True),
+    "pendulum_pitch_deg": number("deg", 0.0, 180.0, low_open=True, allow_inf=True),
+    "lean_deg": number("deg", 0.0, 90.0, low_open=True, allow_inf=True),
+    "lean_penalty_linear": number("1/rad", 0.0, 1e12), "lean_penalty_quadratic": number("1/rad^2", 0.0, 1e12, low_open=True),
+    "state_margin": number("", 0.0, 0.5, high_open=True),
+    "state_penalty_linear": number("", 0.0, 1e12, low_open=True),
+    "state_penalty_quadratic": number("", 0.0, 1e12, low_open=True),
+}
+"""The ``[limits]`` table of an MPC design file (:class:`~spherectl.control.mpc.limits.MpcLimits`; ``"inf"``: no limit)."""
+
+MPC_VERIFICATION_SCHEMA = {"scenarios": string_list(SCENARIOS), "limit_scenarios": string_list(LIMIT_SCENARIOS)}
+"""The ``[verification]`` table of an MPC design file."""
 
 _OPTIONS = SimulationOptions(lean_limit_deg=60.0, pendulum_limit_deg=150.0, output_step=0.005)
 
@@ -166,30 +193,21 @@ def _config_from_mapping(data: Mapping[str, Any], path: Path) -> MpcConfig:
                                  "; tables: [design], [limits], [verification]")
     if "design" not in data or "limits" not in data:
         raise ParameterError(f"{src} needs the tables [design] and [limits]")
-    design = dict(data["design"])
-    names = ("name", "kind", "lqr_file", "sample_rate", "horizon", "route", "solver", "constraint_tail", "description")
-    for key in design:
-        if key not in names:
-            raise ParameterError(f"{src}: [design] {key!r} is not a setting{did_you_mean(key, names)}; settings: "
-                                 f"{', '.join(names)}")
-    missing = [k for k in ("name", "kind", "lqr_file", "sample_rate", "horizon") if k not in design]
-    if missing:
-        raise ParameterError(f"{src}: [design] is missing {', '.join(missing)}")
-    limit_names = [f.name for f in dataclasses.fields(MpcLimits)]
-    for key in data["limits"]:
-        if key not in limit_names:
-            raise ParameterError(f"{src}: [limits] {key!r} is not a limit{did_you_mean(key, limit_names)}; limits: "
-                                 f"{', '.join(limit_names)}")
-    limits = MpcLimits(**{k: (math.inf if v == "inf" else v) for k, v in data["limits"].items()})
-    ver = dict(data.get("verification", {}))
-    for key in ver:
-        if key not in ("scenarios", "limit_scenarios"):
-            raise ParameterError(f"{src}: [verification] {key!r} is not a setting; settings: scenarios, limit_scenarios")
+    design = check_table(data["design"], MPC_DESIGN_SCHEMA, where=src, name="design")
+    limits_table = check_table(data["limits"], MPC_LIMITS_SCHEMA, where=src, name="limits")
+    try:
+        limits = MpcLimits(**{k: (math.inf if v == "inf" else v) for k, v in limits_table.items()})
+    except ParameterError as exc:
+        raise ParameterError(f"{src}: [limits] {exc}") from None
+    ver = check_table(data.get("verification", {}), MPC_VERIFICATION_SCHEMA, where=src, name="verification")
     lqr = Path(design.pop("lqr_file"))
     lqr = lqr if lqr.is_absolute() else (path.parent / lqr)
     if design.get("kind") == "nonlinear" and "solver" not in design:
         design["solver"] = "ipopt"
-    return MpcConfig(lqr_file=lqr.resolve(), limits=limits, **design, **{k: tuple(v) for k, v in ver.items()})
+    try:
+        return MpcConfig(lqr_file=lqr.resolve(), limits=limits, **design, **ver)
+    except ParameterError as exc:
+        raise ParameterError(f"{src}: {exc}") from None
 
 
 def design_mpc(params: RobotParams, config: MpcConfig) -> tuple[GainSchedule, Controller]:

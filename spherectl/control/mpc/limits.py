@@ -69,10 +69,13 @@ class MpcLimits:
     state_penalty_quadratic: float = 1000.0
 
     def __post_init__(self) -> None:
-        for name, upper in (("drive_torque", math.inf), ("tilt_torque", math.inf), ("drive_torque_rate", math.inf),
-                            ("tilt_torque_rate", math.inf), ("tilt_deg", 90.0), ("pendulum_pitch_deg", 180.0),
+        for name, upper in (("drive_torque", 1e6), ("tilt_torque", 1e6), ("drive_torque_rate", 1e9),
+                            ("tilt_torque_rate", 1e9), ("tilt_deg", 90.0), ("pendulum_pitch_deg", 180.0),
                             ("lean_deg", 90.0)):
             value = getattr(self, name)
+            if isinstance(value, str) and value != "inf":
+                raise ParameterError(f"limit {name} = {value!r} is a string; it must be a number (or \"inf\": no "
+                                     "limit)")
             try:
                 v = float(value)
             except (TypeError, ValueError):
@@ -81,9 +84,10 @@ class MpcLimits:
                 raise ParameterError(f"limit {name} = {value!r} is not allowed: it must be > 0"
                                      + (f" and <= {upper:g}" if math.isfinite(upper) else "") + " (inf: no limit)")
             object.__setattr__(self, name, v)
-        if not (math.isfinite(self.drive_torque) and math.isfinite(self.tilt_torque)):
-            raise ParameterError(f"torque limits ({self.drive_torque!r}, {self.tilt_torque!r}) N m must be finite: "
-                                 "the fallback is the LQR saturated at them")
+        for name in ("drive_torque", "tilt_torque"):
+            if not math.isfinite(getattr(self, name)):
+                raise ParameterError(f"limit {name} = {getattr(self, name)!r} N m must be finite (at most 1e+06 N m): "
+                                     "the fallback is the LQR saturated at it")
         if not (math.isfinite(float(self.lean_penalty_linear)) and float(self.lean_penalty_linear) >= 0):
             raise ParameterError(f"lean_penalty_linear = {self.lean_penalty_linear!r} must be a finite number >= 0")
         if not (math.isfinite(float(self.lean_penalty_quadratic)) and float(self.lean_penalty_quadratic) > 0):
