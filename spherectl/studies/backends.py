@@ -154,7 +154,8 @@ class ProcessPoolBackend(Backend):
             # only the cheap package face: a preloaded module that imports numpy starts BLAS threads in
             # the server, and a process forked from one with threads can deadlock (a test run hung so
             # with spherectl.studies.run preloaded; the old name spherectl.study_run no longer existed)
-            context.set_forkserver_preload(["spherectl"])
+            # spherectl._forkserver_guard: the forkserver dies with the command (PR_SET_PDEATHSIG)
+            context.set_forkserver_preload(["spherectl", "spherectl._forkserver_guard"])
         self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=context, initializer=die_with_parent)
 
     def close(self) -> None:
