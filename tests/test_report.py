@@ -11,6 +11,7 @@ import shutil
 import subprocess
 import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -287,3 +288,45 @@ def test_page_renders_in_headless_chromium(quick_report):
               or (e.get("method") == "Log.entryAdded" and e["params"]["entry"]["level"] == "error")]
     assert not errors, f"script or load errors in the page: {errors}"
     assert shot.startswith(b"\x89PNG") and len(shot) > 20000
+
+
+def test_report_killed_at_a_stage_and_rerun_gives_equal_numbers(quick_report, tmp_path):
+    """SIGKILL ``spherectl report --quick`` in the middle, rerun it: report.json's numbers equal those of the
+    uninterrupted run (tools/compare_reports.py's leaves), and no temporary file or lock is left.
+
+    To stay cheap it starts from the uninterrupted run's folder with the ``checks`` and ``scenarios``
+    stages' caches removed and is killed halfway through the time the uninterrupted run spent on
+    ``checks`` (wherever that falls, the rerun must give the same numbers)."""
+    import signal
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tools"))
+    import compare_reports
+
+    source, first, _, reference = quick_report
+    delay = 1.5 + 0.5 * first.record("checks").seconds  # the command's start-up, then halfway into checks
+    out = tmp_path / "killed"
+    shutil.copytree(source, out)
+    for name in ("checks", "scenarios", "report"):
+        for path in (out / "cache" / f"{name}.json", out / f"{name}.json"):
+            path.unlink(missing_ok=True)
+    argv = [sys.executable, "-m", "spherectl.cli", "report", "--quick", "--out", str(out), "--quiet"]
+    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    try:
+        time.sleep(delay)
+        assert proc.poll() is None, f"the report ended before it was killed: {proc.stderr.read().decode()[-300:]}"
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=10)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert not (out / "report.json").exists()
+    rerun = subprocess.run(argv, capture_output=True, text=True, timeout=600)
+    assert rerun.returncode in (0, 1), rerun.stderr
+    assert "reused" in rerun.stdout, rerun.stdout
+    again = json.loads((out / "report.json").read_text())
+    a = dict(x for x in compare_reports.leaves(reference) if not isinstance(x[1], str))
+    b = dict(x for x in compare_reports.leaves(again) if not isinstance(x[1], str))
+    assert a.keys() == b.keys()
+    assert [(k, a[k], b[k]) for k in a if a[k] != b[k]] == []
+    assert not [p.name for p in out.rglob("*") if ".tmp" in p.name or p.name == ".lock"]
