@@ -46,6 +46,7 @@ class Field:
     allow_inf: bool = False
 
     def interval(self) -> str:
+        """What is allowed, in words: ``"in (0, 1e+06] N m"``."""
         lo = "(" if self.low_open else "["
         hi = ")" if self.high_open else "]"
         unit = f" {self.unit}" if self.unit else ""
@@ -160,11 +161,12 @@ def _check_value(f: Field, value: Any, label: str) -> Any:
     raise AssertionError(f"unknown field kind {f.kind!r}")  # a schema bug, not user input
 
 
-def check_table(data: Any, schema: Mapping[str, Field], *, where: str, name: str = "") -> dict:
+def check_table(data: Any, schema: Mapping[str, Field], *, where: str, name: str = "", noun: str = "setting") -> dict:
     """Check the table *data* against *schema*; return the present keys' converted values.
 
     *where* names the file (``"design file lqr_cruise.toml"``), *name* the table (``"design"``,
-    empty for the top level); messages read ``"<where>: [name] key = value ..."``.
+    empty for the top level), *noun* what a key is (``"is not a setting"``, ``"is not a limit"``);
+    messages read ``"<where>: [name] key = value ..."``.
     """
     prefix = f"[{name}] " if name else ""
     if not isinstance(data, Mapping):
@@ -172,8 +174,8 @@ def check_table(data: Any, schema: Mapping[str, Field], *, where: str, name: str
                              "lines)")
     for key in data:
         if key not in schema:
-            raise ParameterError(f"{where}: {prefix}{key!r} is not a setting{did_you_mean(str(key), schema)}; "
-                                 f"settings: {', '.join(schema)}")
+            raise ParameterError(f"{where}: {prefix}{key!r} is not a {noun}{did_you_mean(str(key), schema)}; "
+                                 f"{noun}s: {', '.join(schema)}")
     missing = [k for k, f in schema.items() if f.required and k not in data]
     if missing:
         raise ParameterError(f"{where}: {prefix.strip() or 'the file'} is missing {', '.join(missing)}")

@@ -41,7 +41,7 @@ from spherectl.studies.study import load_study
 ROOT = Path(__file__).resolve().parent.parent
 DATA = ROOT / "spherectl" / "data"
 FIELDS = [f for f in sc.RobotParams.__dataclass_fields__]
-FUZZ = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
+FUZZ = settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
                                                                        HealthCheck.too_slow])
 
 
@@ -172,7 +172,7 @@ def test_random_parameter_files_load_or_name_the_field(values, drop, tmp_path_fa
 
 # ---------------------------------------------------------------------- mutated shipped files
 @pytest.mark.parametrize("name", sorted(SHIPPED))
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
                                                                  HealthCheck.too_slow])
 @given(data=st.data())
 def test_mutated_shipped_files_load_or_fail_with_one_line(name, data, tmp_path_factory, capsys):

@@ -156,7 +156,7 @@ BASE = 'duration = 1.0\nmeasure = "none"\n[model]\ntilt = "locked"\n[initial]\n'
     (BASE + '[inputs]\ntilt_torque = 1.0\n', r"\[inputs\] 'tilt_torque' is not an input of this model"),
     (BASE + 'leen_deg = 1.0\n', r"'leen_deg' is not an initial-condition field .*did you mean 'lean_deg'"),
     (BASE + '[options]\nrtoll = 1e-6\n', r"\[options\] 'rtoll' .*did you mean 'rtol'"),
-    (BASE + '[options]\nrtol = -1.0\n', r"rtol = -1.0 must be a finite number > 0"),
+    (BASE + '[options]\nrtol = -1.0\n', r"\[options\] rtol = -1.0 is not allowed: it must lie in \(0, 1\]"),
     (BASE + '[parameters]\npendulum_mas = 3.0\n', r"'pendulum_mas' is not a robot parameter .*did you mean 'pendulum_mass'"),
     ('duration = 1.0\n[model]\ntilt = "servo"\n[initial]\n', r"\[constants\] is missing \['tilt_servo_kp', 'tilt_servo_kd'\]"),
     ('duration = 1.0\n[initial\n', r"not valid TOML"),

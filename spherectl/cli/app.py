@@ -23,7 +23,7 @@ import sys
 from pathlib import Path
 
 from .._version import __version__
-from ..exceptions import EnvironmentFailure, ModelSpecError, ParameterError, SimulationError
+from ..exceptions import CompilerNotFoundError, EnvironmentFailure, ModelSpecError, ParameterError, SimulationError
 from ..fileio import DirLock, check_out_dir
 from . import batch, check, design, mobility, model, params, report, simulate, sweep
 
@@ -110,10 +110,14 @@ def main(argv: list[str] | None = None) -> int:
     except (ParameterError, ModelSpecError, SimulationError) as exc:
         _say(args, exc)
         return 2
-    except (OSError, MemoryError) as exc:
+    except (OSError, MemoryError, CompilerNotFoundError) as exc:
         _say(args, _environment_message(exc))
         status = 3
         return 3
+    except KeyboardInterrupt:
+        _say(args, "interrupted; run the same command again to resume (finished files are complete)")
+        status = 130
+        return 130
     finally:
         if created and status == 2:
             _remove_if_empty(Path(out))

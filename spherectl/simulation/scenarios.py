@@ -292,7 +292,8 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario
     except (ParameterError, SimulationError, TypeError) as exc:
         if isinstance(exc, ScenarioError):
             raise
-        raise ScenarioError(f"{where}: {exc}") from None
+        text = str(exc)
+        raise ScenarioError(text if text.startswith(f"{where}: ") else f"{where}: {text}") from None
     anim = data.get("animation", {})
     for key in anim:
         if key != "fps":

@@ -194,7 +194,7 @@ def _config_from_mapping(data: Mapping[str, Any], path: Path) -> MpcConfig:
     if "design" not in data or "limits" not in data:
         raise ParameterError(f"{src} needs the tables [design] and [limits]")
     design = check_table(data["design"], MPC_DESIGN_SCHEMA, where=src, name="design")
-    limits_table = check_table(data["limits"], MPC_LIMITS_SCHEMA, where=src, name="limits")
+    limits_table = check_table(data["limits"], MPC_LIMITS_SCHEMA, where=src, name="limits", noun="limit")
     try:
         limits = MpcLimits(**{k: (math.inf if v == "inf" else v) for k, v in limits_table.items()})
     except ParameterError as exc:
