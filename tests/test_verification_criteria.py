@@ -140,6 +140,14 @@ def test_ideal_step_rises_and_settles_at_once():
     assert m["steady_state_error"] == 0.0
 
 
+def test_a_step_that_stops_halfway_never_rises():
+    dt = 1e-3
+    t = np.arange(0.0, 10.0, dt)
+    m = step_metrics(t, 0.5 * first_order(t, 0.5), 0.0, 1.0, 0.0)
+    assert m["rise_time_s"] == math.inf and m["settling_time_s"] == math.inf and m["overshoot_pct"] == 0.0
+    assert m["steady_state_error"] == pytest.approx(-0.5, rel=1e-6)
+
+
 def test_settling_time_is_the_entry_into_the_band_for_good():
     dt = 1e-3
     t = np.arange(0.0, 10.0, dt)
