@@ -553,6 +553,9 @@ def test_mismatch_runs_the_corners_of_its_fraction(replay):
     assert o.passed and o.metrics["corners"] == 1
     assert seen == [dict(mismatch_corners(p, 0.1))["mass+_inertia-_damping+"]]
     assert seen[0].pendulum_mass == pytest.approx(1.1 * p.pendulum_mass, rel=1e-12)
+    # each corner runs for the documented default of 10 s
+    (traj,) = o.trajectories.values()
+    assert float(traj.t[-1]) == pytest.approx(THRESHOLDS["mismatch"]["duration_s"], abs=0.011)
 
 
 def test_mismatch_runs_each_corner_for_its_duration_at_its_speed(replay):
