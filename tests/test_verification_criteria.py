@@ -140,6 +140,14 @@ def test_ideal_step_rises_and_settles_at_once():
     assert m["steady_state_error"] == 0.0
 
 
+def test_a_step_that_stops_halfway_never_rises():
+    dt = 1e-3
+    t = np.arange(0.0, 10.0, dt)
+    m = step_metrics(t, 0.5 * first_order(t, 0.5), 0.0, 1.0, 0.0)
+    assert m["rise_time_s"] == math.inf and m["settling_time_s"] == math.inf and m["overshoot_pct"] == 0.0
+    assert m["steady_state_error"] == pytest.approx(-0.5, rel=1e-6)
+
+
 def test_settling_time_is_the_entry_into_the_band_for_good():
     dt = 1e-3
     t = np.arange(0.0, 10.0, dt)
@@ -545,6 +553,9 @@ def test_mismatch_runs_the_corners_of_its_fraction(replay):
     assert o.passed and o.metrics["corners"] == 1
     assert seen == [dict(mismatch_corners(p, 0.1))["mass+_inertia-_damping+"]]
     assert seen[0].pendulum_mass == pytest.approx(1.1 * p.pendulum_mass, rel=1e-12)
+    # each corner runs for the documented default of 10 s
+    (traj,) = o.trajectories.values()
+    assert float(traj.t[-1]) == pytest.approx(THRESHOLDS["mismatch"]["duration_s"], abs=0.011)
 
 
 def test_mismatch_runs_each_corner_for_its_duration_at_its_speed(replay):
