@@ -50,13 +50,19 @@ def main() -> None:
     model = sc.build_model(sc.ModelSpec(chart="simulation"))
     results = {"machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
                            "load_average": list(os.getloadavg())}, "linear": {}, "nonlinear": {}}
-    cases = [("condensed", "daqp", args.duration), ("osqp_direct", "osqp", args.duration), ("cvxpy", "osqp", args.duration),
-             ("cvxpy", "clarabel", args.duration), ("cvxpy_rebuild", "osqp", min(args.duration, 1.0))]
-    for route, solver, dur in cases:
+    # (route, solver, simulated seconds, horizon, model_quantum [m/s]): today's condensed route condenses
+    # afresh every step (quantum 0); with a quantum it keeps the condensed matrices per quantised speed
+    cases = [("condensed", "daqp", args.duration, 30, 0.0), ("condensed", "daqp", args.duration, 30, 0.01),
+             ("condensed", "daqp", args.duration, 60, 0.0), ("condensed", "daqp", args.duration, 60, 0.01),
+             ("osqp_direct", "osqp", args.duration, 30, 0.0), ("cvxpy", "osqp", args.duration, 30, 0.0),
+             ("cvxpy", "clarabel", args.duration, 30, 0.0), ("cvxpy_rebuild", "osqp", min(args.duration, 1.0), 30, 0.0)]
+    for route, solver, dur, horizon, quantum in cases:
         tail = cfg.constraint_tail if route == "condensed" else 0  # the design file's constraint tail
-        mpc = sc.LinearMpc(schedule, model, cfg.limits, horizon=30, route=route, solver=solver, constraint_tail=tail)
-        results["linear"][f"{route}/{solver}"] = r = run(mpc, params, model, dur)
-        print(f"linear {route}/{solver}: median {1e3 * r['median_s']:.2f} ms, p95 {1e3 * r['p95_s']:.2f} ms, "
+        mpc = sc.LinearMpc(schedule, model, cfg.limits, horizon=horizon, route=route, solver=solver,
+                           constraint_tail=tail, model_quantum=quantum)
+        name = f"{route}/{solver}" + (f"/h{horizon}" if horizon != 30 else "") + (f"/cached{quantum:g}" if quantum else "")
+        results["linear"][name] = r = run(mpc, params, model, dur)
+        print(f"linear {name}: median {1e3 * r['median_s']:.2f} ms, p95 {1e3 * r['p95_s']:.2f} ms, "
               f"max {1e3 * r['max_s']:.1f} ms, over period {100 * r['share_over_sample_period']:.1f} %, "
               f"fallbacks {r['fallbacks']}", flush=True)
     if not args.skip_nonlinear:
@@ -70,11 +76,24 @@ def main() -> None:
                   f"{r['fallbacks']}", flush=True)
     lin, nl = results["linear"], results["nonlinear"]
     base = lin["cvxpy_rebuild/osqp"]["median_s"]
-    results["ratios"] = {"linear_median_speedup_vs_rebuild": {k: base / v["median_s"] for k, v in lin.items()}}
+    results["ratios"] = {"linear_median_speedup_vs_rebuild": {k: base / v["median_s"] for k, v in lin.items()},
+                         "cached_vs_todays_condensed_h30_median": lin["condensed/daqp"]["median_s"]
+                         / lin["condensed/daqp/cached0.01"]["median_s"],
+                         "cached_vs_todays_condensed_h60_median": lin["condensed/daqp/h60"]["median_s"]
+                         / lin["condensed/daqp/h60/cached0.01"]["median_s"],
+                         "warm_cvxpy_vs_cached_h30_median": lin["cvxpy/osqp"]["median_s"]
+                         / lin["condensed/daqp/cached0.01"]["median_s"],
+                         "direct_osqp_vs_cached_h30_median": lin["osqp_direct/osqp"]["median_s"]
+                         / lin["condensed/daqp/cached0.01"]["median_s"]}
     if nl:
         results["ratios"]["nonlinear_median_speedup_vs_ipopt"] = {k: nl["ipopt"]["median_s"] / v["median_s"]
                                                                    for k, v in nl.items()}
     results["goals"] = {"linear_median_s": 0.002, "linear_p95_s": 0.005, "nonlinear_median_s": 0.020}
+    print("cached condensing against today's condensed route, median: horizon 30 "
+          f"{results['ratios']['cached_vs_todays_condensed_h30_median']:.2f}x, horizon 60 "
+          f"{results['ratios']['cached_vs_todays_condensed_h60_median']:.2f}x; warm cvxpy/direct OSQP against it: "
+          f"{results['ratios']['warm_cvxpy_vs_cached_h30_median']:.1f}x / "
+          f"{results['ratios']['direct_osqp_vs_cached_h30_median']:.1f}x; load average {os.getloadavg()}")
     print("median speed-up against the rebuilt cvxpy problem:",
           ", ".join(f"{k} {v:.0f}x" for k, v in results["ratios"]["linear_median_speedup_vs_rebuild"].items()))
     if nl:

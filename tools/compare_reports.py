@@ -6,7 +6,7 @@ Compares every number (and boolean and null) of the two files; ``--all`` also co
 (which name files and modules, and so differ between checkouts and layouts). Prints every
 differing leaf (dotted path, both values) and exits 1 if there is one. Leaves whose
 key names a wall-clock measurement (``seconds``, ``solve_time``, ``*_s`` statistics of solve
-times, ``wall``) or a run's identity (``key``, ``generated``, ``cached``) are skipped: they differ
+times, ``wall``, the share of steps whose solve outlasted the sample period) or a run's identity (``key``, ``generated``, ``cached``) are skipped: they differ
 between any two runs.
 """
 
@@ -17,7 +17,7 @@ import re
 import sys
 
 SKIP = re.compile(r"(seconds|wall|solve_time|solve_ms|^key$|generated|cached|^(median|p95|p99|max|mean|min)_s$|fingerprint"
-                  r"|build|^version$|spherectl_version)")
+                  r"|build|^version$|spherectl_version|share_over_sample_period)")
 
 
 def leaves(value, path=""):

@@ -1,7 +1,7 @@
 """The ``spherectl report`` command: the whole analysis of one robot design in one page.
 
 ``spherectl report [--preset NAME] [--params FILE.toml] [--set FIELD=VALUE ...] --out DIR
-[--fresh] [--quick] [--lqr-design FILE.toml] [--sweep-speeds START:STOP:N] [--quiet]`` runs the
+[--fresh] [--quick] [--lqr-design FILE.toml] [--sweep-speeds START:STOP:N] [--quiet] [--workers N]`` runs the
 stages of :mod:`spherectl.report` with a progress bar each and writes ``DIR/index.html`` (one
 self-contained page), ``DIR/report.json`` (every figure of the page), ``DIR/figures/`` and
 ``DIR/cache/``. A re-run reuses the finished stages whose inputs are unchanged; ``--fresh``
@@ -16,6 +16,7 @@ import argparse
 from pathlib import Path
 
 from .. import report
+from ..exceptions import ParameterError
 from .common import add_robot_arguments, parse_range, robot_from_arguments
 
 __all__ = ["register", "run"]
@@ -34,6 +35,8 @@ def register(subparsers) -> None:
     p.add_argument("--sweep-speeds", metavar="START:STOP:N", default=None,
                    help="speeds of the eigenvalue sweeps (default 0:10:401)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="stages computed at once, each in a worker process (default: one per core; 1: here, in turn)")
     p.add_argument("--strict", action="store_true",
                    help="exit status 1 when any criterion fails (default: only when a stage fails)")
     p.set_defaults(func=run)
@@ -49,7 +52,10 @@ def run(args: argparse.Namespace) -> int:
         speeds = parse_range(args.sweep_speeds, what="--sweep-speeds")
         changes["sweep_speeds"] = (float(speeds[0]), float(speeds[-1]), int(speeds.size))
     settings = report.ReportSettings.quick(**changes) if args.quick else report.ReportSettings(**changes)
-    result = report.run_report(params, args.out, settings, fresh=args.fresh, progress=not args.quiet)
+    if args.workers is not None and args.workers < 1:
+        raise ParameterError(f"--workers = {args.workers} is not allowed: an integer >= 1")
+    result = report.run_report(params, args.out, settings, fresh=args.fresh, progress=not args.quiet,
+                               workers=args.workers)
     for r in result.records:
         state = ("PASS" if r.passed else "FAIL") if r.status == "completed" else "FAILED"
         origin = "reused" if r.cached else f"{r.seconds:.1f} s"

@@ -45,6 +45,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from .._version import __version__
+from ..backends import default_workers, make_backend
 from ..fileio import atomic_write_bytes, to_jsonable
 from ..model.params import RobotParams
 from . import stages as s
@@ -150,7 +151,7 @@ class Report:
 
 
 def run_report(params: RobotParams, out: str | Path, settings: ReportSettings | None = None, *, fresh: bool = False,
-               progress: bool = True, stages=None) -> Report:
+               progress: bool = True, stages=None, workers: int | None = None) -> Report:
     """Run the report's stages for *params* and write ``report.json`` and ``index.html`` into *out*.
 
     Parameters
@@ -166,6 +167,9 @@ def run_report(params: RobotParams, out: str | Path, settings: ReportSettings | 
         A progress bar per stage (tqdm, on stderr).
     stages : sequence of Stage, optional
         Default :data:`STAGES` (tests substitute one).
+    workers : int, optional
+        Stages computed at once, each in its own worker process (:class:`~spherectl.backends.ProcessPoolBackend`);
+        default one per core; 1 computes them here, one after the other. The results are the same.
 
     Returns
     -------
@@ -185,33 +189,37 @@ def run_report(params: RobotParams, out: str | Path, settings: ReportSettings | 
     (out / "cache").mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     fingerprint = source_fingerprint()
-    records = []
-    for stage in stages:
+    records: list = [None] * len(stages)
+    bars, jobs = {}, []
+    for i, stage in enumerate(stages):
         key = stage_key(stage, params, settings, fingerprint=fingerprint)
-        bar = tqdm(total=1, desc=f"{stage.name:<9s} {stage.title}", unit="step", disable=not progress, leave=True)
+        bar = tqdm(total=1, desc=f"{stage.name:<9s} {stage.title}", unit="stage", disable=not progress, leave=True)
         cached = None if fresh else _load_cached(out / "cache" / f"{stage.name}.json", key)
         if cached is not None:
             bar.set_postfix_str("reused")
             bar.update(1)
             bar.close()
-            records.append(cached)
+            records[i] = cached
             continue
-        t0 = time.perf_counter()
-        try:
-            output = stage.run(params, settings, _Progress(bar))
-            record = StageRecord(stage.name, stage.title, "completed", "", key, time.perf_counter() - t0, False,
-                                 output)
-            bar.set_postfix_str("done" if record.passed else "criteria failed")
-        except Exception as exc:  # a failed stage is reported, and the others still run
-            reason = f"{type(exc).__name__}: {exc}"
-            where = traceback.extract_tb(exc.__traceback__)[-1]
-            record = StageRecord(stage.name, stage.title, "failed",
-                                 f"{reason} (at {Path(where.filename).name}:{where.lineno})", key,
-                                 time.perf_counter() - t0, False, None)
-            bar.set_postfix_str("FAILED")
-        bar.close()
-        _write_json(out / "cache" / f"{stage.name}.json", record.to_dict(images="base64"))
-        records.append(record)
+        bar.set_postfix_str("queued")
+        bars[i] = bar
+        jobs.append(_StageJob(i, stage, params, settings, key))
+    workers = min(default_workers() if workers is None else int(workers), max(len(jobs), 1))
+    # the longest stages first, so that no core idles at the end (longest-processing-time order)
+    jobs.sort(key=lambda j: -_EXPECTED_SECONDS.get(j.stage.name, 1.0))
+    backend = make_backend("processes" if workers > 1 else "inprocess", workers=workers, window=len(jobs) or 1)
+    with backend:
+        for job, record, error in backend.map_unordered(_run_stage_job, jobs):
+            if error is not None:  # the machinery failed (a worker died): the stage failed, the others go on
+                record = StageRecord(job.stage.name, job.stage.title, "failed", f"{type(error).__name__}: {error}",
+                                     job.key, 0.0, False, None)
+            bar = bars[job.index]
+            bar.set_postfix_str("FAILED" if record.status == "failed" else
+                                f"done in {record.seconds:.1f} s" if record.passed else "criteria failed")
+            bar.update(1)
+            bar.close()
+            _write_json(out / "cache" / f"{job.stage.name}.json", record.to_dict(images="base64"))
+            records[job.index] = record
     report = Report(params, settings, records, out, time.perf_counter() - start)
     for r in records:
         for image in (r.output.images if r.output else []):
@@ -222,16 +230,50 @@ def run_report(params: RobotParams, out: str | Path, settings: ReportSettings | 
     return report
 
 
+@dataclass(frozen=True)
+class _StageJob:
+    """One stage to compute, as handed to a worker."""
+
+    index: int
+    stage: Stage
+    params: RobotParams
+    settings: ReportSettings
+    key: str
+
+
+_EXPECTED_SECONDS = {"mpc": 22.0, "lqr": 12.0, "scenarios": 4.0, "checks": 3.0, "sweep": 2.0, "mobility": 1.0,
+                     "model": 0.5}
+"""Rough stage times of the full report [s] (one core, thesis parameters): only their order matters."""
+
+
+def _run_stage_job(job: _StageJob) -> StageRecord:
+    """Compute one stage (in a worker or here): its record, ``failed`` with the exception's text and
+    place if it raised."""
+    stage, t0 = job.stage, time.perf_counter()
+    try:
+        output = stage.run(job.params, job.settings, _Progress(None))
+        return StageRecord(stage.name, stage.title, "completed", "", job.key, time.perf_counter() - t0, False, output)
+    except Exception as exc:  # a failed stage is reported, and the others still run
+        reason = f"{type(exc).__name__}: {exc}"
+        where = traceback.extract_tb(exc.__traceback__)[-1]
+        return StageRecord(stage.name, stage.title, "failed", f"{reason} (at {Path(where.filename).name}:{where.lineno})",
+                           job.key, time.perf_counter() - t0, False, None)
+
+
 class _Progress:
-    """The handle a stage reports its progress through."""
+    """The handle a stage reports its progress through (a stage in a worker process reports nothing:
+    the parent's bar shows each stage as it finishes)."""
 
     def __init__(self, bar):
         self._bar = bar
 
     def total(self, n: int) -> None:
-        self._bar.reset(total=max(int(n), 1))
+        if self._bar is not None:
+            self._bar.reset(total=max(int(n), 1))
 
     def step(self, text: str = "") -> None:
+        if self._bar is None:
+            return
         if text:
             self._bar.set_postfix_str(text)
         self._bar.update(1)

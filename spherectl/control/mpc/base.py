@@ -354,6 +354,14 @@ class LinearMpc(_MpcBase):
     constraint_tail : int
         Route ``condensed`` only: stages in [0, 500] after the horizon on which the tilt, pitch and
         lean limits are also imposed, the LQR alone acting there (:mod:`spherectl.control.mpc.condensed`).
+    model_quantum : float
+        Route ``condensed`` only: [m/s] in [0, 1]. 0 (default) predicts with the model interpolated at
+        the measured speed and condenses the QP afresh every step. ``q > 0`` predicts with the model
+        at the nearest multiple of ``q`` (the schedule's interpolation there) and keeps the condensed
+        matrices of each multiple (:meth:`~spherectl.control.mpc.condensed.CondensedQp.data`), so a
+        step only forms the gradient and the bounds; the model then differs from the measured speed's
+        by at most ``q / 2`` of interpolation (0.01 m/s: 2.4x faster steps at horizon 30,
+        ``benchmarks/bench_mpc.py``). At multiples of ``q`` the QP is the default's.
 
     Attributes
     ----------
@@ -375,7 +383,7 @@ class LinearMpc(_MpcBase):
 
     def __init__(self, schedule: GainSchedule, model: SphereModel, limits: MpcLimits, *, horizon: int = 30,
                  route: str = "condensed", solver: str = "daqp", eps: float = 1e-4, max_iter: int = 4000,
-                 solver_options: dict | None = None, constraint_tail: int = 0):
+                 solver_options: dict | None = None, constraint_tail: int = 0, model_quantum: float = 0.0):
         if route not in ROUTES:
             raise ParameterError(f"route = {route!r} is not one of {', '.join(ROUTES)}{did_you_mean(str(route), ROUTES)}")
         if solver not in SOLVERS:
@@ -388,6 +396,15 @@ class LinearMpc(_MpcBase):
         if constraint_tail and route != "condensed":
             raise ParameterError(f"constraint_tail = {constraint_tail} needs route 'condensed' (route = {route!r})")
         self.constraint_tail = int(constraint_tail)
+        if isinstance(model_quantum, bool) or not isinstance(model_quantum, (int, float)) \
+                or not (math.isfinite(model_quantum) and 0.0 <= model_quantum <= 1.0):
+            raise ParameterError(f"model_quantum = {model_quantum!r} must be a speed in [0, 1] m/s (0: the model at "
+                                 "the measured speed)")
+        if model_quantum and route != "condensed":
+            raise ParameterError(f"model_quantum = {model_quantum} needs route 'condensed' (route = {route!r})")
+        self.model_quantum = float(model_quantum)
+        self._models_by_key: dict = {}
+        self._matrix_cache: dict = {}
         if not (isinstance(eps, (int, float)) and math.isfinite(eps) and eps > 0):
             raise ParameterError(f"eps = {eps!r} must be a finite number > 0")
         if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
@@ -402,15 +419,30 @@ class LinearMpc(_MpcBase):
         """Forget the solver objects (and with them the warm start): rebuilt on the next step."""
         self._direct = self._condensed = None
 
+    def _prediction_model(self, speed):
+        """``(Acl, Bd, K, Lp, w, key)`` the prediction uses at the measured *speed* [m/s]: at that speed
+        itself (``key`` None), or with :attr:`model_quantum` at the nearest multiple of it, computed
+        once per multiple (``key`` the multiple's index, which also names the condensed matrices)."""
+        q = self.model_quantum
+        if q == 0.0:
+            ad, bd, p, hw = self.models.at(speed)
+            k = self.table.gain(speed)
+            return ad - bd @ k, bd, k, sqrt_psd(p), hw * self._wh, None
+        key = int(round(float(speed) / q))
+        model = self._models_by_key.get(key)
+        if model is None:
+            at = key * q
+            ad, bd, p, hw = self.models.at(at)
+            k = self.table.gain(at)
+            model = self._models_by_key[key] = (ad - bd @ k, bd, k, sqrt_psd(p), hw * self._wh, key)
+        return model
+
     def _parameter_values(self, speed, dev, x0, u0, xref, uref, c, u_prev) -> dict:
         """Numeric values of every problem parameter, by name."""
-        ad, bd, p, hw = self.models.at(speed)
-        k = self.table.gain(speed)
-        lp = sqrt_psd(p)
+        acl, bd, k, lp, w, self._model_key = self._prediction_model(speed)
         n = self.horizon
-        w = hw * self._wh
         lim = self.limits.torque
-        val = {"Acl": ad - bd @ k, "Bd": bd, "K": k, "Lp": lp, "terminal_target": lp @ xref[:, n], "x_init": dev,
+        val = {"Acl": acl, "Bd": bd, "K": k, "Lp": lp, "terminal_target": lp @ xref[:, n], "x_init": dev,
                "xref": xref[:, :n], "uref": uref, "c": c, "heading_weight": np.array(w),
                "heading_target": w * xref[STATE_INDEX["heading_error"], :n],
                "u_lo": np.repeat((-lim - u0)[:, None], n, axis=1), "u_hi": np.repeat((lim - u0)[:, None], n, axis=1),
@@ -428,8 +460,10 @@ class LinearMpc(_MpcBase):
         values = self._parameter_values(speed, dev, x0, u0, xref, uref, c, u_prev)
         u_lqr = u0 - values["K"] @ dev  # u[0] = u0 - K x[0] + v[0]
         if self.route == "condensed":
+            values["model_key"] = self._model_key  # names the condensed matrices (None: condense afresh)
             if self._condensed is None:
                 self._condensed = CondensedQp(self, self.solver, iter_limit=self.max_iter, tail=self.constraint_tail)
+                self._condensed.matrix_cache = self._matrix_cache  # kept over resets: a model's matrices stay valid
             return self._condensed.solve(values, u_lqr)
         if self.route == "osqp_direct":
             if self._direct is None:

@@ -101,6 +101,7 @@ class CondensedQp:
         self.g_slack = np.array([m * lin for m in stages for *_, lin, _ in self.soft])
         self.state_slacks = [b for b, (name, *_) in enumerate(self.soft) if name != "lean"]  # the horizon's
         self.lam = None
+        self.matrix_cache: dict = {}
 
     # ------------------------------------------------------------------ condensing
     def _prediction(self, acl, bd, dev, c):
@@ -119,76 +120,125 @@ class CondensedQp:
         return g, x0
 
     def data(self, values):
-        """``(H, g, A, lba, uba)`` of the dense QP for the parameter values of the sparse problem."""
-        mpc = self.mpc
+        """``(H, g, A, lba, uba)`` of the dense QP for the parameter values of the sparse problem.
+
+        With ``values["model_key"]`` (a hashable naming the prediction model ``Acl, Bd, K, Lp`` and the
+        heading weight, e.g. a quantised speed) the matrices that depend on the model alone -- ``G``,
+        the residual rows, ``H`` and the constraint rows -- are computed once per key and kept
+        (:attr:`matrix_cache`); a step then forms only the free response, the gradient and the
+        bounds. Without it every step condenses afresh (the same arithmetic)."""
+        key = values.get("model_key")
+        mats = self.matrix_cache.get(key) if key is not None else None
+        if mats is None:
+            mats = self._matrices(values)
+            if key is not None:
+                if len(self.matrix_cache) >= _CACHE_SIZE:
+                    self.matrix_cache.pop(next(iter(self.matrix_cache)))
+                self.matrix_cache[key] = mats
+        return self._vectors(values, mats)
+
+    def _matrices(self, values):
+        """The parts of the dense QP that depend on the prediction model alone (:meth:`data`)."""
         n, nx, nu = self.n, self.nx, self.nu
+        mpc = self.mpc
         acl, bd, k = values["Acl"], values["Bd"], values["K"]
-        g, x0 = self._prediction(acl, bd, values["x_init"], values["c"])
-        self.last_prediction = (g, x0)
+        g, _ = self._prediction(acl, bd, np.zeros(nx), np.zeros((nx, n)))
         kg = np.einsum("ij,kjl->kil", k, g[:n]).reshape(n * nu, n * nu)
         mu = np.eye(n * nu) - kg
-        u0 = -(x0[:n] @ k.T).reshape(n * nu)
-        # residual rows R V + r
-        xref, uref = values["xref"].T, values["uref"].T  # (n, nx), (n, nu)
         wx, wu = mpc._wx, mpc._wu
         rx = np.einsum("ij,kjl->kil", wx, g[:n]).reshape(n * nx, n * nu)
-        bx = ((x0[:n] - xref) @ wx.T).reshape(n * nx)
         ru = np.einsum("ij,kjl->kil", wu, mu.reshape(n, nu, n * nu)).reshape(n * nu, n * nu)
-        bu = ((u0.reshape(n, nu) - uref) @ wu.T).reshape(n * nu)
         w = float(values["heading_weight"])
         rh = w * g[:n, self.h, :]
-        bh = w * x0[:n, self.h] - values["heading_target"]
         lp = values["Lp"]
         rt = lp @ g[n]
-        bt = lp @ x0[n] - values["terminal_target"]
         r = np.vstack([rx, ru, rh, rt])
-        b = np.concatenate([bx, bu, bh, bt])
         ns = self.ns
         hmat = np.zeros((self.nz, self.nz))
         hmat[ns:, ns:] = 2.0 * (r.T @ r)
         hmat[:ns, :ns] = np.diag(self.h_slack)
-        gvec = np.concatenate([self.g_slack, 2.0 * (r.T @ b)])
-        # constraints: the slacks' simple bounds s >= 0 first, then the rows
-        rows, lo, hi = [], [np.zeros(ns)], [np.full(ns, np.inf)]
         ext = lambda m_: np.hstack([np.zeros((m_.shape[0], ns)), m_])  # noqa: E731
-        rows.append(ext(mu))
-        lo.append(values["u_lo"].T.reshape(n * nu) - u0)
-        hi.append(values["u_hi"].T.reshape(n * nu) - u0)
+        rows = [ext(mu)]
         mu3 = mu.reshape(n, nu, n * nu)
-        u03 = u0.reshape(n, nu)
-        steps = values.get("u_bar_steps")  # rates of a time-varying input linearisation point (NMPC)
         for j in self.rate_rows:
             d = mu3[:, j, :].copy()
             d[1:] -= mu3[:-1, j, :]
+            rows.append(ext(d))
+        gt, _ = self._tail(acl, g[n], np.zeros(nx), np.zeros(nx))
+        ns_h = len(self.soft)
+        for block, (name, idx, *_) in enumerate(self.soft):
+            gs = np.vstack([g[1:, idx, :], gt[:, idx, :]])  # stages 1..n, then the LQR tail
+            m_rows = gs.shape[0]
+            eye = np.zeros((m_rows, ns))
+            eye[:n, block] = 1.0
+            if self.tail:
+                eye[n:, ns_h + block] = 1.0  # the tail's own slack
+            rows.append(np.hstack([-eye, gs]))  # x - s <= hi
+            rows.append(np.hstack([eye, gs]))  # x + s >= lo
+        return {"g": g, "r": r, "hmat": hmat, "a": np.vstack(rows), "acl": acl, "k": k, "lp": lp, "w": w}
+
+    def _vectors(self, values, mats):
+        """``(H, g, A, lba, uba)`` from the model's matrices *mats* (:meth:`_matrices`) and this step's
+        state, references and bounds: the free response ``X0``, the gradient and the bounds."""
+        n, nx, nu = self.n, self.nx, self.nu
+        acl, k, g, r = mats["acl"], mats["k"], mats["g"], mats["r"]
+        c = values["c"]
+        x0 = np.empty((n + 1, nx))
+        x0[0] = values["x_init"]
+        if acl.ndim == 2:
+            for j in range(n):
+                x0[j + 1] = acl @ x0[j] + c[:, j]
+        else:
+            for j in range(n):
+                x0[j + 1] = acl[j] @ x0[j] + c[:, j]
+        self.last_prediction = (g, x0)
+        u0 = -(x0[:n] @ k.T).reshape(n * nu)
+        xref, uref = values["xref"].T, values["uref"].T  # (n, nx), (n, nu)
+        wx, wu = self.mpc._wx, self.mpc._wu
+        bx = ((x0[:n] - xref) @ wx.T).reshape(n * nx)
+        bu = ((u0.reshape(n, nu) - uref) @ wu.T).reshape(n * nu)
+        bh = mats["w"] * x0[:n, self.h] - values["heading_target"]
+        bt = mats["lp"] @ x0[n] - values["terminal_target"]
+        b = np.concatenate([bx, bu, bh, bt])
+        ns = self.ns
+        gvec = np.concatenate([self.g_slack, 2.0 * (r.T @ b)])
+        # constraints: the slacks' simple bounds s >= 0 first, then the rows
+        lo, hi = [np.zeros(ns)], [np.full(ns, np.inf)]
+        lo.append(values["u_lo"].T.reshape(n * nu) - u0)
+        hi.append(values["u_hi"].T.reshape(n * nu) - u0)
+        u03 = u0.reshape(n, nu)
+        steps = values.get("u_bar_steps")  # rates of a time-varying input linearisation point (NMPC)
+        for j in self.rate_rows:
             off = u03[:, j].copy()
             off[1:] -= u03[:-1, j]
             off[0] -= values["u_prev"][j]
             if steps is not None:
                 off += steps[j]
-            rows.append(ext(d))
             lo.append(-self.rate[j] - off)
             hi.append(self.rate[j] - off)
-        gt, x0t = self._tail(acl, g[n], x0[n], values["c"][:, -1])
-        ns_h = len(self.soft)
-        for block, (name, idx, *_) in enumerate(self.soft):
-            gs = np.vstack([g[1:, idx, :], gt[:, idx, :]])  # stages 1..n, then the LQR tail
+        x0t = self._tail_free(acl, x0[n], c[:, -1])
+        for name, idx, *_ in self.soft:
             off = np.concatenate([x0[1:, idx], x0t[:, idx]])
             m_rows = len(off)
-            eye = np.zeros((m_rows, ns))
-            eye[:n, block] = 1.0
-            if self.tail:
-                eye[n:, ns_h + block] = 1.0  # the tail's own slack
             lo_b, hi_b = values[f"{name}_lo"], values[f"{name}_hi"]
             if self.tail:  # the tail keeps the last stage's bound
                 lo_b = np.concatenate([lo_b, np.full(self.tail, lo_b[-1])])
                 hi_b = np.concatenate([hi_b, np.full(self.tail, hi_b[-1])])
-            rows.append(np.hstack([-eye, gs]))  # x - s <= hi
             lo.append(np.full(m_rows, -np.inf))
             hi.append(hi_b - off)
-            rows.append(np.hstack([eye, gs]))  # x + s >= lo
             lo.append(lo_b - off)
             hi.append(np.full(m_rows, np.inf))
-        return hmat, gvec, np.vstack(rows), np.concatenate(lo), np.concatenate(hi)
+        return mats["hmat"], gvec, mats["a"], np.concatenate(lo), np.concatenate(hi)
+
+    def _tail_free(self, acl, x0_n, c_last):
+        """The free response ``X0 (tail, nx)`` along the constraint tail (:meth:`_tail`)."""
+        a = acl if acl.ndim == 2 else acl[-1]
+        xt = np.empty((self.tail, self.nx))
+        xk = x0_n
+        for j in range(self.tail):
+            xk = a @ xk + c_last
+            xt[j] = xk
+        return xt
 
     def _tail(self, acl, g_n, x0_n, c_last):
         """The constraint tail: ``tail`` further stages under the LQR alone (``v = 0``, the last
@@ -236,6 +286,9 @@ class CondensedQp:
             return None, status, iters, seconds
         return u_lqr + z[self.ns:self.ns + self.nu], status, iters, seconds
 
+
+_CACHE_SIZE = 512
+"""Prediction models whose condensed matrices :class:`CondensedQp` keeps (the oldest dropped first)."""
 
 _DAQP_STATUS = {2: "optimal_soft", -1: "infeasible", -2: "cycling", -3: "unbounded", -4: "max_iterations",
                 -5: "nonconvex", -6: "overdetermined_initial_active_set"}
