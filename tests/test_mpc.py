@@ -339,3 +339,52 @@ def test_constraint_tail_does_not_relax_the_horizon(schedule, model):
     assert m["status"] == "completed" and m["hard_limits_honoured"], m["violations"]
     assert 25.0 < m["peak_pendulum_pitch_deg"] < 30.0  # pressed against its limit, not past it
     assert mpc.log.statistics()["fallbacks"] == 0
+
+
+def test_cached_condensing_is_todays_qp_at_the_quantised_speeds(schedule, model):
+    """``model_quantum`` keeps the condensed matrices per quantised speed. At a multiple of the
+    quantum the QP is today's (condensed afresh): same torques to the solver's precision, with the
+    tilt limit and the constraint tail binding; a second step from the cache gives the first's."""
+    lim = MpcLimits(10.0, 10.0, tilt_torque_rate=150.0, tilt_deg=2.0)
+    x0, ref = _state(model, speed=3.0, tilt_deg=1.5), sc.Reference(3.0, math.radians(90.0))
+    today = LinearMpc(schedule, model, lim, horizon=15, constraint_tail=30)
+    cached = LinearMpc(schedule, model, lim, horizon=15, constraint_tail=30, model_quantum=0.01)
+    unlimited = LinearMpc(schedule, model, MpcLimits(10.0, 10.0), horizon=15)
+    u_today, u_cached, u_free = today(0.0, x0, ref), cached(0.0, x0, ref), unlimited(0.0, x0, ref)
+    assert np.max(np.abs(u_free - u_today)) > 0.5  # the limits do bind
+    np.testing.assert_allclose(u_cached, u_today, atol=1e-7)
+    assert list(cached._matrix_cache) == [300]  # 3.00 m/s in steps of 0.01
+    cached.reset()
+    np.testing.assert_array_equal(cached(0.0, x0, ref), u_cached)  # from the cache, after a reset
+    assert len(cached._matrix_cache) == 1
+
+
+def test_cached_condensing_follows_todays_route_in_closed_loop(schedule, model):
+    """On a 1 -> 3 m/s step with the pitch limit binding, the speed changes every step: the cached route
+    predicts with the model at the nearest 0.01 m/s. Its closed loop must follow today's route (the
+    model interpolated at the measured speed) within a small part of the figures, from a few hundred
+    kept models rather than one condensing per step."""
+    from spherectl.control.verification import run_scenario_named
+
+    lim = load_mpc_config("controllers/mpc_cruise.toml").limits
+    out = {}
+    for q in (0.0, 0.01):
+        mpc = LinearMpc(schedule, model, lim, horizon=30, constraint_tail=30, model_quantum=q)
+        o = run_scenario_named("speed_steps", mpc, sc.preset(), steps=(1.0, 3.0), step_time=3.0)
+        (traj,) = o.trajectories.values()
+        out[q] = (o.metrics["step_1_to_3"], traj, mpc)
+    (m0, t0, _), (m1, t1, mpc) = out[0.0], out[0.01]
+    assert np.degrees(np.max(np.abs(t0.signal("pendulum_pitch")))) > 28.0  # the pitch limit binds
+    steps = mpc.log.statistics()["steps"]
+    assert 10 < len(mpc._matrix_cache) < steps / 2  # speeds 1..3 m/s: at most ~200 models for 150 steps each
+    np.testing.assert_allclose(t1.signal("forward_speed"), t0.signal("forward_speed"), atol=5e-3)
+    np.testing.assert_allclose(np.degrees(t1.signal("pendulum_pitch")), np.degrees(t0.signal("pendulum_pitch")), atol=0.2)
+    assert m1["overshoot_pct"] == pytest.approx(m0["overshoot_pct"], abs=0.3)
+    assert mpc.log.statistics()["fallbacks"] == 0
+
+
+def test_model_quantum_errors(schedule, model):
+    with pytest.raises(sc.ParameterError, match=r"model_quantum = -0.1 must be a speed in \[0, 1\] m/s"):
+        LinearMpc(schedule, model, FREE, horizon=5, model_quantum=-0.1)
+    with pytest.raises(sc.ParameterError, match=r"model_quantum = 0.01 needs route 'condensed'"):
+        LinearMpc(schedule, model, FREE, horizon=5, route="cvxpy", solver="osqp", model_quantum=0.01)
