@@ -360,7 +360,7 @@ class LinearMpc(_MpcBase):
         at the nearest multiple of ``q`` (the schedule's interpolation there) and keeps the condensed
         matrices of each multiple (:meth:`~spherectl.control.mpc.condensed.CondensedQp.data`), so a
         step only forms the gradient and the bounds; the model then differs from the measured speed's
-        by at most ``q / 2`` of interpolation (0.01 m/s: 2.4x faster steps at horizon 30,
+        by at most ``q / 2`` of interpolation (0.01 m/s: median step 4.7x faster at horizon 30, one run,
         ``benchmarks/bench_mpc.py``). At multiples of ``q`` the QP is the default's.
 
     Attributes
