@@ -6,8 +6,8 @@ Compares every number (and boolean and null) of the two files; ``--all`` also co
 (which name files and modules, and so differ between checkouts and layouts). Prints every
 differing leaf (dotted path, both values) and exits 1 if there is one. Leaves whose
 key names a wall-clock measurement (``seconds``, ``solve_time``, ``*_s`` statistics of solve
-times, ``wall``, the share of steps whose solve outlasted the sample period) or a run's identity (``key``, ``generated``, ``cached``) are skipped: they differ
-between any two runs.
+times, ``wall``, ``share_over_sample_period``, the solve time over the sample period) or a run's
+identity (``key``, ``generated``, ``cached``) are skipped: they differ between any two runs.
 """
 
 from __future__ import annotations

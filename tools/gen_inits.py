@@ -24,6 +24,9 @@ DOCS = {
                  'step and the linear MPC (base), its limits, step records and prediction model, the sparse routes\n'
                  '(cvxpy, direct OSQP), the condensed DAQP route, the nonlinear MPC, and the design pipeline that\n'
                  'verifies an MPC beside the LQR.'),
+ 'interop': ('python-control and CasADi interoperability: the nonlinear model as a python-control system, the\n'
+             'gain schedule as python-control\'s gain-scheduled state feedback, the CasADi Functions saved for\n'
+             'plain CasADi.'),
  'mobility': ('Beyond flat ground: mobility limits (thesis 2.6), control moment gyroscopes (3.1.4, 3.2) and\n'
               'planar step climbing with and without CMGs.'),
  'studies': ('Batch studies: Monte Carlo and design-space studies of a task over sampled parameters, run on\n'

@@ -2,7 +2,8 @@
 
 ``spherectl report [--preset NAME] [--params FILE.toml] [--set FIELD=VALUE ...] --out DIR
 [--fresh] [--quick] [--lqr-design FILE.toml] [--sweep-speeds START:STOP:N] [--quiet] [--workers N]`` runs the
-stages of :mod:`spherectl.report` with a progress bar each and writes ``DIR/index.html`` (one
+stages of :mod:`spherectl.report` with a progress bar each (in turn, here; ``--workers N`` > 1
+computes the uncached stages at once on N worker processes, opt-in) and writes ``DIR/index.html`` (one
 self-contained page), ``DIR/report.json`` (every figure of the page), ``DIR/figures/`` and
 ``DIR/cache/``. A re-run reuses the finished stages whose inputs are unchanged; ``--fresh``
 recomputes all. Exit status 0 when every stage completed (failed design criteria are results,
@@ -36,7 +37,8 @@ def register(subparsers) -> None:
                    help="speeds of the eigenvalue sweeps (default 0:10:401)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="stages computed at once, each in a worker process (default: one per core; 1: here, in turn)")
+                   help="stages computed at once, each in a worker process (default 1: here, in turn, with each "
+                        "stage's steps shown; N > 1 is opt-in, measured slower under load)")
     p.add_argument("--strict", action="store_true",
                    help="exit status 1 when any criterion fails (default: only when a stage fails)")
     p.set_defaults(func=run)

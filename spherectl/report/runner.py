@@ -42,11 +42,11 @@ import traceback
 from dataclasses import dataclass
 from pathlib import Path
 
-from tqdm import tqdm
-
 from .._version import __version__
-from ..backends import default_workers, make_backend
-from ..fileio import atomic_write_bytes, to_jsonable
+from ..backends import make_backend
+from ..exceptions import ParameterError
+from ..fileio import atomic_write_bytes, atomic_write_json
+from ..progress import progress_bar
 from ..model.params import RobotParams
 from . import stages as s
 from .html import render_html
@@ -164,12 +164,16 @@ def run_report(params: RobotParams, out: str | Path, settings: ReportSettings | 
     fresh : bool
         Recompute every stage, ignoring the cache.
     progress : bool
-        A progress bar per stage (tqdm, on stderr).
+        Progress per stage on stderr: a tqdm bar on a terminal, one line per step otherwise
+        (:func:`spherectl.progress.progress_bar`).
     stages : sequence of Stage, optional
         Default :data:`STAGES` (tests substitute one).
     workers : int, optional
-        Stages computed at once, each in its own worker process (:class:`~spherectl.backends.ProcessPoolBackend`);
-        default one per core; 1 computes them here, one after the other. The results are the same.
+        Uncached stages computed at once, each in its own worker process
+        (:class:`~spherectl.backends.ProcessPoolBackend`, longest first; each stage's progress then shows
+        only when it finishes). Default ``None`` means 1: the stages computed here, one after the
+        other, each with its steps on its progress line. Opt-in: the pool measured 0.84x (slower)
+        on a loaded 2-core machine (``benchmarks/RESULTS.md``). The results are the same.
 
     Returns
     -------
@@ -189,11 +193,17 @@ def run_report(params: RobotParams, out: str | Path, settings: ReportSettings | 
     (out / "cache").mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     fingerprint = source_fingerprint()
+    if workers is None:
+        workers = 1
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ParameterError(f"workers = {workers!r} is not allowed: an integer >= 1 (1, the default: in turn, here)")
     records: list = [None] * len(stages)
     bars, jobs = {}, []
     for i, stage in enumerate(stages):
         key = stage_key(stage, params, settings, fingerprint=fingerprint)
-        bar = tqdm(total=1, desc=f"{stage.name:<9s} {stage.title}", unit="stage", disable=not progress, leave=True)
+        # in turn: a bar per stage that counts the stage's steps; on the pool: one unit, the stage
+        bar = progress_bar(1, desc=f"{stage.name:<9s} {stage.title}", unit="step" if workers == 1 else "stage",
+                           disable=not progress, leave=True)
         cached = None if fresh else _load_cached(out / "cache" / f"{stage.name}.json", key)
         if cached is not None:
             bar.set_postfix_str("reused")
@@ -201,25 +211,35 @@ def run_report(params: RobotParams, out: str | Path, settings: ReportSettings | 
             bar.close()
             records[i] = cached
             continue
+        job = _StageJob(i, stage, params, settings, key)
+        if workers == 1:  # computed here, now, its steps on its bar
+            record = _run_stage_job(job, _Progress(bar))
+            bar.set_postfix_str("FAILED" if record.status == "failed" else
+                                "done" if record.passed else "criteria failed")
+            bar.close()
+            _write_json(out / "cache" / f"{stage.name}.json", record.to_dict(images="base64"))
+            records[i] = record
+            continue
         bar.set_postfix_str("queued")
         bars[i] = bar
-        jobs.append(_StageJob(i, stage, params, settings, key))
-    workers = min(default_workers() if workers is None else int(workers), max(len(jobs), 1))
-    # the longest stages first, so that no core idles at the end (longest-processing-time order)
-    jobs.sort(key=lambda j: -_EXPECTED_SECONDS.get(j.stage.name, 1.0))
-    backend = make_backend("processes" if workers > 1 else "inprocess", workers=workers, window=len(jobs) or 1)
-    with backend:
-        for job, record, error in backend.map_unordered(_run_stage_job, jobs):
-            if error is not None:  # the machinery failed (a worker died): the stage failed, the others go on
-                record = StageRecord(job.stage.name, job.stage.title, "failed", f"{type(error).__name__}: {error}",
-                                     job.key, 0.0, False, None)
-            bar = bars[job.index]
-            bar.set_postfix_str("FAILED" if record.status == "failed" else
-                                f"done in {record.seconds:.1f} s" if record.passed else "criteria failed")
-            bar.update(1)
-            bar.close()
-            _write_json(out / "cache" / f"{job.stage.name}.json", record.to_dict(images="base64"))
-            records[job.index] = record
+        jobs.append(job)
+    if jobs:  # workers > 1: the uncached stages at once on a process pool
+        pool = min(workers, len(jobs))
+        # the longest stages first, so that no core idles at the end (longest-processing-time order)
+        jobs.sort(key=lambda j: -_EXPECTED_SECONDS.get(j.stage.name, 1.0))
+        backend = make_backend("processes" if pool > 1 else "inprocess", workers=pool, window=len(jobs))
+        with backend:
+            for job, record, error in backend.map_unordered(_run_stage_job, jobs):
+                if error is not None:  # the machinery failed (a worker died): the stage failed, the others go on
+                    record = StageRecord(job.stage.name, job.stage.title, "failed",
+                                         f"{type(error).__name__}: {error}", job.key, 0.0, False, None)
+                bar = bars[job.index]
+                bar.set_postfix_str("FAILED" if record.status == "failed" else
+                                    f"done in {record.seconds:.1f} s" if record.passed else "criteria failed")
+                bar.update(1)
+                bar.close()
+                _write_json(out / "cache" / f"{job.stage.name}.json", record.to_dict(images="base64"))
+                records[job.index] = record
     report = Report(params, settings, records, out, time.perf_counter() - start)
     for r in records:
         for image in (r.output.images if r.output else []):
@@ -246,12 +266,12 @@ _EXPECTED_SECONDS = {"mpc": 22.0, "lqr": 12.0, "scenarios": 4.0, "checks": 3.0, 
 """Rough stage times of the full report [s] (one core, thesis parameters): only their order matters."""
 
 
-def _run_stage_job(job: _StageJob) -> StageRecord:
+def _run_stage_job(job: _StageJob, progress: _Progress | None = None) -> StageRecord:
     """Compute one stage (in a worker or here): its record, ``failed`` with the exception's text and
-    place if it raised."""
+    place if it raised. *progress* receives the stage's steps (none in a worker)."""
     stage, t0 = job.stage, time.perf_counter()
     try:
-        output = stage.run(job.params, job.settings, _Progress(None))
+        output = stage.run(job.params, job.settings, _Progress(None) if progress is None else progress)
         return StageRecord(stage.name, stage.title, "completed", "", job.key, time.perf_counter() - t0, False, output)
     except Exception as exc:  # a failed stage is reported, and the others still run
         reason = f"{type(exc).__name__}: {exc}"
@@ -293,7 +313,7 @@ def _load_cached(path: Path, key: str) -> StageRecord | None:
 
 
 def _write_json(path: Path, data: dict) -> Path:
-    return atomic_write_bytes(path, (json.dumps(to_jsonable(data), indent=1, allow_nan=False) + "\n").encode())
+    return atomic_write_json(path, data, indent=1)
 
 
 # ---------------------------------------------------------------------- summary

@@ -15,7 +15,6 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 from scipy.special import ellipk
-from tqdm import tqdm
 
 from .._version import __version__
 from ..figures import figure_or_file, new_figure
@@ -25,6 +24,7 @@ from ..model.integrator import integrate
 from ..model.params import RobotParams
 from ..model.rotations import np_rot_x, np_rot_y, np_rot_z
 from ..model.sphere import ModelSpec, build_model, simulation_model
+from ..progress import progress_iter
 
 __all__ = [
     "CheckResult",
@@ -277,7 +277,7 @@ def run_checks(params: RobotParams, *, progress: bool = True) -> list[CheckResul
     """Run every check (with a progress bar unless *progress* is False)."""
     steps = [pendulum_period, energy_conservation, small_oscillations, errata_effects]
     results = []
-    for step in tqdm(steps, desc="thesis checks", unit="check", disable=not progress):
+    for step in progress_iter(steps, desc="thesis checks", unit="check", disable=not progress):
         results.append(step(params))
     return results
 

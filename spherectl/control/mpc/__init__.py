@@ -8,7 +8,7 @@ import lazy_loader as _lazy
 
 __getattr__, __dir__, __all__ = _lazy.attach(
     __name__,
-    submodules=['base', 'condensed', 'design', 'limits', 'nonlinear', 'plots', 'prediction', 'records', 'sparse'],
+    submodules=['base', 'condensed', 'design', 'limits', 'nonlinear', 'plots', 'prediction', 'problem', 'records', 'sparse'],
     submod_attrs={
         'base': ['ROUTES', 'SOLVERS', 'ROUTE_SOLVERS', 'check_route_solver', 'MPC_ROUTES', 'QP_SOLVERS', 'LinearMpc'],
         'condensed': ['CONDENSED_SOLVERS', 'CondensedQp'],
@@ -17,6 +17,7 @@ __getattr__, __dir__, __all__ = _lazy.attach(
         'nonlinear': ['NLP_SOLVERS', 'NonlinearMpc'],
         'plots': ['plot_limit_comparison', 'plot_solve_times'],
         'prediction': ['PreviewReference', 'previewed', 'ModelTable', 'model_table', 'sqrt_psd'],
+        'problem': ['QP_FORMULATION', 'qp_description', 'check_step', 'design_check_steps'],
         'records': ['StepRecord', 'SolveLog'],
         'sparse': ['SparseQp', 'DirectOsqp'],
     },
