@@ -20,6 +20,7 @@ import spherectl as sc
 from spherectl.simulation import thesis_checks as checks
 from spherectl.cli import main
 from spherectl.report import STAGES, ReportSettings, run_report
+from spherectl.report import runner
 from spherectl.control.verification import run_scenario_named
 
 QUICK = ReportSettings.quick()
@@ -150,6 +151,27 @@ def test_a_failed_stage_is_shown_and_the_others_still_run(tmp_path):
     # a failed stage is never reused: the next run retries it
     again = run_report(sc.preset("thesis"), tmp_path, settings, progress=False, stages=stages)
     assert again.ran == ["sweep"]
+
+
+def test_stages_run_here_in_turn_by_default_and_on_a_pool_only_when_asked(tmp_path, monkeypatch):
+    """workers=2 computes the stages on worker processes; the default (workers=None, i.e. 1) starts no
+    pool at all, and both give the same numbers."""
+    stages = [_BY_NAME[n] for n in ("model", "mobility")]
+    params = sc.preset("thesis")
+    pool = run_report(params, tmp_path / "pool", QUICK, progress=False, stages=stages, workers=2)
+
+    def no_pool(*args, **kwargs):
+        raise AssertionError(f"a backend was started: {args} {kwargs}")
+
+    monkeypatch.setattr(runner, "make_backend", no_pool)
+    serial = run_report(params, tmp_path / "serial", QUICK, progress=False, stages=stages)
+    assert serial.ran == pool.ran == ["model", "mobility"]
+    for name in ("model", "mobility"):
+        a, b = serial.record(name).output, pool.record(name).output
+        assert _flat(a.data) == _flat(b.data) and a.criteria == b.criteria
+    assert serial.record("mobility").output.data["limits"]["max_step"] > 0.0
+    with pytest.raises(sc.ParameterError, match=r"workers = 0 is not allowed"):
+        run_report(params, tmp_path / "bad", QUICK, progress=False, stages=stages, workers=0)
 
 
 def test_report_settings_errors():
