@@ -44,10 +44,16 @@ import numpy as np
 from ...exceptions import ParameterError
 from ..lqr import N_INPUTS, N_STATES, STATE_INDEX
 
-__all__ = ["CONDENSED_SOLVERS", "CondensedQp"]
+__all__ = ["CONDENSED_SOLVERS", "PRIMAL_TOL", "CondensedQp"]
 
 CONDENSED_SOLVERS: tuple[str, ...] = ("daqp",)
 """Dense QP solvers of the ``condensed`` route."""
+
+PRIMAL_TOL = 1e-9
+"""DAQP's primal tolerance, the constraint violation it accepts (in each row's units: N m, rad). Its
+default, 1e-6, left a tilt-limit row violated by 8.8e-7 rad at the optimum it returned, and the
+solution's torque 6e-4 N m from the QP's exact solution (``tilt_limit_turn``, measured); at 1e-9 it
+agrees with an exact active-set solution to 1e-12 N m (the exported C, :mod:`spherectl.export`)."""
 
 
 class CondensedQp:
@@ -71,7 +77,7 @@ class CondensedQp:
             raise ParameterError(f"solver = {solver!r} is not one of {', '.join(CONDENSED_SOLVERS)}")
         self.mpc, self.solver_name = mpc, solver
         self.tail = int(tail)
-        self.settings = {} if iter_limit is None else {"iter_limit": int(iter_limit)}
+        self.settings = {"primal_tol": PRIMAL_TOL, **({} if iter_limit is None else {"iter_limit": int(iter_limit)})}
         n, lim = mpc.horizon, mpc.limits
         self.n, self.nx, self.nu = n, N_STATES, N_INPUTS
         self.h = STATE_INDEX["heading_error"]
