@@ -31,6 +31,8 @@ DOCS = {
               'planar step climbing with and without CMGs.'),
  'studies': ('Batch studies: Monte Carlo and design-space studies of a task over sampled parameters, run on\n'
              'a backend (in-process, process pool, Dask), streamed to disk and resumable.'),
+ 'export': ('Embedded deployment: a design as a C99 library (the scheduled LQR, the condensed linear MPC) from\n'
+            'package templates, its build with the system tools, and the C controller in the loop (ctypes).'),
  'report': ('The main job: every analysis of one robot in stages, cached by a hash of their inputs, written\n'
             'as one self-contained page and a JSON file.'),
  'testing': ('Stability assertions and pytest fixtures that pin a design in a user\'s own test suite.'),

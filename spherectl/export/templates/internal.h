@@ -12,7 +12,9 @@
 #include "@PREFIX@.h"
 
 #define RL(x) ((@PREFIX@_real)(x))
-#ifdef @UPREFIX@_SINGLE_PRECISION
+#if defined(@UPREFIX@_REAL)
+/* an analysis build defines R_SQRT ... R_ISFINITE for its number type before including this */
+#elif defined(@UPREFIX@_SINGLE_PRECISION)
 #define R_SQRT sqrtf
 #define R_SIN sinf
 #define R_COS cosf
@@ -21,6 +23,7 @@
 #define R_ATAN2 atan2f
 #define R_FMOD fmodf
 #define R_FABS fabsf
+#define R_ISFINITE isfinite
 #else
 #define R_SQRT sqrt
 #define R_SIN sin
@@ -30,6 +33,7 @@
 #define R_ATAN2 atan2
 #define R_FMOD fmod
 #define R_FABS fabs
+#define R_ISFINITE isfinite
 #endif
 
 #define @UPREFIX@_PI RL(3.141592653589793)
@@ -176,9 +180,10 @@ static inline void @PREFIX@_design_states(const @PREFIX@_analysis *m, @PREFIX@_r
 static inline int @PREFIX@_finite_measurement(const @PREFIX@_measurement *y)
 {
     int i, ok = 1;
-    for (i = 0; i < 4; ++i) ok = ok && isfinite(y->quat[i]);
-    for (i = 0; i < 3; ++i) ok = ok && isfinite(y->omega[i]);
-    return ok && isfinite(y->drive_angle) && isfinite(y->tilt) && isfinite(y->drive_rate) && isfinite(y->tilt_rate)
+    for (i = 0; i < 4; ++i) ok = ok && R_ISFINITE(y->quat[i]);
+    for (i = 0; i < 3; ++i) ok = ok && R_ISFINITE(y->omega[i]);
+    return ok && R_ISFINITE(y->drive_angle) && R_ISFINITE(y->tilt) && R_ISFINITE(y->drive_rate)
+           && R_ISFINITE(y->tilt_rate)
            && (y->quat[0] != RL(0.0) || y->quat[1] != RL(0.0) || y->quat[2] != RL(0.0) || y->quat[3] != RL(0.0));
 }
 

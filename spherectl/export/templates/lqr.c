@@ -56,8 +56,8 @@ int @PREFIX@_law(const @PREFIX@_real x[10], @PREFIX@_real speed, const @PREFIX@_
     int c, saturated[@UPREFIX@_NU];
     torque[0] = torque[1] = RL(0.0);
     for (c = 0; c < @UPREFIX@_NX; ++c)
-        if (!isfinite(x[c])) return @UPREFIX@_ERROR_INPUT;
-    if (!isfinite(speed) || !isfinite(ref->speed) || !isfinite(ref->yaw_rate)) return @UPREFIX@_ERROR_INPUT;
+        if (!R_ISFINITE(x[c])) return @UPREFIX@_ERROR_INPUT;
+    if (!R_ISFINITE(speed) || !R_ISFINITE(ref->speed) || !R_ISFINITE(ref->yaw_rate)) return @UPREFIX@_ERROR_INPUT;
     if (!reference_ok(ref)) return @UPREFIX@_ERROR_REFERENCE;
     @PREFIX@_trim(ref->speed, ref->yaw_rate, x0, u0);
     for (c = 0; c < @UPREFIX@_NX; ++c) dev[c] = x[c] - x0[c];
@@ -78,8 +78,8 @@ int @PREFIX@_step(@PREFIX@_state *state, @PREFIX@_real t, const @PREFIX@_measure
     int c, saturated[@UPREFIX@_NU], any;
     (void)t;
     torque[0] = torque[1] = RL(0.0);
-    if (!@PREFIX@_finite_measurement(y) || !isfinite(ref->speed) || !isfinite(ref->yaw_rate)
-        || (!ref->hold_heading && !isfinite(ref->heading)))
+    if (!@PREFIX@_finite_measurement(y) || !R_ISFINITE(ref->speed) || !R_ISFINITE(ref->yaw_rate)
+        || (!ref->hold_heading && !R_ISFINITE(ref->heading)))
         return @UPREFIX@_ERROR_INPUT;
     if (!reference_ok(ref)) return @UPREFIX@_ERROR_REFERENCE;
     @PREFIX@_measure(y, &m);

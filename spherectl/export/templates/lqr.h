@@ -53,7 +53,9 @@
 extern "C" {
 #endif
 
-#ifdef @UPREFIX@_SINGLE_PRECISION
+#if defined(@UPREFIX@_REAL)             /* a number type of an analysis build (operation counts) */
+typedef @UPREFIX@_REAL @PREFIX@_real;
+#elif defined(@UPREFIX@_SINGLE_PRECISION)
 typedef float @PREFIX@_real;
 #else
 typedef double @PREFIX@_real;

@@ -40,7 +40,7 @@ size_t @PREFIX@_state_size(void)
 
 static int reference_finite(const @PREFIX@_reference *r)
 {
-    return isfinite(r->speed) && isfinite(r->yaw_rate) && (r->hold_heading || isfinite(r->heading));
+    return R_ISFINITE(r->speed) && R_ISFINITE(r->yaw_rate) && (r->hold_heading || R_ISFINITE(r->heading));
 }
 
 /* the stage references, speeds clipped to the grid (_MpcBase._stage_references) */
@@ -157,7 +157,7 @@ int @PREFIX@_step(@PREFIX@_state *state, @PREFIX@_real t, const @PREFIX@_measure
     if (ok) {
         for (c = 0; c < NU; ++c) {
             u[c] = u_lqr[c] + ws->z[NS + c];
-            ok = ok && isfinite(u[c]);
+            ok = ok && R_ISFINITE(u[c]);
         }
         if (!ok) qp = @UPREFIX@_QP_NOT_FINITE;
     }

@@ -439,7 +439,7 @@ int @PREFIX@_qp_solve(@PREFIX@_workspace *ws, const int *warm_id, const signed c
         if (best < 0) {
             *iterations = iter;
             for (q = 0; q < NZ; ++q)
-                if (!isfinite(ws->z[q])) return @UPREFIX@_QP_NOT_FINITE;
+                if (!R_ISFINITE(ws->z[q])) return @UPREFIX@_QP_NOT_FINITE;
             return @UPREFIX@_QP_SOLVED;
         }
         d = ldp_row(ws, best, side, &ok);
