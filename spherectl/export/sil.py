@@ -5,8 +5,13 @@
 its ``step`` with the simulation-chart state mapped into the header's measurement struct (shell
 quaternion, shell-frame angular velocity, joint angles and rates: what the robot's sensors give),
 so that the nonlinear simulation and every verification scenario run with the C in the loop.
-:class:`ShadowedController` runs a second controller on the same inputs at every step and records
-how far its torques are from the first one's: the comparison of C and Python torques step by step.
+
+Two ways to compare a C controller with its Python original step by step:
+:class:`RecordingController` records every call of a controller in the loop (time, state,
+reference, torques, wall time, and where it was reset) and :func:`replay` feeds the same calls, in
+the same order, to another controller -- which then evolves the same internal state (integrator,
+held heading, last torques, warm start) and must return the same torques; :class:`ShadowedController`
+runs a second controller beside the first in the loop and records how far apart they are.
 """
 
 from __future__ import annotations
@@ -14,6 +19,8 @@ from __future__ import annotations
 import ctypes
 import json
 import math
+import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +31,8 @@ from ..exceptions import ParameterError
 from ..model.sphere import SphereModel
 from ..simulation.controller import Controller
 
-__all__ = ["ExportedController", "ExportedLqr", "ExportedMpc", "ShadowedController", "load_exported"]
+__all__ = ["ExportedController", "ExportedLqr", "ExportedMpc", "ShadowedController", "StepInput", "RecordingController",
+           "replay", "load_exported"]
 
 _MEASURED = ("quat_w", "quat_x", "quat_y", "quat_z", "omega_x", "omega_y", "omega_z", "drive_angle", "tilt",
              "drive_rate", "tilt_rate")
@@ -172,6 +180,7 @@ class ExportedMpc(ExportedController):
         self.infos: list[dict] = []
 
     def reset(self) -> None:
+        """The library's ``reset``; forget the statuses and QP outcomes."""
         super().reset()
         self.infos.clear()
 
@@ -232,6 +241,73 @@ class ShadowedController(Controller):
         self.shadow_torques.append(v.copy())
         self.differences.append(float(np.max(np.abs(u - v))))
         return u
+
+
+@dataclass(frozen=True)
+class StepInput:
+    """One recorded controller call.
+
+    Attributes
+    ----------
+    t : float
+        [s].
+    x : ndarray
+        The simulation-chart state.
+    reference : object
+        What the controller was given (a :class:`~spherectl.control.schedule.Reference`, with a preview
+        or not).
+    torque : ndarray
+        [N m] what it returned.
+    seconds : float
+        Wall time of the call.
+    reset : bool
+        Whether the controller was reset before this call.
+    """
+
+    t: float
+    x: np.ndarray
+    reference: object
+    torque: np.ndarray
+    seconds: float
+    reset: bool
+
+
+class RecordingController(Controller):
+    """*inner* in the loop, every call recorded as a :class:`StepInput` in :attr:`records` (kept across
+    runs; :meth:`clear` forgets them)."""
+
+    def __init__(self, inner: Controller):
+        self.inner, self.sample_time = inner, inner.sample_time
+        self.records: list[StepInput] = []
+        self._reset = True
+
+    def reset(self) -> None:
+        """Reset *inner*; the next record is marked as following a reset."""
+        self.inner.reset()
+        self._reset = True
+
+    def clear(self) -> None:
+        """Forget the records."""
+        self.records.clear()
+
+    def __call__(self, t, x, reference):
+        start = time.perf_counter()
+        u = np.asarray(self.inner(t, x, reference), dtype=float)
+        seconds = time.perf_counter() - start
+        self.records.append(StepInput(float(t), np.array(x, dtype=float), reference, u.copy(), seconds, self._reset))
+        self._reset = False
+        return u
+
+
+def replay(controller: Controller, records) -> np.ndarray:
+    """The torques *controller* returns for the recorded calls *records* (reset where they were),
+    as an array ``(steps, inputs)``."""
+    out = []
+    for r in records:
+        if r.reset:
+            controller.reset()
+        out.append(np.asarray(controller(r.t, r.x, r.reference), dtype=float))
+    return np.array(out)
 
 
 def load_exported(folder: str | Path, model: SphereModel, *, library: str | Path | None = None,

@@ -24,7 +24,9 @@
 #define QP_BIG RL(1e30)                          /* a bound beyond this is none */
 
 #define @UPREFIX@_HEADING_WEIGHT RL(@HEADING_WEIGHT@)   /* sqrt(Q_hh Ts) */
+#ifndef @UPREFIX@_MAX_ITER
 #define @UPREFIX@_MAX_ITER @MAX_ITER@                   /* active-set changes a step (the design's max_iter) */
+#endif
 #ifdef @UPREFIX@_SINGLE_PRECISION
 #define @UPREFIX@_PRIMAL_TOL RL(@PRIMAL_TOL_SINGLE@)
 #define @UPREFIX@_DUAL_TOL RL(@DUAL_TOL_SINGLE@)
