@@ -40,7 +40,8 @@ LinearMpc ModelTable MpcLimits PreviewReference SolveLog StepRecord model_table 
 MPC_KINDS MpcConfig compare_on_limits design_mpc limit_violations load_mpc_config NLP_SOLVERS NonlinearMpc
 """.split()
 
-LAYERS = ("model", "simulation", "stability", "interop", "control", "mobility", "testing", "report", "studies", "cli")
+LAYERS = ("model", "simulation", "stability", "interop", "control", "mobility", "testing", "report", "studies", "export",
+          "cli")
 MAX_LINES = 600
 
 
@@ -150,7 +151,7 @@ def test_the_command_line_help_loads_no_heavy_library():
 def test_python_dash_m_spherectl():
     result = subprocess.run([sys.executable, "-m", "spherectl", "--help"], capture_output=True, text=True)
     assert result.returncode == 0
-    for command in ("check", "params", "model", "sweep", "simulate", "mobility", "batch", "design", "report"):
+    for command in ("check", "params", "model", "sweep", "simulate", "mobility", "batch", "design", "export", "report"):
         assert command in result.stdout
 
 
