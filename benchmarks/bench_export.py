@@ -10,7 +10,10 @@
    records every step's inputs (state as the header's measurement, reference, the MPC's preview).
 3. Replays those inputs through the C library in a small C harness (``benchmarks/export_harness.c``,
    ``clock_gettime`` around each ``step``), ``--repetitions`` times, and checks the C torques against
-   the Python ones. Step time: median, p99 and worst over all scenarios' steps.
+   the Python ones; replays them through the Python controller ``--python-repetitions`` more times.
+   Step time: median, p99 and worst over all scenarios' steps and repetitions, and the same of each
+   step's minimum over its repetitions (the step's own cost, without the preemptions a shared
+   machine adds; the step is deterministic, so its repetitions differ only by those).
 4. Code and data size: ``size`` of the object files, host (gcc) and Cortex-M4F (``arm-none-eabi-gcc
    -O2 -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard``), single and double precision,
    with the caller-owned state (``sizeof(<prefix>_state)``, the RAM of one controller).
@@ -54,8 +57,8 @@ from spherectl.control.mpc.base import PreviewReference
 from spherectl.control.schedule import Reference
 from spherectl.control import verification
 from spherectl.data import builtin_path
-from spherectl.export import (CORTEX_M4F_FLAGS, ExportedLqr, ExportedMpc, ShadowedController, build_library,
-                              export_c, object_sizes)
+from spherectl.export import (CORTEX_M4F_FLAGS, ExportedLqr, ExportedMpc, RecordingController, ShadowedController,
+                              build_library, export_c, object_sizes)
 from spherectl.fileio import atomic_write_bytes, to_jsonable
 from spherectl.model.sphere import simulation_model
 
@@ -79,34 +82,20 @@ M4F_CLOCK_HZ = 168e6
 
 
 # ---------------------------------------------------------------------- recording
-class Recorder(sc.Controller):
-    """The Python controller in the loop, its calls timed and their inputs recorded."""
-
-    def __init__(self, inner, model, horizon: int = 0):
-        self.inner, self.sample_time, self.horizon = inner, inner.sample_time, horizon
-        self.idx = [model.index(n) for n in MEASURED]
-        self.rows, self.times_ns = [], []
-        self._reset_pending = True
-
-    def reset(self):
-        self.inner.reset()
-        self._reset_pending = True
-
-    def __call__(self, t, x, reference):
-        ref = Reference.parse(reference)
-        preview = []
-        if self.horizon and isinstance(ref, PreviewReference) and ref.preview is not None:
-            preview = [ref.at(t + k * self.sample_time) for k in range(1, self.horizon + 1)]
-        start = time.perf_counter_ns()
-        u = np.asarray(self.inner(t, x, reference), dtype=float)
-        self.times_ns.append(time.perf_counter_ns() - start)
-        pv = np.zeros(4 * self.horizon)
-        for k, r in enumerate(preview):
-            pv[4 * k:4 * k + 4] = _ref_values(r)
-        self.rows.append(np.concatenate([[1.0 if self._reset_pending else 0.0, t], np.asarray(x, float)[self.idx],
-                                         _ref_values(ref), [1.0 if preview else 0.0], pv, u]))
-        self._reset_pending = False
-        return u
+def _rows(records, model, horizon: int, sample_time: float) -> np.ndarray:
+    """The harness's input rows of recorded calls (module docstring of export_harness.c)."""
+    idx = [model.index(n) for n in MEASURED]
+    rows = []
+    for r in records:
+        ref = Reference.parse(r.reference)
+        pv = np.zeros(4 * horizon)
+        has_preview = bool(horizon and isinstance(ref, PreviewReference) and ref.preview is not None)
+        if has_preview:
+            for k in range(1, horizon + 1):
+                pv[4 * k - 4:4 * k] = _ref_values(ref.at(r.t + k * sample_time))
+        rows.append(np.concatenate([[1.0 if r.reset else 0.0, r.t], r.x[idx], _ref_values(ref),
+                                    [1.0 if has_preview else 0.0], pv, r.torque]))
+    return np.array(rows)
 
 
 def _ref_values(r: Reference) -> list[float]:
@@ -211,11 +200,14 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=HERE / "results")
     ap.add_argument("--repetitions", type=int, default=20, help="replays of the recorded steps through the C")
+    ap.add_argument("--python-repetitions", type=int, default=2,
+                    help="replays of the recorded steps through the Python controller (timed) after the closed-loop run")
     ap.add_argument("--quick", action="store_true", help="two scenarios per controller, 3 repetitions")
     args = ap.parse_args()
     global SCENARIOS, LIMIT_SCENARIOS
     if args.quick:
         SCENARIOS, LIMIT_SCENARIOS, args.repetitions = ("cruise_lean", "heading_step"), ("tilt_limit_turn",), 3
+        args.python_repetitions = 1
     params = sc.preset()
     model = simulation_model()
     results = {"machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": sys.version.split()[0],
@@ -231,26 +223,44 @@ def main() -> None:
             limits = export.controller.limits if kind == "mpc" else None
             entry = results["controllers"][design] = {"kind": kind}
             # Python in the loop, timed and recorded
-            rec = Recorder(export.controller, model, horizon)
+            rec = RecordingController(export.controller)
             passed_python = _run_scenarios(rec, params, limits)
+            rows = _rows(rec.records, model, horizon, export.controller.sample_time)
             inputs = tmp / f"{design}.inputs"
-            _write_inputs(inputs, rec.rows, horizon)
-            n = len(rec.rows)
-            python_torques = np.asarray(rec.rows)[:, -2:]
-            entry["python"] = _stats(np.asarray(rec.times_ns) * 1e-9)
+            _write_inputs(inputs, rows, horizon)
+            n = len(rows)
+            python_torques = rows[:, -2:]
+            # the Python route timed again on the same calls (replayed), per-step minimum over all timings
+            python_times = [np.array([r.seconds for r in rec.records])]
+            for _ in range(args.python_repetitions):
+                again = RecordingController(export.controller)
+                for r in rec.records:
+                    if r.reset:
+                        again.reset()
+                    again(r.t, r.x, r.reference)
+                python_times.append(np.array([r.seconds for r in again.records]))
+            python_times = np.array(python_times)
+            entry["python"] = _stats(python_times.ravel())
+            entry["python"]["per_step_minimum"] = _stats(python_times.min(axis=0))
             entry["python"]["route"] = "ScheduledLqr" if kind == "lqr" else "LinearMpc condensed (DAQP)"
             # C replay, timed
             lib = build_library(folder, precision="double")
             exe = _harness(folder, prefix, kind, lib, tmp)
             times, torques = _replay(exe, inputs, n, args.repetitions, tmp)
             entry["c"] = _stats(times.ravel() * 1e-9)
+            entry["c"]["per_step_minimum"] = _stats(times.min(axis=0) * 1e-9)  # the step's cost without preemption
             entry["c"]["build"] = "make (gcc -O2), double"
             entry["c"]["max_torque_difference_to_python_nm"] = float(np.max(np.abs(torques - python_torques)))
             entry["median_speedup_c_vs_python"] = entry["python"]["median_s"] / entry["c"]["median_s"]
-            print(f"{design}: C step median {1e6 * entry['c']['median_s']:.2f} us, p99 {1e6 * entry['c']['p99_s']:.2f} us, "
-                  f"worst {1e6 * entry['c']['max_s']:.1f} us | Python median {1e6 * entry['python']['median_s']:.1f} us, "
-                  f"p99 {1e6 * entry['python']['p99_s']:.1f} us, worst {1e6 * entry['python']['max_s']:.1f} us | "
-                  f"speed-up {entry['median_speedup_c_vs_python']:.0f}x | {n} steps x {args.repetitions} | "
+            entry["median_speedup_per_step_minimum"] = (entry["python"]["per_step_minimum"]["median_s"]
+                                                        / entry["c"]["per_step_minimum"]["median_s"])
+            low, plow = entry["c"]["per_step_minimum"], entry["python"]["per_step_minimum"]
+            us = lambda st: (f"median {1e6 * st['median_s']:.2f} us, p99 {1e6 * st['p99_s']:.2f} us, "  # noqa: E731
+                             f"worst {1e6 * st['max_s']:.1f} us")
+            print(f"{design}: {n} steps | C {us(entry['c'])} (per-step minimum of {args.repetitions}: {us(low)}) | "
+                  f"Python {us(entry['python'])} (per-step minimum of {1 + args.python_repetitions}: {us(plow)}) | "
+                  f"median speed-up {entry['median_speedup_c_vs_python']:.0f}x (per-step minima "
+                  f"{entry['median_speedup_per_step_minimum']:.0f}x) | "
                   f"max |u_C - u_Python| {entry['c']['max_torque_difference_to_python_nm']:.2e} N m", flush=True)
             # single precision: replayed, and in the loop
             lib_single = build_library(folder, precision="single", shared=True)
@@ -286,8 +296,8 @@ def main() -> None:
                 entry["size"]["cortex_m4f_flags"] = " ".join(CORTEX_M4F_FLAGS)
             for where, by in entry["size"].items():
                 if isinstance(by, dict):
-                    print(f"  size {where}: " + ", ".join(f"{p} library {v['library_bytes'] / 1024:.1f} KB + state "
-                                                          f"{v['state_bytes'] / 1024:.1f} KB" for p, v in by.items()))
+                    print(f"  size {where}: " + ", ".join(f"{p} library {v['library_bytes']} B + state "
+                                                          f"{v['state_bytes']} B" for p, v in by.items()))
             # operation counts -> the M4F estimate
             if shutil.which("g++") or shutil.which("c++"):
                 exe_count = _harness(folder, prefix, kind, lib, tmp, count=True)
@@ -309,8 +319,9 @@ def main() -> None:
                     "counting_build_max_torque_difference_nm": float(np.max(np.abs(torques_count - torques))),
                     **est}
                 print(f"  Cortex-M4F at 168 MHz (ESTIMATE from operation counts): single median "
-                      f"{1e6 * est['single']['median_s']:.0f} us, worst {1e6 * est['single']['max_s']:.0f} us; double "
-                      f"(soft float) median {1e6 * est['double']['median_s']:.0f} us, worst "
+                      f"{1e6 * est['single']['median_s']:.0f} us, p99 {1e6 * est['single']['p99_s']:.0f} us, worst "
+                      f"{1e6 * est['single']['max_s']:.0f} us; double (soft float) median "
+                      f"{1e6 * est['double']['median_s']:.0f} us, p99 {1e6 * est['double']['p99_s']:.0f} us, worst "
                       f"{1e6 * est['double']['max_s']:.0f} us", flush=True)
     lqr, mpc = results["controllers"]["lqr_cruise"], results["controllers"]["mpc_cruise"]
     m4f = mpc["size"].get("cortex_m4f", {})
@@ -320,7 +331,9 @@ def main() -> None:
         "mpc_median_under_200us": {"goal_s": 200e-6, "median_s": mpc["c"]["median_s"],
                                    "met": mpc["c"]["median_s"] < 200e-6},
         "mpc_5x_faster_than_python_condensed": {"speedup": mpc["median_speedup_c_vs_python"],
-                                                "met": mpc["median_speedup_c_vs_python"] >= 5.0},
+                                                "speedup_per_step_minimum": mpc["median_speedup_per_step_minimum"],
+                                                "met": min(mpc["median_speedup_c_vs_python"],
+                                                           mpc["median_speedup_per_step_minimum"]) >= 5.0},
         "mpc_m4f_object_under_256KB": {p: {"library_bytes": v["library_bytes"], "with_state_bytes": v["total_bytes"],
                                            "met_library": v["library_bytes"] < 256 * 1024,
                                            "met_with_state": v["total_bytes"] < 256 * 1024} for p, v in m4f.items()},

@@ -15,7 +15,7 @@ import spherectl as sc
 from spherectl.control import verification
 from spherectl.data import builtin_path
 from spherectl.exceptions import ParameterError
-from spherectl.export import ExportedLqr, RecordingController, build_library, export_c, replay
+from spherectl.export import ExportedLqr, RecordingController, build_library, export_c, replay, vectors_header
 from spherectl.model.rotations import np_matrix_to_quat, np_rot_x, np_rot_y, np_rot_z
 from spherectl.model.sphere import simulation_model
 
@@ -210,3 +210,53 @@ def test_held_heading_and_refused_references_as_in_python(exported):
     bad[model.index("omega_x")] = math.nan
     with pytest.raises(ParameterError, match="non-finite"):
         c(0.0, bad, sc.Reference(2.0, 0.0))
+
+
+TARGET_CHECK = r"""
+/* what a firmware test on the target runs: replay the recorded vectors, report the worst difference */
+#include <math.h>
+#include <stdio.h>
+#include "lqr_cruise.h"
+#include "lqr_cruise_vectors.h"
+int main(void)
+{
+    static lqr_cruise_state state;
+    double worst = 0.0;
+    int i, k;
+    lqr_cruise_init(&state);
+    for (i = 0; i < LQR_CRUISE_N_VECTORS; ++i) {
+        lqr_cruise_measurement y;
+        lqr_cruise_reference ref;
+        lqr_cruise_real u[2];
+        const double *m = lqr_cruise_vector_measurement[i];
+        if (lqr_cruise_vector_reset[i]) lqr_cruise_reset(&state);
+        for (k = 0; k < 4; ++k) y.quat[k] = m[k];
+        for (k = 0; k < 3; ++k) y.omega[k] = m[4 + k];
+        y.drive_angle = m[7]; y.tilt = m[8]; y.drive_rate = m[9]; y.tilt_rate = m[10];
+        ref.speed = lqr_cruise_vector_reference[i][0]; ref.heading = lqr_cruise_vector_reference[i][1];
+        ref.yaw_rate = lqr_cruise_vector_reference[i][2]; ref.hold_heading = lqr_cruise_vector_hold[i];
+        if (lqr_cruise_step(&state, 0.0, &y, &ref, u) != LQR_CRUISE_OK) return 1;
+        for (k = 0; k < 2; ++k)
+            if (fabs(u[k] - lqr_cruise_vector_torque[i][k]) > worst) worst = fabs(u[k] - lqr_cruise_vector_torque[i][k]);
+    }
+    printf("%d %.3e\n", LQR_CRUISE_N_VECTORS, worst);
+    return 0;
+}
+"""
+
+
+def test_recorded_vectors_check_a_port_as_the_target_would(exported, tmp_path):
+    """The vectors header of a recorded Python run, replayed by a stand-alone C check program (what
+    the guide's target check runs): the largest torque difference it reports is below 1e-9 N m."""
+    result, _ = exported
+    model = simulation_model()
+    python = RecordingController(result.controller)
+    run_named("heading_step", python, sc.preset())
+    (tmp_path / "lqr_cruise_vectors.h").write_text(
+        vectors_header(python.records, prefix="lqr_cruise", model=model, sample_time=0.005, steps=600))
+    (tmp_path / "check.c").write_text(TARGET_CHECK)
+    static = build_library(result.folder)
+    subprocess.run(["cc", "-std=c99", "-Wall", "-Wextra", "-Werror", f"-I{result.folder / 'include'}", f"-I{tmp_path}",
+                    str(tmp_path / "check.c"), str(static), "-lm", "-o", str(tmp_path / "check")], check=True)
+    out = subprocess.run([str(tmp_path / "check")], capture_output=True, text=True, check=True).stdout.split()
+    assert int(out[0]) == 600 and float(out[1]) < 1e-9

@@ -5,6 +5,7 @@ condensed route (DAQP), the warm start, the fallback to the LQR law, refused inp
 from __future__ import annotations
 
 import math
+import subprocess
 
 import numpy as np
 import pytest
@@ -13,7 +14,7 @@ import spherectl as sc
 from spherectl.control.mpc import condensed, load_mpc_config
 from spherectl.data import builtin_path
 from spherectl.exceptions import ParameterError
-from spherectl.export import ExportedMpc, RecordingController, build_library, export_c, replay
+from spherectl.export import ExportedMpc, RecordingController, build_library, export_c, replay, vectors_header
 from spherectl.model.sphere import simulation_model
 
 from .export_helpers import metric_differences, needs_toolchain, run_named
@@ -118,3 +119,61 @@ def test_single_precision_keeps_the_limits_within_a_hundredth_of_the_torque_limi
     assert 1e-6 < np.max(np.abs(torques - np.array([r.torque for r in python.records]))) < 0.1
     passed, metrics, _ = run_named("tilt_limit_turn", c, sc.preset(), CONFIG.limits)
     assert passed and metrics["peak_tilt_deg"] < CONFIG.limits.tilt_deg
+
+
+MPC_TARGET_CHECK = r"""
+#include <math.h>
+#include <stdio.h>
+#include "mpc_cruise.h"
+#include "mpc_cruise_vectors.h"
+static mpc_cruise_state mpc;
+int main(void)
+{
+    double worst = 0.0;
+    int i, k, previews = 0;
+    mpc_cruise_init(&mpc);
+    for (i = 0; i < MPC_CRUISE_N_VECTORS; ++i) {
+        mpc_cruise_measurement y;
+        mpc_cruise_reference ref, preview[MPC_CRUISE_HORIZON];
+        mpc_cruise_real u[2];
+        const double *m = mpc_cruise_vector_measurement[i];
+        if (mpc_cruise_vector_reset[i]) mpc_cruise_reset(&mpc);
+        for (k = 0; k < 4; ++k) y.quat[k] = m[k];
+        for (k = 0; k < 3; ++k) y.omega[k] = m[4 + k];
+        y.drive_angle = m[7]; y.tilt = m[8]; y.drive_rate = m[9]; y.tilt_rate = m[10];
+        ref.speed = mpc_cruise_vector_reference[i][0]; ref.heading = mpc_cruise_vector_reference[i][1];
+        ref.yaw_rate = mpc_cruise_vector_reference[i][2]; ref.hold_heading = mpc_cruise_vector_hold[i];
+        for (k = 0; k < MPC_CRUISE_HORIZON; ++k) {
+            preview[k].speed = mpc_cruise_vector_preview[i][k][0]; preview[k].heading = mpc_cruise_vector_preview[i][k][1];
+            preview[k].yaw_rate = mpc_cruise_vector_preview[i][k][2];
+            preview[k].hold_heading = (int)mpc_cruise_vector_preview[i][k][3];
+        }
+        previews += mpc_cruise_vector_has_preview[i];
+        if (mpc_cruise_step(&mpc, 0.0, &y, &ref, mpc_cruise_vector_has_preview[i] ? preview : NULL, u) != MPC_CRUISE_OK)
+            return 1;
+        for (k = 0; k < 2; ++k)
+            if (fabs(u[k] - mpc_cruise_vector_torque[i][k]) > worst) worst = fabs(u[k] - mpc_cruise_vector_torque[i][k]);
+    }
+    printf("%d %d %.3e\n", MPC_CRUISE_N_VECTORS, previews, worst);
+    return 0;
+}
+"""
+
+
+def test_recorded_vectors_with_previews_check_a_port_as_the_target_would(exported, tmp_path):
+    """The figure-eight's previewed references in a vectors header, replayed by a stand-alone C check
+    program through the MPC's step: every step solved, torques within 1e-6 N m of Python's."""
+    result, _ = exported
+    python = RecordingController(result.controller)
+    model = simulation_model()
+    x0 = sc.InitialCondition(speed=2.0).state(model, sc.preset())
+    turn = lambda t: sc.Reference(2.0, 0.3 * max(0.0, t - 0.5), 0.3 if t > 0.5 else 0.0)  # noqa: E731
+    sc.Simulator(model, sc.preset()).run(x0, 2.0, python, reference=sc.previewed(turn))
+    (tmp_path / "mpc_cruise_vectors.h").write_text(vectors_header(
+        python.records, prefix="mpc_cruise", model=model, sample_time=0.02, horizon=30))
+    (tmp_path / "check.c").write_text(MPC_TARGET_CHECK)
+    static = build_library(result.folder)
+    subprocess.run(["cc", "-std=c99", "-Wall", "-Wextra", "-Werror", f"-I{result.folder / 'include'}", f"-I{tmp_path}",
+                    str(tmp_path / "check.c"), str(static), "-lm", "-o", str(tmp_path / "check")], check=True)
+    out = subprocess.run([str(tmp_path / "check")], capture_output=True, text=True, check=True).stdout.split()
+    assert int(out[0]) == len(python.records) == int(out[1]) and float(out[2]) < 1e-6

@@ -13,6 +13,6 @@ __getattr__, __dir__, __all__ = _lazy.attach(
         'exporter': ['EXPORT_KINDS', 'ExportResult', 'design_kind', 'export_c', 'write_library'],
         'lqr_c': ['schedule_values', 'schedule_data', 'lqr_module'],
         'mpc_c': ['QP_TOLERANCES', 'mpc_values', 'mpc_module'],
-        'sil': ['ExportedController', 'ExportedLqr', 'ExportedMpc', 'ShadowedController', 'StepInput', 'RecordingController', 'replay', 'load_exported'],
+        'sil': ['ExportedController', 'ExportedLqr', 'ExportedMpc', 'ShadowedController', 'StepInput', 'RecordingController', 'replay', 'vectors_header', 'load_exported'],
     },
 )

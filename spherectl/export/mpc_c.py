@@ -62,11 +62,14 @@ __all__ = ["QP_TOLERANCES", "mpc_values", "mpc_module"]
 
 QP_TOLERANCES: dict[str, dict[str, float]] = {
     "double": {"primal": PRIMAL_TOL, "dual": 1e-12, "singular": 1e-10},
-    "single": {"primal": 1e-5, "dual": 1e-7, "singular": 1e-5},
+    "single": {"primal": 1e-6, "dual": 1e-7, "singular": 1e-5},
 }
 """The generated solver's tolerances by precision: ``primal`` the constraint violation accepted (the
 Python route's DAQP setting in double precision), ``dual`` the multiplier below ``-dual`` that counts
-as negative, ``singular`` the pivot of a working-set row (normalised) below which it is dependent."""
+as negative, ``singular`` the pivot of a working-set row (normalised) below which it is dependent.
+In single precision a primal tolerance of 1e-5 let the float build's torque stray 0.040 N m from the
+Python controller's against the tilt stop (``tilt_limit_turn``), 1e-6 0.0006 N m, with no more
+iterations and no fallback (measured)."""
 
 
 def _condensed(mpc: LinearMpc) -> CondensedQp:

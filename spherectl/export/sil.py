@@ -30,9 +30,10 @@ from ..control.schedule import Reference
 from ..exceptions import ParameterError
 from ..model.sphere import SphereModel
 from ..simulation.controller import Controller
+from .ccode import c_array, c_identifier
 
 __all__ = ["ExportedController", "ExportedLqr", "ExportedMpc", "ShadowedController", "StepInput", "RecordingController",
-           "replay", "load_exported"]
+           "replay", "vectors_header", "load_exported"]
 
 _MEASURED = ("quat_w", "quat_x", "quat_y", "quat_z", "omega_x", "omega_y", "omega_z", "drive_angle", "tilt",
              "drive_rate", "tilt_rate")
@@ -308,6 +309,58 @@ def replay(controller: Controller, records) -> np.ndarray:
             controller.reset()
         out.append(np.asarray(controller(r.t, r.x, r.reference), dtype=float))
     return np.array(out)
+
+
+def vectors_header(records, *, prefix: str, model: SphereModel, sample_time: float, horizon: int = 0,
+                 steps: int | None = None) -> str:
+    """A C header of recorded calls and the torques the Python controller gave, to check a port on
+    the target: the firmware replays ``<prefix>_vector_*`` through ``<prefix>_step`` (resetting where
+    ``reset`` says) and compares with ``<prefix>_vector_torque`` (docs/guide/firmware.md).
+
+    Parameters
+    ----------
+    records : list of StepInput
+        From a :class:`RecordingController` run (the first *steps* of them).
+    prefix : str
+        The export's prefix.
+    model : SphereModel
+        The simulation-chart model of the records' states.
+    sample_time : float
+        [s] the controller's (to evaluate a preview at the horizon's stages).
+    horizon : int
+        The MPC's horizon (0: an LQR, no preview arrays).
+    """
+    prefix = c_identifier(prefix)
+    records = list(records)[:steps]
+    idx = [model.index(n) for n in _MEASURED]
+    meas, refs, hold, resets, previews, has_preview, torques = [], [], [], [], [], [], []
+    for r in records:
+        ref = Reference.parse(r.reference)
+        meas.append(np.asarray(r.x, dtype=float)[idx])
+        refs.append([ref.speed, 0.0 if ref.heading is None else ref.heading, ref.yaw_rate])
+        hold.append(int(ref.heading is None))
+        resets.append(int(r.reset))
+        torques.append(np.asarray(r.torque, dtype=float))
+        if horizon:
+            stages = ([ref.at(r.t + k * sample_time) for k in range(1, horizon + 1)]
+                      if isinstance(ref, PreviewReference) and ref.preview is not None else [])
+            has_preview.append(int(bool(stages)))
+            previews.append([[s.speed, 0.0 if s.heading is None else s.heading, s.yaw_rate, int(s.heading is None)]
+                             for s in stages] or [[0.0, 0.0, 0.0, 1]] * horizon)
+    n = len(records)
+    ints = lambda name, vals: f"static const int {name}[{len(vals)}] = {{{', '.join(map(str, vals))}}};\n"  # noqa: E731
+    parts = [f"/* {prefix}_vectors.h -- {n} recorded steps of the Python controller (spherectl.export.vectors_header):\n"
+             f" * measurement (quat w x y z, omega x y z, drive angle, tilt, drive rate, tilt rate), reference (speed,\n"
+             f" * heading, yaw rate; hold_heading), reset before the step, the torques [N m] Python returned. */\n",
+             f"#define {prefix.upper()}_N_VECTORS {n}\n", ints(f"{prefix}_vector_reset", resets),
+             ints(f"{prefix}_vector_hold", hold),
+             "static " + c_array("double", f"{prefix}_vector_measurement", meas),
+             "static " + c_array("double", f"{prefix}_vector_reference", refs),
+             "static " + c_array("double", f"{prefix}_vector_torque", torques)]
+    if horizon:
+        parts += [ints(f"{prefix}_vector_has_preview", has_preview),
+                  "static " + c_array("double", f"{prefix}_vector_preview", previews)]
+    return "".join(parts)
 
 
 def load_exported(folder: str | Path, model: SphereModel, *, library: str | Path | None = None,
