@@ -52,14 +52,13 @@ from pathlib import Path
 import numpy as np
 
 import spherectl as sc
+from spherectl.control import Reference, verification
+from spherectl.control.mpc import PreviewReference
 from spherectl.control.mpc import design as mpc_design
-from spherectl.control.mpc.base import PreviewReference
-from spherectl.control.schedule import Reference
-from spherectl.control import verification
 from spherectl.data import builtin_path
 from spherectl.export import (CORTEX_M4F_FLAGS, ExportedLqr, ExportedMpc, RecordingController, ShadowedController,
                               build_library, export_c, object_sizes)
-from spherectl.fileio import atomic_write_bytes, to_jsonable
+from spherectl.fileio import atomic_write_json, to_jsonable
 from spherectl.model.sphere import simulation_model
 
 HERE = Path(__file__).resolve().parent
@@ -339,7 +338,7 @@ def main() -> None:
                                            "met_with_state": v["total_bytes"] < 256 * 1024} for p, v in m4f.items()},
     }
     results["machine"]["load_average_end"] = list(os.getloadavg())
-    path = atomic_write_bytes(args.out / "export.json", json.dumps(to_jsonable(results), indent=1).encode())
+    path = atomic_write_json(args.out / "export.json", results, indent=1)
     print("goals:", json.dumps(to_jsonable(results["goals"])))
     print(f"wrote {path}")
 

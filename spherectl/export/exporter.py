@@ -26,10 +26,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .._version import __version__
-from ..control.mpc.design import design_mpc, load_mpc_config
-from ..control.schedule import ScheduledLqr, design_schedule, load_lqr_config
+from ..control import ScheduledLqr, design_schedule, load_lqr_config
+from ..control.mpc import design_mpc, load_mpc_config
 from ..exceptions import ParameterError
-from ..fileio import atomic_write_bytes, atomic_write_text, read_toml, to_jsonable
+from ..fileio import atomic_write_json, atomic_write_text, read_toml
 from ..model.params import RobotParams
 from ..model.sphere import simulation_model
 from ..simulation.controller import Controller
@@ -111,7 +111,7 @@ def write_library(folder: str | Path, modules: list[CModule], *, prefix: str, ma
     files.append(atomic_write_text(folder / "README.md", render_template(f"README_{manifest['kind']}.md", values)))
     manifest = {**manifest, "modules": [m.name for m in modules], "sources": sources,
                 "headers": [f"include/{n}" for m in modules for n in m.headers]}
-    files.append(atomic_write_bytes(folder / "export.json", json.dumps(to_jsonable(manifest), indent=1).encode()))
+    files.append(atomic_write_json(folder / "export.json", manifest, indent=1))
     return files
 
 
@@ -166,7 +166,7 @@ def export_c(design_file: str | Path, params: RobotParams, out: str | Path, *, p
         design = {"format": "spherectl.mpc_design", "format_version": 1, "config": config.to_dict(),
                   "controller": type(controller).__name__, "sample_time": controller.sample_time,
                   "params": params.to_dict(), "lqr_schedule": schedule.to_dict()}
-        design_json = atomic_write_bytes(out / "design.json", json.dumps(to_jsonable(design), indent=1).encode())
+        design_json = atomic_write_json(out / "design.json", design, indent=1)
         extra = {"horizon": controller.horizon, "constraint_tail": controller.constraint_tail,
                  "max_iter": controller.max_iter}
     manifest = {"format": "spherectl.c_export", "format_version": 1, "kind": kind, "prefix": prefix,

@@ -17,8 +17,7 @@ import math
 import numpy as np
 
 from .._version import __version__
-from ..control.lqr import DESIGN_STATES, N_INPUTS, N_STATES
-from ..control.schedule import ScheduleTable
+from ..control import DESIGN_STATES, N_INPUTS, N_STATES, ScheduleTable
 from ..exceptions import ParameterError
 from .ccode import CModule, c_array, c_identifier, c_number, render_template
 

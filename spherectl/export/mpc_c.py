@@ -51,9 +51,8 @@ import math
 import numpy as np
 
 from .._version import __version__
-from ..control.lqr import N_INPUTS, N_STATES, STATE_INDEX
-from ..control.mpc.base import LinearMpc
-from ..control.mpc.condensed import PRIMAL_TOL, CondensedQp
+from ..control import N_INPUTS, N_STATES, STATE_INDEX
+from ..control.mpc import PRIMAL_TOL, CondensedQp, LinearMpc
 from ..exceptions import ParameterError
 from .ccode import CModule, c_array, c_number, render_template
 from .lqr_c import schedule_data, schedule_values

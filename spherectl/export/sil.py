@@ -25,8 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..control.mpc.base import PreviewReference
-from ..control.schedule import Reference
+from ..control import Reference
+from ..control.mpc import PreviewReference
 from ..exceptions import ParameterError
 from ..model.sphere import SphereModel
 from ..simulation.controller import Controller
