@@ -176,18 +176,32 @@ def test_a_first_step_through_the_header_measures_as_design_json_defines_the_sta
     assert np.max(np.abs(torques - np.array(expected))) < 1e-9
 
 
+@pytest.fixture(scope="module")
+def recorded(exported):
+    """``recorded(name)``: the Python LQR's recorded run of a scenario ``(passed, metrics, records)``, once."""
+    result, _ = exported
+    runs = {}
+
+    def get(name):
+        if name not in runs:
+            python = RecordingController(result.controller)
+            passed, metrics, _ = run_named(name, python, sc.preset())
+            runs[name] = (passed, metrics, python.records)
+        return runs[name]
+    return get
+
+
 @pytest.mark.parametrize("name", verification.SCENARIOS)
-def test_every_verification_scenario_with_the_c_lqr_in_the_loop(exported, name):
+def test_every_verification_scenario_with_the_c_lqr_in_the_loop(exported, recorded, name):
     """The Python LQR in the loop, every call recorded and replayed through the C: torques equal to
     1e-9 N m at every step; the C LQR in the loop: the scenario's figures equal the Python run's."""
     result, lib = exported
     params = sc.preset()
-    python = RecordingController(result.controller)
-    passed_py, metrics_py, _ = run_named(name, python, params)
+    passed_py, metrics_py, records = recorded(name)
     c = ExportedLqr(lib, result.prefix, simulation_model(), result.manifest["sample_time"])
-    torques = replay(c, python.records)
-    expected = np.array([r.torque for r in python.records])
-    assert len(python.records) > 200
+    torques = replay(c, records)
+    expected = np.array([r.torque for r in records])
+    assert len(records) > 200
     assert np.max(np.abs(torques - expected)) < 1e-9
     passed_c, metrics_c, _ = run_named(name, c, params)
     assert passed_c == passed_py
@@ -245,15 +259,13 @@ int main(void)
 """
 
 
-def test_recorded_vectors_check_a_port_as_the_target_would(exported, tmp_path):
+def test_recorded_vectors_check_a_port_as_the_target_would(exported, recorded, tmp_path):
     """The vectors header of a recorded Python run, replayed by a stand-alone C check program (what
     the guide's target check runs): the largest torque difference it reports is below 1e-9 N m."""
     result, _ = exported
     model = simulation_model()
-    python = RecordingController(result.controller)
-    run_named("heading_step", python, sc.preset())
     (tmp_path / "lqr_cruise_vectors.h").write_text(
-        vectors_header(python.records, prefix="lqr_cruise", model=model, sample_time=0.005, steps=600))
+        vectors_header(recorded("heading_step")[2], prefix="lqr_cruise", model=model, sample_time=0.005, steps=600))
     (tmp_path / "check.c").write_text(TARGET_CHECK)
     static = build_library(result.folder)
     subprocess.run(["cc", "-std=c99", "-Wall", "-Wextra", "-Werror", f"-I{result.folder / 'include'}", f"-I{tmp_path}",

@@ -32,26 +32,39 @@ def exported(tmp_path_factory):
     return result, build_library(folder, shared=True)
 
 
+@pytest.fixture(scope="module")
+def recorded(exported):
+    """``recorded(name)``: the Python MPC's recorded run of a scenario ``(passed, metrics, records)``, once."""
+    result, _ = exported
+    runs = {}
+
+    def get(name):
+        if name not in runs:
+            python = RecordingController(result.controller)
+            passed, metrics, _ = run_named(name, python, sc.preset(), CONFIG.limits)
+            runs[name] = (passed, metrics, python.records, len(result.controller.log.fallbacks))
+        return runs[name]
+    return get
+
+
 def _c(result, lib, **kw):
     return ExportedMpc(lib, result.prefix, simulation_model(), result.manifest["sample_time"],
                        horizon=result.manifest["horizon"], **kw)
 
 
 @pytest.mark.parametrize("name", SCENARIOS)
-def test_every_scenario_with_the_c_mpc_in_the_loop(exported, name):
+def test_every_scenario_with_the_c_mpc_in_the_loop(exported, recorded, name):
     """The Python MPC in the loop, every call recorded and replayed through the C: torques equal to
     1e-6 N m at every step, no fallback in either; the C MPC in the loop: the scenario's figures (peak
     tilt and pitch, tracking, limit violations...) equal the Python run's."""
     result, lib = exported
     params = sc.preset()
-    mpc = result.controller
-    python = RecordingController(mpc)
-    passed_py, metrics_py, _ = run_named(name, python, params, CONFIG.limits)
-    assert not mpc.log.fallbacks
+    passed_py, metrics_py, records, fallbacks = recorded(name)
+    assert fallbacks == 0
     c = _c(result, lib)
-    torques = replay(c, python.records)
-    expected = np.array([r.torque for r in python.records])
-    assert len(python.records) > 200
+    torques = replay(c, records)
+    expected = np.array([r.torque for r in records])
+    assert len(records) > 200
     assert np.max(np.abs(torques - expected)) < 1e-6
     assert not any(i["fallback"] for i in c.infos)
     passed_c, metrics_c, _ = run_named(name, c, params, CONFIG.limits)
@@ -59,14 +72,12 @@ def test_every_scenario_with_the_c_mpc_in_the_loop(exported, name):
     assert not metric_differences(metrics_c, metrics_py)
 
 
-def test_warm_start_reuses_the_last_working_set(exported):
+def test_warm_start_reuses_the_last_working_set(exported, recorded):
     """Against the tilt stop, steps with three or more active constraints finish in one iteration:
     only a warm working set does that (a cold start needs an iteration per constraint it activates)."""
     result, lib = exported
-    python = RecordingController(result.controller)
-    run_named("tilt_limit_turn", python, sc.preset(), CONFIG.limits)
     c = _c(result, lib)
-    replay(c, python.records)
+    replay(c, recorded("tilt_limit_turn")[2])
     active = np.array([i["active"] for i in c.infos])
     iterations = np.array([i["iterations"] for i in c.infos])
     assert np.sum((active >= 3) & (iterations == 1)) > 50
@@ -107,16 +118,15 @@ def test_refused_inputs_as_in_python(exported):
         c(0.0, bad, sc.Reference(2.0, 0.0))
 
 
-def test_single_precision_keeps_the_limits_within_a_hundredth_of_the_torque_limit(exported):
+def test_single_precision_keeps_the_limits_within_a_hundredth_of_the_torque_limit(exported, recorded):
     """The float build in the loop where the tilt limit binds: the scenario still passes, its torques
     within 0.1 N m (1 % of the 10 N m limit) of the Python controller's at every step."""
     result, _ = exported
     lib = build_library(result.folder, shared=True, precision="single")
     c = _c(result, lib, precision="single")
-    python = RecordingController(result.controller)
-    run_named("tilt_limit_turn", python, sc.preset(), CONFIG.limits)
-    torques = replay(c, python.records)
-    assert 1e-6 < np.max(np.abs(torques - np.array([r.torque for r in python.records]))) < 0.1
+    records = recorded("tilt_limit_turn")[2]
+    torques = replay(c, records)
+    assert 1e-6 < np.max(np.abs(torques - np.array([r.torque for r in records]))) < 0.1
     passed, metrics, _ = run_named("tilt_limit_turn", c, sc.preset(), CONFIG.limits)
     assert passed and metrics["peak_tilt_deg"] < CONFIG.limits.tilt_deg
 
