@@ -194,6 +194,56 @@ def _host_objects(folder: Path, prefix: str, precision: str, tmp: Path) -> list:
     return objs + [obj]
 
 
+# ---------------------------------------------------------------------- the two candidate solvers
+def _solver_comparison(params, qrqp_iterations: int = 50) -> dict:
+    """The condensed QPs of ``tilt_limit_turn`` (mpc_cruise) given to DAQP through its Python binding
+    (its own setup and solve timers) and one of them to CasADi's qrqp (the solver CasADi generates code
+    for), capped at *qrqp_iterations*: the numbers behind the choice in spherectl/export/mpc_c.py."""
+    import casadi as ca  # only this comparison needs them
+    import daqp
+
+    from spherectl.control.mpc import CondensedQp, load_mpc_config
+
+    cfg = load_mpc_config(builtin_path("controllers", "mpc_cruise"))
+    _, mpc = sc.design_mpc(params, cfg)
+    qps = []
+    original = CondensedQp.solve_qp
+
+    def keep(self, values):
+        qps.append(self.data(values))
+        return original(self, values)
+    CondensedQp.solve_qp = keep
+    try:
+        mpc_design._run_one(mpc, params, "tilt_limit_turn", cfg.limits)
+    finally:
+        CondensedQp.solve_qp = original
+    setup, solve, iterations = [], [], []
+    for h, g, a, lo, hi in qps:
+        lo, hi = np.maximum(lo, -1e30), np.minimum(hi, 1e30)
+        _, _, flag, info = daqp.solve(h, g, a, hi, lo, np.zeros(len(hi), dtype=np.int32), primal_tol=1e-9)
+        setup.append(info["setup_time"])
+        solve.append(info["solve_time"])
+        iterations.append(info["iterations"])
+    hardest = int(np.argmax(iterations))  # the QP with the most active-set changes
+    h, g, a, lo, hi = qps[hardest]
+    ns = len(lo) - a.shape[0]  # the slacks' simple bounds come first
+    solver = ca.conic("qp", "qrqp", {"h": ca.Sparsity.dense(*h.shape), "a": ca.Sparsity.dense(*a.shape)},
+                      {"max_iter": qrqp_iterations, "print_iter": False, "print_header": False, "print_info": False,
+                       "error_on_fail": False})
+    lbx = np.concatenate([lo[:ns], np.full(h.shape[0] - ns, -np.inf)])
+    ubx = np.concatenate([hi[:ns], np.full(h.shape[0] - ns, np.inf)])
+    start = time.perf_counter()
+    solver(h=h, g=g, a=a, lba=lo[ns:], uba=hi[ns:], lbx=lbx, ubx=ubx)
+    seconds = time.perf_counter() - start
+    stats = solver.stats()
+    return {"qps": len(qps), "variables": int(h.shape[0]), "constraints": int(len(lo)),
+            "daqp_cold_primal_tol_1e-9": {"setup_median_s": float(np.median(setup)), "solve_median_s": float(np.median(solve)),
+                                          "median_iterations": float(np.median(iterations))},
+            "qrqp_hardest_qp": {"qp": hardest, "iterations": int(stats.get("iter_count", qrqp_iterations)), "success": bool(stats["success"]),
+                              "seconds": seconds, "seconds_per_iteration": seconds / max(1, int(stats.get("iter_count", 1))),
+                              "iteration_cap": qrqp_iterations}}
+
+
 # ---------------------------------------------------------------------- main
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -202,6 +252,7 @@ def main() -> None:
     ap.add_argument("--python-repetitions", type=int, default=2,
                     help="replays of the recorded steps through the Python controller (timed) after the closed-loop run")
     ap.add_argument("--quick", action="store_true", help="two scenarios per controller, 3 repetitions")
+    ap.add_argument("--solvers", action="store_true", help="also time DAQP's setup and CasADi's qrqp on the MPC's QPs")
     args = ap.parse_args()
     global SCENARIOS, LIMIT_SCENARIOS
     if args.quick:
@@ -288,7 +339,8 @@ def main() -> None:
                   f"{sum(passed_single.values())}/{len(passed_single)} (Python {sum(passed_python.values())}/"
                   f"{len(passed_python)})", flush=True)
             # sizes
-            entry["size"] = {"host": {p: _sizes(_host_objects(folder, prefix, p, tmp), "size") for p in ("double", "single")}}
+            entry["size"] = {"host": {p: _sizes(_host_objects(folder, prefix, p, tmp), "size")
+                                      for p in ("double", "single")}}
             if shutil.which("arm-none-eabi-gcc"):
                 entry["size"]["cortex_m4f"] = {p: _sizes(_m4f_objects(folder, prefix, p, tmp), "arm-none-eabi-size")
                                               for p in ("double", "single")}
@@ -322,6 +374,13 @@ def main() -> None:
                       f"{1e6 * est['single']['max_s']:.0f} us; double (soft float) median "
                       f"{1e6 * est['double']['median_s']:.0f} us, p99 {1e6 * est['double']['p99_s']:.0f} us, worst "
                       f"{1e6 * est['double']['max_s']:.0f} us", flush=True)
+    if args.solvers:
+        results["solver_comparison"] = cmp_ = _solver_comparison(params)
+        d, q = cmp_["daqp_cold_primal_tol_1e-9"], cmp_["qrqp_hardest_qp"]
+        print(f"candidate solvers on {cmp_['qps']} QPs ({cmp_['variables']} variables, {cmp_['constraints']} constraints): "
+              f"DAQP setup median {1e6 * d['setup_median_s']:.0f} us, solve {1e6 * d['solve_median_s']:.0f} us (cold, "
+              f"{d['median_iterations']:.0f} iterations); qrqp {q['iterations']} iterations in {q['seconds']:.2f} s "
+              f"({1e3 * q['seconds_per_iteration']:.1f} ms an iteration), converged: {q['success']}", flush=True)
     lqr, mpc = results["controllers"]["lqr_cruise"], results["controllers"]["mpc_cruise"]
     m4f = mpc["size"].get("cortex_m4f", {})
     results["goals"] = {

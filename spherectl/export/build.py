@@ -9,6 +9,7 @@ program, or says which is missing and how to get it.
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
@@ -31,7 +32,8 @@ def find_tool(names, *, what: str, hint: str = "") -> str:
     for name in names:
         if name and shutil.which(name):
             return shutil.which(name)
-    raise CompilerNotFoundError(f"no {what} found (tried {', '.join(n for n in names if n)})" + (f": {hint}" if hint else ""))
+    tried = ", ".join(n for n in names if n)
+    raise CompilerNotFoundError(f"no {what} found (tried {tried})" + (f": {hint}" if hint else ""))
 
 
 def build_library(folder: str | Path, *, precision: str = "double", shared: bool = False, cc: str | None = None,
@@ -77,10 +79,10 @@ def build_library(folder: str | Path, *, precision: str = "double", shared: bool
 
 
 def _prefix(folder: Path) -> str:
-    for line in (folder / "Makefile").read_text().splitlines():
-        if line.startswith("all: $(BUILD)/lib"):
-            return line.split("/lib", 1)[1].rsplit(".a", 1)[0]
-    raise ParameterError(f"{folder} has no Makefile written by spherectl export c")  # pragma: no cover
+    try:
+        return json.loads((folder / "export.json").read_text())["prefix"]
+    except FileNotFoundError:
+        raise ParameterError(f"{str(folder)!r} is not an export folder: no export.json (spherectl export c)") from None
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,7 @@ million multiply-adds at horizon 30) instead of the dense products.
 
 * *CasADi's code generation of ``qrqp``* (or ``sqpmethod`` over it): qrqp factorises the sparse KKT
   system of all 486 rows with a sparse QR every iteration; on this dense problem an iteration took
-  about 50 ms and it had not converged after 1000 iterations (50 s for one QP, CasADi 3.6's qrqp
+  about 50 ms and it had not converged after 1000 iterations (50 s for one QP, CasADi 3.8.2's qrqp
   on this machine). Rejected.
 * *Linking the DAQP C library* (MIT, fetchable from the ``daqp`` sdist on PyPI): its solve is fast
   (67 us, 14 iterations cold), but its setup turns the QP into a least-distance problem by forming

@@ -1,4 +1,4 @@
-"""Software in the loop: an exported C controller behind spherectl's :class:`~spherectl.simulation.controller.Controller` interface.
+"""Software in the loop: an exported C controller behind spherectl's ``Controller`` interface, and recorded replays.
 
 :class:`ExportedLqr` and :class:`ExportedMpc` load the shared library of an export
 (:func:`~spherectl.export.build.build_library` with ``shared=True``) through :mod:`ctypes` and call

@@ -445,8 +445,8 @@ int @PREFIX@_qp_solve(@PREFIX@_workspace *ws, const int *warm_id, const signed c
         d = ldp_row(ws, best, side, &ok);
         if (!ok) { *iterations = iter; return @UPREFIX@_QP_INFEASIBLE; }  /* a violated zero row */
         piv = factor_row(ws);
-        while (!(piv > @UPREFIX@_SING_TOL)) {
-            /* dependent on the working set: step in the dual along the singular direction
+        while (!(piv > @UPREFIX@_SING_TOL) || ws->nw >= NZ) {
+            /* dependent on the working set (a full one always is): step in the dual along the singular direction
              * alpha = S^-1 Mw m until a multiplier reaches zero, and remove that constraint */
             int n = ws->nw;
             kb = -1;
