@@ -4,7 +4,8 @@ The package is layered; each layer imports only from the ones below it (enforced
 ``tests/test_architecture.py``)::
 
     cli                     the ``spherectl`` command, one module per subcommand
-    report | studies        the main job (staged, cached page) | batch studies (Monte Carlo, design space)
+    report | studies | export   the main job (staged, cached page) | batch studies (Monte Carlo, design
+                            space) | a design as a C99 library for the robot's microcontroller
     testing                 pytest assertions and fixtures that pin a design
     control | mobility      LQR, gain schedule, MPC, verification | mobility limits, CMGs, step climbs
     interop                 the model and the gain schedule as python-control systems
@@ -22,8 +23,8 @@ import lazy_loader as _lazy
 
 from ._version import __version__  # noqa: F401  (the package face)
 
-_SUBPACKAGES = ["cli", "control", "interop", "mobility", "model", "report", "simulation", "stability", "studies",
-                "testing", "exceptions", "fileio", "figures", "progress"]
+_SUBPACKAGES = ["cli", "control", "export", "interop", "mobility", "model", "report", "simulation", "stability",
+                "studies", "testing", "exceptions", "fileio", "figures", "progress"]
 
 _EXPORTS = {
     'model.charts': ['CHARTS', 'PhysicalState', 'Variable'],

@@ -18,19 +18,21 @@ per-speed *model* tables as ``const`` data and condenses at run time with recurs
 O(N^2) operations (``Bd' M_(i+1) Acl^(i-j) Bd`` with the cost-to-go matrices ``M``: about 0.1
 million multiply-adds at horizon 30) instead of the dense products.
 
-**Which QP solver, and why not the two candidates as they are** (measured on the QPs of
-``tilt_limit_turn`` with ``controllers/mpc_cruise.toml``: 66 variables, 486 constraints):
+**Which QP solver, and why not the two candidates as they are** (measured on the 400 QPs of
+``tilt_limit_turn`` with ``controllers/mpc_cruise.toml``, 66 variables and 486 constraints each:
+``python benchmarks/bench_export.py --solvers``):
 
 * *CasADi's code generation of ``qrqp``* (or ``sqpmethod`` over it): qrqp factorises the sparse KKT
   system of all 486 rows with a sparse QR every iteration; on this dense problem an iteration took
-  about 50 ms and it had not converged after 1000 iterations (50 s for one QP, CasADi 3.8.2's qrqp
-  on this machine). Rejected.
+  165 ms and it had not converged after 50 iterations (CasADi 3.8.2, the hardest of the QPs; on an
+  easier one 1000 iterations took 50 s without converging). Rejected.
 * *Linking the DAQP C library* (MIT, fetchable from the ``daqp`` sdist on PyPI): its solve is fast
-  (67 us, 14 iterations cold), but its setup turns the QP into a least-distance problem by forming
+  (38 us median, cold), but its setup turns the QP into a least-distance problem by forming
   ``A R^-1`` for *all* 486 rows (one million multiply-adds), and the Hessian changes every step with
-  the measured speed: DAQP's own timer gives 430 us of setup a step, over twice the 200 us goal;
-  those rows need 253 KB of RAM in double precision on the target; and it allocates its workspace
-  with ``malloc`` (a static workspace would have to copy the private layout of one pinned version).
+  the measured speed: DAQP's own timer gives 490 us of setup a step (median), over twice the 200 us
+  goal by itself; those rows need 253 KB of RAM in double precision on the target; and it allocates
+  its workspace with ``malloc`` (a static workspace would have to copy the private layout of one
+  pinned version).
 * *Chosen*: DAQP's algorithm -- the dual active-set method on the least-distance problem (Goldfarb and
   Idnani 1983; Arnstrom, Bemporad and Axehill 2022) -- generated for this problem's structure: the
   least-distance row of a constraint is formed only when it enters the working set, every other row
