@@ -9,7 +9,8 @@ header ``DIR/include/<prefix>.h`` (the API, units and signs), the sources, a ``M
 errors) and prints the size of the library.
 
 Exit status 0 when written (and built), 2 for bad input (a design that cannot be exported, a
-prefix that is not a C identifier), 1 when ``--build`` fails.
+prefix that is not a C identifier), 1 when ``--build`` fails to compile, 3 when ``--build`` finds
+no ``make`` or C compiler (an environment failure).
 """
 
 from __future__ import annotations
@@ -18,7 +19,6 @@ import argparse
 from pathlib import Path
 
 from .. import export
-from ..exceptions import CompilerNotFoundError
 from .common import add_robot_arguments, design_file, robot_from_arguments
 
 __all__ = ["register", "run_c"]
@@ -51,7 +51,7 @@ def run_c(args: argparse.Namespace) -> int:
     if args.build:
         try:
             lib = export.build_library(args.out, precision="double", build="build")
-        except (CompilerNotFoundError, RuntimeError) as exc:
+        except RuntimeError as exc:  # the compiler's complaint (no compiler at all: CompilerNotFoundError, exit 3)
             print(f"spherectl export: build failed: {exc}")
             return 1
         sizes = export.object_sizes(sorted((Path(args.out) / "build").glob("*.o")))

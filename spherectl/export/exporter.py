@@ -9,7 +9,8 @@ its schedule at the MPC's sample rate) and writes into the output folder::
     include/<prefix>.h          the API, with units and sign conventions at the interface
     src/*.c, src/*.h            the controller, its tables as const arrays (and the QP for an MPC)
     Makefile, CMakeLists.txt    two ways to build lib<prefix>.a (PRECISION=single / -D..._SINGLE_PRECISION=ON)
-    design.json                 the design as `spherectl design` writes it (gain tables, operating points)
+    design.json                 the design as `spherectl design` writes it (gain tables, operating points; for
+                                an MPC its QP written out, without the check steps that only the design run makes)
     export.json                 what was exported: kind, prefix, sample time, modules, files, versions
     README.md                   how to build, call and check it
 
@@ -27,7 +28,7 @@ from pathlib import Path
 
 from .._version import __version__
 from ..control import ScheduledLqr, design_schedule, load_lqr_config
-from ..control.mpc import design_mpc, load_mpc_config
+from ..control.mpc import design_mpc, load_mpc_config, qp_description
 from ..exceptions import ParameterError
 from ..fileio import atomic_write_json, atomic_write_text, read_toml
 from ..model.params import RobotParams
@@ -163,9 +164,10 @@ def export_c(design_file: str | Path, params: RobotParams, out: str | Path, *, p
         schedule, controller = design_mpc(params, config)
         modules = [mpc_module(controller, prefix=prefix, design=config.name, source=path.name,
                               description=config.description)]
-        design = {"format": "spherectl.mpc_design", "format_version": 1, "config": config.to_dict(),
+        design = {"format": "spherectl.mpc_design", "format_version": 2, "config": config.to_dict(),
                   "controller": type(controller).__name__, "sample_time": controller.sample_time,
-                  "params": params.to_dict(), "lqr_schedule": schedule.to_dict()}
+                  "params": params.to_dict(), "lqr_schedule": schedule.to_dict(),
+                  "qp": {**qp_description(controller), "check_steps": None}}  # check steps: spherectl design mpc
         design_json = atomic_write_json(out / "design.json", design, indent=1)
         extra = {"horizon": controller.horizon, "constraint_tail": controller.constraint_tail,
                  "max_iter": controller.max_iter}

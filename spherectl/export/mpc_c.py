@@ -128,8 +128,7 @@ def _data(mpc: LinearMpc, qp: CondensedQp, prefix: str, design: str) -> str:
     eps = float(getattr(mpc, "eps", 1e-6))
     windup = [10.0 * eps * max(1.0, float(v)) for v in lim.torque]
     soft_state = [idx for _, idx, *_ in qp.soft] or [0]
-    soft_bound = [math.radians(deg) * (1.0 - lim.state_margin)
-                  for deg in (getattr(lim, f"{name}_deg") for name, *_ in qp.soft)] or [0.0]
+    soft_bound = [lim.tightened(getattr(lim, f"{name}_deg")) for name, *_ in qp.soft] or [0.0]
     is_state = [0 if name == "lean" else 1 for name, *_ in qp.soft] or [0]
     if not np.all(np.isfinite(soft_bound)):
         raise ParameterError(f"soft limits {soft_bound} must be finite")  # pragma: no cover - CondensedQp skips inf
