@@ -29,6 +29,7 @@ import numpy as np
 import pytest
 
 import spherectl as sc
+from spherectl.control.mpc.condensed import PRIMAL_TOL
 from spherectl.control import Reference, measure
 from spherectl.control.lqr import DESIGN_STATES
 from spherectl.control.mpc import CondensedQp, LinearMpc, MpcLimits, previewed
@@ -216,9 +217,12 @@ def test_condensed_qp_defaults_build_the_plain_problem(schedule, model):
     # softened limit; the same problem as the MPC's own (tail 0) for the same step
     mpc = LinearMpc(schedule, model, MpcLimits(10.0, 10.0, tilt_deg=2.0, lean_deg=5.0), horizon=4)
     qp = CondensedQp(mpc)
-    assert qp.solver_name == "daqp" and qp.settings == {} and qp.tail == 0
+    # DAQP with its own iteration limit and the route's primal tolerance (1e-9: at DAQP's 1e-6 a
+    # tilt-limit row was left violated by 8.8e-7 rad, condensed.PRIMAL_TOL)
+    assert PRIMAL_TOL == 1e-9
+    assert qp.solver_name == "daqp" and qp.settings == {"primal_tol": PRIMAL_TOL} and qp.tail == 0
     assert qp.ns == 2 and qp.nz == 2 + 2 * 4
-    assert CondensedQp(mpc, iter_limit=7, tail=3).settings == {"iter_limit": 7}
+    assert CondensedQp(mpc, iter_limit=7, tail=3).settings == {"primal_tol": PRIMAL_TOL, "iter_limit": 7}
     assert CondensedQp(mpc, tail=3).ns == 4  # the tail's own slack per limit
     with pytest.raises(sc.ParameterError):
         CondensedQp(mpc, solver="osqp")
