@@ -36,6 +36,7 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Callable, Iterator, Sequence
 
+from .bounds import check_bound
 from .exceptions import ParameterError, did_you_mean
 
 __all__ = [
@@ -79,6 +80,7 @@ class Backend(ABC):
     def __init__(self, workers: int = 1, window: int | None = None):
         if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
             raise ParameterError(f"workers = {workers!r} must be an integer >= 1")
+        check_bound("workers", workers, "workers")
         self.workers = workers
         self.window = window if window is not None else 4 * workers
         if isinstance(self.window, bool) or not isinstance(self.window, int) or self.window < 1:

@@ -20,6 +20,7 @@ BOUNDS: dict[str, tuple[float, str]] = {
     "map_points": (250000.0, "points of an onset map (product of its axes and speeds)"),
     "frames": (400.0, "frames in one animation"),
     "samples": (2e6, "output samples of one simulated trajectory"),
+    "workers": (256.0, "worker processes of one command"),
 }
 """Name -> (default, what it counts); the variable is ``SPHERECTL_MAX_<NAME>``."""
 

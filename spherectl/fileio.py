@@ -25,7 +25,7 @@ from typing import Callable, Iterator
 
 import numpy as np
 
-from .exceptions import EnvironmentFailure
+from .exceptions import EnvironmentFailure, ParameterError
 
 __all__ = ["JSON_CONVENTIONS", "atomic_path", "atomic_write_bytes", "atomic_write_text", "atomic_write_json",
            "write_json_atomic", "write_json", "to_json", "json_text", "to_jsonable", "read_toml", "flatten",
@@ -62,6 +62,11 @@ def atomic_path(path: str | Path, *, durable: bool = False) -> Iterator[Path]:
     'done'
     """
     path = Path(path)
+    if path.exists() and not path.is_file():
+        # a rename onto a folder fails late, and onto a device (/dev/null) or a pipe replaces it
+        kind = "a folder" if path.is_dir() else "not a regular file (a device, pipe or socket)"
+        raise ParameterError(f"output file {str(path)!r} exists and is {kind}; give the path of a new or "
+                             "regular file")
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.stem}.{os.getpid()}-{next(_serial)}.tmp{path.suffix}")
     try:

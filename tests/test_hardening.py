@@ -114,7 +114,7 @@ def test_argparse_errors_are_one_line(capsys):
     assert len(err) == 1 and "--tilt" in err[0] and "sideways" in err[0]
 
 
-@pytest.mark.parametrize("fps", ["-5", "nan", "0", "inf"])
+@pytest.mark.parametrize("fps", ["-5", "nan", "0", "inf", "0.0001", "1e9"])
 def test_bad_fps_is_rejected_before_simulating(fps, tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["simulate", "energy", "--fps", fps, "--out", str(out), "--quiet"]) == 2

@@ -95,6 +95,9 @@ def main(argv: list[str] | None = None) -> int:
         if args.command in _FILE_OUT:
             if Path(out).is_dir():
                 raise ParameterError(f"--out {str(out)!r} is a directory; give the path of the .toml file to write")
+            if Path(out).exists() and not Path(out).is_file():
+                raise ParameterError(f"--out {str(out)!r} exists and is not a regular file (a device, pipe or "
+                                     "socket); give the path of the .toml file to write")
             created = not Path(out).parent.exists()
             out = Path(out).parent
             check_out_dir(out, error=ParameterError)

@@ -18,12 +18,12 @@ entry point or from a module allowed with ``--allow-plugin MODULE`` (``kind = "M
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
+from ..bounds import check_bound
 from ..exceptions import ParameterError
 from ..studies.backends import BACKENDS
 from .. import studies
-from .common import add_robot_arguments, design_file, robot_from_arguments
+from .common import add_robot_arguments, design_file, path_argument, robot_from_arguments
 
 __all__ = ["register", "run"]
 
@@ -32,6 +32,8 @@ def run(args: argparse.Namespace) -> int:
     """Run the command for parsed *args*; returns the exit status (0, or 1 if no sample succeeded)."""
     if args.workers is not None and args.workers < 1:
         raise ParameterError(f"--workers {args.workers} must be at least 1")
+    if args.workers is not None:
+        check_bound("workers", args.workers, "--workers")
     backend = args.backend
     if args.scheduler is not None:
         if backend not in (None, "dask"):
@@ -74,7 +76,7 @@ def register(subparsers) -> None:
     p = subparsers.add_parser("batch", help="run or resume a batch study (Monte Carlo, design space) from a TOML file",
                               description=__doc__.splitlines()[0])
     p.add_argument("study", metavar="STUDY.toml", help="the study file (schema: spherectl.studies.study) or a built-in study name")
-    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder (run again to resume)")
+    p.add_argument("--out", type=path_argument, required=True, metavar="DIR", help="output folder (run again to resume)")
     p.add_argument("--backend", choices=BACKENDS, default=None,
                    help="where samples run (default: processes; dask with --scheduler)")
     p.add_argument("--workers", type=int, default=None, metavar="N", help="workers (default: one per core)")

@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 
 from ..fileio import flatten
 from .. import simulation
-from .common import add_robot_arguments, robot_from_arguments
+from .common import add_robot_arguments, path_argument, robot_from_arguments
 
 __all__ = ["register", "run"]
 
@@ -15,7 +14,7 @@ def register(subparsers) -> None:
     """Add the ``check`` subcommand to *subparsers*."""
     p = subparsers.add_parser("check", help="run the thesis checks (chapter 5.3) and closed-form limits")
     add_robot_arguments(p)
-    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    p.add_argument("--out", type=path_argument, required=True, metavar="DIR", help="output folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import stability
 from ..bounds import check_bound
 from ..data import builtin_names, builtin_path
 from ..exceptions import ParameterError
@@ -15,12 +16,20 @@ from ..model.params import PRESETS, RobotParams, robot_from_sources
 __all__ = ["add_robot_arguments", "robot_from_arguments", "parse_range", "design_file"]
 
 
+def path_argument(text: str) -> Path:
+    """An argparse ``type`` for a file or folder path: an empty one (``--out ''``, which would
+    mean the current folder) is refused."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError(f"{text!r} is not a path: give a file or folder name")
+    return Path(text)
+
+
 def add_robot_arguments(parser: argparse.ArgumentParser) -> None:
     """Add ``--preset``, ``--params`` and ``--set`` to *parser*."""
     group = parser.add_argument_group("robot parameters")
     group.add_argument("--preset", default="thesis", metavar="NAME",
                        help=f"built-in parameter set: {', '.join(PRESETS)} (default: thesis)")
-    group.add_argument("--params", type=Path, metavar="FILE.toml",
+    group.add_argument("--params", type=path_argument, metavar="FILE.toml",
                        help="TOML parameter file (applied over the preset when it names one)")
     group.add_argument("--set", dest="assignments", action="append", default=[], metavar="FIELD=VALUE",
                        help="override one parameter, e.g. --set pendulum_mass=12 or "
@@ -68,3 +77,14 @@ def design_file(text: str | Path, kind: str = "controllers") -> Path:
             return path  # the reader names the missing file
         raise ParameterError(f"{text!r} is neither a file nor a built-in {kind[:-1]} "
                              f"({', '.join(builtin_names(kind))})") from None
+
+
+def check_reachable_speeds(params: RobotParams, speeds, what: str = "--speeds") -> None:
+    """Refuse, before any work, a speed grid reaching past the fastest steady straight rolling of
+    *params* (:func:`~spherectl.stability.steady.max_straight_speed`: where the pendulum would have
+    to stand horizontal against the rolling resistance)."""
+    top = float(np.max(np.abs(speeds)))
+    limit = stability.max_straight_speed(params)
+    if top >= limit:
+        raise ParameterError(f"{what}: a speed of {top:g} m/s is not possible for this robot: steady straight "
+                             f"rolling needs |speed| < {limit:.6g} m/s (Mp g d / (f3 r), the pendulum horizontal)")

@@ -18,7 +18,7 @@ import dataclasses
 from pathlib import Path
 
 from .. import control
-from .common import add_robot_arguments, design_file, robot_from_arguments
+from .common import add_robot_arguments, design_file, path_argument, robot_from_arguments
 
 __all__ = ["register", "run_lqr", "run_mpc"]
 
@@ -31,7 +31,7 @@ def register(subparsers) -> None:
     p.add_argument("design_file", metavar="FILE.toml",
                    help="design file or built-in design name (e.g. controllers/lqr_cruise.toml, lqr_cruise)")
     add_robot_arguments(p)
-    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    p.add_argument("--out", type=path_argument, required=True, metavar="DIR", help="output folder")
     p.add_argument("--scenarios", nargs="*", default=None, metavar="NAME",
                    help="verification scenarios to run (default: all)")
     p.add_argument("--no-verify", action="store_true", help="design and check only, no closed-loop simulation")
@@ -40,7 +40,7 @@ def register(subparsers) -> None:
     p.add_argument("design_file", metavar="FILE.toml",
                    help="design file or built-in design name (e.g. controllers/mpc_cruise.toml, mpc_cruise)")
     add_robot_arguments(p)
-    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    p.add_argument("--out", type=path_argument, required=True, metavar="DIR", help="output folder")
     p.add_argument("--scenarios", nargs="*", default=None, metavar="NAME",
                    help="LQR-issue scenarios to run (default: the design file's)")
     p.add_argument("--limit-scenarios", nargs="*", default=None, metavar="NAME",

@@ -19,7 +19,7 @@ import argparse
 from pathlib import Path
 
 from .. import export
-from .common import add_robot_arguments, design_file, robot_from_arguments
+from .common import add_robot_arguments, design_file, path_argument, robot_from_arguments
 
 __all__ = ["register", "run_c"]
 
@@ -32,7 +32,7 @@ def register(subparsers) -> None:
     p.add_argument("design_file", metavar="FILE.toml",
                    help="design file or built-in design name (e.g. controllers/lqr_cruise.toml, mpc_cruise)")
     add_robot_arguments(p)
-    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    p.add_argument("--out", type=path_argument, required=True, metavar="DIR", help="output folder")
     p.add_argument("--prefix", default=None, metavar="NAME",
                    help="C prefix of every symbol (default: the design's name, e.g. lqr_cruise)")
     p.add_argument("--build", action="store_true", help="also run make -C DIR and print the library's size")

@@ -8,11 +8,10 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 from ..exceptions import ParameterError
 from .. import mobility
-from .common import add_robot_arguments, robot_from_arguments
+from .common import add_robot_arguments, path_argument, robot_from_arguments
 
 __all__ = ["register", "run"]
 
@@ -21,7 +20,7 @@ def register(subparsers) -> None:
     """Add the ``mobility`` subcommand to *subparsers* (see the module docstring)."""
     p = subparsers.add_parser("mobility", help="mobility limits (2.6), CMG figures (3.1.4, 3.2) and step climbs")
     add_robot_arguments(p)
-    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    p.add_argument("--out", type=path_argument, required=True, metavar="DIR", help="output folder")
     p.add_argument("--quick", action="store_true", help="coarse bisections (a few seconds)")
     p.add_argument("--steps", type=float, nargs="+", default=[0.10, 0.13], metavar="H",
                    help="step heights [m] for the CMG climbs (default: the thesis's 0.10 hole and 0.13 step)")

@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 
 from ..model.params import save_params
-from .common import add_robot_arguments, robot_from_arguments
+from .common import add_robot_arguments, path_argument, robot_from_arguments
 
 __all__ = ["register", "run"]
 
@@ -14,7 +13,7 @@ def register(subparsers) -> None:
     """Add the ``params`` subcommand to *subparsers*."""
     p = subparsers.add_parser("params", help="show a parameter set, optionally save it as TOML")
     add_robot_arguments(p)
-    p.add_argument("--out", type=Path, metavar="FILE.toml", help="write the parameters here")
+    p.add_argument("--out", type=path_argument, metavar="FILE.toml", help="write the parameters here")
     p.set_defaults(func=run)
 
 

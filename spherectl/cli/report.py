@@ -17,8 +17,9 @@ import argparse
 from pathlib import Path
 
 from .. import report
+from ..bounds import check_bound
 from ..exceptions import ParameterError
-from .common import add_robot_arguments, parse_range, robot_from_arguments
+from .common import add_robot_arguments, check_reachable_speeds, parse_range, path_argument, robot_from_arguments
 
 __all__ = ["register", "run"]
 
@@ -27,11 +28,11 @@ def register(subparsers) -> None:
     """Add the ``report`` subcommand to *subparsers*."""
     p = subparsers.add_parser("report", help="the whole analysis in one self-contained page (the main job)")
     add_robot_arguments(p)
-    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    p.add_argument("--out", type=path_argument, required=True, metavar="DIR", help="output folder")
     p.add_argument("--fresh", action="store_true", help="recompute every stage, ignoring the cache")
     p.add_argument("--quick", action="store_true",
                    help="reduced grids and scenarios (spherectl.report.ReportSettings.quick)")
-    p.add_argument("--lqr-design", type=Path, metavar="FILE.toml", default=None,
+    p.add_argument("--lqr-design", type=path_argument, metavar="FILE.toml", default=None,
                    help="LQR design file (default: controllers/lqr_cruise.toml)")
     p.add_argument("--sweep-speeds", metavar="START:STOP:N", default=None,
                    help="speeds of the eigenvalue sweeps (default 0:10:401)")
@@ -54,8 +55,13 @@ def run(args: argparse.Namespace) -> int:
         speeds = parse_range(args.sweep_speeds, what="--sweep-speeds")
         changes["sweep_speeds"] = (float(speeds[0]), float(speeds[-1]), int(speeds.size))
     settings = report.ReportSettings.quick(**changes) if args.quick else report.ReportSettings(**changes)
+    start, stop, _ = settings.sweep_speeds
+    check_reachable_speeds(params, [start, stop], "--sweep-speeds" if args.sweep_speeds is not None else
+                           f"the default sweep speeds {start:g}:{stop:g} (give --sweep-speeds)")
     if args.workers is not None and args.workers < 1:
         raise ParameterError(f"--workers = {args.workers} is not allowed: an integer >= 1")
+    if args.workers is not None:
+        check_bound("workers", args.workers, "--workers")
     result = report.run_report(params, args.out, settings, fresh=args.fresh, progress=not args.quiet,
                                workers=args.workers)
     for r in result.records:

@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 from .. import simulation
 from ..bounds import bound
 from ..data import builtin_names
 from ..exceptions import ParameterError
-from .common import add_robot_arguments, robot_from_arguments
+from .common import add_robot_arguments, path_argument, robot_from_arguments
 
 __all__ = ["register", "run"]
 
@@ -22,7 +21,7 @@ def register(subparsers) -> None:
                     "scenario's [parameters], then --set.")
     p.add_argument("scenario", metavar="NAME-or-FILE.toml", help=f"built-in: {', '.join(builtin_names('scenarios'))}; or a TOML file")
     add_robot_arguments(p)
-    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    p.add_argument("--out", type=path_argument, required=True, metavar="DIR", help="output folder")
     p.add_argument("--no-animation", action="store_true", help="skip the GIF/MP4 animation")
     p.add_argument("--fps", type=float, default=None, help="animation frame rate (default: the scenario's)")
     p.add_argument("--max-frames", type=int, default=None, metavar="N",
@@ -34,8 +33,8 @@ def register(subparsers) -> None:
 def run(args) -> int:
     """Run the scenario; exit status 0, or 1 when the run failed or a figure missed its reference."""
     scenario = simulation.load_scenario(args.scenario)
-    if args.fps is not None and not (math.isfinite(args.fps) and args.fps > 0):
-        raise ParameterError(f"--fps {args.fps!r} must be a finite number of frames per second > 0")
+    if args.fps is not None:
+        simulation.check_fps(args.fps, "--fps")
     max_frames = int(bound("frames")) if args.max_frames is None else args.max_frames
     if max_frames < 1:
         raise ParameterError(f"--max-frames {max_frames} must be at least 1")

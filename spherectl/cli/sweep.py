@@ -20,7 +20,7 @@ from ..bounds import check_bound
 from ..exceptions import ParameterError
 from .. import stability
 from ..stability.axes import PARAMETER_AXES, SWEEP_TILT_MODES, check_axis_name
-from .common import add_robot_arguments, parse_range, robot_from_arguments
+from .common import add_robot_arguments, check_reachable_speeds, parse_range, path_argument, robot_from_arguments
 
 __all__ = ["register", "parse_axis", "run"]
 
@@ -40,6 +40,7 @@ def run(args: argparse.Namespace) -> int:
     """Run the command for parsed *args*; returns the exit status."""
     params = robot_from_arguments(args)
     speeds = parse_range(args.speeds)
+    check_reachable_speeds(params, speeds)
     axes = [parse_axis(a) for a in args.param]
     if len(axes) > 2:
         raise ParameterError(f"--param given {len(axes)} times: a map takes one or two axes")
@@ -93,6 +94,6 @@ def register(subparsers) -> None:
                    help="parameter axis of an onset-speed map (once or twice); axes: " + ", ".join(PARAMETER_AXES))
     p.add_argument("--servo-kp", type=float, default=None, metavar="KP", help="tilt servo stiffness [N m/rad]")
     p.add_argument("--servo-kd", type=float, default=None, metavar="KD", help="tilt servo damping [N m s/rad]")
-    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    p.add_argument("--out", type=path_argument, required=True, metavar="DIR", help="output folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)

@@ -21,6 +21,7 @@ from pathlib import Path
 import casadi as ca
 
 from .._version import __version__
+from ..exceptions import EnvironmentFailure
 from ..fileio import write_json
 from ..model.params import PARAM_NAMES, PARAM_UNITS, RobotParams
 from ..model.sphere import SphereModel
@@ -55,8 +56,17 @@ def save_casadi(model: SphereModel, folder: str | Path, params: RobotParams) -> 
     for name, fn in functions.items():
         path = out / f"{name}.casadi"
         tmp = out / f".{name}.casadi.tmp"
-        fn.save(str(tmp))
-        tmp.replace(path)
+        try:
+            # CasADi's writer does not report a short write (a full disk leaves a truncated file):
+            # the file is loaded back before it takes the real name
+            fn.save(str(tmp))
+            ca.Function.load(str(tmp))
+            tmp.replace(path)
+        except RuntimeError:
+            raise EnvironmentFailure(f"could not write {path} completely: the disk is full or the folder is not "
+                                     "writable") from None
+        finally:
+            tmp.unlink(missing_ok=True)
         files.append(path)
     spec = model.spec
     variables = lambda vs: [{"name": v.name, "unit": v.unit, "description": v.description} for v in vs]  # noqa: E731

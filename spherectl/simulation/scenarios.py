@@ -49,6 +49,8 @@ from .trajectory import Trajectory
 
 __all__ = [
     "Scenario",
+    "FPS_RANGE",
+    "check_fps",
     "ScenarioError",
     "ScenarioResult",
     "Figure",
@@ -60,6 +62,18 @@ __all__ = [
     "fixed_pendulum_rocking_frequency",
     "fixed_pendulum_damping_ratio",
 ]
+
+FPS_RANGE: tuple[float, float] = (1.0, 100.0)
+"""[frames/s] animation frame rates allowed: a GIF stores a frame's duration in centiseconds
+(16 bits), so below 1 frame/s a frame lasts minutes, and above 100 it cannot be shown."""
+
+
+def check_fps(value: Any, name: str = "fps") -> float:
+    """*value* as a frame rate in :data:`FPS_RANGE`; else :class:`ParameterError` naming *name*."""
+    lo, hi = FPS_RANGE
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (lo <= value <= hi):
+        raise ParameterError(f"{name} = {value!r} must be a number of frames per second in [{lo:g}, {hi:g}]")
+    return float(value)
 
 SCENARIO_DIR = builtin_path("scenarios", "nutation").parent
 """Folder of the built-in scenario files."""
@@ -299,8 +313,10 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario
         if key != "fps":
             raise ScenarioError(f"{where}: [animation] {key!r} is unknown{did_you_mean(key, ('fps',))}; keys: fps")
     fps = _number(anim.get("fps", 12.0), "[animation] fps", where)
-    if not fps > 0:
-        raise ScenarioError(f"{where}: [animation] fps = {fps!r} must be > 0")
+    try:
+        check_fps(fps, "[animation] fps")
+    except ParameterError as exc:
+        raise ScenarioError(f"{where}: {exc}") from None
     return Scenario(name=name, title=_string(data, "title", where, default=name),
                     thesis=_string(data, "thesis", where, default=""),
                     description=_string(data, "description", where, default=""), duration=float(duration),

@@ -1,0 +1,122 @@
+"""Issue 14, second round: inputs a first round of hardening let through, found by a battery of a
+few hundred bad command lines run against every subcommand (each now one line and exit 2 or 3,
+before any work, leaving nothing behind)."""
+
+from __future__ import annotations
+
+import os
+import stat
+import time
+from pathlib import Path
+
+import casadi as ca
+import pytest
+
+from spherectl.bounds import check_bound
+from spherectl.cli import main
+from spherectl.exceptions import EnvironmentFailure, ParameterError
+from spherectl.fileio import atomic_write_text
+from spherectl.interop.casadi_files import save_casadi
+from spherectl.model.params import preset
+from spherectl.model.sphere import ModelSpec, build_model
+
+
+def _err(capsys) -> list[str]:
+    return capsys.readouterr().err.strip().splitlines()
+
+
+def test_an_atomic_write_never_replaces_a_device_or_pipe(tmp_path):
+    # os.replace onto /dev/null (as root) or a FIFO silently turns it into a regular file
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    with pytest.raises(ParameterError, match="not a regular file"):
+        atomic_write_text(fifo, "x")
+    assert stat.S_ISFIFO(os.stat(fifo).st_mode)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["pipe"]
+    (tmp_path / "d").mkdir()
+    with pytest.raises(ParameterError, match="is a folder"):
+        atomic_write_text(tmp_path / "d", "x")
+
+
+def test_params_out_onto_a_pipe_is_bad_input(tmp_path, capsys):
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    assert main(["params", "--out", str(fifo)]) == 2
+    err = _err(capsys)
+    assert len(err) == 1 and "--out" in err[0] and "not a regular file" in err[0]
+    assert stat.S_ISFIFO(os.stat(fifo).st_mode)
+
+
+@pytest.mark.parametrize("command", [["check"], ["params"], ["sweep", "--tilt", "locked", "--speeds", "0:1:3"]])
+def test_an_empty_path_is_not_the_current_folder(command, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as exc:
+        main([*command, "--out", ""])
+    assert exc.value.code == 2
+    err = _err(capsys)
+    assert len(err) == 1 and "--out" in err[0] and "not a path" in err[0]
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_model_reads_its_parameters_even_without_export(tmp_path, capsys):
+    bad = tmp_path / "p.toml"
+    bad.write_bytes(b"\xff\xfe" + "shell_mass = 3.0".encode("utf-16-le"))
+    assert main(["model", "--params", str(bad)]) == 2
+    err = _err(capsys)
+    assert len(err) == 1 and "UTF-8" in err[0] and str(bad) in err[0]
+    assert main(["model", "--set", "pendulum_offset=0"]) == 2
+    assert "pendulum_offset" in _err(capsys)[0]
+
+
+def test_model_export_into_an_unusable_folder_fails_before_deriving(tmp_path, capsys):
+    (tmp_path / "f").write_text("")
+    start = time.perf_counter()
+    assert main(["model", "--export", str(tmp_path / "f")]) == 2
+    assert main(["model", "--export", str(tmp_path / "f" / "sub")]) == 3
+    assert time.perf_counter() - start < 2.0  # a derivation takes longer
+    err = _err(capsys)
+    assert len(err) == 2 and all("--export" in line for line in err)
+
+
+def test_a_casadi_file_cut_short_never_takes_its_name(tmp_path, monkeypatch):
+    # CasADi's Function.save reports no short write: on a full disk it left truncated files
+    real = ca.Function.save
+
+    def short_write(self, path, *args):
+        real(self, path, *args)
+        data = Path(path).read_bytes()
+        Path(path).write_bytes(data[: len(data) // 2])
+
+    monkeypatch.setattr(ca.Function, "save", short_write)
+    model = build_model(ModelSpec(chart="simulation"))
+    with pytest.raises(EnvironmentFailure, match="dynamics.casadi"):
+        save_casadi(model, tmp_path / "m", preset())
+    assert [p.name for p in (tmp_path / "m").iterdir()] == []
+
+
+@pytest.mark.parametrize("flag, value", [("--sweep-speeds", "0:1000:5"), ("--set", "rolling_damping=100")])
+def test_report_refuses_speeds_no_steady_rolling_reaches(flag, value, tmp_path, capsys):
+    # the thesis robot rolls steadily only below Mp g d / (f3 r) = 15 * 9.81 * 0.1 / (0.2 * 0.25)
+    # = 294.3 m/s; with f3 = 100 N s/m below 0.5886 m/s, so the default 0-10 m/s sweep cannot run
+    start = time.perf_counter()
+    assert main(["report", flag, value, "--out", str(tmp_path / "r"), "--quiet"]) == 2
+    assert time.perf_counter() - start < 3.0
+    err = _err(capsys)
+    assert len(err) == 1 and "--sweep-speeds" in err[0] and "not possible" in err[0]
+    assert ("294.3 m/s" if flag == "--sweep-speeds" else "0.5886 m/s") in err[0]
+    assert not (tmp_path / "r").exists()
+
+
+def test_sweep_refuses_an_unreachable_speed_before_any_work(tmp_path, capsys):
+    assert main(["sweep", "--tilt", "locked", "--speeds", "0:1e308:5", "--out", str(tmp_path / "s")]) == 2
+    err = _err(capsys)
+    assert len(err) == 1 and "--speeds" in err[0] and "294.3 m/s" in err[0]
+
+
+@pytest.mark.parametrize("command", [["batch", "onset_robustness"], ["report"]])
+def test_worker_counts_are_bounded(command, tmp_path, capsys, monkeypatch):
+    assert main([*command, "--workers", "100000", "--out", str(tmp_path / "o")]) == 2
+    err = _err(capsys)
+    assert len(err) == 1 and "--workers" in err[0] and "SPHERECTL_MAX_WORKERS" in err[0]
+    monkeypatch.setenv("SPHERECTL_MAX_WORKERS", "200000")
+    check_bound("workers", 100000, "--workers")  # raised by the variable: no error
