@@ -177,6 +177,9 @@ def check_table(data: Any, schema: Mapping[str, Field], *, where: str, name: str
             raise ParameterError(f"{where}: {prefix}{key!r} is not a {noun}{did_you_mean(str(key), schema)}; "
                                  f"{noun}s: {', '.join(schema)}")
     missing = [k for k, f in schema.items() if f.required and k not in data]
+    tables = [k for k in missing if schema[k].kind == "table"]
+    if tables:
+        raise ParameterError(f"{where}: the [{name + '.' if name else ''}{tables[0]}] table is missing")
     if missing:
         raise ParameterError(f"{where}: {prefix.strip() or 'the file'} is missing {', '.join(missing)}")
     return {key: _check_value(schema[key], value, f"{where}: {prefix}{key}") for key, value in data.items()}

@@ -10,7 +10,7 @@ __getattr__, __dir__, __all__ = _lazy.attach(
     submod_attrs={
         'animation': ['animate', 'frame_states'],
         'controller': ['Controller', 'SpeedHoldPD'],
-        'initial': ['InitialCondition', 'MAX_INITIAL_LEAN_DEG'],
+        'initial': ['InitialCondition', 'MAX_INITIAL_LEAN_DEG', 'INITIAL_LIMITS'],
         'outputs': ['write_result'],
         'scenarios': ['Scenario', 'FPS_RANGE', 'check_fps', 'ScenarioError', 'ScenarioResult', 'Figure', 'BUILTIN', 'MEASURES', 'SCENARIO_DIR', 'load_scenario', 'run_scenario', 'fixed_pendulum_rocking_frequency', 'fixed_pendulum_damping_ratio'],
         'simulator': ['SimulationOptions', 'Simulator', 'METHODS', 'COMPILE_FLAGS'],

@@ -29,11 +29,26 @@ from ..model.params import RobotParams
 from ..model.rotations import np_euler_zxy, np_rot_x, np_rot_y, np_rot_z
 from ..model.sphere import SphereModel
 
-__all__ = ["InitialCondition", "MAX_INITIAL_LEAN_DEG"]
+__all__ = ["InitialCondition", "MAX_INITIAL_LEAN_DEG", "INITIAL_LIMITS"]
 
 MAX_INITIAL_LEAN_DEG = 89.0
 """Largest initial lean [deg]: at 90 degrees the axle is vertical, and forward speed and spin
 about the vertical are no longer distinct."""
+
+
+INITIAL_LIMITS: dict[str, tuple[float, str]] = {"position": (1e6, "m"), "speed": (100.0, "m/s"),
+                                                "angle": (3600.0, "deg"), "rate": (1e5, "deg/s")}
+"""Largest magnitude of each kind of initial-condition field: far beyond any pendulum-driven sphere
+(100 m/s, ten turns, 280 turns a second), small enough that the integrator's tolerances still mean
+something (a speed of 1e300 m/s overflowed the energy)."""
+
+
+def _limit(name: str) -> tuple[float, str]:
+    if name in ("x", "y"):
+        return INITIAL_LIMITS["position"]
+    if name == "speed":
+        return INITIAL_LIMITS["speed"]
+    return INITIAL_LIMITS["rate" if name.endswith("_deg_s") else "angle"]
 
 
 @dataclass(frozen=True)
@@ -90,6 +105,10 @@ class InitialCondition:
                 raise ParameterError(f"initial condition {f.name} = {value!r} must be a number")
             if not math.isfinite(value):
                 raise ParameterError(f"initial condition {f.name} = {value!r} must be finite")
+            limit, unit = _limit(f.name)
+            if abs(value) > limit:
+                raise ParameterError(f"initial condition {f.name} = {value!r} {unit} is not allowed: |{f.name}| "
+                                     f"<= {limit:g} {unit} (far beyond any robot; the integrator's range)")
             object.__setattr__(self, f.name, float(value))
         if abs(self.lean_deg) > MAX_INITIAL_LEAN_DEG:
             raise ParameterError(

@@ -63,9 +63,11 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from ..bounds import check_bound
 from ..exceptions import ParameterError, StudyError, did_you_mean
 from ..fileio import read_toml, to_jsonable
 from ..model.params import RobotParams, robot_from_sources
+from ..schema import check_table, integer, number, number_list, string, string_list, table
 from ..stability.axes import PARAMETER_AXES, apply_parameter
 from .tasks import TASKS, task_kind
 
@@ -85,13 +87,23 @@ __all__ = [
 SAMPLING_METHODS: tuple[str, ...] = ("grid", "latin_hypercube", "random")
 DISTRIBUTIONS: tuple[str, ...] = ("uniform", "normal", "lognormal")
 
-_TOP_KEYS = ("name", "description", "robot", "space", "task", "figures")
-_SPACE_KEYS = ("method", "samples", "seed", "parameters")
-_FIGURE_KEYS = ("keep", "rank_by", "worst", "worst_count")
-_FACTOR_KEYS = ("distribution", "low", "high", "relative", "absolute", "mean", "std", "relative_std",
-                "median", "sigma", "values", "points")
-_WORST = ("lowest", "highest")
 MAX_SAMPLES = 10_000_000
+_WORST = ("lowest", "highest")
+
+# The study file's declarative schema (spherectl.schema): each table's keys, types and ranges,
+# checked at load; the rules between keys (which range goes with which distribution, what a
+# grid takes) are checked by the loader below.
+STUDY_SCHEMA = {"name": string(), "description": string(), "robot": table(), "space": table(required=True),
+                "task": table(required=True), "figures": table()}
+SPACE_SCHEMA = {"method": string(SAMPLING_METHODS, required=True), "samples": integer(1, MAX_SAMPLES),
+                "seed": integer(0, 2**63 - 1), "parameters": table(required=True)}
+FIGURES_SCHEMA = {"keep": string_list(), "rank_by": string(), "worst": string(_WORST),
+                  "worst_count": integer(0, 1_000_000)}
+FACTOR_SCHEMA = {"distribution": string(DISTRIBUTIONS), "low": number(), "high": number(),
+                 "relative": number("", 0.0), "absolute": number("", 0.0), "mean": number(),
+                 "std": number("", 0.0, low_open=True), "relative_std": number("", 0.0, low_open=True),
+                 "median": number("", 0.0, low_open=True), "sigma": number("", 0.0, low_open=True),
+                 "values": number_list(min_len=1), "points": integer(1)}
 
 
 # ====================================================================== data
@@ -301,26 +313,16 @@ def study_from_dict(data: Mapping[str, Any], *, source: str = "<dict>", base: Ro
     working folder).
     """
     where = source
-    _check_keys(data, _TOP_KEYS, where, "")
-    for key in ("robot", "space", "task", "figures"):
-        if key in data and not isinstance(data[key], dict):
-            raise StudyError(f"{where}: {key!r} must be a table ([{key}]), got {data[key]!r}")
-    for key in ("space", "task"):
-        if key not in data:
-            raise StudyError(f"{where}: the [{key}] table is missing")
-    name = _text(data, "name", where, Path(source).stem)
-    description = _text(data, "description", where, "")
-    robot = _robot(data.get("robot", {}), base, assignments, where)
+    top = _checked(data, STUDY_SCHEMA, where, "", noun="key")
+    name = top.get("name", Path(source).stem)
+    description = top.get("description", "")
+    robot = _robot(top.get("robot", {}), base, assignments, where)
 
-    space = data["space"]
-    _check_keys(space, _SPACE_KEYS, where, "[space] ")
-    method = space.get("method")
-    if method not in SAMPLING_METHODS:
-        raise StudyError(f"{where}: [space] method = {method!r} is not a sampling method"
-                         f"{did_you_mean(str(method), SAMPLING_METHODS)}; choose one of {', '.join(SAMPLING_METHODS)}")
-    params_table = space.get("parameters")
-    if not isinstance(params_table, dict) or not params_table:
-        raise StudyError(f"{where}: [space.parameters] is missing or empty: give at least one axis, e.g. "
+    space = _checked(top["space"], SPACE_SCHEMA, where, "space", noun="key")
+    method = space["method"]
+    params_table = space["parameters"]
+    if not params_table:
+        raise StudyError(f"{where}: [space.parameters] is empty: give at least one axis, e.g. "
                          "pendulum_mass = { relative = 0.2 }")
     factors = tuple(_factor(axis, spec, robot, method, where) for axis, spec in params_table.items())
     if method == "grid":
@@ -331,8 +333,11 @@ def study_from_dict(data: Mapping[str, Any], *, source: str = "<dict>", base: Ro
         n_samples = math.prod(len(f.values) for f in factors)
         seed = 0
     else:
-        n_samples = _integer(space.get("samples"), "[space] samples", where, low=1)
-        seed = _integer(space.get("seed", 0), "[space] seed", where, low=0)
+        if "samples" not in space:
+            raise StudyError(f"{where}: [space] samples is missing: method = \"{method}\" draws samples = N "
+                             f"(an integer in [1, {MAX_SAMPLES}])")
+        n_samples = space["samples"]
+        seed = space.get("seed", 0)
     if n_samples > MAX_SAMPLES:
         raise StudyError(f"{where}: the study has {n_samples} samples; at most {MAX_SAMPLES} are allowed")
 
@@ -345,11 +350,8 @@ def study_from_dict(data: Mapping[str, Any], *, source: str = "<dict>", base: Ro
     kind = task_kind(kind_name, where=where)
     settings = kind.check_settings(task_table, where=where, root=root or Path.cwd())
 
-    figures = data.get("figures", {})
-    _check_keys(figures, _FIGURE_KEYS, where, "[figures] ")
-    keep = figures.get("keep", [])
-    if not isinstance(keep, list) or not all(isinstance(k, str) for k in keep):
-        raise StudyError(f"{where}: [figures] keep = {keep!r} must be a list of figure names")
+    figures = _checked(top.get("figures", {}), FIGURES_SCHEMA, where, "figures", noun="key")
+    keep = list(figures.get("keep", ()))
     known = kind.figure_names(settings)
     if known is not None:
         for k in keep:
@@ -360,17 +362,12 @@ def study_from_dict(data: Mapping[str, Any], *, source: str = "<dict>", base: Ro
         raise StudyError(f"{where}: [figures] keep = {keep!r} names a figure twice")
     rank_by = figures.get("rank_by", kind.rank_by)
     if rank_by is not None:
-        if not isinstance(rank_by, str):
-            raise StudyError(f"{where}: [figures] rank_by = {rank_by!r} must be a figure name")
         pool = keep or known
         if pool is not None and rank_by not in pool:
             raise StudyError(f"{where}: [figures] rank_by = {rank_by!r} is not a kept figure"
                              f"{did_you_mean(rank_by, pool)}; kept: {', '.join(pool)}")
     worst = figures.get("worst", kind.worst if rank_by == kind.rank_by else "lowest")
-    if worst not in _WORST:
-        raise StudyError(f"{where}: [figures] worst = {worst!r} must be one of {', '.join(_WORST)}"
-                         f"{did_you_mean(str(worst), _WORST)}")
-    worst_count = _integer(figures.get("worst_count", 10), "[figures] worst_count", where, low=0)
+    worst_count = figures.get("worst_count", 10)
     return Study(name=name, description=description, base=robot, method=method, factors=factors,
                  n_samples=n_samples, seed=seed, task=kind_name, settings=settings, keep=tuple(keep),
                  rank_by=rank_by, worst=worst, worst_count=worst_count, source=source,
@@ -431,29 +428,22 @@ def _factor(axis, spec, robot, method, where) -> Factor:
     if axis not in PARAMETER_AXES:
         raise StudyError(f"{where}: [space.parameters] {axis!r} is not a parameter axis"
                          f"{did_you_mean(str(axis), PARAMETER_AXES)}; axes: {', '.join(PARAMETER_AXES)}")
-    if not isinstance(spec, dict):
-        raise StudyError(f"{where}: {at} = {spec!r} must be a table, e.g. {{ relative = 0.2 }}")
-    _check_keys(spec, _FACTOR_KEYS, where, f"{at}: ")
+    spec = _checked(spec, FACTOR_SCHEMA, where, f"space.parameters.{axis}", noun="key")
     nominal = axis_value(robot, axis)
-    nums = {k: _real(spec[k], f"{at}.{k}", where) for k in spec if k not in ("distribution", "values", "points")}
+    nums = {k: v for k, v in spec.items() if k not in ("distribution", "values", "points")}
     dist = spec.get("distribution", "uniform")
-    if dist not in DISTRIBUTIONS:
-        raise StudyError(f"{where}: {at}.distribution = {dist!r} is not a distribution"
-                         f"{did_you_mean(str(dist), DISTRIBUTIONS)}; choose one of {', '.join(DISTRIBUTIONS)}")
     if method == "grid":
         if "distribution" in spec and dist != "uniform":
             raise StudyError(f"{where}: {at}.distribution = {dist!r} does not apply to a grid; give values = [...] "
                              "or points = N with a range, or use method = \"latin_hypercube\" or \"random\"")
         if "values" in spec:
             _only(spec, ("values",), at, where, "values = [...] stands alone")
-            values = spec["values"]
-            if not isinstance(values, list) or not values:
-                raise StudyError(f"{where}: {at}.values = {values!r} must be a non-empty list of numbers")
-            return Factor(axis, "values", nominal, values=tuple(_real(v, f"{at}.values", where) for v in values))
+            return Factor(axis, "values", nominal, values=spec["values"])
         if "points" not in spec:
             raise StudyError(f"{where}: {at}: a grid axis needs values = [...] or points = N with a range "
                              "(low/high, relative or absolute)")
-        points = _integer(spec["points"], f"{at}.points", where, low=1)
+        points = spec["points"]
+        check_bound("points", points, f"{where}: {at}.points")
         low, high = _uniform_range(spec, nums, nominal, at, where, extra=("points",))
         grid = np.linspace(low, high, points) if points > 1 else np.array([0.5 * (low + high)])
         return Factor(axis, "values", nominal, low=low, high=high, values=tuple(float(v) for v in grid))
@@ -473,9 +463,10 @@ def _factor(axis, spec, robot, method, where) -> Factor:
     _only(spec, ("distribution", "median", "sigma"), at, where, "a log-normal axis takes median and sigma")
     median = nums.get("median", nominal)
     if not median > 0:
-        raise StudyError(f"{where}: {at}.median = {median!r} must be > 0 (a log-normal value is positive)")
-    if "sigma" not in nums or not nums["sigma"] > 0:
-        raise StudyError(f"{where}: {at}.sigma = {nums.get('sigma')!r} must be given and > 0 (the deviation of "
+        raise StudyError(f"{where}: {at}: the median defaults to the nominal {median!r}, which must be > 0 (a "
+                         "log-normal value is positive); give median = ...")
+    if "sigma" not in nums:
+        raise StudyError(f"{where}: {at}.sigma is missing: a log-normal axis needs sigma > 0 (the deviation of "
                          "log(value))")
     return Factor(axis, "lognormal", nominal, median=median, sigma=nums["sigma"])
 
@@ -526,30 +517,14 @@ def _only(spec, allowed, at, where, hint):
         raise StudyError(f"{where}: {at}: {', '.join(map(repr, extra))} cannot be combined here ({hint})")
 
 
-def _check_keys(table, allowed, where, prefix):
-    for key in table:
-        if key not in allowed:
-            raise StudyError(f"{where}: {prefix}unknown key {key!r}{did_you_mean(str(key), allowed)}; "
-                             f"keys: {', '.join(allowed)}")
-
-
-def _text(data, key, where, default) -> str:
-    value = data.get(key, default)
-    if not isinstance(value, str):
-        raise StudyError(f"{where}: {key} = {value!r} must be a string")
-    return value
-
-
-def _real(value, key, where) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise StudyError(f"{where}: {key} = {value!r} must be a finite number")
-    return float(value)
-
-
-def _integer(value, key, where, *, low: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        raise StudyError(f"{where}: {key} = {value!r} must be an integer >= {low}")
-    return int(value)
+def _checked(data, schema, where, name, *, noun) -> dict:
+    """:func:`spherectl.schema.check_table`, its one-line error as a :class:`StudyError`."""
+    try:
+        return check_table(data, schema, where=where, name=name, noun=noun)
+    except StudyError:
+        raise
+    except ParameterError as exc:
+        raise StudyError(str(exc)) from None
 
 
 def _task_names():
