@@ -19,6 +19,7 @@ from spherectl.fileio import atomic_write_text
 from spherectl.interop.casadi_files import save_casadi
 from spherectl.model.params import preset
 from spherectl.model.sphere import ModelSpec, build_model
+from spherectl.simulation.scenarios import load_scenario
 
 
 def _err(capsys) -> list[str]:
@@ -120,3 +121,34 @@ def test_worker_counts_are_bounded(command, tmp_path, capsys, monkeypatch):
     assert len(err) == 1 and "--workers" in err[0] and "SPHERECTL_MAX_WORKERS" in err[0]
     monkeypatch.setenv("SPHERECTL_MAX_WORKERS", "200000")
     check_bound("workers", 100000, "--workers")  # raised by the variable: no error
+
+
+@pytest.mark.parametrize("table, line, field", [
+    ("inputs", "drive_torque = 1e300", "drive_torque"),      # ended inside CVODES ("too much work")
+    ("inputs", "tilt_torque = -2e4", "tilt_torque"),
+    ("initial", "speed = 1e300", "speed"),                   # overflowed the energy (NaN drift)
+    ("initial", "yaw_rate_deg_s = 2e5", "yaw_rate_deg_s"),
+    ("initial", "x = -2e6", "x"),
+])
+def test_scenario_values_beyond_any_robot_are_refused_at_load(table, line, field, tmp_path, capsys):
+    path = tmp_path / "s.toml"
+    path.write_text(f"duration = 1.0\n[initial]\n{line if table == 'initial' else ''}\n"
+                    + (f"[inputs]\n{line}\n" if table == "inputs" else ""))
+    start = time.perf_counter()
+    assert main(["simulate", str(path), "--no-animation", "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    assert time.perf_counter() - start < 5.0
+    err = _err(capsys)
+    assert len(err) == 1 and field in err[0] and "not allowed" in err[0]
+    assert not (tmp_path / "o").exists()
+    path.write_text(path.read_text().replace("e300", "").replace("2e4", "2").replace("2e5", "2").replace("2e6", "2"))
+    assert load_scenario(path).duration == 1.0  # the same file with a sane value loads
+
+
+def test_servo_gains_in_a_scenario_are_non_negative(tmp_path):
+    data = "duration = 1.0\n[model]\ntilt = \"servo\"\n[initial]\n[constants]\ntilt_servo_kp = -5.0\ntilt_servo_kd = 1.0\n"
+    path = tmp_path / "s.toml"
+    path.write_text(data)
+    with pytest.raises(ParameterError, match=r"tilt_servo_kp = -5.0 N m/rad is not allowed"):
+        load_scenario(path)
+    path.write_text(data.replace("-5.0", "5.0"))
+    assert load_scenario(path).constants["tilt_servo_kp"] == 5.0

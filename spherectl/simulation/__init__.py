@@ -12,7 +12,7 @@ __getattr__, __dir__, __all__ = _lazy.attach(
         'controller': ['Controller', 'SpeedHoldPD'],
         'initial': ['InitialCondition', 'MAX_INITIAL_LEAN_DEG', 'INITIAL_LIMITS'],
         'outputs': ['write_result'],
-        'scenarios': ['Scenario', 'FPS_RANGE', 'check_fps', 'ScenarioError', 'ScenarioResult', 'Figure', 'BUILTIN', 'MEASURES', 'SCENARIO_DIR', 'load_scenario', 'run_scenario', 'fixed_pendulum_rocking_frequency', 'fixed_pendulum_damping_ratio'],
+        'scenarios': ['Scenario', 'FPS_RANGE', 'SCENARIO_LIMITS', 'check_fps', 'ScenarioError', 'ScenarioResult', 'Figure', 'BUILTIN', 'MEASURES', 'SCENARIO_DIR', 'load_scenario', 'run_scenario', 'fixed_pendulum_rocking_frequency', 'fixed_pendulum_damping_ratio'],
         'simulator': ['SimulationOptions', 'Simulator', 'METHODS', 'COMPILE_FLAGS'],
         'thesis_checks': ['CheckResult', 'undamped', 'pendulum_period', 'energy_conservation', 'small_oscillations', 'chart_agreement', 'errata_effects', 'pitch_wobble_frequency', 'rocking_frequency', 'linearise_at_rest', 'run_checks', 'plot_pendulum_period', 'plot_energy'],
         'trajectory': ['Event', 'Trajectory', 'SIGNALS', 'load_trajectory', 'STATUSES'],

@@ -50,6 +50,7 @@ from .trajectory import Trajectory
 __all__ = [
     "Scenario",
     "FPS_RANGE",
+    "SCENARIO_LIMITS",
     "check_fps",
     "ScenarioError",
     "ScenarioResult",
@@ -62,6 +63,12 @@ __all__ = [
     "fixed_pendulum_rocking_frequency",
     "fixed_pendulum_damping_ratio",
 ]
+
+SCENARIO_LIMITS: dict[str, tuple[float, str]] = {"torque": (1e4, "N m"), "reference": (100.0, "rad"),
+                                                 "kp": (1e6, "N m/rad"), "kd": (1e5, "N m s/rad")}
+"""Largest constant input (a torque; a servo's reference angle) and servo gain a scenario may ask
+for: far beyond any robot's motors, small enough for the integrator (1e300 N m ended inside
+CVODES with "too much work")."""
 
 FPS_RANGE: tuple[float, float] = (1.0, 100.0)
 """[frames/s] animation frame rates allowed: a GIF stores a frame's duration in centiseconds
@@ -286,7 +293,11 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario
             raise ScenarioError(f"{where}: [constants] {key!r} is not a constant of this model (drive={spec.drive}, "
                                 f"tilt={spec.tilt}){did_you_mean(key, servo_names)}; it takes "
                                 f"{servo_names or 'none'} (lock angles come from [initial])")
-        _number(value, f"[constants] {key}", where)
+        gain = _number(value, f"[constants] {key}", where)
+        limit, unit = SCENARIO_LIMITS["kd" if key.endswith("_kd") else "kp"]
+        if not 0.0 <= gain <= limit:
+            raise ScenarioError(f"{where}: [constants] {key} = {value!r} {unit} is not allowed: a servo gain lies "
+                                f"in [0, {limit:g}] {unit}")
     missing = [n for n in servo_names if n not in constants]
     if missing:
         raise ScenarioError(f"{where}: [constants] is missing {missing} (servo gains of this model)")
@@ -296,7 +307,11 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario
             raise ScenarioError(f"{where}: [inputs] {key!r} is not an input of this model (drive={spec.drive}, "
                                 f"tilt={spec.tilt}){did_you_mean(key, model.input_names)}; inputs: "
                                 f"{model.input_names or 'none'}")
-        _number(value, f"[inputs] {key}", where)
+        amount = _number(value, f"[inputs] {key}", where)
+        limit, unit = SCENARIO_LIMITS["torque" if key.endswith("_torque") else "reference"]
+        if abs(amount) > limit:
+            raise ScenarioError(f"{where}: [inputs] {key} = {value!r} {unit} is not allowed: |{key}| <= {limit:g} "
+                                f"{unit} (far beyond any motor; the integrator's range)")
     try:
         initial = InitialCondition.from_mapping(data["initial"], where="initial")
         option_values = check_table(data.get("options", {}), OPTIONS_SCHEMA, where=where, name="options")
