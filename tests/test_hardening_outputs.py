@@ -4,16 +4,22 @@ before any work, leaving nothing behind)."""
 
 from __future__ import annotations
 
+import dataclasses
+import math
 import os
 import stat
 import time
+import tomllib
 from pathlib import Path
 
 import casadi as ca
 import pytest
+import tomli_w
 
 from spherectl.bounds import check_bound
 from spherectl.cli import main
+from spherectl.control.lqr_config import load_lqr_config
+from spherectl.data import builtin_path
 from spherectl.exceptions import EnvironmentFailure, ParameterError
 from spherectl.fileio import atomic_write_text
 from spherectl.interop.casadi_files import save_casadi
@@ -152,3 +158,29 @@ def test_servo_gains_in_a_scenario_are_non_negative(tmp_path):
         load_scenario(path)
     path.write_text(data.replace("-5.0", "5.0"))
     assert load_scenario(path).constants["tilt_servo_kp"] == 5.0
+
+
+@pytest.mark.parametrize("table, key, value", [
+    ("weights.allowed_deviation", "lean_deg", 1e-9),        # failed in the Riccati solve, naming no field
+    ("weights.allowed_input", "drive_torque", 1e9),
+    ("design", "sample_rate", 1e-9),                        # a 30-year sample period
+])
+def test_lqr_design_values_no_solver_resolves_are_refused_at_load(table, key, value, tmp_path):
+    data = tomllib.loads(Path(builtin_path("controllers", "lqr_cruise")).read_text())
+    node = data
+    for part in table.split("."):
+        node = node[part]
+    node[key] = value
+    path = tmp_path / "d.toml"
+    path.write_bytes(tomli_w.dumps(data).encode())
+    with pytest.raises(ParameterError, match=rf"{key} = {value!r} .*not allowed"):
+        load_lqr_config(path)
+
+
+def test_an_lqr_design_saved_with_an_unweighted_state_loads_back(tmp_path):
+    config = load_lqr_config(builtin_path("controllers", "lqr_cruise"))
+    dev = dict(config.weights["allowed_deviation"], heading_error_deg=math.inf)
+    unweighted = dataclasses.replace(config, weights=dict(config.weights, allowed_deviation=dev))
+    back = load_lqr_config(unweighted.save_toml(tmp_path / "d.toml"))
+    assert math.isinf(back.weights["allowed_deviation"]["heading_error_deg"])
+    assert back.weights["allowed_deviation"]["lean_deg"] == config.weights["allowed_deviation"]["lean_deg"]

@@ -54,6 +54,7 @@ from ..stability.steady import OperatingPoint
 
 __all__ = [
     "STATE_INDEX",
+    "BRYSON_SPAN",
     "N_STATES",
     "N_INPUTS",
     "DESIGN_STATES",
@@ -116,6 +117,11 @@ _ANGLE_STATES = ("lean", "pendulum_pitch", "tilt", "heading_error")
 _RATE_STATES = ("lean_rate", "axle_rate", "normal_rate", "pendulum_pitch_rate", "tilt_rate")
 
 
+BRYSON_SPAN: tuple[float, float] = (1e-4, 1e4)
+"""Range of a finite allowed deviation or input in Bryson's rule, in the file's units (deg, deg/s,
+m/s, m, N m): the weights ``1 / max^2`` then span at most 1e16, what a double-precision Riccati
+solve resolves (an allowed lean of 1e-9 deg failed inside it as "not stabilisable")."""
+
 @dataclass(frozen=True)
 class LqrWeights:
     """LQR weights on the design states and the inputs (SI units throughout).
@@ -169,7 +175,7 @@ class LqrWeights:
             state, scale = _deviation_key(key, shell_radius)
             if state in maxima:
                 raise ParameterError(f"allowed deviation of {state!r} given twice (as {key!r} and another key)")
-            maxima[state] = _positive(f"allowed deviation {key}", value, allow_inf=True) * scale
+            maxima[state] = _positive(f"allowed deviation {key}", value, allow_inf=True, span=BRYSON_SPAN) * scale
         missing = [s for s in DESIGN_STATES if s not in maxima]
         if missing:
             raise ParameterError(f"allowed deviations missing for {', '.join(missing)}: give every design state "
@@ -181,7 +187,7 @@ class LqrWeights:
         missing = [u for u in DESIGN_INPUTS if u not in allowed_input]
         if missing:
             raise ParameterError(f"allowed input missing for {', '.join(missing)} [N m]")
-        rmax = [_positive(f"allowed input {u}", allowed_input[u]) for u in DESIGN_INPUTS]
+        rmax = [_positive(f"allowed input {u}", allowed_input[u], span=BRYSON_SPAN) for u in DESIGN_INPUTS]
         q = np.diag([0.0 if math.isinf(maxima[s]) else 1.0 / maxima[s] ** 2 for s in DESIGN_STATES])
         r = np.diag([1.0 / m ** 2 for m in rmax])
         source = {"rule": "bryson", "allowed_deviation": dict(allowed_deviation),
@@ -533,7 +539,7 @@ def _deviation_key(key: str, shell_radius: float) -> tuple[str, float]:
                          f"name in SI units ({', '.join(DESIGN_STATES)}), <angle>_deg, <rate>_deg_s or forward_speed")
 
 
-def _positive(what: str, value, *, allow_inf: bool = False) -> float:
+def _positive(what: str, value, *, allow_inf: bool = False, span: tuple[float, float] | None = None) -> float:
     try:
         v = float(value)
     except (TypeError, ValueError):
@@ -541,6 +547,10 @@ def _positive(what: str, value, *, allow_inf: bool = False) -> float:
     if isinstance(value, bool) or math.isnan(v) or not v > 0 or (math.isinf(v) and not allow_inf):
         raise ParameterError(f"{what} = {value!r} is not allowed: it must be a "
                              f"{'number > 0 (inf: not weighted)' if allow_inf else 'finite number > 0'}")
+    if span is not None and math.isfinite(v) and not span[0] <= v <= span[1]:
+        raise ParameterError(f"{what} = {value!r} is not allowed: a finite allowed deviation or input lies in "
+                             f"[{span[0]:g}, {span[1]:g}] of its unit{' (inf: not weighted)' if allow_inf else ''}; "
+                             "beyond, the weights span more than the Riccati solver resolves")
     return v
 
 

@@ -20,7 +20,7 @@ from ..exceptions import ParameterError, did_you_mean
 from ..fileio import atomic_write_bytes, read_toml
 from ..schema import check_table, number, number_list, require_table, string
 from ..model.params import RobotParams
-from .lqr import LqrWeights
+from .lqr import BRYSON_SPAN, LqrWeights
 
 __all__ = ["ANTI_WINDUP_MODES", "LQR_DESIGN_SCHEMA", "LqrConfig", "load_lqr_config"]
 
@@ -31,7 +31,7 @@ ANTI_WINDUP_MODES: tuple[str, ...] = ("clamp", "none")
 LQR_DESIGN_SCHEMA = {
     "name": string(required=True),
     "description": string(),
-    "sample_rate": number("Hz", 0.0, 1e5, low_open=True, required=True),
+    "sample_rate": number("Hz", 1.0, 1e4, required=True),
     "speeds": number_list("m/s", 0.0, 100.0, min_len=2, required=True),
     "heading_min_speed": number("m/s", 0.0, 100.0, required=True),
     "drive_torque_limit": number("N m", 0.0, 1e6, low_open=True, required=True),
@@ -152,6 +152,12 @@ class LqrConfig:
                     if not (v == "inf" or isinstance(v, (int, float)) and not isinstance(v, bool)):
                         raise ParameterError(f"{source}: [weights.{key}] {k} = {v!r} must be a number > 0 "
                                              "(or \"inf\" for no weight)")
+                    lo, hi = BRYSON_SPAN
+                    if v != "inf" and not (lo <= v <= hi or (math.isinf(v) and v > 0 and key == "allowed_deviation")):
+                        raise ParameterError(f"{source}: [weights.{key}] {k} = {v!r} is not allowed: it must lie in "
+                                             f"[{lo:g}, {hi:g}] of its unit"
+                                             + (" (inf: not weighted)" if key == "allowed_deviation" else "")
+                                             + "; beyond, the weights span more than the Riccati solver resolves")
             elif key in ("Q", "R"):
                 if not (isinstance(value, list) and value and all(
                         isinstance(row, list) and all(isinstance(x, (int, float)) and not isinstance(x, bool)
@@ -167,8 +173,8 @@ class LqrConfig:
         """Write this design as TOML (atomically)."""
         data = self.to_mapping()
         dev = data["weights"].get("allowed_deviation")
-        if dev is not None:
-            data["weights"]["allowed_deviation"] = {k: (1e300 if math.isinf(float(v)) else v) for k, v in dev.items()}
+        if dev is not None:  # TOML's own inf (tomllib reads it back as float("inf"))
+            data["weights"]["allowed_deviation"] = {k: (math.inf if math.isinf(float(v)) else v) for k, v in dev.items()}
         return atomic_write_bytes(Path(path), tomli_w.dumps(data).encode())
 
 

@@ -67,7 +67,7 @@ LIMIT_SCENARIOS: tuple[str, ...] = ("tilt_limit_turn", "torque_limit_acceleratio
 
 MPC_DESIGN_SCHEMA = {
     "name": string(required=True), "kind": string(MPC_KINDS, required=True), "lqr_file": string(required=True),
-    "sample_rate": number("Hz", 0.0, 1e5, low_open=True, required=True), "horizon": integer(1, 2000, required=True),
+    "sample_rate": number("Hz", 1.0, 1e4, required=True), "horizon": integer(1, 2000, required=True),
     "route": string(), "solver": string(), "constraint_tail": integer(0, 500), "description": string(),
 }
 """The ``[design]`` table of an MPC design file (:mod:`spherectl.schema`); route and solver are
