@@ -7,7 +7,10 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import signal
 import stat
+import subprocess
+import sys
 import time
 import tomllib
 from pathlib import Path
@@ -184,3 +187,22 @@ def test_an_lqr_design_saved_with_an_unweighted_state_loads_back(tmp_path):
     back = load_lqr_config(unweighted.save_toml(tmp_path / "d.toml"))
     assert math.isinf(back.weights["allowed_deviation"]["heading_error_deg"])
     assert back.weights["allowed_deviation"]["lean_deg"] == config.weights["allowed_deviation"]["lean_deg"]
+
+
+def test_sigterm_unwinds_like_ctrl_c_leaving_no_temporary_file(tmp_path):
+    # `kill PID` sends SIGTERM, which by default ends Python without running a single `finally`
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "spherectl", "check", "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not (out / ".lock").exists() and time.monotonic() < deadline:  # the run has started
+        time.sleep(0.05)
+    time.sleep(1.0)  # the checks take 15 s or more
+    assert proc.poll() is None
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err
+    lines = err.strip().splitlines()
+    assert "Traceback" not in err and lines[-1].startswith("spherectl check: error: terminated (SIGTERM)")
+    left = [p.name for p in out.rglob("*")] if out.exists() else []
+    assert not [n for n in left if n.endswith(".tmp") or ".tmp." in n or n == ".lock"], left

@@ -12,13 +12,16 @@ cannot be created or written, a full disk, no permission), also one line.
 Before a subcommand does any work, its ``--out`` folder is created and tried with a write
 (:func:`spherectl.fileio.check_out_dir`) and, except for ``batch`` (whose study run locks it
 itself), locked (:class:`spherectl.fileio.DirLock`), so two runs never write into one folder.
-A folder this command created is removed again when the command fails on bad input and left it empty.
+A folder this command created is removed again when the command fails (bad input, an environment
+failure, Ctrl-C or SIGTERM) and left it empty. SIGTERM unwinds like Ctrl-C (exit status 143), so
+temporary files are removed and worker pools shut down.
 """
 
 from __future__ import annotations
 
 import argparse
 import re
+import signal
 import sys
 from pathlib import Path
 
@@ -35,7 +38,8 @@ COMMANDS = (check, params, model, sweep, simulate, mobility, batch, design, expo
 
 EXIT_STATUSES = {0: "success", 1: "a result failed its criteria (report: only with --strict)",
                  2: "bad input (one line naming the field, the value and what is allowed)",
-                 3: "environment failure (output folder not creatable or writable, disk full, permissions)"}
+                 3: "environment failure (output folder not creatable or writable, disk full, permissions)",
+                 130: "interrupted (Ctrl-C); 143: terminated (SIGTERM); finished files are complete, rerun to resume"}
 """The exit statuses of ``spherectl``, as its ``--help`` lists them."""
 
 _LOCKS_ITSELF = ("batch",)
@@ -89,6 +93,7 @@ def main(argv: list[str] | None = None) -> int:
     out = getattr(args, "out", None)
     created = out is not None and not Path(out).exists()
     status = 2
+    previous = _catch_sigterm()
     try:
         if out is None:
             return args.func(args)
@@ -117,13 +122,39 @@ def main(argv: list[str] | None = None) -> int:
         _say(args, _environment_message(exc))
         status = 3
         return 3
+    except _Terminated:
+        _say(args, "terminated (SIGTERM); run the same command again to resume (finished files are complete)")
+        status = 143
+        return 143
     except KeyboardInterrupt:
         _say(args, "interrupted; run the same command again to resume (finished files are complete)")
         status = 130
         return 130
     finally:
-        if created and status == 2:
+        _restore_sigterm(previous)
+        if created and status not in (0, 1):  # bad input, an environment failure, interrupted
             _remove_if_empty(Path(out))
+
+
+class _Terminated(BaseException):
+    """SIGTERM (``kill PID``, a job scheduler's stop) raised in the main thread, so that every
+    ``finally`` runs: temporary files are removed and worker pools shut down, as for Ctrl-C."""
+
+
+def _on_sigterm(signum, frame):
+    raise _Terminated()
+
+
+def _catch_sigterm():
+    try:
+        return signal.signal(signal.SIGTERM, _on_sigterm)
+    except ValueError:  # not the main thread (main() called from a worker thread): leave it alone
+        return None
+
+
+def _restore_sigterm(previous) -> None:
+    if previous is not None:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def _say(args, message) -> None:
