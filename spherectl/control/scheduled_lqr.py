@@ -29,7 +29,9 @@ call after :meth:`ScheduledLqr.reset`.
 
 from __future__ import annotations
 
+import bisect
 import math
+from operator import mul
 from dataclasses import dataclass
 from typing import Mapping
 
@@ -38,7 +40,6 @@ import numpy as np
 from ..exceptions import ParameterError
 from ..interop.statefbk import schedule_statefbk
 from ..model.params import RobotParams
-from ..model.rotations import np_euler_zxy, np_quat_to_matrix, np_rot_x, np_rot_z
 from ..model.sphere import SphereModel
 from ..simulation.controller import Controller
 from .lqr import DESIGN_STATES, STATE_INDEX
@@ -121,6 +122,7 @@ class ScheduledLqr(Controller):
         self.discrete = bool(discrete)
         self._idx = state_indices(model)
         self._limits = np.array(table.limits, dtype=float)
+        self._fast = _FastTable(table, self.discrete, self._idx)
         self.reset()
 
     def reset(self) -> None:
@@ -137,36 +139,105 @@ class ScheduledLqr(Controller):
         return schedule_statefbk(self.table, discrete=self.discrete)
 
     def __call__(self, t: float, x: np.ndarray, reference) -> np.ndarray:
-        """Torques ``(drive_torque, tilt_torque)`` [N m] for state *x* and *reference*."""
-        ref = Reference.parse(reference)
-        tab = self.table
-        if not (tab.speeds[0] - 1e-9 <= ref.speed <= tab.speeds[-1] + 1e-9):
-            raise ParameterError(f"reference speed {ref.speed!r} m/s is outside the schedule's grid "
-                                 f"[{tab.speeds[0]:g}, {tab.speeds[-1]:g}] m/s")
-        m = measure_state(np.asarray(x, dtype=float), self._idx, tab.shell_radius)
+        """Torques ``(drive_torque, tilt_torque)`` [N m] for state *x* and *reference*.
+
+        The law of the module docstring in scalar arithmetic on the table's numbers, held as Python
+        floats (:class:`_FastTable`): a step is about fifty multiplications, which numpy's per-call
+        overhead on 3x3 and 2x10 arrays made ~10x slower. :func:`measure_state`,
+        :meth:`ScheduleTable.gain` and :meth:`ScheduleTable.trim` state the same law on arrays
+        (``tests/test_scheduled_lqr_fast.py`` holds the two to 1e-12 N m)."""
+        ref = reference if type(reference) is Reference else Reference.parse(reference)
+        f = self._fast
+        v_ref = ref.speed
+        if not (f.v_lo - 1e-9 <= v_ref <= f.v_hi + 1e-9):
+            raise ParameterError(f"reference speed {v_ref!r} m/s is outside the schedule's grid "
+                                 f"[{f.v_lo:g}, {f.v_hi:g}] m/s")
+        xs = x.tolist() if type(x) is np.ndarray and x.dtype == np.float64 else np.asarray(x, dtype=float).tolist()
+        (heading, lean, spin, pitch, tilt, lean_rate, axle_rate, normal_rate, pitch_rate, tilt_rate,
+         speed) = _measure_scalars(xs, f.idx, f.radius)
         if ref.heading is None:
             if self._held_heading is None:
-                self._held_heading = m["heading"]
+                self._held_heading = heading
             heading_ref = self._held_heading
         else:
             heading_ref = ref.heading
-        x0, u0 = tab.trim(ref.speed, ref.yaw_rate)
-        dev = np.array([m[s] if s in m else 0.0 for s in DESIGN_STATES]) - x0
-        dev[STATE_INDEX["pendulum_pitch"]] = wrap_angle(dev[STATE_INDEX["pendulum_pitch"]])
-        dev[_I_HEADING] = np.clip(wrap_angle(m["heading"] - heading_ref), -tab.heading_error_limit, tab.heading_error_limit)
-        dev[_I_INTEGRAL] = self.integral
-        k = tab.gain(m["forward_speed"], discrete=self.discrete)
-        u_raw = u0 - k @ dev
-        u = np.clip(u_raw, -self._limits, self._limits)
-        saturated = u != u_raw
-        self.saturated_samples += int(np.any(saturated))
-        step = self.sample_time * (m["forward_speed"] - ref.speed)
-        if tab.anti_windup == "clamp" and np.any(saturated):
-            push = -k[:, _I_INTEGRAL] * step  # change of each raw torque this step would cause
-            if np.any(saturated & (np.sign(push) == np.sign(u_raw)) & (push != 0.0)):
-                step = 0.0
+        lim = f.heading_limit
+        heading_error = min(max(wrap_angle(heading - heading_ref), -lim), lim)
+        # the trim at the reference speed (ScheduleTable.trim): dev = measured - x0
+        i, s = f.weights(v_ref)
+        r_ = 1.0 - s
+        pitch0 = r_ * f.pitch0[i] + s * f.pitch0[i + 1]
+        u0a = r_ * f.drive0[i] + s * f.drive0[i + 1]
+        u0b = r_ * f.tilt0[i] + s * f.tilt0[i + 1]
+        w = ref.yaw_rate
+        if w == 0.0:
+            dev = [lean, wrap_angle(pitch - pitch0), tilt, lean_rate, axle_rate - v_ref / f.radius, normal_rate,
+                   pitch_rate, tilt_rate, heading_error, self.integral]
+        else:  # x0 + w dx, u0 + w du (the turn's first-order operating point)
+            sa, sb = f.state_slope[i], f.state_slope[i + 1]
+            d = [w * (r_ * p + s * q) for p, q in zip(sa, sb)]
+            ia, ib = f.input_slope[i], f.input_slope[i + 1]
+            u0a = u0a + w * (r_ * ia[0] + s * ib[0])
+            u0b = u0b + w * (r_ * ia[1] + s * ib[1])
+            dev = [lean - d[0], wrap_angle(pitch - (pitch0 + d[1])), tilt - d[2], lean_rate - d[3],
+                   axle_rate - (v_ref / f.radius + d[4]), normal_rate - d[5], pitch_rate - d[6], tilt_rate - d[7],
+                   heading_error, self.integral]
+        # the gain at the measured speed (ScheduleTable.gain), k = (1 - s) K_i + s K_(i+1)
+        i, s = f.weights(speed)
+        r_ = 1.0 - s
+        ka, kb = f.k[i], f.k[i + 1]
+        raw0 = u0a - (r_ * sum(map(mul, ka[0], dev)) + s * sum(map(mul, kb[0], dev)))
+        raw1 = u0b - (r_ * sum(map(mul, ka[1], dev)) + s * sum(map(mul, kb[1], dev)))
+        l0, l1 = f.limits
+        u_0 = min(max(raw0, -l0), l0)
+        u_1 = min(max(raw1, -l1), l1)
+        sat0, sat1 = u_0 != raw0, u_1 != raw1
+        step = self.sample_time * (speed - v_ref)
+        if sat0 or sat1:
+            self.saturated_samples += 1
+            if f.clamp:  # change of each raw torque this step would cause: -k[:, integral] step
+                p0 = -(r_ * ka[0][9] + s * kb[0][9]) * step
+                p1 = -(r_ * ka[1][9] + s * kb[1][9]) * step
+                if (sat0 and ((p0 > 0.0 and raw0 > 0.0) or (p0 < 0.0 and raw0 < 0.0))) or \
+                        (sat1 and ((p1 > 0.0 and raw1 > 0.0) or (p1 < 0.0 and raw1 < 0.0))):
+                    step = 0.0
         self.integral += step
-        return u
+        return np.array((u_0, u_1))
+
+
+class _FastTable:
+    """A :class:`ScheduleTable`'s numbers as Python floats and lists, for :meth:`ScheduledLqr.__call__`."""
+
+    def __init__(self, table: ScheduleTable, discrete: bool, idx: dict[str, int]):
+        self.speeds = [float(v) for v in table.speeds]
+        self.v_lo, self.v_hi = self.speeds[0], self.speeds[-1]
+        self.last = len(self.speeds) - 2
+        self.k = np.asarray(table.K_discrete if discrete else table.K_continuous, dtype=float).tolist()
+        self.pitch0 = np.asarray(table.pendulum_pitch, dtype=float).tolist()
+        self.drive0 = np.asarray(table.drive_torque, dtype=float).tolist()
+        self.tilt0 = np.asarray(table.tilt_torque, dtype=float).tolist()
+        self.state_slope = np.asarray(table.turn_state_slope, dtype=float).tolist()
+        self.input_slope = np.asarray(table.turn_input_slope, dtype=float).tolist()
+        self.radius = float(table.shell_radius)
+        self.limits = (float(table.limits[0]), float(table.limits[1]))
+        self.heading_limit = float(table.heading_error_limit)
+        self.clamp = table.anti_windup == "clamp"
+        self.i_pitch = STATE_INDEX["pendulum_pitch"]
+        self.i_axle = STATE_INDEX["axle_rate"]
+        self.idx = (idx["quat_w"], idx["drive_angle"], idx["tilt"], idx["omega_x"], idx["drive_rate"], idx["tilt_rate"])
+        if tuple(DESIGN_STATES[:8]) != _MEASURED_ORDER or DESIGN_STATES[8:] != ("heading_error", "speed_error_integral"):
+            raise AssertionError(f"DESIGN_STATES changed order: {DESIGN_STATES}")  # the scalar law's layout
+
+    def weights(self, speed: float) -> tuple[int, float]:
+        """:meth:`ScheduleTable._weights` on the float list."""
+        sp = self.speeds
+        v = min(max(float(speed), sp[0]), sp[-1])
+        i = min(max(bisect.bisect_right(sp, v) - 1, 0), self.last)
+        return i, (v - sp[i]) / (sp[i + 1] - sp[i])
+
+
+_MEASURED_ORDER = ("lean", "pendulum_pitch", "tilt", "lean_rate", "axle_rate", "normal_rate", "pendulum_pitch_rate",
+                   "tilt_rate")
 
 
 # ---------------------------------------------------------------------- measurement
@@ -178,18 +249,47 @@ def state_indices(model: SphereModel) -> dict[str, int]:
 
 def measure_state(x: np.ndarray, idx: dict[str, int], radius: float) -> dict[str, float]:
     """:func:`measure` with the indices of :func:`state_indices` and the shell radius [m] given."""
-    q = idx["quat_w"]
-    rot = np_quat_to_matrix(x[q:q + 4])
-    heading, lean, spin = np_euler_zxy(rot)
-    frame = np_rot_z(heading) @ np_rot_x(lean)
-    o = idx["omega_x"]
-    w = frame.T @ (rot @ x[o:o + 3])
-    spin_rate = w[1] - w[2] * math.tan(lean)
-    return {"heading": heading, "lean": lean, "spin": spin,
-            "pendulum_pitch": wrap_angle(spin + x[idx["drive_angle"]]), "tilt": float(x[idx["tilt"]]),
-            "lean_rate": float(w[0]), "axle_rate": float(w[1]), "normal_rate": float(w[2]),
-            "pendulum_pitch_rate": float(spin_rate + x[idx["drive_rate"]]), "tilt_rate": float(x[idx["tilt_rate"]]),
-            "forward_speed": float(radius * (w[1] * math.cos(lean) - w[2] * math.sin(lean)))}
+    values = _measure_scalars(np.asarray(x, dtype=float).tolist(), (idx["quat_w"], idx["drive_angle"], idx["tilt"],
+                              idx["omega_x"], idx["drive_rate"], idx["tilt_rate"]), radius)
+    return dict(zip(_MEASURE_NAMES, values))
+
+
+_MEASURE_NAMES = ("heading", "lean", "spin", "pendulum_pitch", "tilt", "lean_rate", "axle_rate", "normal_rate",
+                  "pendulum_pitch_rate", "tilt_rate", "forward_speed")
+
+
+def _measure_scalars(xs: list, idx: tuple, radius: float) -> tuple:
+    """The values of :func:`measure_state`, in the order of ``_MEASURE_NAMES``, from the state as a list
+    *xs* and the indices ``(quat_w, drive_angle, tilt, omega_x, drive_rate, tilt_rate)``.
+
+    The shell's attitude ``R`` (the normalised quaternion's matrix) is ``Rz(heading) Rx(lean)
+    Ry(spin)`` (ZXY Euler angles, analysis chart); the angular velocity in the axle frame is
+    ``w = (Rz Rx)^T R omega`` with ``omega`` in the body frame, and the axle rate about the spin
+    axis less the part of the normal rate that the leaning axle carries is ``w_y - w_z tan(lean)``.
+    The same arithmetic as :func:`~spherectl.model.rotations.np_quat_to_matrix` and
+    :func:`~spherectl.model.rotations.np_euler_zxy`, in scalars."""
+    q, d, tl, o, dr, tr = idx
+    qw, qx, qy, qz = xs[q], xs[q + 1], xs[q + 2], xs[q + 3]
+    norm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    w, x, y, z = qw / norm, qx / norm, qy / norm, qz / norm
+    r00, r01, r02 = w * w + x * x - y * y - z * z, 2 * (x * y - w * z), 2 * (x * z + w * y)
+    r10, r11, r12 = 2 * (x * y + w * z), w * w - x * x + y * y - z * z, 2 * (y * z - w * x)
+    r20, r21, r22 = 2 * (x * z - w * y), 2 * (y * z + w * x), w * w - x * x - y * y + z * z
+    lean = math.asin(min(max(r21, -1.0), 1.0))
+    heading = math.atan2(-r01, r11)
+    spin = math.atan2(-r20, r22)
+    ox, oy, oz = xs[o], xs[o + 1], xs[o + 2]
+    a0 = r00 * ox + r01 * oy + r02 * oz  # R omega, the angular velocity in the world frame
+    a1 = r10 * ox + r11 * oy + r12 * oz
+    a2 = r20 * ox + r21 * oy + r22 * oz
+    ch, sh, cl, sl = math.cos(heading), math.sin(heading), math.cos(lean), math.sin(lean)
+    # (Rz Rx)^T = Rx^T Rz^T: first undo the heading, then the lean
+    b0 = ch * a0 + sh * a1
+    b1 = -sh * a0 + ch * a1
+    w0, w1, w2 = b0, cl * b1 + sl * a2, -sl * b1 + cl * a2
+    spin_rate = w1 - w2 * math.tan(lean)
+    return (heading, lean, spin, wrap_angle(spin + xs[d]), float(xs[tl]), w0, w1, w2, spin_rate + xs[dr], float(xs[tr]),
+            radius * (w1 * cl - w2 * sl))
 
 
 def wrap_angle(angle: float) -> float:
