@@ -25,6 +25,7 @@ from pathlib import Path
 from .._version import __version__
 from ..exceptions import CompilerNotFoundError, EnvironmentFailure, ModelSpecError, ParameterError, SimulationError
 from ..fileio import DirLock, check_out_dir
+from ..threads import prefer_one_blas_thread
 from . import batch, check, design, export, mobility, model, params, report, simulate, sweep
 
 __all__ = ["main", "build_parser", "COMMANDS", "EXIT_STATUSES", "OneLineParser", "join_negative_values"]
@@ -83,6 +84,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``spherectl`` console command; returns the exit status."""
+    prefer_one_blas_thread()  # before numpy loads: small products, often processes side by side (spherectl.threads)
     parser = build_parser()
     argv = join_negative_values(list(sys.argv[1:] if argv is None else argv))
     args = parser.parse_args(argv)

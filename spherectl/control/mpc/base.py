@@ -111,6 +111,7 @@ import numpy as np
 from ...exceptions import ParameterError, did_you_mean
 from ...model.sphere import SphereModel
 from ...simulation.controller import Controller
+from ...threads import one_blas_thread
 from ..lqr import DESIGN_STATES, N_INPUTS, N_STATES, STATE_INDEX
 from ..schedule import GainSchedule
 from ..scheduled_lqr import Reference, measure_state, state_indices, wrap_angle
@@ -277,7 +278,8 @@ class _MpcBase(Controller):
         start = time.perf_counter()
         self._last_slack = 0.0
         try:
-            u, status, iterations, solver_seconds = self._solve(t, speed, m, dev, x0, u0, xref, uref, c, u_prev)
+            with one_blas_thread():  # the condensing's products are small: threads only wait (spherectl.threads)
+                u, status, iterations, solver_seconds = self._solve(t, speed, m, dev, x0, u0, xref, uref, c, u_prev)
             ok = status == "optimal" and u is not None and bool(np.all(np.isfinite(u)))
             reason = "" if ok else (f"solver status {status}" if status != "optimal" else "non-finite solution")
         except Exception as exc:  # any solver failure must not stop the loop: fall back, record why

@@ -125,6 +125,35 @@ class CondensedQp:
             x0[k + 1] = acl[k] @ x0[k] + c[:, k]
         return g, x0
 
+    def _toeplitz(self, acl, bd, k, wx):
+        """For one model (2-D *acl*, *bd*): ``G`` over the horizon and the tail as (N+1+tail, nx, nu N),
+        and ``(I (x) K) G``, ``(I (x) Wx) G`` over the horizon as (nu N, nu N), (nx N, nu N).
+
+        Block ``j`` of stage ``k`` is ``Acl^(k-1-j) Bd`` for ``j < k`` and zero otherwise -- on the
+        tail too, where ``v = 0`` continues ``x[k+1] = Acl x[k]`` -- so the ``N + tail`` powers
+        ``Acl^m Bd`` (``m`` matrix products ``nx x nx`` by ``nx x nu``, the recursion of
+        :meth:`_prediction`), and their products with ``K`` and ``Wx``, are gathered into place
+        instead of multiplying ``N`` growing stage blocks. At horizon 60 with a 30-stage tail this
+        took the condensing from 6 ms to about 1 ms a model (measured under load, one BLAS thread)."""
+        n, nx, nu, t = self.n, self.nx, self.nu, self.tail
+        powers = np.empty((n + t + 1, nx, nu))  # index 0: the zero block; m + 1: Acl^m Bd
+        powers[0] = 0.0
+        powers[1] = bd
+        for m in range(2, n + t + 1):
+            powers[m] = acl @ powers[m - 1]
+        stage = np.arange(n + t + 1)[:, None]
+        block = np.arange(n)[None, :]
+        index = np.where(block < stage, stage - block, 0)  # (N+1+tail, N)
+
+        def gather(p, stages):  # (stages, rows, nu N) from per-power blocks p (n+t+1, rows, nu)
+            out = p[index[:stages]]  # (stages, N, rows, nu)
+            return out.transpose(0, 2, 1, 3).reshape(stages, p.shape[1], n * nu)
+
+        g_all = gather(powers, n + 1 + t)
+        kg = gather(np.matmul(k, powers), n).reshape(n * nu, n * nu)
+        rx = gather(np.matmul(wx, powers), n).reshape(n * nx, n * nu)
+        return g_all, kg, rx
+
     def data(self, values):
         """``(H, g, A, lba, uba)`` of the dense QP for the parameter values of the sparse problem.
 
@@ -148,12 +177,17 @@ class CondensedQp:
         n, nx, nu = self.n, self.nx, self.nu
         mpc = self.mpc
         acl, bd, k = values["Acl"], values["Bd"], values["K"]
-        g, _ = self._prediction(acl, bd, np.zeros(nx), np.zeros((nx, n)))
-        kg = np.einsum("ij,kjl->kil", k, g[:n]).reshape(n * nu, n * nu)
-        mu = np.eye(n * nu) - kg
         wx, wu = mpc._wx, mpc._wu
-        rx = np.einsum("ij,kjl->kil", wx, g[:n]).reshape(n * nx, n * nu)
-        ru = np.einsum("ij,kjl->kil", wu, mu.reshape(n, nu, n * nu)).reshape(n * nu, n * nu)
+        if acl.ndim == 2:  # one model: G is block Toeplitz (_toeplitz), the tail its continuation
+            g_all, kg, rx = self._toeplitz(acl, bd, k, wx)
+            g, gt = g_all[:n + 1], g_all[n + 1:]
+        else:
+            g, _ = self._prediction(acl, bd, np.zeros(nx), np.zeros((nx, n)))
+            gt, _ = self._tail(acl, g[n], np.zeros(nx), np.zeros(nx))
+            kg = np.einsum("ij,kjl->kil", k, g[:n]).reshape(n * nu, n * nu)
+            rx = np.einsum("ij,kjl->kil", wx, g[:n]).reshape(n * nx, n * nu)
+        mu = np.eye(n * nu) - kg
+        ru = np.matmul(wu, mu.reshape(n, nu, n * nu)).reshape(n * nu, n * nu)
         w = float(values["heading_weight"])
         rh = w * g[:n, self.h, :]
         lp = values["Lp"]
@@ -170,7 +204,6 @@ class CondensedQp:
             d = mu3[:, j, :].copy()
             d[1:] -= mu3[:-1, j, :]
             rows.append(ext(d))
-        gt, _ = self._tail(acl, g[n], np.zeros(nx), np.zeros(nx))
         ns_h = len(self.soft)
         for block, (name, idx, *_) in enumerate(self.soft):
             gs = np.vstack([g[1:, idx, :], gt[:, idx, :]])  # stages 1..n, then the LQR tail
