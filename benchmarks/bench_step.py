@@ -1,0 +1,171 @@
+"""Benchmark: one controller step, today's route against the route before issue 19, interleaved.
+
+    python benchmarks/bench_step.py [--out benchmarks/results/step.json] [--repeat 5] [--duration 1]
+
+1. ``ScheduledLqr.__call__`` (3 m/s, 5 deg lean, heading held): the scalar step against the array
+   route it replaced (kept below as :class:`ArrayRouteLqr`: numpy rotations, ``ScheduleTable.gain`` /
+   ``trim``, ``np.clip``), ``2000`` calls a repeat, the median of the repeats.
+2. The linear MPC (``controllers/mpc_cruise.toml``, its 30-stage constraint tail, condensed route,
+   DAQP), horizons 30 and 60, on the cruise case with a 90 degree heading step halfway (the tilt
+   limit binds): per-step solve wall times (median, p95) of ``new`` (one BLAS thread per step,
+   block-Toeplitz condensing) and ``before`` (the stage recursion -- a per-stage model of N equal
+   stages takes it -- with OpenBLAS's default threads), the two alternating run by run.
+
+The machine is shared: every figure carries the load average at its start and end; read ratios,
+not absolute times. Writes the JSON atomically.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import math
+import os
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+
+import spherectl as sc
+import spherectl.control.mpc.base as mpc_base
+from spherectl.control.lqr import DESIGN_STATES, STATE_INDEX
+from spherectl.control.mpc.condensed import CondensedQp
+from spherectl.control.scheduled_lqr import state_indices
+from spherectl.fileio import atomic_write_json
+from spherectl.model.rotations import np_euler_zxy, np_quat_to_matrix, np_rot_x, np_rot_z
+from spherectl.threads import one_blas_thread
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _wrap(a):
+    return float((a + math.pi) % (2.0 * math.pi) - math.pi)
+
+
+class ArrayRouteLqr(sc.Controller):
+    """``ScheduledLqr.__call__`` as it was before issue 19 (numpy arrays throughout): the baseline."""
+
+    def __init__(self, table, model):
+        self.table, self.idx = table, state_indices(model)
+        self.sample_time = float(table.sample_time)
+        self.limits = np.array(table.limits, dtype=float)
+        self.reset()
+
+    def reset(self):
+        self.integral, self.held = 0.0, None
+
+    def __call__(self, t, x, reference):
+        ref = sc.Reference.parse(reference)
+        tab, idx = self.table, self.idx
+        x = np.asarray(x, dtype=float)
+        q, o = idx["quat_w"], idx["omega_x"]
+        rot = np_quat_to_matrix(x[q:q + 4])
+        heading, lean, spin = np_euler_zxy(rot)
+        w = (np_rot_z(heading) @ np_rot_x(lean)).T @ (rot @ x[o:o + 3])
+        m = {"lean": lean, "pendulum_pitch": _wrap(spin + x[idx["drive_angle"]]), "tilt": float(x[idx["tilt"]]),
+             "lean_rate": float(w[0]), "axle_rate": float(w[1]), "normal_rate": float(w[2]),
+             "pendulum_pitch_rate": float(w[1] - w[2] * math.tan(lean) + x[idx["drive_rate"]]),
+             "tilt_rate": float(x[idx["tilt_rate"]])}
+        speed = float(tab.shell_radius * (w[1] * math.cos(lean) - w[2] * math.sin(lean)))
+        if self.held is None:
+            self.held = heading
+        x0, u0 = tab.trim(ref.speed, ref.yaw_rate)
+        dev = np.array([m[s] if s in m else 0.0 for s in DESIGN_STATES]) - x0
+        dev[STATE_INDEX["pendulum_pitch"]] = _wrap(dev[STATE_INDEX["pendulum_pitch"]])
+        h = self.held if ref.heading is None else ref.heading
+        dev[STATE_INDEX["heading_error"]] = np.clip(_wrap(heading - h), -tab.heading_error_limit,
+                                                    tab.heading_error_limit)
+        dev[STATE_INDEX["speed_error_integral"]] = self.integral
+        k = tab.gain(speed)
+        u_raw = u0 - k @ dev
+        u = np.clip(u_raw, -self.limits, self.limits)
+        self.integral += self.sample_time * (speed - ref.speed)
+        return u
+
+
+def lqr_calls(repeat: int) -> dict:
+    params = sc.preset("thesis")
+    schedule = sc.design_schedule(params, sc.load_lqr_config(ROOT / "controllers" / "lqr_cruise.toml"))
+    model = sc.build_model(sc.ModelSpec(chart="simulation"))
+    x0 = sc.InitialCondition(speed=3.0, lean_deg=5.0).state(model, params)
+    ref = sc.Reference(3.0, None)
+    cases = {"new": sc.ScheduledLqr(schedule.table(), model), "before": ArrayRouteLqr(schedule.table(), model)}
+    np.testing.assert_allclose(cases["new"](0.0, x0, ref), cases["before"](0.0, x0, ref), rtol=0, atol=1e-12)
+    load = [os.getloadavg()[0]]
+    seconds = {k: [] for k in cases}
+    calls = 2000
+    for _ in range(repeat):
+        for name, ctrl in cases.items():
+            start = time.perf_counter()
+            for _ in range(calls):
+                ctrl(0.0, x0, ref)
+            seconds[name].append((time.perf_counter() - start) / calls)
+    load.append(os.getloadavg()[0])
+    med = {k: statistics.median(v) for k, v in seconds.items()}
+    return {"median_call_us": {k: 1e6 * v for k, v in med.items()}, "ratio_before_to_new": med["before"] / med["new"],
+            "load_average_1min": load}
+
+
+def _staged(original):
+    def matrices(self, values):  # the same model as N equal stages: the stage recursion
+        n = self.n
+        return original(self, dict(values, Acl=np.broadcast_to(values["Acl"], (n, 10, 10)),
+                                   Bd=np.broadcast_to(values["Bd"], (n, 10, 2))))
+    return matrices
+
+
+def mpc_steps(repeat: int, duration: float) -> dict:
+    params = sc.preset()
+    cfg = sc.load_mpc_config(ROOT / "controllers" / "mpc_cruise.toml")
+    schedule, _ = sc.design_mpc(params, cfg)
+    model = sc.build_model(sc.ModelSpec(chart="simulation"))
+    x0 = sc.InitialCondition(speed=3.0, lean_deg=5.0).state(model, params)
+
+    def ref(t):
+        return sc.Reference(3.0, math.radians(90.0) if t >= duration / 2 else 0.0)
+
+    sim = sc.Simulator(model, params)
+    original = CondensedQp._matrices
+    variants = {"new": (one_blas_thread, original), "before": (contextlib.nullcontext, _staged(original))}
+    out = {}
+    try:
+        for horizon in (30, 60):
+            load = [os.getloadavg()[0]]
+            solve = {k: [] for k in variants}
+            torques = {}
+            for _ in range(repeat):
+                for name, (threads, matrices) in variants.items():
+                    mpc_base.one_blas_thread, CondensedQp._matrices = threads, matrices
+                    mpc = sc.LinearMpc(schedule, model, cfg.limits, horizon=horizon, constraint_tail=cfg.constraint_tail)
+                    traj = sim.run(x0, duration, mpc, reference=ref)
+                    solve[name] += [r.solve_seconds for r in mpc.log.records]
+                    torques[name] = traj.u
+            load.append(os.getloadavg()[0])
+            stats = {k: {"median_ms": 1e3 * float(np.median(v)), "p95_ms": 1e3 * float(np.percentile(v, 95)),
+                         "steps": len(v)} for k, v in solve.items()}
+            out[f"horizon_{horizon}"] = {
+                **stats, "median_ratio_before_to_new": stats["before"]["median_ms"] / stats["new"]["median_ms"],
+                "max_torque_difference_nm": float(np.max(np.abs(torques["new"] - torques["before"]))),
+                "load_average_1min": load}
+    finally:
+        mpc_base.one_blas_thread, CondensedQp._matrices = one_blas_thread, original
+    return out
+
+
+def main(argv=None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "step.json")
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--duration", type=float, default=1.0, help="[s] simulated per MPC run")
+    args = ap.parse_args(argv)
+    result = {"cpus": os.cpu_count(), "lqr_call": lqr_calls(args.repeat), "linear_mpc": mpc_steps(max(1, args.repeat // 2), args.duration)}
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(args.out, result, indent=2)
+    print(json.dumps(result, indent=2))
+    return result
+
+
+if __name__ == "__main__":
+    main()
