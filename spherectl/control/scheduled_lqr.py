@@ -130,6 +130,7 @@ class ScheduledLqr(Controller):
         self.integral = 0.0
         self._held_heading: float | None = None
         self.saturated_samples = 0
+        self._trim_key = None  # the (speed, yaw rate) whose trim self._trim holds
 
     def to_statefbk(self):
         """This controller's law as python-control's gain-scheduled state feedback
@@ -163,25 +164,13 @@ class ScheduledLqr(Controller):
             heading_ref = ref.heading
         lim = f.heading_limit
         heading_error = min(max(wrap_angle(heading - heading_ref), -lim), lim)
-        # the trim at the reference speed (ScheduleTable.trim): dev = measured - x0
-        i, s = f.weights(v_ref)
-        r_ = 1.0 - s
-        pitch0 = r_ * f.pitch0[i] + s * f.pitch0[i + 1]
-        u0a = r_ * f.drive0[i] + s * f.drive0[i + 1]
-        u0b = r_ * f.tilt0[i] + s * f.tilt0[i + 1]
-        w = ref.yaw_rate
-        if w == 0.0:
-            dev = [lean, wrap_angle(pitch - pitch0), tilt, lean_rate, axle_rate - v_ref / f.radius, normal_rate,
-                   pitch_rate, tilt_rate, heading_error, self.integral]
-        else:  # x0 + w dx, u0 + w du (the turn's first-order operating point)
-            sa, sb = f.state_slope[i], f.state_slope[i + 1]
-            d = [w * (r_ * p + s * q) for p, q in zip(sa, sb)]
-            ia, ib = f.input_slope[i], f.input_slope[i + 1]
-            u0a = u0a + w * (r_ * ia[0] + s * ib[0])
-            u0b = u0b + w * (r_ * ia[1] + s * ib[1])
-            dev = [lean - d[0], wrap_angle(pitch - (pitch0 + d[1])), tilt - d[2], lean_rate - d[3],
-                   axle_rate - (v_ref / f.radius + d[4]), normal_rate - d[5], pitch_rate - d[6], tilt_rate - d[7],
-                   heading_error, self.integral]
+        # the trim at the reference speed (ScheduleTable.trim), kept while the reference holds
+        key = (v_ref, ref.yaw_rate)
+        if key != self._trim_key:
+            self._trim_key, self._trim = key, f.trim(v_ref, ref.yaw_rate)
+        x0, u0a, u0b = self._trim
+        dev = [lean - x0[0], wrap_angle(pitch - x0[1]), tilt - x0[2], lean_rate - x0[3], axle_rate - x0[4],
+               normal_rate - x0[5], pitch_rate - x0[6], tilt_rate - x0[7], heading_error, self.integral]
         # the gain at the measured speed (ScheduleTable.gain), k = (1 - s) K_i + s K_(i+1)
         i, s = f.weights(speed)
         r_ = 1.0 - s
@@ -227,6 +216,23 @@ class _FastTable:
         self.idx = (idx["quat_w"], idx["drive_angle"], idx["tilt"], idx["omega_x"], idx["drive_rate"], idx["tilt_rate"])
         if tuple(DESIGN_STATES[:8]) != _MEASURED_ORDER or DESIGN_STATES[8:] != ("heading_error", "speed_error_integral"):
             raise AssertionError(f"DESIGN_STATES changed order: {DESIGN_STATES}")  # the scalar law's layout
+
+    def trim(self, speed: float, yaw_rate: float) -> tuple[list, float, float]:
+        """:meth:`ScheduleTable.trim` as ``(x0 of the 8 plant states, drive torque, tilt torque)``."""
+        i, s = self.weights(speed)
+        r_ = 1.0 - s
+        x0 = [0.0] * 8
+        x0[self.i_pitch] = r_ * self.pitch0[i] + s * self.pitch0[i + 1]
+        x0[self.i_axle] = speed / self.radius
+        u0a = r_ * self.drive0[i] + s * self.drive0[i + 1]
+        u0b = r_ * self.tilt0[i] + s * self.tilt0[i + 1]
+        if yaw_rate != 0.0:  # x0 + w dx, u0 + w du (the turn's first-order operating point)
+            sa, sb = self.state_slope[i], self.state_slope[i + 1]
+            x0 = [x + yaw_rate * (r_ * p + s * q) for x, p, q in zip(x0, sa, sb)]
+            ia, ib = self.input_slope[i], self.input_slope[i + 1]
+            u0a = u0a + yaw_rate * (r_ * ia[0] + s * ib[0])
+            u0b = u0b + yaw_rate * (r_ * ia[1] + s * ib[1])
+        return x0, u0a, u0b
 
     def weights(self, speed: float) -> tuple[int, float]:
         """:meth:`ScheduleTable._weights` on the float list."""
