@@ -3,17 +3,18 @@
 OpenBLAS (numpy's and scipy's) splits a matrix product over every core once it is larger than a
 few thousand multiply-adds. The condensed MPC's products (``G`` at horizon 30 is 310 x 60, ``R^T R``
 60 x 60) are past that threshold but far too small to gain from it, and when the cores are busy
-the split waits on threads that are not scheduled: on this project's 2-core machine at load 7.5
-the condensed horizon-30 step took a median 12.0 ms with OpenBLAS's two threads and 2.0 ms with one
-(same run, ``python benchmarks/bench_mpc.py``; :func:`one_blas_thread` around each step). Processes
+the split waits on threads that are not scheduled: on this project's 2-core machine at load 15.7
+the condensed horizon-30 step took a median 41.5 ms with OpenBLAS's two threads (and the stage
+recursion) against 7.2 ms with one (and the block-Toeplitz condensing, worth about 1.1x on its own
+in CPU time): ``python benchmarks/bench_step.py``, the two alternating in one process. Processes
 that run many such steps side by side (the report's verification scenarios, a study's workers)
 each want one thread.
 
 - :func:`one_blas_thread`: a context in which the loaded BLAS libraries use one thread, restored
   on exit (``threadpoolctl``; about 10 us on entry and exit with the cached controller).
-- :func:`prefer_one_blas_thread`: for a process about to load numpy (the command line): sets
-  ``OPENBLAS_NUM_THREADS`` and ``MKL_NUM_THREADS`` to 1 unless the user set them,
-  inherited by worker processes.
+- :func:`prefer_one_blas_thread`: for the command line: sets ``OPENBLAS_NUM_THREADS`` and
+  ``MKL_NUM_THREADS`` to 1 unless the user set them, read by the BLAS libraries loaded later and
+  inherited by worker processes (the report's ``--workers``, a study's pool).
 """
 
 from __future__ import annotations
@@ -53,11 +54,12 @@ def one_blas_thread():
 
 
 def prefer_one_blas_thread() -> None:
-    """One BLAS thread for this process and its children, unless the user chose a number in one of
-    :data:`BLAS_THREAD_VARIABLES`: those loaded already are limited now, those loaded later (and in
-    worker processes) read the variables (module docstring)."""
+    """One BLAS thread for the BLAS libraries loaded from now on, in this process and in its worker
+    processes, unless the user chose a number in one of :data:`BLAS_THREAD_VARIABLES` (module
+    docstring). A library loaded already keeps its threads (the MPC step limits them itself,
+    :func:`one_blas_thread`); limiting them here would cost every command a scan of the loaded
+    libraries."""
     if any(name in os.environ for name in BLAS_THREAD_VARIABLES):
         return
     for name in BLAS_THREAD_VARIABLES:
         os.environ[name] = "1"
-    _thread_controller().limit(limits=1, user_api="blas")
