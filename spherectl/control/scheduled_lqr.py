@@ -31,8 +31,8 @@ from __future__ import annotations
 
 import bisect
 import math
-from operator import mul
 from dataclasses import dataclass
+from operator import mul
 from typing import Mapping
 
 import numpy as np
@@ -46,9 +46,6 @@ from .lqr import DESIGN_STATES, STATE_INDEX
 from .schedule import ScheduleTable
 
 __all__ = ["Reference", "ScheduledLqr", "measure", "state_indices", "measure_state", "wrap_angle"]
-
-_I_HEADING = STATE_INDEX["heading_error"]
-_I_INTEGRAL = STATE_INDEX["speed_error_integral"]
 
 
 @dataclass(frozen=True)
@@ -121,7 +118,6 @@ class ScheduledLqr(Controller):
         self.sample_time = float(table.sample_time)
         self.discrete = bool(discrete)
         self._idx = state_indices(model)
-        self._limits = np.array(table.limits, dtype=float)
         self._fast = _FastTable(table, self.discrete, self._idx)
         self.reset()
 
