@@ -9,7 +9,8 @@ import pytest
 import spherectl as sc
 from spherectl.model.crosscheck import build_sympy_route, finite_difference_jacobian
 
-THESIS = np.array([1, 0.25, 0.25, 0.15, 0.25, 15, 0.1, 2, 2, 3, 9.81, 0.1, 0.1, 0.2, 10.0])
+THESIS = sc.preset("thesis").to_vector()
+assert THESIS[:15].tolist() == [1, 0.25, 0.25, 0.15, 0.25, 15, 0.1, 2, 2, 3, 9.81, 0.1, 0.1, 0.2, 10.0]
 
 
 def _random_params(rng):
@@ -23,10 +24,25 @@ def _random_params(rng):
     return np.array(
         [rng.uniform(0.5, 5), r, *inertia(0.3), rng.uniform(2, 20), rng.uniform(0.1, 0.9) * r,
          *inertia(1.0), rng.uniform(5, 15), *rng.uniform(0.01, 1.0, 3), rng.uniform(0.5, 10)]
+        + [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.01, 0.1, -np.pi, np.pi, 0.0, 0.0]
     )
 
 
-PARAM_SETS = {"thesis": THESIS, "random": _random_params(np.random.default_rng(20240611))}
+def _random_extension(rng, base):
+    """*base* with every real-robot extension term on (issue 15): a hub, an offset shell centre of
+    mass, Coulomb friction and stiction on both joints, tilt end stops inside the sampled tilts."""
+    p = base.copy()
+    r = p[1]
+    a, b, c = rng.uniform(0.2, 1.0, 3) * 0.05
+    p[15:33] = [rng.uniform(0.5, 3), rng.uniform(0.1, 0.5) * r, b + c, a + c, a + b,
+                *rng.uniform(-0.1, 0.1, 3) * r, *rng.uniform(0.1, 1.0, 4), rng.uniform(0.2, 0.5),
+                rng.uniform(0.3, 1.0), -0.5, 0.6, rng.uniform(10, 100), rng.uniform(1, 10)]
+    return p
+
+
+_BASE = _random_params(np.random.default_rng(20240611))
+PARAM_SETS = {"thesis": THESIS, "random": _BASE,
+              "extension": _random_extension(np.random.default_rng(15), _BASE)}
 
 
 def _random_states(rng, n):
@@ -67,7 +83,7 @@ def casadi_route():
     ]
     xs = ca.SX.sym("x", 12)
     us = ca.SX.sym("u", 2)
-    ps = ca.SX.sym("p", 15)
+    ps = ca.SX.sym("p", len(sc.PARAM_NAMES))
     xd = model.dynamics(xs, us, ps, ca.SX(0, 1))
     qd = xd[:7]
     qdd = ca.jtimes(qd, xs, xd)
@@ -138,5 +154,5 @@ def test_route_timings_add_up_and_the_jacobian_method_is_what_it_says(route):
     sym, num = route.jacobian(state, THESIS, torques), fd.jacobian(state, THESIS, torques)
     scale = float(np.max(np.abs(sym)))
     assert 0.0 < float(np.max(np.abs(sym - num))) < 1e-6 * scale
-    with pytest.raises(ValueError, match=r"expected state \(12\), params \(15\), torques \(2\); got 11"):
+    with pytest.raises(ValueError, match=r"expected state \(12\), params \(33\), torques \(2\); got 11"):
         route.rhs(np.zeros(11), THESIS, [0, 0])

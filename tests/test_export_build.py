@@ -194,7 +194,7 @@ def test_a_casadi_module_joins_the_library(exports, tmp_path):
     dynamics) as one more module, built with the controller by the same Makefile, warning-free, static
     work arrays, and equal to CasADi's own evaluation."""
     model = simulation_model()
-    x, u, p = ca.SX.sym("x", model.nx), ca.SX.sym("u", 2), ca.SX.sym("p", 15)
+    x, u, p = ca.SX.sym("x", model.nx), ca.SX.sym("u", 2), ca.SX.sym("p", len(sc.PARAM_NAMES))
     c = ca.SX.sym("c", 0)
     fn = ca.Function("lqr_cruise_dynamics", [x, u, p, c], [model.dynamics(x, u, p, c)], ["x", "u", "p", "c"], ["xdot"])
     lqr = exports["lqr_cruise"]

@@ -45,7 +45,7 @@ def _locked_state(state: sc.PhysicalState, model, c) -> sc.PhysicalState:
 def _energy_rate(model):
     x = ca.SX.sym("x", model.nx)
     u = ca.SX.sym("u", len(model.inputs))
-    p = ca.SX.sym("p", 15)
+    p = ca.SX.sym("p", len(sc.PARAM_NAMES))
     c = ca.SX.sym("c", len(model.constants))
     energy = model.energy(x, p, c)[0]
     rate = ca.jtimes(energy, x, model.dynamics(x, u, p, c))

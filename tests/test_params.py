@@ -12,8 +12,11 @@ from spherectl.model.params import apply_assignments, parse_assignment
 
 
 def test_thesis_preset_is_appendix_c(thesis):
-    assert thesis.to_vector().tolist() == [1.0, 0.25, 0.25, 0.15, 0.25, 15.0, 0.1, 2.0, 2.0, 3.0, 9.81,
-                                           0.1, 0.1, 0.2, 10.0]
+    assert thesis.to_vector()[:15].tolist() == [1.0, 0.25, 0.25, 0.15, 0.25, 15.0, 0.1, 2.0, 2.0, 3.0, 9.81,
+                                                0.1, 0.1, 0.2, 10.0]
+    # the real-robot extension (issue 15) at its defaults: no hub, centred shell mass, no friction
+    # beyond the viscous, no end stops
+    assert thesis.to_vector()[15:].tolist() == [0.0] * 12 + [0.01, 0.1, -math.pi, math.pi, 0.0, 0.0]
     assert len(sc.PARAM_NAMES) == thesis.to_vector().size
     assert thesis.axisymmetric_shell
 

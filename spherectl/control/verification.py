@@ -57,7 +57,7 @@ import numpy as np
 from ..exceptions import ParameterError, did_you_mean
 from ..figures import new_figure, save_figure
 from ..fileio import atomic_write_json, to_jsonable
-from ..model.params import RobotParams
+from ..model.params import PARAM_NAMES, RobotParams
 from ..model.sphere import ModelSpec, SphereModel, build_model, simulation_model
 from ..simulation.controller import Controller
 from ..simulation.initial import InitialCondition
@@ -223,7 +223,7 @@ _PUSH_CACHE: dict = {}
 def _build_push(spec: ModelSpec) -> ca.Function:
     model = build_model(spec)
     x = ca.SX.sym("x", model.nx)
-    p = ca.SX.sym("p", 15)
+    p = ca.SX.sym("p", len(PARAM_NAMES))
     c = ca.SX.sym("c", len(model.constants))
     j = ca.SX.sym("J", 3)
     speeds = [model.index(n) for n in ("omega_x", "omega_y", "omega_z", "drive_rate", "tilt_rate")]

@@ -23,7 +23,7 @@ A name that is a state of the model is that state (the analysis chart's ``headin
 unwrapped heading). ``outputs="measured"`` gives :data:`MEASURED_SIGNALS`, what the exported gain
 schedule reads (:mod:`spherectl.interop.statefbk`).
 
-**Parameters.** The system's python-control ``params`` are the 15 robot parameters by
+**Parameters.** The system's python-control ``params`` are the robot parameters by
 :data:`~spherectl.model.params.PARAM_NAMES` (SI units, :data:`~spherectl.model.params.PARAM_UNITS`)
 and the model's joint constants by ``model.constant_names``; ``input_output_response(...,
 params={"pendulum_mass": 12.0})`` overrides entries for one run, as python-control does for any

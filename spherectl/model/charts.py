@@ -23,6 +23,13 @@ the joint angles and the kinematic map ``qdot(q, u)`` as CasADi expressions, and
     ``R_S = Rz(psi) Ry(theta) Rx(phi)`` and the state ``(q, qdot)``; the rolling constraint is
     kept as two equations with multipliers. Singular at ``theta = +-90 deg`` (erratum 5).
 
+``stand``
+    The shell held fixed in a stand (issue 15): its attitude is the identity (axle along the world
+    y axis, horizontal), its centre at height ``r``; only the pendulum's joints move,
+    ``q = (drive_angle, tilt)``, ``u = (drive_rate, tilt_rate)`` (each only if its joint is free).
+    No rolling constraint and no rolling or spin damping act (the shell does not move). The
+    pendulum-alone experiment of thesis 5.3.1 and of RoboBall's stand log.
+
 A locked joint (DESIGN.md section 4) removes its angle and rate from the state: the angle is the
 constant ``<joint>_lock_angle``.
 """
@@ -249,6 +256,23 @@ def _thesis_from_physical(s: PhysicalState, drive_free, tilt_free, radius: float
     return np.array(q + qd, dtype=float)
 
 
+# ====================================================================== stand chart
+def _stand_symbols(P: SymbolicParams, drive_free, tilt_free, drive_lock, tilt_lock) -> ChartSymbols:
+    alpha, alpha_dot, qa, ua = _joint(drive_free, _ALPHA, _ALPHA_DOT, drive_lock)
+    beta, beta_dot, qb, ub = _joint(tilt_free, _BETA, _BETA_DOT, tilt_lock)
+    joint_q = [s for s, free in ((alpha, drive_free), (beta, tilt_free)) if free]
+    joint_u = [s for s, free in ((alpha_dot, drive_free), (beta_dot, tilt_free)) if free]
+    q = ca.vertcat(*joint_q) if joint_q else ca.SX(0, 1)
+    u = ca.vertcat(*joint_u) if joint_u else ca.SX(0, 1)
+    return ChartSymbols(q, u, u, ca.SX.eye(3), ca.vertcat(0, 0, P.r), alpha, beta, qa + qb, ua + ub)
+
+
+def _stand_from_physical(s: PhysicalState, drive_free, tilt_free) -> np.ndarray:
+    q = ([s.alpha] if drive_free else []) + ([s.beta] if tilt_free else [])
+    u = ([s.alpha_dot] if drive_free else []) + ([s.beta_dot] if tilt_free else [])
+    return np.array(q + u, dtype=float)
+
+
 @dataclass(frozen=True)
 class _Chart:
     name: str
@@ -262,4 +286,5 @@ CHARTS: dict[str, _Chart] = {
     "simulation": _Chart("simulation", "kane", _simulation_symbols, _simulation_from_physical),
     "analysis": _Chart("analysis", "kane", _analysis_symbols, _analysis_from_physical),
     "thesis": _Chart("thesis", "lagrange", _thesis_symbols, _thesis_from_physical, needs_radius=True),
+    "stand": _Chart("stand", "kane", _stand_symbols, _stand_from_physical),
 }

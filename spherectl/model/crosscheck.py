@@ -16,15 +16,22 @@ Model
   ``Mp``, principal inertias ``(Ixx_p, Iyy_p, Izz_p)`` about its centre of mass in ``P``.
 * Rolling without slip: ``v_C = r (w_S x N.z)`` (two nonholonomic constraints on
   ``xdot, ydot``).
-* Loads: gravity on both bodies; drive torque ``(M1 - f1 alphadot) S.y`` and tilt torque
-  ``(M2 - f2 betadot) P.x`` on the pendulum, with the opposite torques on the shell;
-  rolling damping ``-f3 v_C`` at ``C``; spin damping ``-f4 (w_S . N.z) N.z`` on the shell.
+* Real-robot extension (issue 15): a hub ``H`` (frame ``Pa = S`` turned by ``alpha`` about
+  ``S.y``), mass ``Mh``, centre of mass at ``C - dh Pa.z``, principal inertias in ``Pa``; the
+  shell's centre of mass at ``C + e`` (``e`` in ``S``); joint friction ``f v + (Fc + Fs
+  exp(-(v/vs)^2)) tanh(v/veps)`` on both joint rates; tilt end stops ``-k e - c e betadot``
+  beyond ``[lo, up]``.
+* Loads: gravity on all bodies; the drive torque ``(M1 - friction) S.y`` acts on the hub and
+  its reaction on the shell; the tilt torque ``(M2 - friction - stops) P.x`` on the pendulum and
+  its reaction on the hub (loads on the bodies themselves, not through relative rates as the
+  CasADi model enters them); rolling damping ``-f3 v_C`` at ``C``; spin damping
+  ``-f4 (w_S . N.z) N.z`` on the shell.
 
 State, parameters and inputs
 ----------------------------
 ``state = [x, y, psi, phi, theta, alpha, beta, psi_dot, phi_dot, theta_dot, alpha_dot,
 beta_dot]``; ``params = [Ms, r, Ixx_s, Iyy_s, Izz_s, Mp, d, Ixx_p, Iyy_p, Izz_p, g, f1, f2,
-f3, f4]`` (the order of :data:`spherectl.PARAM_NAMES`); ``torques = [M1, M2]``.
+f3, f4, ...]`` (the order of :data:`spherectl.PARAM_NAMES`, the extension included); ``torques = [M1, M2]``.
 """
 
 from __future__ import annotations
@@ -54,7 +61,7 @@ STATE_NAMES = (
 #: Length of the state vector.
 N_STATE = 12
 #: Length of the parameter vector.
-N_PARAMS = 15
+N_PARAMS = 33
 
 
 @dataclass
@@ -101,7 +108,7 @@ class SympyRoute:
         t = np.asarray(torques, dtype=float).reshape(-1)
         if x.size != N_STATE or p.size != N_PARAMS or t.size != 2:
             raise ValueError(
-                f"expected state (12), params (15), torques (2); got {x.size}, {p.size}, {t.size}"
+                f"expected state (12), params ({N_PARAMS}), torques (2); got {x.size}, {p.size}, {t.size}"
             )
         return x, p, t
 
@@ -118,8 +125,9 @@ class SympyRoute:
         state : array_like, shape (12,)
             ``[x, y, psi, phi, theta, alpha, beta, psi_dot, phi_dot, theta_dot, alpha_dot,
             beta_dot]``.
-        params : array_like, shape (15,)
-            ``[Ms, r, Ixx_s, Iyy_s, Izz_s, Mp, d, Ixx_p, Iyy_p, Izz_p, g, f1, f2, f3, f4]``.
+        params : array_like, shape (N_PARAMS,)
+            ``[Ms, r, Ixx_s, Iyy_s, Izz_s, Mp, d, Ixx_p, Iyy_p, Izz_p, g, f1, f2, f3, f4, Mh, dh,
+            Ixx_h, Iyy_h, Izz_h, ex, ey, ez, Fc_d, Fc_t, Fs_d, Fs_t, veps, vs, lo, up, k, c]``.
         torques : array_like, shape (2,)
             ``[M1, M2]`` (drive and tilt motor torques).
 
@@ -234,7 +242,11 @@ def build_sympy_route(symbolic_jacobian: bool = True, jacobian_budget_s: float =
     (Ms, r, Ixs, Iys, Izs, Mp, d, Ixp, Iyp, Izp, g, f1, f2, f3, f4) = sp.symbols(
         "Ms r Ixx_s Iyy_s Izz_s Mp d Ixx_p Iyy_p Izz_p g f1 f2 f3 f4", real=True
     )
-    params = [Ms, r, Ixs, Iys, Izs, Mp, d, Ixp, Iyp, Izp, g, f1, f2, f3, f4]
+    (Mh, dh, Ixh, Iyh, Izh, ex, ey, ez, fcd, fct, fsd, fst, veps, vs, lo, up, kst, cst) = sp.symbols(
+        "Mh dh Ixx_h Iyy_h Izz_h ex ey ez Fc_d Fc_t Fs_d Fs_t veps vs lo up k_stop c_stop", real=True
+    )
+    params = [Ms, r, Ixs, Iys, Izs, Mp, d, Ixp, Iyp, Izp, g, f1, f2, f3, f4,
+              Mh, dh, Ixh, Iyh, Izh, ex, ey, ez, fcd, fct, fsd, fst, veps, vs, lo, up, kst, cst]
     M1, M2 = sp.symbols("M1 M2", real=True)
 
     # --- kinematics ----------------------------------------------------------------------
@@ -262,22 +274,35 @@ def build_sympy_route(symbolic_jacobian: bool = True, jacobian_budget_s: float =
     vel_con = [ux - roll.dot(N.x), uy - roll.dot(N.y)]
     kd = [qi.diff() - ui for qi, ui in zip(q, [ux, uy] + u_ind)]
 
-    shell = me.RigidBody("shell", C, S, Ms, (me.inertia(S, Ixs, Iys, Izs), C))
+    Sc = C.locatenew("Sc", ex * S.x + ey * S.y + ez * S.z)
+    Sc.v2pt_theory(C, N, S)
+    Hc = C.locatenew("Hc", -dh * Pa.z)
+    Hc.v2pt_theory(C, N, Pa)
+    shell = me.RigidBody("shell", Sc, S, Ms, (me.inertia(S, Ixs, Iys, Izs), Sc))
     pend = me.RigidBody("pendulum", Pc, P, Mp, (me.inertia(P, Ixp, Iyp, Izp), Pc))
+    hub = me.RigidBody("hub", Hc, Pa, Mh, (me.inertia(Pa, Ixh, Iyh, Izh), Hc))
 
-    joint_torque = (M1 - f1 * u4) * S.y + (M2 - f2 * u5) * P.x
+    def friction(v, visc, fc, fs):
+        return visc * v + (fc + fs * sp.exp(-(v / vs) ** 2)) * sp.tanh(v / veps)
+
+    e_up, e_lo = sp.Max(beta - up, 0), sp.Max(lo - beta, 0)
+    stops = kst * (e_up - e_lo) + cst * (e_up + e_lo) * u5
+    drive_torque = (M1 - friction(u4, f1, fcd, fsd)) * S.y
+    tilt_torque = (M2 - friction(u5, f2, fct, fst) - stops) * P.x
     loads = [
-        (C, -Ms * g * N.z),
+        (Sc, -Ms * g * N.z),
         (Pc, -Mp * g * N.z),
-        (P, joint_torque),
-        (S, -joint_torque),
+        (Hc, -Mh * g * N.z),
+        (P, tilt_torque),
+        (Pa, drive_torque - tilt_torque),
+        (S, -drive_torque),
         (C, -f3 * C.vel(N)),
         (S, -f4 * w_S.dot(N.z) * N.z),
     ]
     kane = me.KanesMethod(
         N, q_ind=q, u_ind=u_ind, kd_eqs=kd, u_dependent=u_dep, velocity_constraints=vel_con
     )
-    kane.kanes_equations([shell, pend], loads)
+    kane.kanes_equations([shell, pend, hub], loads)
     mass = kane.mass_matrix  # 7x7: 5 dynamic rows + 2 differentiated constraints
     forcing = kane.forcing
     derive_seconds = time.perf_counter() - t0

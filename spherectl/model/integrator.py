@@ -13,7 +13,7 @@ import casadi as ca
 import numpy as np
 
 from ..exceptions import SimulationError
-from .params import RobotParams
+from .params import PARAM_NAMES, RobotParams
 from .sphere import SphereModel
 
 __all__ = ["Solution", "integrate"]
@@ -115,7 +115,7 @@ def integrate(
 def _integrator(model: SphereModel, times: tuple, rtol: float, atol: float, method: str):
     x = ca.MX.sym("x", model.nx)
     pu = ca.MX.sym("u", len(model.inputs))
-    pp = ca.MX.sym("p", 15)
+    pp = ca.MX.sym("p", len(PARAM_NAMES))
     pc = ca.MX.sym("c", len(model.constants))
     ode = model.dynamics(x, pu, pp, pc)
     dae = {"x": x, "p": ca.vertcat(pu, pp, pc), "ode": ode}

@@ -29,6 +29,7 @@ __all__ = [
     "PRESETS",
     "PARAM_NAMES",
     "PARAM_UNITS",
+    "EXTENSION_DEFAULTS",
     "preset",
     "load_params",
     "save_params",
@@ -37,13 +38,30 @@ __all__ = [
     "robot_from_sources",
 ]
 
-VECTOR_FIELDS = ("shell_inertia", "pendulum_inertia")
+VECTOR_FIELDS = ("shell_inertia", "pendulum_inertia", "hub_inertia", "shell_com_offset")
+INERTIA_FIELDS = ("shell_inertia", "pendulum_inertia")
+
+EXTENSION_DEFAULTS: dict[str, Any] = {
+    "hub_mass": 0.0, "hub_offset": 0.0, "hub_inertia": (0.0, 0.0, 0.0), "shell_com_offset": (0.0, 0.0, 0.0),
+    "drive_coulomb": 0.0, "tilt_coulomb": 0.0, "drive_stiction": 0.0, "tilt_stiction": 0.0,
+    "friction_velocity": 0.01, "stribeck_velocity": 0.1,
+    "tilt_lower": -math.pi, "tilt_upper": math.pi, "tilt_stop_stiffness": 0.0, "tilt_stop_damping": 0.0,
+}
+"""The real-robot extension (issue 15): two-stage pendulum (hub), shell centre-of-mass offset, joint
+friction and tilt end stops. At these defaults every extension term is exactly zero, so a parameter
+file without them means today's model bit for bit; :meth:`RobotParams.to_dict` leaves fields at their
+default out, so existing files, reports and figures read as before."""
 
 UPPER_LIMITS: dict[str, tuple[float, str]] = {
     "shell_mass": (1e6, "kg"), "pendulum_mass": (1e6, "kg"), "shell_radius": (100.0, "m"),
     "pendulum_offset": (100.0, "m"), "shell_inertia": (1e8, "kg m^2"), "pendulum_inertia": (1e8, "kg m^2"),
     "gravity": (1000.0, "m/s^2"), "drive_damping": (1e6, "N m s/rad"), "tilt_damping": (1e6, "N m s/rad"),
     "rolling_damping": (1e6, "N s/m"), "spin_damping": (1e6, "N m s/rad"),
+    "hub_mass": (1e6, "kg"), "hub_offset": (100.0, "m"), "hub_inertia": (1e8, "kg m^2"),
+    "shell_com_offset": (100.0, "m"), "drive_coulomb": (1e6, "N m"), "tilt_coulomb": (1e6, "N m"),
+    "drive_stiction": (1e6, "N m"), "tilt_stiction": (1e6, "N m"), "friction_velocity": (1e3, "rad/s"),
+    "stribeck_velocity": (1e3, "rad/s"), "tilt_lower": (10.0, "rad"), "tilt_upper": (10.0, "rad"),
+    "tilt_stop_stiffness": (1e9, "N m/rad"), "tilt_stop_damping": (1e9, "N m s/rad^2"),
 }
 """The largest value each field may take: far beyond any robot, small enough that every derived
 quantity (total mass, inertia sums, torques ``M g d``) stays finite (1e308 kg would make them inf)."""
@@ -82,6 +100,27 @@ class RobotParams:
         ``f3`` [N s/m], viscous force on the velocity of the shell centre (rolling resistance).
     spin_damping : float
         ``f4`` [N m s/rad], viscous torque on the shell's angular velocity about the vertical.
+
+    The real-robot extension (all optional, defaults :data:`EXTENSION_DEFAULTS`, at which the model
+    is today's one exactly; docs/model.md "Real-robot extension"):
+
+    hub_mass, hub_offset, hub_inertia
+        The pendulum's first stage, the hub: turns with the drive angle only (frame
+        ``H = S Ry(alpha)``), centre of mass ``hub_offset`` [m] along ``-z_H``, principal inertias
+        [kg m^2] about it in H (zero allowed). The ``pendulum_*`` fields are then the bob (second
+        stage), which also tilts.
+    shell_com_offset
+        The shell's centre of mass relative to its geometric centre, shell-frame components [m];
+        ``shell_inertia`` stays about that centre of mass.
+    drive_coulomb, tilt_coulomb, drive_stiction, tilt_stiction, friction_velocity, stribeck_velocity
+        Joint friction ``tau_f = f v + (Fc + Fs exp(-(v/v_s)^2)) tanh(v/v_eps)`` on each joint rate
+        ``v`` (viscous ``f`` = drive_damping / tilt_damping): Coulomb level ``Fc`` [N m], stiction
+        excess ``Fs`` [N m] (static friction = Fc + Fs), regularisation ``v_eps`` =
+        friction_velocity [rad/s], Stribeck velocity ``v_s`` [rad/s].
+    tilt_lower, tilt_upper, tilt_stop_stiffness, tilt_stop_damping
+        Tilt end stops [rad]: beyond a limit, by the penetration ``e``, a Hunt-Crossley torque
+        ``-(k e + c e beta_dot)`` (stiffness ``k`` [N m/rad], damping ``c`` [N m s/rad^2]); the spring
+        part is conservative (potential ``k e^2 / 2``).
     """
 
     shell_mass: float
@@ -95,6 +134,20 @@ class RobotParams:
     tilt_damping: float
     rolling_damping: float
     spin_damping: float
+    hub_mass: float = 0.0
+    hub_offset: float = 0.0
+    hub_inertia: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    shell_com_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    drive_coulomb: float = 0.0
+    tilt_coulomb: float = 0.0
+    drive_stiction: float = 0.0
+    tilt_stiction: float = 0.0
+    friction_velocity: float = 0.01
+    stribeck_velocity: float = 0.1
+    tilt_lower: float = -math.pi
+    tilt_upper: float = math.pi
+    tilt_stop_stiffness: float = 0.0
+    tilt_stop_damping: float = 0.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -108,7 +161,9 @@ class RobotParams:
                 raise ParameterError(
                     f"{name} = {getattr(self, name)!r} is not allowed: it must be > 0"
                 )
-        for name in ("drive_damping", "tilt_damping", "rolling_damping", "spin_damping"):
+        for name in ("drive_damping", "tilt_damping", "rolling_damping", "spin_damping", "hub_mass",
+                     "drive_coulomb", "tilt_coulomb", "drive_stiction", "tilt_stiction", "tilt_stop_stiffness",
+                     "tilt_stop_damping"):
             if getattr(self, name) < 0.0:
                 raise ParameterError(
                     f"{name} = {getattr(self, name)!r} is not allowed: a damping coefficient "
@@ -118,13 +173,26 @@ class RobotParams:
             values = getattr(self, name)
             for i, value in enumerate(values if name in VECTOR_FIELDS else (values,)):
                 label = f"{name}[{i}]" if name in VECTOR_FIELDS else name
-                if value > limit:
+                if abs(value) > limit if name in _SIGNED else value > limit:
                     raise ParameterError(
                         f"{label} = {value!r} {unit} is not allowed: it must be <= {limit:g} {unit} "
                         "(the range the model is checked for)"
                     )
-        for name in VECTOR_FIELDS:
+        for name in INERTIA_FIELDS:
             _check_inertia(name, getattr(self, name))
+        _check_inertia("hub_inertia", self.hub_inertia, allow_zero=True)
+        for name in ("friction_velocity", "stribeck_velocity"):
+            if getattr(self, name) <= 0.0:
+                raise ParameterError(f"{name} = {getattr(self, name)!r} rad/s is not allowed: it must be > 0 "
+                                     "(it divides the joint rate in the friction law)")
+        if not self.tilt_lower < self.tilt_upper:
+            raise ParameterError(f"tilt_lower = {self.tilt_lower!r} rad is not allowed: it must be < tilt_upper "
+                                 f"= {self.tilt_upper!r} rad")
+        for name, value in (("hub_offset", abs(self.hub_offset)),
+                            ("shell_com_offset", math.sqrt(sum(x * x for x in self.shell_com_offset)))):
+            if value >= self.shell_radius:
+                raise ParameterError(f"{name} = {getattr(self, name)!r} m is not allowed: its length must be < "
+                                     f"shell_radius = {self.shell_radius!r} m (inside the shell)")
         d, r = self.pendulum_offset, self.shell_radius
         if d <= 0.0:
             raise ParameterError(
@@ -140,27 +208,16 @@ class RobotParams:
 
     # ------------------------------------------------------------------ conversions
     def to_vector(self) -> np.ndarray:
-        """The 15 numbers the symbolic model takes, in the order of :data:`PARAM_NAMES`."""
-        return np.array(
-            [
-                self.shell_mass,
-                self.shell_radius,
-                *self.shell_inertia,
-                self.pendulum_mass,
-                self.pendulum_offset,
-                *self.pendulum_inertia,
-                self.gravity,
-                self.drive_damping,
-                self.tilt_damping,
-                self.rolling_damping,
-                self.spin_damping,
-            ],
-            dtype=float,
-        )
+        """The numbers the symbolic model takes, in the order of :data:`PARAM_NAMES`."""
+        out: list[float] = []
+        for f in fields(self):
+            value = getattr(self, f.name)
+            out.extend(value if f.name in VECTOR_FIELDS else (value,))
+        return np.array(out, dtype=float)
 
     @classmethod
     def from_vector(cls, vector) -> "RobotParams":
-        """Inverse of :meth:`to_vector`: the parameters of a 15-vector in :data:`PARAM_NAMES` order
+        """Inverse of :meth:`to_vector`: the parameters of a vector in :data:`PARAM_NAMES` order
         (validated like any construction: a bad entry raises :class:`ParameterError` naming it)."""
         try:
             values = np.asarray(vector, dtype=float)
@@ -175,16 +232,25 @@ class RobotParams:
                 raise ParameterError(f"{name} = {value!r} (parameter vector entry {PARAM_NAMES.index(name)}) is not "
                                      "allowed: it must be a finite number")
         v = [float(x) for x in values]
-        return cls(shell_mass=v[0], shell_radius=v[1], shell_inertia=tuple(v[2:5]), pendulum_mass=v[5],
-                   pendulum_offset=v[6], pendulum_inertia=tuple(v[7:10]), gravity=v[10], drive_damping=v[11],
-                   tilt_damping=v[12], rolling_damping=v[13], spin_damping=v[14])
+        kwargs: dict[str, Any] = {}
+        i = 0
+        for f in fields(cls):
+            if f.name in VECTOR_FIELDS:
+                kwargs[f.name], i = tuple(v[i:i + 3]), i + 3
+            else:
+                kwargs[f.name], i = v[i], i + 1
+        return cls(**kwargs)
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain dict (lists for the vector fields), as written to TOML and JSON."""
-        return {
-            f.name: list(getattr(self, f.name)) if f.name in VECTOR_FIELDS else getattr(self, f.name)
-            for f in fields(self)
-        }
+        """Plain dict (lists for the vector fields), as written to TOML and JSON; an extension field
+        at its default (:data:`EXTENSION_DEFAULTS`) is left out, so today's robots read as before."""
+        out = {}
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name in EXTENSION_DEFAULTS and value == EXTENSION_DEFAULTS[f.name]:
+                continue
+            out[f.name] = list(value) if f.name in VECTOR_FIELDS else value
+        return out
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], *, source: str = "parameters") -> "RobotParams":
@@ -196,7 +262,7 @@ class RobotParams:
                     f"unknown parameter {key!r} in {source}{did_you_mean(key, known)}; "
                     f"known parameters: {', '.join(known)}"
                 )
-        missing = [k for k in known if k not in data]
+        missing = [k for k in known if k not in data and k not in EXTENSION_DEFAULTS]
         if missing:
             raise ParameterError(
                 f"{source} is missing {', '.join(missing)}; give every parameter or start from a "
@@ -246,6 +312,24 @@ PARAM_NAMES: tuple[str, ...] = (
     "tilt_damping",
     "rolling_damping",
     "spin_damping",
+    "hub_mass",
+    "hub_offset",
+    "hub_inertia_xx",
+    "hub_inertia_yy",
+    "hub_inertia_zz",
+    "shell_com_x",
+    "shell_com_y",
+    "shell_com_z",
+    "drive_coulomb",
+    "tilt_coulomb",
+    "drive_stiction",
+    "tilt_stiction",
+    "friction_velocity",
+    "stribeck_velocity",
+    "tilt_lower",
+    "tilt_upper",
+    "tilt_stop_stiffness",
+    "tilt_stop_damping",
 )
 
 PARAM_UNITS: dict[str, str] = {
@@ -253,7 +337,11 @@ PARAM_UNITS: dict[str, str] = {
     "shell_inertia_zz": "kg m^2", "pendulum_mass": "kg", "pendulum_offset": "m", "pendulum_inertia_xx": "kg m^2",
     "pendulum_inertia_yy": "kg m^2", "pendulum_inertia_zz": "kg m^2", "gravity": "m/s^2",
     "drive_damping": "N m s/rad", "tilt_damping": "N m s/rad", "rolling_damping": "N s/m",
-    "spin_damping": "N m s/rad",
+    "spin_damping": "N m s/rad", "hub_mass": "kg", "hub_offset": "m", "hub_inertia_xx": "kg m^2",
+    "hub_inertia_yy": "kg m^2", "hub_inertia_zz": "kg m^2", "shell_com_x": "m", "shell_com_y": "m", "shell_com_z": "m",
+    "drive_coulomb": "N m", "tilt_coulomb": "N m", "drive_stiction": "N m", "tilt_stiction": "N m",
+    "friction_velocity": "rad/s", "stribeck_velocity": "rad/s", "tilt_lower": "rad", "tilt_upper": "rad",
+    "tilt_stop_stiffness": "N m/rad", "tilt_stop_damping": "N m s/rad^2",
 }
 """The SI unit of each entry of the parameter vector (:data:`PARAM_NAMES`), as :class:`RobotParams` documents."""
 
@@ -273,19 +361,25 @@ def _as_scalar(name: str, value: Any) -> float:
 def _as_vector(name: str, value: Any) -> tuple[float, float, float]:
     if isinstance(value, (str, bytes)) or not hasattr(value, "__len__"):
         raise ParameterError(
-            f"{name} = {value!r} must be three numbers (Ixx, Iyy, Izz) in kg m^2"
+            f"{name} = {value!r} must be three numbers ({_VECTOR_MEANING.get(name, '(Ixx, Iyy, Izz) in kg m^2')})"
         )
     if len(value) != 3:
         raise ParameterError(
-            f"{name} = {value!r} must be three numbers (Ixx, Iyy, Izz), got {len(value)}"
+            f"{name} = {value!r} must be three numbers ({_VECTOR_MEANING.get(name, '(Ixx, Iyy, Izz) in kg m^2')}), "
+            f"got {len(value)}"
         )
     return tuple(_as_scalar(f"{name}[{i}]", v) for i, v in enumerate(value))  # type: ignore[return-value]
 
 
-def _check_inertia(name: str, inertia: tuple[float, float, float]) -> None:
+_VECTOR_MEANING = {"shell_com_offset": "x, y, z in m, shell frame"}
+_SIGNED = ("hub_offset", "shell_com_offset", "tilt_lower", "tilt_upper")
+
+
+def _check_inertia(name: str, inertia: tuple[float, float, float], allow_zero: bool = False) -> None:
     for i, value in enumerate(inertia):
-        if value <= 0.0:
-            raise ParameterError(f"{name}[{i}] = {value!r} is not allowed: inertias must be > 0")
+        if value < 0.0 or (value == 0.0 and not allow_zero):
+            raise ParameterError(f"{name}[{i}] = {value!r} is not allowed: inertias must be "
+                                 + (">= 0" if allow_zero else "> 0"))
     ixx, iyy, izz = inertia
     for a, b, c, label in ((ixx, iyy, izz, "Ixx + Iyy >= Izz"), (iyy, izz, ixx, "Iyy + Izz >= Ixx"),
                            (izz, ixx, iyy, "Izz + Ixx >= Iyy")):

@@ -43,7 +43,7 @@ import casadi as ca
 from .params import PARAM_NAMES
 from .rotations import rot_x, rot_y, vee
 
-__all__ = ["SymbolicParams", "Kinematics", "derive_kinematics", "gravity_vector", "time_derivative", "E_Z"]
+__all__ = ["joint_friction", "tilt_stop_penetrations", "SymbolicParams", "Kinematics", "derive_kinematics", "gravity_vector", "time_derivative", "E_Z"]
 
 E_Z = ca.DM([0.0, 0.0, 1.0])
 
@@ -72,6 +72,35 @@ class SymbolicParams:
     f2 = property(lambda self: self.p[12], doc="tilt damping f2 [N m s]")
     f3 = property(lambda self: self.p[13], doc="rolling damping f3 [N s/m]")
     f4 = property(lambda self: self.p[14], doc="spin damping f4 [N m s]")
+    mh = property(lambda self: self.p[15], doc="hub mass [kg]")
+    dh = property(lambda self: self.p[16], doc="hub centre-of-mass offset along -z_H [m]")
+    hub_inertia = property(lambda self: self.p[17:20], doc="hub principal inertias [kg m^2], hub frame")
+    shell_com = property(lambda self: self.p[20:23], doc="shell centre-of-mass offset [m], shell frame")
+    drive_coulomb = property(lambda self: self.p[23], doc="drive Coulomb friction [N m]")
+    tilt_coulomb = property(lambda self: self.p[24], doc="tilt Coulomb friction [N m]")
+    drive_stiction = property(lambda self: self.p[25], doc="drive stiction excess [N m]")
+    tilt_stiction = property(lambda self: self.p[26], doc="tilt stiction excess [N m]")
+    friction_velocity = property(lambda self: self.p[27], doc="friction regularisation velocity [rad/s]")
+    stribeck_velocity = property(lambda self: self.p[28], doc="Stribeck velocity [rad/s]")
+    tilt_lower = property(lambda self: self.p[29], doc="tilt lower end stop [rad]")
+    tilt_upper = property(lambda self: self.p[30], doc="tilt upper end stop [rad]")
+    stop_k = property(lambda self: self.p[31], doc="end-stop stiffness [N m/rad]")
+    stop_c = property(lambda self: self.p[32], doc="end-stop Hunt-Crossley damping [N m s/rad^2]")
+
+
+def joint_friction(rate, viscous, coulomb, stiction, eps, stribeck):
+    """Friction torque of a joint on its *rate* (opposing it is the caller's sign):
+    ``f v + (Fc + Fs exp(-(v/v_s)^2)) tanh(v/v_eps)``. The ``tanh`` regularises the sign of ``v``
+    (it reaches 0.76 of the Coulomb level at ``v = v_eps``, 0.995 at ``3 v_eps``) so the ODE stays
+    smooth for the integrator and for exact Jacobians; the Gaussian Stribeck term makes the
+    breakaway torque near rest ``Fc + Fs`` (stiction), falling to ``Fc`` above ``v_s``. With
+    ``Fc = Fs = 0`` the added term is exactly zero."""
+    return viscous * rate + (coulomb + stiction * ca.exp(-(rate / stribeck) ** 2)) * ca.tanh(rate / eps)
+
+
+def tilt_stop_penetrations(P: "SymbolicParams", beta):
+    """``(e_upper, e_lower) >= 0``: how far the tilt is beyond its upper and lower end stops."""
+    return ca.fmax(beta - P.tilt_upper, 0), ca.fmax(P.tilt_lower - beta, 0)
 
 
 @dataclass(frozen=True)
@@ -91,6 +120,12 @@ class Kinematics:
     alpha_dot: ca.SX
     beta_dot: ca.SX
     gravity: ca.SX  # gravitational acceleration vector, ground-frame components
+    hub_rotation: ca.SX = None  # hub frame H = S Ry(alpha)
+    hub_com: ca.SX = None
+    hub_velocity: ca.SX = None
+    hub_omega: ca.SX = None
+    shell_com: ca.SX = None  # the shell's centre of mass (= centre when shell_com_offset = 0)
+    shell_com_velocity: ca.SX = None
 
     @property
     def contact_point(self) -> ca.SX:
@@ -112,21 +147,36 @@ class Kinematics:
         w_s_body = r_s.T @ self.shell_omega
         r_weight = r_s if thesis_pendulum_inertia else r_p
         w_p_body = r_weight.T @ self.pendulum_omega
-        t_shell = 0.5 * P.ms * ca.dot(self.centre_velocity, self.centre_velocity)
+        t_shell = 0.5 * P.ms * ca.dot(self.shell_com_velocity, self.shell_com_velocity)
         t_shell += 0.5 * ca.dot(w_s_body, P.shell_inertia * w_s_body)
         t_pend = 0.5 * P.mp * ca.dot(self.pendulum_velocity, self.pendulum_velocity)
         t_pend += 0.5 * ca.dot(w_p_body, P.pendulum_inertia * w_p_body)
-        return t_shell + t_pend
+        w_h_body = self.hub_rotation.T @ self.hub_omega
+        t_hub = 0.5 * P.mh * ca.dot(self.hub_velocity, self.hub_velocity)
+        t_hub += 0.5 * ca.dot(w_h_body, P.hub_inertia * w_h_body)
+        return t_shell + t_pend + t_hub
 
     def potential_energy(self, P: SymbolicParams):
         """Gravitational potential energy ``-(Ms c + Mp p_P) . g`` (on flat ground: the heights
         above the ground times the weights)."""
-        return -ca.dot(P.ms * self.centre + P.mp * self.pendulum_com, self.gravity)
+        return -ca.dot(P.ms * self.shell_com + P.mp * self.pendulum_com, self.gravity) - P.mh * ca.dot(
+            self.hub_com, self.gravity)
+
+    def stop_potential(self, P: SymbolicParams):
+        """Elastic energy of the tilt end stops, ``k (e_upper^2 + e_lower^2) / 2`` [J]."""
+        up, lo = tilt_stop_penetrations(P, self.beta)
+        return 0.5 * P.stop_k * (up**2 + lo**2)
 
     # -------------------------------------------------------------- loads
     def joint_torques(self, P: SymbolicParams, drive_torque, tilt_torque):
-        """Net torques about the drive and tilt axes: motor torque minus viscous damping."""
-        return drive_torque - P.f1 * self.alpha_dot, tilt_torque - P.f2 * self.beta_dot
+        """Net non-conservative torques about the drive and tilt axes: motor torque minus joint
+        friction (:func:`joint_friction`) and, on the tilt, the end stops' Hunt-Crossley damping."""
+        up, lo = tilt_stop_penetrations(P, self.beta)
+        drive = drive_torque - joint_friction(self.alpha_dot, P.f1, P.drive_coulomb, P.drive_stiction,
+                                              P.friction_velocity, P.stribeck_velocity)
+        tilt = tilt_torque - joint_friction(self.beta_dot, P.f2, P.tilt_coulomb, P.tilt_stiction,
+                                            P.friction_velocity, P.stribeck_velocity)
+        return drive, tilt - P.stop_c * (up + lo) * self.beta_dot
 
     def generalized_forces(
         self,
@@ -151,13 +201,17 @@ class Kinematics:
         tau_drive, tau_tilt = self.joint_torques(P, drive_torque, tilt_torque)
         q_gen = ca.SX.zeros(speeds.numel(), 1)
         if gravity:
-            q_gen += jac(self.centre_velocity).T @ (P.ms * self.gravity)
+            q_gen += jac(self.shell_com_velocity).T @ (P.ms * self.gravity)
             q_gen += jac(self.pendulum_velocity).T @ (P.mp * self.gravity)
+            q_gen += jac(self.hub_velocity).T @ (P.mh * self.gravity)
         if drive_free:
             axis = self.shell_rotation[:, 1]
             q_gen += jac(relative_omega).T @ (tau_drive * axis)
         if tilt_free:
             axis = self.pendulum_rotation[:, 0]
+            if gravity:  # the end stops' springs are conservative: with gravity, outside V
+                up, lo = tilt_stop_penetrations(P, self.beta)
+                tau_tilt = tau_tilt - P.stop_k * (up - lo)
             q_gen += jac(relative_omega).T @ (tau_tilt * axis)
         q_gen += jac(self.centre_velocity).T @ (-P.f3 * self.centre_velocity)
         if thesis_spin_damping is None:
@@ -177,11 +231,12 @@ class Kinematics:
         return power
 
     def dissipated_power(self, P: SymbolicParams):
-        """Power dissipated by the four dampers [W] (always >= 0)."""
+        """Power dissipated by the dampers, the joint friction and the end stops [W] (always >= 0)."""
         omega_z = self.shell_omega[2]
+        tau_d, tau_t = self.joint_torques(P, 0, 0)
         return (
-            P.f1 * self.alpha_dot**2
-            + P.f2 * self.beta_dot**2
+            -tau_d * self.alpha_dot
+            - tau_t * self.beta_dot
             + P.f3 * ca.dot(self.centre_velocity, self.centre_velocity)
             + P.f4 * omega_z**2
         )
@@ -206,11 +261,21 @@ def gravity_vector(P: SymbolicParams, incline=None):
 
 
 def derive_kinematics(P: SymbolicParams, q, qdot, shell_rotation, centre, alpha, beta,
-                      gravity=None) -> Kinematics:
-    """Derive both bodies' kinematics from a chart's coordinates (see the module docstring);
-    *gravity* is the vector of :func:`gravity_vector` (flat ground by default)."""
-    pendulum_rotation = shell_rotation @ rot_y(alpha) @ rot_x(beta)
+                      gravity=None, shell_com: bool = True) -> Kinematics:
+    """Derive the bodies' kinematics from a chart's coordinates (see the module docstring);
+    *gravity* is the vector of :func:`gravity_vector` (flat ground by default). With
+    ``shell_com=False`` the shell's centre of mass is its centre whatever ``shell_com_offset``
+    says (the thesis chart's default, see :class:`~spherectl.model.sphere.ModelSpec`)."""
+    hub_rotation = shell_rotation @ rot_y(alpha)
+    pendulum_rotation = hub_rotation @ rot_x(beta)
     pendulum_com = centre + pendulum_rotation @ ca.vertcat(0, 0, -P.d)
+    hub_com = centre + hub_rotation @ ca.vertcat(0, 0, -P.dh)
+    centre_velocity = time_derivative(centre, q, qdot)
+    if shell_com:
+        shell_com_point = centre + shell_rotation @ P.shell_com
+        shell_com_velocity = centre_velocity + time_derivative(shell_rotation @ P.shell_com, q, qdot)
+    else:
+        shell_com_point, shell_com_velocity = centre, centre_velocity
     omega_s = vee(time_derivative(shell_rotation, q, qdot) @ shell_rotation.T)
     omega_p = vee(time_derivative(pendulum_rotation, q, qdot) @ pendulum_rotation.T)
     return Kinematics(
@@ -218,7 +283,7 @@ def derive_kinematics(P: SymbolicParams, q, qdot, shell_rotation, centre, alpha,
         pendulum_rotation=pendulum_rotation,
         centre=centre,
         pendulum_com=pendulum_com,
-        centre_velocity=time_derivative(centre, q, qdot),
+        centre_velocity=centre_velocity,
         pendulum_velocity=time_derivative(pendulum_com, q, qdot),
         shell_omega=omega_s,
         pendulum_omega=omega_p,
@@ -227,4 +292,10 @@ def derive_kinematics(P: SymbolicParams, q, qdot, shell_rotation, centre, alpha,
         alpha_dot=time_derivative(ca.SX(alpha), q, qdot),
         beta_dot=time_derivative(ca.SX(beta), q, qdot),
         gravity=-P.g * E_Z if gravity is None else gravity,
+        hub_rotation=hub_rotation,
+        hub_com=hub_com,
+        hub_velocity=time_derivative(hub_com, q, qdot),
+        hub_omega=vee(time_derivative(hub_rotation, q, qdot) @ hub_rotation.T),
+        shell_com=shell_com_point,
+        shell_com_velocity=shell_com_velocity,
     )

@@ -20,7 +20,7 @@ material point at the contact, zero when rolling without slip; ``centre_height_r
 ``contact_point``) and ``kinematics`` (``shell_omega``, ``pendulum_omega``, ``centre_velocity``,
 ``drive_angle``, ``tilt``, ``drive_rate``, ``tilt_rate``).
 
-**Named parameters.** ``p`` stays one 15-vector (so every caller, buffer binding and compiled
+**Named parameters.** ``p`` stays one vector (15 entries before the real-robot extension, now :data:`PARAM_NAMES`) (so every caller, buffer binding and compiled
 library keeps working), but its elements are CasADi symbols named after :data:`PARAM_NAMES`, so a
 Function shows them itself: ``model.dynamics.sx_in("p")`` prints ``[shell_mass, shell_radius,
 ..., spin_damping]``, also after ``Function.save``/``Function.load``. The Function ``parameters``
@@ -77,7 +77,7 @@ class ModelSpec:
 
     Parameters
     ----------
-    chart : {"simulation", "analysis", "thesis"}
+    chart : {"simulation", "analysis", "thesis", "stand"}
         The coordinates (see :mod:`spherectl.model.charts`).
     drive, tilt : {"torque", "passive", "servo", "locked"}
         Joint modes.
@@ -92,6 +92,12 @@ class ModelSpec:
     incline : bool
         Ground inclined by the constant ``incline`` [rad] (X up the slope; see
         :func:`spherectl.model.physics.gravity_vector`). Off: flat ground.
+    thesis_shell_com : bool
+        Thesis chart only: take the shell's centre-of-mass offset (``shell_com_offset``) into
+        account. Off by default, so that the thesis reproduction stays bit for bit what it was:
+        the offset couples the centre's rates to the angular ones in the Lagrange multiplier system,
+        whose symbolic solve then rounds differently (1e-15) even when the offset is zero. The
+        simulation and analysis charts (Kane) always include it, exactly.
     """
 
     chart: str = "simulation"
@@ -100,6 +106,7 @@ class ModelSpec:
     errata: tuple[str, ...] = ()
     cmg: str = "none"
     incline: bool = False
+    thesis_shell_com: bool = False
 
     def __post_init__(self) -> None:
         if self.chart not in CHARTS:
@@ -135,6 +142,9 @@ class ModelSpec:
         if self.cmg != "none" and self.chart == "thesis":
             raise ModelSpecError("cmg: the CMG pair is modelled in the simulation and analysis charts "
                                  "(Kane's method), not in the thesis chart; use chart='simulation'")
+        if self.thesis_shell_com and self.chart != "thesis":
+            raise ModelSpecError("thesis_shell_com applies to the thesis chart only (the simulation and analysis "
+                                 "charts always include the shell's centre-of-mass offset)")
         if not isinstance(self.incline, bool):
             raise ModelSpecError(f"incline = {self.incline!r} must be True or False (the angle is the "
                                  "model constant 'incline')")
@@ -374,7 +384,8 @@ def build_model(spec: ModelSpec = ModelSpec()) -> SphereModel:
     incline = constant("incline", "rad", "inclination of the ground plane; X points up the slope") if spec.incline else None
 
     kin = derive_kinematics(P, q, qdot, sym.shell_rotation, sym.centre, sym.alpha, sym.beta,
-                            gravity=gravity_vector(P, incline))
+                            gravity=gravity_vector(P, incline),
+                            shell_com=chart.method == "kane" or spec.thesis_shell_com)
     rotors = None
     if gimbal is not None:
         rotors = rotor_pair(q, qdot, kin.pendulum_rotation, delta, (spins[0], spins[1]), spin_inertia,
@@ -400,13 +411,17 @@ def build_model(spec: ModelSpec = ModelSpec()) -> SphereModel:
     if rotors is not None:
         kinetic += rotors.kinetic_energy()
     potential = kin.potential_energy(P)
+    if tilt_free:
+        potential += kin.stop_potential(P)  # the tilt end stops' springs (zero stiffness: exactly 0)
 
     spin_term = None
     if chart.method == "kane":
         bodies = [
-            Body(P.ms, kin.centre_velocity, kin.shell_omega, kin.shell_rotation, P.shell_inertia),
+            Body(P.ms, kin.shell_com_velocity, kin.shell_omega, kin.shell_rotation, P.shell_inertia),
             Body(P.mp, kin.pendulum_velocity, kin.pendulum_omega, kin.pendulum_rotation, P.pendulum_inertia),
-        ] + (rotors.bodies() if rotors is not None else [])
+        ] + (rotors.bodies() if rotors is not None else []) + [
+            Body(P.mh, kin.hub_velocity, kin.hub_omega, kin.hub_rotation, P.hub_inertia),  # zero when hub-less
+        ]
         q_gen = kin.generalized_forces(P, u_speeds, drive_motor, tilt_motor, gravity=True,
                                        drive_free=drive_free, tilt_free=tilt_free) + gimbal_forces
         lhs, rhs = kane_equations(q, u_speeds, qdot, bodies, q_gen)

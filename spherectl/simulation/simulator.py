@@ -39,11 +39,13 @@ from scipy.integrate import solve_ivp
 
 from ..exceptions import SimulationError, did_you_mean
 from ..model.codegen import CompilerNotFoundError, Evaluator, compile_functions
-from ..model.params import RobotParams
+from ..model.params import PARAM_NAMES, RobotParams
 from ..model.sphere import SphereModel
 from ..progress import progress_bar
 from .controller import Controller
 from .trajectory import Event, Trajectory
+
+_NP = len(PARAM_NAMES)  # length of the robot parameter vector p
 
 __all__ = ["SimulationOptions", "Simulator", "METHODS", "COMPILE_FLAGS"]
 
@@ -79,6 +81,11 @@ class SimulationOptions:
         [deg] event when the pendulum swings further than this from hanging straight down, in
         (0, 180); ``None``: none. 90 is "above horizontal", past which a drive torque larger
         than ``Mp g d`` swings it over the top.
+    tilt_stop_events : bool
+        Events ``tilt_stop_upper`` / ``tilt_stop_lower`` when the tilt enters an end stop
+        (``tilt_upper`` / ``tilt_lower`` of the robot, which act only when ``tilt_stop_stiffness``
+        > 0; the stop itself is a stiff, damped spring in the model, not an impact map, so the run
+        can go on through the contact with ``stop_at_events=False``). Off by default.
     stop_at_events : bool
         End the run at the first event (status ``"event"``); else record events and go on.
     event_time_tolerance : float
@@ -98,6 +105,7 @@ class SimulationOptions:
     rk4_substeps: int = 4
     lean_limit_deg: float | None = None
     pendulum_limit_deg: float | None = None
+    tilt_stop_events: bool = False
     stop_at_events: bool = True
     event_time_tolerance: float = 1e-9
     max_steps: int = 100_000
@@ -404,6 +412,10 @@ class Simulator:
         if self.options.pendulum_limit_deg is not None:
             c = math.cos(math.radians(self.options.pendulum_limit_deg))
             out.append(("pendulum_limit", lambda x: c - self._pendulum_down(x)))
+        if self.options.tilt_stop_events and self._tilt is not None and self.params.tilt_stop_stiffness > 0:
+            i, upper, lower = self._tilt, self.params.tilt_upper, self.params.tilt_lower
+            out.append(("tilt_stop_upper", lambda x: x[i] - upper))
+            out.append(("tilt_stop_lower", lambda x: lower - x[i]))
         return out
 
     def _scipy_events(self):
@@ -419,6 +431,9 @@ class Simulator:
     def _event_text(self, name: str) -> str:
         if name == "lean_limit":
             return f"the axle passed {self.options.lean_limit_deg:g} degrees of lean"
+        if name.startswith("tilt_stop"):
+            side = "upper" if name.endswith("upper") else "lower"
+            return f"the tilt reached its {side} end stop ({getattr(self.params, 'tilt_' + side):g} rad)"
         return f"the pendulum swung {self.options.pendulum_limit_deg:g} degrees from hanging"
 
     def _pendulum_down(self, x) -> float:
@@ -467,8 +482,8 @@ class _Stepper:
         nu, nc = len(u), len(c)
         self._x0[:] = x
         self._p[:nu] = u
-        self._p[nu:nu + 15] = pvec
-        self._p[nu + 15:nu + 15 + nc] = c
+        self._p[nu:nu + _NP] = pvec
+        self._p[nu + _NP:nu + _NP + nc] = c
         self._p[-1] = tau
         self._eval()
         return self._out.reshape(self.n, self.nx).copy()
@@ -514,8 +529,8 @@ def _dae_function(model: SphereModel, compiled: bool) -> tuple[ca.Function, str]
     in CasADi's integrator signature, compiled to C (with its Jacobian) when possible."""
     nu, nc = len(model.inputs), len(model.constants)
     x = ca.SX.sym("x", model.nx)
-    pp = ca.SX.sym("p", nu + 15 + nc + 1)
-    ode = pp[-1] * model.dynamics(x, pp[:nu], pp[nu:nu + 15], pp[nu + 15:nu + 15 + nc])
+    pp = ca.SX.sym("p", nu + _NP + nc + 1)
+    ode = pp[-1] * model.dynamics(x, pp[:nu], pp[nu:nu + _NP], pp[nu + _NP:nu + _NP + nc])
     empty = ca.SX(0, 1)
     name = "sim_" + "_".join((model.spec.drive, model.spec.tilt))
     dae = ca.Function(name, [ca.SX.sym("t"), x, empty, pp, empty], [ode, empty, empty, empty],

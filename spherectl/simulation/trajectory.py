@@ -27,7 +27,7 @@ from .._version import __version__
 from ..exceptions import SimulationError, did_you_mean
 from ..figures import figure_or_file, new_figure
 from ..fileio import JSON_CONVENTIONS, atomic_write_bytes, to_json, to_jsonable
-from ..model.params import RobotParams
+from ..model.params import PARAM_NAMES, RobotParams
 from ..model.sphere import ModelSpec, build_model
 
 __all__ = ["Event", "Trajectory", "SIGNALS", "load_trajectory", "STATUSES"]
@@ -303,7 +303,7 @@ def _energy_rate_residual(spec: ModelSpec) -> ca.Function:
     model = build_model(spec)
     x = ca.SX.sym("x", model.nx)
     u = ca.SX.sym("u", len(model.inputs))
-    p = ca.SX.sym("p", 15)
+    p = ca.SX.sym("p", len(PARAM_NAMES))
     c = ca.SX.sym("c", len(model.constants))
     energy = model.energy(x, p, c)[0]
     xdot = model.dynamics(x, u, p, c)

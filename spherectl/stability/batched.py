@@ -16,6 +16,7 @@ import casadi as ca
 import numpy as np
 
 from ..model.codegen import CompilerNotFoundError, compile_model
+from ..model.params import PARAM_NAMES
 from ..model.sphere import ModelSpec, SphereModel, build_model
 
 __all__ = ["BatchModel", "batch_model"]
@@ -33,7 +34,7 @@ class BatchModel:
         Map the compiled C code (fast); otherwise CasADi's virtual machine.
 
     Every method takes arrays with one row per point: ``x`` (N, nx), ``u`` (N, nu), ``p``
-    (N, 15), ``c`` (N, nc); a single row (1-D array) is broadcast to all N points.
+    (N, len(PARAM_NAMES)), ``c`` (N, nc); a single row (1-D array) is broadcast to all N points.
     """
 
     def __init__(self, model: SphereModel, *, compiled: bool = True):
@@ -57,7 +58,7 @@ class BatchModel:
         x = np.atleast_2d(np.asarray(x, dtype=float))
         n = x.shape[0]
         out = [x]
-        for value, width in ((u, self.nu), (p, 15), (c, self.nc)):
+        for value, width in ((u, self.nu), (p, len(PARAM_NAMES)), (c, self.nc)):
             arr = np.zeros((1, width)) if value is None else np.atleast_2d(np.asarray(value, dtype=float))
             if arr.shape[1] != width:
                 raise ValueError(f"expected {width} columns, got an array of shape {arr.shape}")

@@ -10,7 +10,7 @@ vectorized Newton iteration on the ``(axle_rate, pendulum_pitch_rate)`` accelera
 reduced state (:func:`~spherectl.stability.linearisation.reduced_indices`), :func:`growth_at` the
 growth rate of its eigenvalues (:func:`~spherectl.stability.modes.largest_growth`).
 
-Rows: ``p_rows`` is ``(n, 15)`` parameter vectors (:meth:`~spherectl.model.params.RobotParams.to_vector`),
+Rows: ``p_rows`` is ``(n, len(PARAM_NAMES))`` parameter vectors (:meth:`~spherectl.model.params.RobotParams.to_vector`),
 ``speeds`` ``(n,)`` [m/s]; the tilt joint is ``locked``, ``passive`` or a ``servo`` with gains
 ``kp`` [N m/rad], ``kd`` [N m s/rad].
 """

@@ -50,7 +50,7 @@ import numpy as np
 
 from ..exceptions import ModelSpecError, NotAnEquilibriumError, ParameterError, SteadyMotionError, did_you_mean
 from ..fileio import atomic_write_json
-from ..model.params import RobotParams
+from ..model.params import PARAM_NAMES, RobotParams
 from ..model.sphere import ModelSpec, build_model
 
 __all__ = [
@@ -257,10 +257,10 @@ def straight_guess(params: RobotParams, speed: float) -> tuple[float, float]:
 # ---------------------------------------------------------------------- residual function
 @functools.lru_cache(maxsize=None)
 def _residual_function() -> ca.Function:
-    """``(z[7], p[15]) -> (accel[5], forward_speed, yaw_rate, J[7x7])`` on the torque-tilt model."""
+    """``(z[7], p[len(PARAM_NAMES)]) -> (accel[5], forward_speed, yaw_rate, J[7x7])`` on the torque-tilt model."""
     model = build_model(ModelSpec(chart="analysis", drive="torque", tilt="torque"))
     z = ca.SX.sym("z", 7)
-    p = ca.SX.sym("p", 15)
+    p = ca.SX.sym("p", len(PARAM_NAMES))
     values = dict(zip(_Z_NAMES, ca.vertsplit(z)))
     x = ca.vertcat(*[values.get(name, ca.SX(0)) for name in model.state_names])
     xdot = model.dynamics(x, ca.vertcat(values["drive_torque"], values["tilt_torque"]), p, ca.SX(0, 1))

@@ -28,7 +28,7 @@ from scipy.optimize import brentq
 from .._version import __version__
 from ..figures import figure_or_file, new_figure
 from ..fileio import atomic_write_json, atomic_write_text
-from ..model.params import RobotParams
+from ..model.params import PARAM_NAMES, RobotParams
 from .modes import (
     NEUTRAL_TOL,
     conjugate_tracks,
@@ -228,8 +228,8 @@ def speed_sweep(params: RobotParams, speeds, tilt_mode: str = "locked", *, servo
     speeds = check_speeds(speeds)
     require_axisymmetric(params)
     pv = params.to_vector()
-    x, u, c, residual = straight_rolling_batch(np.broadcast_to(pv, (speeds.size, 15)), speeds, tilt_mode, kp, kd)
-    a = reduced_jacobians(x, u, c, np.broadcast_to(pv, (speeds.size, 15)), tilt_mode)
+    x, u, c, residual = straight_rolling_batch(np.broadcast_to(pv, (speeds.size, len(PARAM_NAMES))), speeds, tilt_mode, kp, kd)
+    a = reduced_jacobians(x, u, c, np.broadcast_to(pv, (speeds.size, len(PARAM_NAMES))), tilt_mode)
     values, vectors = np.linalg.eig(a)
     values, vectors = track_modes(values, vectors)
     names = reduced_state_names(tilt_mode)
