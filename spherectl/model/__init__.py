@@ -6,7 +6,7 @@ import lazy_loader as _lazy
 
 __getattr__, __dir__, __all__ = _lazy.attach(
     __name__,
-    submodules=['charts', 'codegen', 'crosscheck', 'flywheels', 'incline', 'integrator', 'mechanics', 'params', 'physics', 'rotations', 'sphere'],
+    submodules=['charts', 'codegen', 'crosscheck', 'flywheels', 'incline', 'integrator', 'mechanics', 'params', 'physics', 'rotations', 'sphere', 'urdf'],
     submod_attrs={
         'charts': ['Variable', 'PhysicalState', 'ChartSymbols', 'CHARTS', 'QUATERNION_NORM_GAIN'],
         'codegen': ['CompilerNotFoundError', 'CompiledFunctions', 'compile_functions', 'compile_model', 'Evaluator', 'DEFAULT_FLAGS'],
@@ -19,5 +19,6 @@ __getattr__, __dir__, __all__ = _lazy.attach(
         'physics': ['joint_friction', 'tilt_stop_penetrations', 'SymbolicParams', 'Kinematics', 'derive_kinematics', 'gravity_vector', 'time_derivative', 'E_Z'],
         'rotations': ['rot_x', 'rot_y', 'rot_z', 'skew', 'vee', 'quat_to_matrix', 'quat_multiply', 'np_rot_x', 'np_rot_y', 'np_rot_z', 'np_quat_to_matrix', 'np_matrix_to_quat', 'np_euler_zyx', 'np_euler_zxy'],
         'sphere': ['ModelSpec', 'SphereModel', 'build_model', 'simulation_model', 'JOINT_MODES', 'ERRATA'],
+        'urdf': ['DEFAULT_MAPPING', 'UrdfImport', 'import_urdf', 'parse_mapping', 'to_urdf'],
     },
 )

@@ -281,13 +281,14 @@ class RobotParams:
     # ------------------------------------------------------------------ derived quantities
     @property
     def total_mass(self) -> float:
-        """Ms + Mp [kg]."""
-        return self.shell_mass + self.pendulum_mass
+        """Ms + Mp (+ the hub's mass) [kg]."""
+        return self.shell_mass + self.pendulum_mass + self.hub_mass
 
     @property
     def com_displacement(self) -> float:
         """Distance of the whole robot's centre of mass below the shell centre [m]."""
-        return self.pendulum_mass * self.pendulum_offset / self.total_mass
+        return (self.pendulum_mass * self.pendulum_offset + self.hub_mass * self.hub_offset
+                - self.shell_mass * self.shell_com_offset[2]) / self.total_mass
 
     @property
     def axisymmetric_shell(self) -> bool:
@@ -433,13 +434,25 @@ _PROTOTYPE = RobotParams(
     spin_damping=10.0,
 )
 
-PRESETS: dict[str, RobotParams] = {"thesis": _THESIS, "prototype": _PROTOTYPE}
-"""Built-in parameter sets: ``thesis`` (appendix C, the default) and ``prototype`` (chapter 3.2,
-with the assumed values listed in this module's source and in docs/parameters.md)."""
+# RoboBall II (Texas A&M), spherectl.model.urdf.import_urdf of the shipped
+# spherectl/data/roboball/RoboBall_URDF.urdf (MIT, mjoo-man/Modeling_RoboBall_with_Drake); its
+# assumptions (no joint friction, no rolling or spin losses, stops off) in docs/parameters.md.
+# tests/test_urdf.py checks that the import still gives exactly this.
+_ROBOBALL = RobotParams(
+    shell_mass=16.53649, shell_radius=0.305, shell_inertia=(1.04, 0.64074, 1.04), pendulum_mass=22.03,
+    pendulum_offset=0.095, pendulum_inertia=(0.44235, 0.49888, 0.32633), gravity=9.81, drive_damping=0.0,
+    tilt_damping=0.0, rolling_damping=0.0, spin_damping=0.0, hub_mass=2.77934, hub_offset=0.05,
+    hub_inertia=(0.01841, 0.00754, 0.01442), tilt_lower=-1.57, tilt_upper=1.0,
+)
+
+PRESETS: dict[str, RobotParams] = {"thesis": _THESIS, "prototype": _PROTOTYPE, "roboball": _ROBOBALL}
+"""Built-in parameter sets: ``thesis`` (appendix C, the default), ``prototype`` (chapter 3.2,
+with the assumed values listed in this module's source and in docs/parameters.md) and ``roboball``
+(RoboBall II from its URDF, issue 15)."""
 
 
 def preset(name: str = "thesis") -> RobotParams:
-    """Return the named preset (``"thesis"`` or ``"prototype"``)."""
+    """Return the named preset (``"thesis"``, ``"prototype"`` or ``"roboball"``)."""
     if name not in PRESETS:
         raise ParameterError(
             f"unknown preset {name!r}{did_you_mean(name, PRESETS)}; presets: {', '.join(PRESETS)}"
