@@ -40,7 +40,8 @@ LinearMpc ModelTable MpcLimits PreviewReference SolveLog StepRecord model_table 
 MPC_KINDS MpcConfig compare_on_limits design_mpc limit_violations load_mpc_config NLP_SOLVERS NonlinearMpc
 """.split()
 
-LAYERS = ("model", "simulation", "stability", "interop", "control", "mobility", "testing", "report", "studies", "export",
+LAYERS = ("model", "simulation", "stability", "interop", "control", "mobility", "identification", "testing", "report",
+          "studies", "export",
           "cli")
 MAX_LINES = 600
 

@@ -35,6 +35,9 @@ DOCS = {
             'package templates, its build with the system tools, and the C controller in the loop (ctypes).'),
  'report': ('The main job: every analysis of one robot in stages, cached by a hash of their inputs, written\n'
             'as one self-contained page and a JSON file.'),
+ 'identification': ('Real robots (issue 15): measured logs read through a TOML column mapping, grey-box identification\n'
+                    'of the model parameters and initial states by Gauss-Newton multiple shooting with exact CasADi\n'
+                    'Jacobians, and validation of a parameter set on other logs.'),
  'testing': ('Stability assertions and pytest fixtures that pin a design in a user\'s own test suite.'),
  'cli': ('The ``spherectl`` command: one module per subcommand, which parses arguments, calls the library\n'
          'and maps errors to one line and exit status 2. Nothing in the library imports from here.'),

@@ -1,0 +1,14 @@
+"""Real robots (issue 15): measured logs read through a TOML column mapping, grey-box identification
+of the model parameters and initial states by Gauss-Newton multiple shooting with exact CasADi
+Jacobians, and validation of a parameter set on other logs.
+"""
+
+import lazy_loader as _lazy
+
+__getattr__, __dir__, __all__ = _lazy.attach(
+    __name__,
+    submodules=['logs'],
+    submod_attrs={
+        'logs': ['SIGNALS', 'TIME_UNITS', 'SignalMap', 'ReleaseDetector', 'LogMapping', 'Log', 'Segment', 'load_log_mapping', 'read_log', 'detect_releases', 'resample'],
+    },
+)
