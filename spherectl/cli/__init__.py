@@ -6,7 +6,7 @@ import lazy_loader as _lazy
 
 __getattr__, __dir__, __all__ = _lazy.attach(
     __name__,
-    submodules=['app', 'batch', 'check', 'common', 'design', 'export', 'mobility', 'model', 'params', 'report', 'simulate', 'sweep'],
+    submodules=['app', 'batch', 'check', 'common', 'design', 'export', 'identify', 'mobility', 'model', 'params', 'report', 'simulate', 'sweep'],
     submod_attrs={
         'app': ['main', 'build_parser'],
     },

@@ -25,11 +25,11 @@ from pathlib import Path
 from .._version import __version__
 from ..exceptions import CompilerNotFoundError, EnvironmentFailure, ModelSpecError, ParameterError, SimulationError
 from ..fileio import DirLock, check_out_dir
-from . import batch, check, design, export, mobility, model, params, report, simulate, sweep
+from . import batch, check, design, export, identify, mobility, model, params, report, simulate, sweep
 
 __all__ = ["main", "build_parser", "COMMANDS", "EXIT_STATUSES", "OneLineParser", "join_negative_values"]
 
-COMMANDS = (check, params, model, sweep, simulate, mobility, batch, design, export, report)
+COMMANDS = (check, params, model, sweep, simulate, mobility, batch, design, export, report, identify)
 """The subcommand modules, each with ``register(subparsers)`` (which adds its parser and sets
 ``func``, a callable taking the parsed arguments and returning the exit status)."""
 

@@ -1,0 +1,127 @@
+"""Solving the identification problem: IPOPT on the multiple-shooting NLP with exact derivatives,
+then the Gauss-Newton covariance from the exact single-shooting Jacobian (issue 15 item 4).
+
+Standard errors: with the residual ``r(z)`` of all unknowns ``z`` (free parameters, sensor
+offsets, initial states) and its exact Jacobian ``J`` at the optimum, ``cov = s^2 (J^T J)^-1`` with
+``s^2 = |r|^2 / (N - n_z)`` (the residual variance, so that a mis-stated ``sigma`` does not bias the
+errors). Correlations ``cov_ij / sqrt(cov_ii cov_jj)``. Fit per segment and signal: ``NRMSE =
+|y - y_model| / |y - mean(y)|``, ``fit % = 100 (1 - NRMSE)``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from ..exceptions import ParameterError
+from ..model.params import RobotParams
+from .problem import Problem
+
+__all__ = ["Identification", "identify", "fit_percent", "covariance", "assemble_result"]
+
+
+def fit_percent(measured: np.ndarray, simulated: np.ndarray) -> tuple[float, float]:
+    """``(NRMSE, fit %)`` of one signal."""
+    measured, simulated = np.asarray(measured, dtype=float), np.asarray(simulated, dtype=float)
+    spread = np.linalg.norm(measured - measured.mean())
+    nrmse = float(np.linalg.norm(measured - simulated) / spread) if spread > 0 else float("inf")
+    return nrmse, 100.0 * (1.0 - nrmse)
+
+
+@dataclass
+class Identification:
+    """What :func:`identify` found (``to_dict`` is identification.json's content)."""
+
+    params: RobotParams
+    names: list[str]
+    values: np.ndarray
+    standard_errors: np.ndarray
+    correlation: np.ndarray
+    offsets: dict[str, float]
+    offset_errors: dict[str, float]
+    x0s: list[np.ndarray]
+    fits: list[dict]
+    iterations: int
+    seconds: float
+    status: str
+    cost: float
+    residual_sigma: float
+    simulated: list[np.ndarray] = field(default_factory=list)
+
+    def to_dict(self) -> dict:
+        def clean(v):
+            return None if not np.isfinite(v) else float(v)
+        return {
+            "parameters": {n: {"value": float(v), "standard_error": clean(e)}
+                           for n, v, e in zip(self.names, self.values, self.standard_errors)},
+            "offsets": {s: {"value": v, "standard_error": clean(self.offset_errors[s])} for s, v in self.offsets.items()},
+            "correlation": {"names": self.names + [f"offset.{s}" for s in self.offsets],
+                            "matrix": [[clean(x) for x in row] for row in self.correlation]},
+            "fit": self.fits, "iterations": self.iterations, "seconds": self.seconds, "status": self.status,
+            "cost": self.cost, "residual_sigma": self.residual_sigma,
+            "initial_states": [[float(x) for x in x0] for x0 in self.x0s],
+        }
+
+
+def covariance(problem: Problem, theta, offsets, x0s):
+    """``(cov of [theta, offsets], s, r)`` from the exact single-shooting Jacobian at the point."""
+    fn = problem.single_shooting()
+    z = np.concatenate([np.asarray(theta, float), np.asarray(offsets, float)]
+                       + [np.asarray(x0, float)[problem.estimated_states] for x0 in x0s])
+    r, jac = fn(z)
+    r, jac = np.asarray(r).ravel(), np.asarray(jac)
+    dof = max(1, r.size - z.size)
+    s2 = float(r @ r) / dof
+    jtj = jac.T @ jac
+    try:
+        cov = s2 * np.linalg.inv(jtj)
+    except np.linalg.LinAlgError:
+        cov = s2 * np.linalg.pinv(jtj)
+    k = len(theta) + len(offsets)
+    return cov[:k, :k], float(np.sqrt(s2)), r
+
+
+def identify(problem: Problem, *, max_iter: int = 200, tol: float = 1e-10, print_level: int = 0,
+             expand: bool = True) -> Identification:
+    """Fit the free parameters, sensor offsets and initial states of *problem* (module docstring)."""
+    start = time.perf_counter()
+    nlp, w0, lbw, ubw, lbg, ubg = problem.multiple_shooting()
+    opts = {"ipopt.print_level": print_level, "print_time": False, "ipopt.max_iter": max_iter, "ipopt.tol": tol,
+            "ipopt.sb": "yes", "expand": expand}
+    solver = ca.nlpsol("identify", "ipopt", nlp, opts)
+    sol = solver(x0=w0, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)
+    stats = solver.stats()
+    w = np.asarray(sol["x"]).ravel()
+    theta, off, x0s = problem.unpack(w)
+    seconds = time.perf_counter() - start
+    return assemble_result(problem, theta, off, x0s, iterations=int(stats.get("iter_count", -1)), seconds=seconds,
+                   status=str(stats.get("return_status", "")), cost=float(sol["f"]))
+
+
+def assemble_result(problem: Problem, theta, off, x0s, *, iterations, seconds, status, cost) -> Identification:
+    cov, sigma, _ = covariance(problem, theta, off, x0s)
+    se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(se, se)
+    simulated = problem.simulate(theta, off, x0s)
+    fits = []
+    for seg, sim in zip(problem.segments, simulated):
+        entry = {"segment": seg.label, "duration_s": float(seg.t[-1])}
+        for k, s in enumerate(problem.signals):
+            nrmse, fit = fit_percent(seg.y[k], sim[k])
+            entry[s] = {"nrmse": nrmse, "fit_percent": fit}
+        fits.append(entry)
+    k = len(problem.free)
+    try:
+        params = RobotParams.from_vector(problem.p_of(theta))
+    except ParameterError as exc:
+        raise ParameterError(f"the identified parameters are not a valid robot ({exc}); tighten the bounds") from None
+    return Identification(
+        params=params, names=[f.name for f in problem.free], values=np.asarray(theta, float),
+        standard_errors=se[:k], correlation=corr, offsets={s: float(v) for s, v in zip(problem.offsets, off)},
+        offset_errors={s: float(e) for s, e in zip(problem.offsets, se[k:])}, x0s=[np.asarray(x) for x in x0s],
+        fits=fits, iterations=iterations, seconds=seconds, status=status, cost=cost, residual_sigma=sigma,
+        simulated=simulated)
