@@ -48,7 +48,7 @@ class Identification:
     seconds: float
     status: str
     cost: float
-    residual_sigma: float
+    residual_sigma: float  # RMS of the weighted residuals (r / sigma): about 1 when sigma is the noise
     simulated: list[np.ndarray] = field(default_factory=list)
 
     def to_dict(self) -> dict:

@@ -1,0 +1,115 @@
+"""Grey-box identification (issue 15 items 4, 5, 7): synthetic data from the model itself, with known
+parameters and noise, are recovered within their reported standard errors; study errors are named."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import spherectl as sc
+from spherectl.identification.output import validate, write_identification
+from spherectl.identification.problem import FreeParameter, Problem, SegmentData
+from spherectl.identification.solve import fit_percent, identify
+from spherectl.identification.study import build_problem, load_study
+from spherectl.model.integrator import integrate
+
+TRUE = sc.preset("roboball").replace(tilt_damping=0.6, tilt_coulomb=0.3, pendulum_inertia=(0.55, 0.49888, 0.32633),
+                                     friction_velocity=0.05)
+SIGMA = 0.01
+MODEL_SPEC = sc.ModelSpec(chart="stand", drive="locked", tilt="passive")
+
+
+def _synthetic(seed, beta0=-1.1, duration=3.0, dt=0.02, offset=-0.03):
+    """A free stand swing by CVODES (tolerance 1e-10; the fit uses RK4), sampled at dt, plus noise."""
+    model = sc.build_model(MODEL_SPEC)
+    t = np.arange(0.0, duration + 1e-9, dt)
+    sol = integrate(model, [beta0, 0.0], t, TRUE, c=[0.0])
+    rng = np.random.default_rng(seed)
+    return t, sol.signal("tilt") + offset + SIGMA * rng.normal(size=t.size)
+
+
+def _problem(t, y, free=None):
+    model = sc.build_model(MODEL_SPEC)
+    seg = SegmentData.from_log("synthetic", t, {"tilt": y}, ("tilt",), 0.02, 10, model, np.zeros(2))
+    free = [FreeParameter("tilt_damping", 0.2, 0.0, 20.0), FreeParameter("tilt_coulomb", 0.6, 0.0, 20.0),
+            FreeParameter("pendulum_inertia_xx", 0.44, 0.05, 3.0)] if free is None else free
+    base = TRUE.replace(tilt_damping=1.0, tilt_coulomb=1.0, pendulum_inertia=(0.44235, 0.49888, 0.32633))
+    return Problem(model, base, free, ["tilt"], [seg], {"tilt": SIGMA}, 0.02, 10, 4, np.array([0.0]))
+
+
+def test_synthetic_parameters_are_recovered_within_their_standard_errors_over_seeds():
+    truth = np.array([0.6, 0.3, 0.55])
+    z = []
+    for seed in range(4):
+        res = identify(_problem(*_synthetic(seed)))
+        assert res.status == "Solve_Succeeded"
+        z.append((res.values - truth) / res.standard_errors)
+        # the weighted residuals' spread is 1 (the noise we put in is the sigma we state), the fit near perfect
+        assert res.residual_sigma == pytest.approx(1.0, rel=0.2)
+        assert res.fits[0]["tilt"]["fit_percent"] > 97.0
+        assert res.offsets["tilt"] == pytest.approx(-0.03, abs=4 * res.offset_errors["tilt"])
+    z = np.array(z)
+    assert np.all(np.abs(z) < 3.0), z  # coverage: every estimate within 3 standard errors
+    assert 0.2 < np.sqrt(np.mean(z**2)) < 2.0  # and the errors are not vastly over-stated either
+
+
+def test_validation_reports_the_fit_without_fitting_and_a_wrong_robot_fits_worse():
+    t, y = _synthetic(7)
+    good = validate(Problem(sc.build_model(MODEL_SPEC), TRUE, [], ["tilt"], _problem(t, y).segments,
+                            {"tilt": SIGMA}, 0.02, 10, 4, np.array([0.0])))
+    wrong = validate(Problem(sc.build_model(MODEL_SPEC), TRUE.replace(tilt_coulomb=1.5), [], ["tilt"],
+                             _problem(t, y).segments, {"tilt": SIGMA}, 0.02, 10, 4, np.array([0.0])))
+    assert good.fits[0]["tilt"]["fit_percent"] > 97.0
+    assert wrong.fits[0]["tilt"]["fit_percent"] < good.fits[0]["tilt"]["fit_percent"] - 10.0
+
+
+def test_fit_percent_is_one_minus_nrmse():
+    y = np.sin(np.linspace(0, 6, 50))
+    assert fit_percent(y, y) == (0.0, 100.0)
+    assert fit_percent(y, np.full_like(y, y.mean()))[1] == pytest.approx(0.0)
+    assert fit_percent(y, y + 0.1)[0] == pytest.approx(0.1 * np.sqrt(50) / np.linalg.norm(y - y.mean()))
+
+
+def _files(tmp_path, free_name="tilt_damping"):
+    t, y = _synthetic(3)
+    np.savetxt(tmp_path / "swing.csv", np.column_stack([t * 1000.0, y]), delimiter=",", header="ms,angle",
+               comments="")
+    (tmp_path / "swing.toml").write_text('[log]\nfile = "swing.csv"\ntime = "ms"\ntime_unit = "ms"\n'
+                                         'experiment = "stand"\n[signals.tilt]\ncolumn = "angle"\n'
+                                         '[[segments]]\nstart = 0.0\nend = 3.0\n')
+    (tmp_path / "study.toml").write_text(
+        '[study]\nexperiment = "stand"\npreset = "roboball"\noffsets = ["tilt"]\n'
+        '[set]\nfriction_velocity = 0.05\npendulum_inertia = [0.55, 0.49888, 0.32633]\n'
+        f'[free.{free_name}]\ninitial = 0.2\nlower = 0.0\nupper = 20.0\n'
+        '[free.tilt_coulomb]\ninitial = 0.6\nlower = 0.0\nupper = 20.0\n'
+        '[sigma]\ntilt = 0.01\n[[logs]]\nmapping = "swing.toml"\n')
+    return tmp_path / "study.toml"
+
+
+def test_study_file_to_identified_toml_usable_as_params(tmp_path):
+    study = load_study(_files(tmp_path))
+    problem = build_problem(study)
+    res = identify(problem)
+    paths = write_identification(problem, res, tmp_path / "out")
+    fitted = sc.load_params(paths["params"])
+    assert fitted.tilt_damping == pytest.approx(0.6, abs=3 * res.standard_errors[0])
+    assert fitted.tilt_coulomb == pytest.approx(0.3, abs=3 * res.standard_errors[1])
+    data = json.loads(paths["json"].read_text())
+    assert set(data["parameters"]) == {"tilt_damping", "tilt_coulomb"}
+    assert data["correlation"]["names"] == ["tilt_damping", "tilt_coulomb", "offset.tilt"]
+    corr = np.array(data["correlation"]["matrix"])
+    np.testing.assert_allclose(np.diag(corr), 1.0)
+    assert paths["plot"].stat().st_size > 1000
+
+
+def test_identify_errors_are_one_line_with_exit_status_2(tmp_path):
+    study = _files(tmp_path, free_name="tilt_dampin")
+    run = subprocess.run([sys.executable, "-m", "spherectl", "identify", str(study), "--out", str(tmp_path / "o")],
+                         capture_output=True, text=True)
+    assert run.returncode == 2
+    assert len(run.stderr.strip().splitlines()) == 1
+    assert "[free.tilt_dampin] is not a parameter (did you mean 'tilt_damping'?)" in run.stderr
