@@ -18,7 +18,9 @@ ROBOBALL = files("spherectl.data") / "roboball" / "RoboBall_URDF.urdf"
 
 def test_roboball_preset_is_the_shipped_urdf():
     imported = import_urdf(ROBOBALL)
-    assert imported.params == sc.preset("roboball")
+    # the preset adds one assumption to the URDF: a spin damping (without it no LQR exists at rest)
+    assert imported.params.replace(spin_damping=0.5) == sc.preset("roboball")
+    assert imported.params.spin_damping == 0.0
     p = imported.params
     # the README's table, and what it implies
     assert (p.shell_mass, p.hub_mass, p.pendulum_mass) == (16.53649, 2.77934, 22.03)
@@ -54,7 +56,7 @@ def test_round_trip_of_every_field_a_urdf_holds(tmp_path):
     for _ in range(3):
         a, b, c = rng.uniform(0.2, 1.0, 3)
         p = sc.preset("roboball").replace(
-            shell_mass=rng.uniform(5, 20), shell_radius=rng.uniform(0.2, 0.4), shell_inertia=(b + c, a + c, a + b),
+            spin_damping=0.0, shell_mass=rng.uniform(5, 20), shell_radius=rng.uniform(0.2, 0.4), shell_inertia=(b + c, a + c, a + b),
             pendulum_mass=rng.uniform(5, 30), pendulum_offset=rng.uniform(0.02, 0.15),
             hub_mass=rng.uniform(0.5, 3), hub_offset=rng.uniform(-0.05, 0.1),
             hub_inertia=(0.02 * (b + c), 0.02 * (a + c), 0.02 * (a + b)),
@@ -99,7 +101,7 @@ def test_cli_params_from_urdf_writes_a_loadable_file(tmp_path):
                           "--set", "tilt_coulomb=0.5"], capture_output=True, text=True)
     assert run.returncode == 0, run.stderr
     assert "# from" in run.stdout and "dropped" in run.stdout
-    assert sc.load_params(out) == sc.preset("roboball").replace(tilt_coulomb=0.5)
+    assert sc.load_params(out) == sc.preset("roboball").replace(tilt_coulomb=0.5, spin_damping=0.0)
     bad = subprocess.run([sys.executable, "-m", "spherectl", "params", "--from-urdf", str(tmp_path / "none.urdf")],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1 and "cannot read URDF" in bad.stderr

@@ -436,12 +436,14 @@ _PROTOTYPE = RobotParams(
 
 # RoboBall II (Texas A&M), spherectl.model.urdf.import_urdf of the shipped
 # spherectl/data/roboball/RoboBall_URDF.urdf (MIT, mjoo-man/Modeling_RoboBall_with_Drake); its
-# assumptions (no joint friction, no rolling or spin losses, stops off) in docs/parameters.md.
-# tests/test_urdf.py checks that the import still gives exactly this.
+# assumptions (no joint friction, no rolling losses, stops off) in docs/parameters.md. ASSUMED beyond
+# the URDF: spin_damping = 0.5 N m s (a URDF has no contact losses; with none the heading at rest is
+# a neutral mode no input reaches, and no LQR exists). tests/test_urdf.py checks that the import
+# gives exactly this but for that one field.
 _ROBOBALL = RobotParams(
     shell_mass=16.53649, shell_radius=0.305, shell_inertia=(1.04, 0.64074, 1.04), pendulum_mass=22.03,
     pendulum_offset=0.095, pendulum_inertia=(0.44235, 0.49888, 0.32633), gravity=9.81, drive_damping=0.0,
-    tilt_damping=0.0, rolling_damping=0.0, spin_damping=0.0, hub_mass=2.77934, hub_offset=0.05,
+    tilt_damping=0.0, rolling_damping=0.0, spin_damping=0.5, hub_mass=2.77934, hub_offset=0.05,
     hub_inertia=(0.01841, 0.00754, 0.01442), tilt_lower=-1.57, tilt_upper=1.0,
 )
 
