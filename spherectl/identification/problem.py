@@ -97,7 +97,9 @@ def interval_function(model: SphereModel, dt: float, ns: int, substeps: int, c, 
         ys.append(x[out_idx])
         for _ in range(substeps):
             x = rk4(x, p)
-    return ca.Function("interval", [x0, p], [x, ca.horzcat(*ys)], ["x", "p"], ["x_next", "y"])
+    # expanded to SX: the RK4 chain inlined, one flat expression graph per interval (a call of the MX
+    # chain costs about 20 times as much in CasADi's virtual machine)
+    return ca.Function("interval", [x0, p], [x, ca.horzcat(*ys)], ["x", "p"], ["x_next", "y"]).expand()
 
 
 @dataclass
@@ -246,6 +248,7 @@ class Problem:
             gs.append(ca.vec(g))
         r = ca.vertcat(*rs, self.prior_residual(theta))
         g = ca.vertcat(*gs)
+        self.last_residual = r  # the residual vector of this NLP (Gauss-Newton works on it)
         nlp = {"x": ca.vertcat(*w), "f": 0.5 * ca.sumsqr(r), "g": g}
         return nlp, np.array(w0), np.array(lbw), np.array(ubw), np.zeros(g.shape[0]), np.zeros(g.shape[0])
 

@@ -1,5 +1,12 @@
-"""Solving the identification problem: IPOPT on the multiple-shooting NLP with exact derivatives,
-then the Gauss-Newton covariance from the exact single-shooting Jacobian (issue 15 item 4).
+"""Solving the identification problem (issue 15 item 4), two ways on the same least squares:
+
+* ``method="gauss-newton"`` (default): single shooting, a trust-region Gauss-Newton (scipy's
+  ``least_squares``, ``trf``) given the *exact* Jacobian of the residual (CasADi forward-mode AD
+  through the RK4 chain), with the parameters' bounds;
+* ``method="ipopt"``: multiple shooting, IPOPT with CasADi's exact first and second derivatives
+  (more robust from a poor start: the node states decouple the swing's phase from the parameters).
+
+Then the Gauss-Newton covariance from the exact single-shooting Jacobian.
 
 Standard errors: with the residual ``r(z)`` of all unknowns ``z`` (free parameters, sensor
 offsets, initial states) and its exact Jacobian ``J`` at the optimum, ``cov = s^2 (J^T J)^-1`` with
@@ -15,6 +22,7 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
+from scipy.optimize import least_squares
 
 from ..exceptions import ParameterError
 from ..model.params import RobotParams
@@ -84,13 +92,43 @@ def covariance(problem: Problem, theta, offsets, x0s):
     return cov[:k, :k], float(np.sqrt(s2)), r
 
 
-def identify(problem: Problem, *, max_iter: int = 200, tol: float = 1e-10, print_level: int = 0,
-             expand: bool = True) -> Identification:
+def identify(problem: Problem, *, method: str = "gauss-newton", max_iter: int = 200, tol: float = 1e-10,
+             print_level: int = 0) -> Identification:
     """Fit the free parameters, sensor offsets and initial states of *problem* (module docstring)."""
     start = time.perf_counter()
+    if method == "gauss-newton":
+        fn = problem.single_shooting()
+        z0 = np.concatenate([[f.initial for f in problem.free], np.zeros(len(problem.offsets))]
+                            + [seg.x0_guess[problem.estimated_states] for seg in problem.segments])
+        nfree = len(problem.free)
+        lower = np.concatenate([[f.lower for f in problem.free], np.full(z0.size - nfree, -np.inf)])
+        upper = np.concatenate([[f.upper for f in problem.free], np.full(z0.size - nfree, np.inf)])
+        cache = {}
+
+        def both(z):
+            key = z.tobytes()
+            if key not in cache:
+                cache.clear()
+                r, jac = fn(z)
+                cache[key] = (np.asarray(r).ravel(), np.asarray(jac))
+            return cache[key]
+
+        sol = least_squares(lambda z: both(z)[0], np.clip(z0, lower, upper), jac=lambda z: both(z)[1],
+                            bounds=(lower, upper), method="trf", x_scale="jac", xtol=tol, ftol=tol, gtol=tol,
+                            max_nfev=max_iter)
+        k = nfree + len(problem.offsets)
+        theta, off = sol.x[:nfree], sol.x[nfree:k]
+        x0s, n = [], len(problem.estimated_states)
+        for j, seg in enumerate(problem.segments):
+            x0s.append(problem.full_x0(seg, sol.x[k + j * n:k + (j + 1) * n]))
+        status = "Solve_Succeeded" if sol.status > 0 else f"least_squares status {sol.status}: {sol.message}"
+        return assemble_result(problem, theta, off, x0s, iterations=int(sol.nfev),
+                               seconds=time.perf_counter() - start, status=status, cost=float(sol.cost))
+    if method != "ipopt":
+        raise ParameterError(f"method = {method!r} is not allowed: gauss-newton or ipopt")
     nlp, w0, lbw, ubw, lbg, ubg = problem.multiple_shooting()
     opts = {"ipopt.print_level": print_level, "print_time": False, "ipopt.max_iter": max_iter, "ipopt.tol": tol,
-            "ipopt.sb": "yes", "expand": expand}
+            "ipopt.sb": "yes"}
     solver = ca.nlpsol("identify", "ipopt", nlp, opts)
     sol = solver(x0=w0, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)
     stats = solver.stats()
