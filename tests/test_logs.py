@@ -93,7 +93,7 @@ def test_roboball_stand_log_has_three_releases_and_the_ground_log_one_segment():
     starts = [s.start for s in stand.segments]
     assert len(starts) == 3 and [round(s) for s in starts] == [10, 18, 27]
     first = stand.window(stand.segments[0])[1]["tilt"]
-    assert first[0] == pytest.approx(-1.228, abs=1e-3)  # the top of the swing the hand let go
+    assert first[0] == pytest.approx(-1.223, abs=2e-3)  # where the hand let go, at the end of its hold at the top
     ground = read_log(DATA / "ground.toml")
     t, v = ground.window(ground.segments[0])
     assert v["tilt"][0] == pytest.approx(1.038, abs=0.01) and v["lean"][0] == pytest.approx(-0.40, abs=0.01)

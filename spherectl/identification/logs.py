@@ -245,7 +245,8 @@ def detect_releases(t: np.ndarray, y: np.ndarray, det: ReleaseDetector) -> list[
     """Free motions of *y*: each starts after the signal was still for ``still_time`` (|rate| <
     ``still_rate``) and then moved by more than ``min_amplitude``; it starts at that onset (``onset``:
     a release from rest) or at the first turning point after it (``first_extremum``: a push by hand,
-    let go at the top of the swing), and ends when the signal is still again for ``still_time`` (or
+    let go at the top of the swing; where the hand held it there a while, at the last sample of that
+    hold, within 2 % of ``min_amplitude``), and ends when the signal is still again for ``still_time`` (or
     after ``max_duration``)."""
     rate = np.abs(_smooth_rate(t, y))
     still = rate < det.still_rate
@@ -286,6 +287,11 @@ def detect_releases(t: np.ndarray, y: np.ndarray, det: ReleaseDetector) -> list[
             big = [k + 1 for k in turn if abs(y[onset + k + 1] - rest) > 0.5 * det.min_amplitude]
             if big:
                 start = onset + big[0]
+            # held at the top by hand: the free swing starts where the signal leaves that value
+            hold = 0.02 * det.min_amplitude
+            while start + 1 < end_index and abs(y[start + 1] - y[start]) < hold and \
+                    abs(y[start + 1] - y[onset + big[0] if big else start]) < hold:
+                start += 1
         end_time = quiet if quiet is not None and t[end_index] - quiet >= det.still_time else t[end_index]
         segments.append(Segment(float(t[start]), float(end_time)))
         i = end_index + 1
