@@ -97,9 +97,16 @@ def interval_function(model: SphereModel, dt: float, ns: int, substeps: int, c, 
         ys.append(x[out_idx])
         for _ in range(substeps):
             x = rk4(x, p)
-    # expanded to SX: the RK4 chain inlined, one flat expression graph per interval (a call of the MX
-    # chain costs about 20 times as much in CasADi's virtual machine)
-    return ca.Function("interval", [x0, p], [x, ca.horzcat(*ys)], ["x", "p"], ["x_next", "y"]).expand()
+    fn = ca.Function("interval", [x0, p], [x, ca.horzcat(*ys)], ["x", "p"], ["x_next", "y"])
+    # a small model is expanded to SX (the RK4 chain inlined: a call costs about a twentieth of the MX
+    # chain's in CasADi's virtual machine); a large one (the ground's analysis chart) stays a chain of
+    # calls of the SX dynamics, whose expansion would take minutes
+    size = model.dynamics.n_instructions() * 4 * substeps * ns
+    return fn.expand() if size < EXPAND_LIMIT else fn
+
+
+EXPAND_LIMIT = 200_000
+"""Largest interval (dynamics instructions x RK4 stages) that :func:`interval_function` expands to SX."""
 
 
 @dataclass
@@ -175,7 +182,12 @@ class Problem:
 
     def single_shooting(self) -> ca.Function:
         """``z = [theta, offsets, x0 of each segment (estimated states)] -> residual`` (and its
-        exact Jacobian ``J``)."""
+        exact Jacobian ``J``); built once per problem."""
+        if getattr(self, "_single", None) is None:
+            self._single = self._build_single_shooting()
+        return self._single
+
+    def _build_single_shooting(self) -> ca.Function:
         theta = ca.MX.sym("theta", len(self.free))
         off = ca.MX.sym("off", len(self.offsets))
         p = self.p_of(theta)
