@@ -153,6 +153,7 @@ class Problem:
         return p
 
     def n_intervals(self, seg: SegmentData) -> int:
+        """Shooting intervals of *seg*."""
         return (seg.y.shape[1] - 1) // self.ns
 
     # ------------------------------------------------------------------ residuals
@@ -177,6 +178,7 @@ class Problem:
         return ca.vertcat(*parts)
 
     def prior_residual(self, theta):
+        """``(theta_j - mean_j) / sigma_j`` for each free parameter with a prior."""
         out = [(theta[j] - f.prior[0]) / f.prior[1] for j, f in enumerate(self.free) if f.prior is not None]
         return ca.vertcat(*out) if out else ca.MX(0, 1)
 
@@ -226,6 +228,7 @@ class Problem:
         return out
 
     def full_x0(self, seg: SegmentData, estimated) -> np.ndarray:
+        """The whole initial state of *seg*: the *estimated* entries, the rest from its guess."""
         x = np.array(seg.x0_guess, dtype=float)
         x[self.estimated_states] = np.asarray(estimated, dtype=float).ravel()
         return x

@@ -60,6 +60,7 @@ class Identification:
     simulated: list[np.ndarray] = field(default_factory=list)
 
     def to_dict(self) -> dict:
+        """Standard-JSON content of identification.json (non-finite errors as null)."""
         def clean(v):
             return None if not np.isfinite(v) else float(v)
         return {
@@ -140,6 +141,7 @@ def identify(problem: Problem, *, method: str = "gauss-newton", max_iter: int = 
 
 
 def assemble_result(problem: Problem, theta, off, x0s, *, iterations, seconds, status, cost) -> Identification:
+    """The :class:`Identification` at a solution: covariance, fits, the robot (also for validation)."""
     cov, sigma, _ = covariance(problem, theta, off, x0s)
     se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     with np.errstate(invalid="ignore", divide="ignore"):
