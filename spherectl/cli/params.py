@@ -36,7 +36,7 @@ def run(args) -> int:
     else:
         robot = robot_from_arguments(args)
     for key, value in robot.to_dict().items():
-        print(f"{key:<19s} = {value}")
+        print(f"{key:<18s} = {value}")
     print(f"{'total_mass':<18s} = {robot.total_mass:g} kg (derived)")
     print(f"{'com_displacement':<18s} = {robot.com_displacement:g} m below the centre (derived)")
     if args.out is not None:
