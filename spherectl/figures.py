@@ -56,10 +56,21 @@ def figure_or_file(fig, path: str | Path | None, *, dpi: int = 100, tight: bool 
     return fig if path is None else save_figure(fig, path, dpi=dpi, tight=tight)
 
 
-def figure_bytes(fig, *, fmt: str = "png", dpi: int = 100, tight: bool = True) -> bytes:
-    """*fig* encoded as *fmt* (for pages that embed their images)."""
+def figure_bytes(fig, *, fmt: str = "png", dpi: int = 100, tight: bool = True, palette: int | None = None) -> bytes:
+    """*fig* encoded as *fmt* (for pages that embed their images).
+
+    *palette*: for a PNG, quantise to at most that many colours (Pillow, a matplotlib dependency):
+    line plots look the same at about a third of the bytes (measured over the report's figures)."""
     if tight:
         fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format=fmt, dpi=dpi)
-    return buf.getvalue()
+    if palette is None or fmt != "png":
+        return buf.getvalue()
+    from PIL import Image  # heavy (Pillow): only where a page's PNG is compacted
+
+    buf.seek(0)
+    out = io.BytesIO()
+    Image.open(buf).convert("RGB").quantize(colors=int(palette), method=Image.Quantize.MEDIANCUT).save(
+        out, format="PNG", optimize=True)
+    return out.getvalue()

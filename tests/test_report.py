@@ -9,7 +9,6 @@ import json
 import os
 import shutil
 import subprocess
-import tempfile
 import time
 from pathlib import Path
 
@@ -22,6 +21,8 @@ from spherectl.cli import main
 from spherectl.report import STAGES, ReportSettings, run_report
 from spherectl.report import runner
 from spherectl.control.verification import run_scenario_named
+
+from .browser_helpers import Browser, chromium, open_page, png_colours, screenshot
 
 QUICK = ReportSettings.quick()
 
@@ -50,14 +51,26 @@ def test_report_writes_a_page_and_json_with_every_stage(quick_report):
     for name in ("model", "mobility", "checks", "scenarios", "sweep", "lqr"):
         assert first.record(name).status == "completed", first.record(name).reason
     page = (out / "index.html").read_text()
-    assert page.startswith("<!DOCTYPE html>") and "http://" not in page and "https://" not in page
-    # every image of report.json is embedded in the page and written as a file
+    # plotly.js once, inline, from the installed package (its own text names XML namespaces by URL)
+    from plotly.offline import get_plotlyjs
+
+    js = get_plotlyjs()
+    assert page.count(js) == 1
+    own = page.replace(js, "")
+    assert own.startswith("<!DOCTYPE html>") and "http://" not in own and "https://" not in own
+    assert "<script src=" not in own
+    # every image of report.json is embedded in the page and written as a file; each replay as its figure
     images = [i for s in data["stages"].values() for i in s.get("images", [])]
     assert len(images) >= 8
     for image in images:
         assert (out / image["file"]).stat().st_size > 1000
+        if image["mime"] == _REPLAY:
+            figure = json.loads((out / image["file"]).read_text())
+            assert len(figure["frames"]) >= 10 and f'id="fig_' in own
+            continue
         payload = base64.b64encode((out / image["file"]).read_bytes()).decode()
         assert f"data:{image['mime']};base64,{payload}" in page
+    assert {i["name"] for i in images if i["mime"] == _REPLAY} >= {"replay_cruise_lean", "replay_heading_step"}
     assert any(i["mime"] == "image/gif" for i in images)  # the closed-loop nutation animation
     summary = data["summary"]
     assert set(summary["onsets"]) == {"locked", "passive", "servo"}
@@ -122,7 +135,8 @@ def test_report_cache_reruns_only_the_affected_stages(tmp_path):
     first = run_report(params, tmp_path, QUICK, progress=False, stages=stages)
     assert first.ran == ["model", "mobility", "sweep"]
     # a damper is not read by the mobility limits: everything else reruns
-    damped = run_report(params.replace(spin_damping=5.0), tmp_path, QUICK, progress=False, stages=stages)
+    damped = run_report(params.replace(spin_damping=5.0), tmp_path, QUICK, progress=False, stages=stages,
+                        force=True)  # another robot into the same folder: on purpose
     assert damped.ran == ["model", "sweep"] and damped.reused == ["mobility"]
     # a setting of the sweep only: the sweep reruns
     finer = ReportSettings.quick(sweep_speeds=(0.0, 10.0, 41))
@@ -203,113 +217,80 @@ def test_report_command(quick_report, capsys):
 
 
 # ---------------------------------------------------------------------- the page in a browser
-def _chromium() -> str | None:
-    for name in ("chromium", "chromium-browser", "google-chrome"):
-        if shutil.which(name):
-            return shutil.which(name)
-    return None
+_REPLAY = "application/vnd.plotly.v1+json"
 
 
-class _Browser:
-    """Headless Chromium driven over the DevTools protocol on a pipe (fds 3 and 4)."""
-
-    def __init__(self, exe: str):
-        self.profile = tempfile.mkdtemp(prefix="spherectl-chromium-")
-        r3, self._w = os.pipe()
-        self._r, w4 = os.pipe()
-
-        def remap():
-            a, b = os.dup(r3), os.dup(w4)
-            os.dup2(a, 3)
-            os.dup2(b, 4)
-
-        self.proc = subprocess.Popen(
-            [exe, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-             "--disable-background-networking", "--disable-component-update", "--disable-sync",
-             f"--user-data-dir={self.profile}", "--remote-debugging-pipe", "about:blank"],
-            preexec_fn=remap, pass_fds=(3, 4), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        os.close(r3)
-        os.close(w4)
-        self._buf, self._id, self.events = b"", 0, []
-
-    def call(self, method, params=None, session=None, timeout=60.0):
-        self._id += 1
-        msg = {"id": self._id, "method": method, "params": params or {}}
-        if session:
-            msg["sessionId"] = session
-        os.write(self._w, json.dumps(msg).encode() + b"\0")
-        deadline = time.monotonic() + timeout
-        while True:
-            m = self._next(deadline)
-            if m.get("id") == self._id:
-                if "error" in m:
-                    raise RuntimeError(f"{method}: {m['error']}")
-                return m["result"]
-            self.events.append(m)
-
-    def wait_for(self, event, deadline):
-        while not any(e.get("method") == event for e in self.events):
-            self.events.append(self._next(deadline))
-
-    def _next(self, deadline):
-        import select
-
-        while b"\0" not in self._buf:
-            if not select.select([self._r], [], [], max(0.0, deadline - time.monotonic()))[0]:
-                raise TimeoutError("chromium did not answer in time")
-            chunk = os.read(self._r, 1 << 20)
-            if not chunk:
-                raise RuntimeError("chromium closed the DevTools pipe")
-            self._buf += chunk
-        raw, _, self._buf = self._buf.partition(b"\0")
-        return json.loads(raw)
-
-    def close(self):
-        try:
-            self.call("Browser.close", timeout=10)
-        except (RuntimeError, TimeoutError, OSError):
-            pass
-        try:
-            self.proc.wait(10)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-        shutil.rmtree(self.profile, ignore_errors=True)
-
-
-@pytest.mark.skipif(_chromium() is None, reason="chromium is not installed (apt-get install chromium; .ci/run does)")
+@pytest.mark.skipif(chromium() is None, reason="chromium is not installed (apt-get install chromium; .ci/run does)")
 def test_page_renders_in_headless_chromium(quick_report):
     out, _, _, data = quick_report
-    browser = _Browser(_chromium())
+    browser = Browser(chromium())
     try:
-        target = browser.call("Target.createTarget", {"url": "about:blank"})["targetId"]
-        session = browser.call("Target.attachToTarget", {"targetId": target, "flatten": True})["sessionId"]
-        for domain in ("Page", "Runtime", "Log"):
-            browser.call(f"{domain}.enable", session=session)
-        browser.call("Emulation.setDeviceMetricsOverride", {"width": 1200, "height": 2400, "deviceScaleFactor": 1,
-                                                            "mobile": False}, session=session)
-        browser.call("Page.navigate", {"url": (out / "index.html").as_uri()}, session=session)
-        browser.wait_for("Page.loadEventFired", time.monotonic() + 60)
-        state = browser.call("Runtime.evaluate", {"returnByValue": True, "expression": """JSON.stringify({
-            images: Array.from(document.images).map(i => [i.complete, i.naturalWidth, i.naturalHeight, i.alt]),
+        session = open_page(browser, out / "index.html")
+        state = browser.evaluate(session, """JSON.stringify({
+            images: Array.from(document.images).filter(i => !i.alt.startsWith('key plot'))
+                .map(i => [i.complete, i.naturalWidth, i.naturalHeight, i.alt]),
+            key_plot: Array.from(document.images).filter(i => i.alt.startsWith('key plot')).length,
+            answers: document.querySelector('#summary + table').innerText,
             tables: document.querySelectorAll('table').length,
             rows: document.querySelectorAll('tr').length,
-            title: document.title, h2: Array.from(document.querySelectorAll('h2')).map(h => h.id)})"""},
-            session=session)["result"]["value"]
-        shot = base64.b64decode(browser.call("Page.captureScreenshot", {"format": "png"}, session=session)["data"])
+            title: document.title, h2: Array.from(document.querySelectorAll('h2')).map(h => h.id)})""")
+        replays = browser.evaluate(session, _REPLAY_STATE)
+        # press the 2x play button of the first replay (a real mouse click) and let it run
+        first = replays[0]["id"]
+        x, y = browser.evaluate(session, f"""(() => {{const gd = document.getElementById('{first}');
+            gd.scrollIntoView(); const b = gd.querySelectorAll('.updatemenu-button')[3].getBoundingClientRect();
+            return [b.x + b.width / 2, b.y + b.height / 2];}})()""")
+        for kind in ("mousePressed", "mouseReleased"):
+            browser.call("Input.dispatchMouseEvent", {"type": kind, "x": x, "y": y, "button": "left", "clickCount": 1},
+                         session=session)
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            after = browser.evaluate(session, _REPLAY_STATE)
+            if after[0]["active"] >= 2:
+                break
+            time.sleep(0.5)
+        rect = browser.evaluate(session, f"""(() => {{const b = document.getElementById('{first}')
+            .querySelector('.gl-container canvas').getBoundingClientRect();
+            return {{x: b.x + window.scrollX, y: b.y + window.scrollY, width: b.width, height: b.height}};}})()""")
+        scene = screenshot(browser, session, rect)
+        shot = screenshot(browser, session)
     finally:
         browser.close()
     (out / "screenshot.png").write_bytes(shot)
     page = json.loads(state)
-    n_images = sum(len(s.get("images", [])) for s in data["stages"].values())
+    n_images = sum(1 for s in data["stages"].values() for i in s.get("images", []) if i["mime"] != _REPLAY)
+    n_replays = sum(1 for s in data["stages"].values() for i in s.get("images", []) if i["mime"] == _REPLAY)
     assert len(page["images"]) == n_images
     broken = [alt for complete, width, height, alt in page["images"] if not (complete and width > 0 and height > 0)]
     assert not broken, f"images that did not load: {broken}"
     assert page["tables"] >= 10 and page["rows"] >= 60
     assert page["h2"] == ["summary"] + [s.name for s in STAGES]
-    errors = [e for e in browser.events if e.get("method") == "Runtime.exceptionThrown"
-              or (e.get("method") == "Log.entryAdded" and e["params"]["entry"]["level"] == "error")]
-    assert not errors, f"script or load errors in the page: {errors}"
+    assert page["key_plot"] == 1
+    for question in ("pendulum period", "energy drift", "small oscillations", "errata", "nutation onset speed",
+                     "gain-scheduled LQR", "steepest incline", "linear MPC"):
+        assert question in page["answers"], question
+    # every replay drew into a WebGL canvas; playing advanced the time and moved the shell
+    assert n_replays >= 2 and len(replays) == n_replays
+    for r in replays:
+        assert r["webgl"] and r["width"] > 300 and r["height"] > 200 and r["frames"] >= 10, r
+        assert r["active"] == 0
+    assert after[0]["active"] >= 2, f"pressing play did not advance the replay: {after[0]}"
+    assert after[0]["shell_x0"] != replays[0]["shell_x0"]
+    colours = png_colours(scene)
+    assert colours["distinct"] > 50 and colours["non_white_share"] > 0.01, colours  # the scene, not a blank canvas
+    assert not browser.errors(), f"script or load errors in the page: {browser.errors()}"
+    remote = [u for u in browser.requests() if not u.startswith(("file:", "data:", "blob:"))]
+    assert not remote, f"the page made network requests: {remote}"
     assert shot.startswith(b"\x89PNG") and len(shot) > 20000
+
+
+_REPLAY_STATE = """Array.from(document.querySelectorAll('figure.interactive .plotly-graph-div')).map(gd => {
+    const c = gd.querySelector('.gl-container canvas');
+    const gl = c && (c.getContext('webgl2') || c.getContext('webgl'));
+    return {id: gd.id, webgl: !!gl, width: c ? c.clientWidth : 0, height: c ? c.clientHeight : 0,
+            frames: gd._transitionData._frames.length, active: gd._fullLayout.sliders[0].active,
+            shell_x0: gd.data[1].x[0]};
+})"""
 
 
 def test_report_killed_at_a_stage_and_rerun_gives_equal_numbers(quick_report, tmp_path):

@@ -1,11 +1,13 @@
 """The ``spherectl report`` command: the whole analysis of one robot design in one page.
 
 ``spherectl report [--preset NAME] [--params FILE.toml] [--set FIELD=VALUE ...] --out DIR
-[--fresh] [--quick] [--lqr-design FILE.toml] [--sweep-speeds START:STOP:N] [--quiet] [--workers N]`` runs the
+[--fresh] [--force] [--quick] [--compare DIR_A DIR_B] [--lqr-design FILE.toml] [--sweep-speeds START:STOP:N] [--quiet] [--workers N]`` runs the
 stages of :mod:`spherectl.report` with a progress bar each (in turn, here; ``--workers N`` > 1
 computes the uncached stages at once on N worker processes, opt-in) and writes ``DIR/index.html`` (one
 self-contained page), ``DIR/report.json`` (every figure of the page), ``DIR/figures/`` and
-``DIR/cache/``. A re-run reuses the finished stages whose inputs are unchanged; ``--fresh``
+``DIR/cache/``. ``--compare DIR_A DIR_B`` instead writes ``DIR/compare.html``: two finished reports
+side by side, the differences highlighted. A folder that holds another robot's report is refused
+unless ``--force`` is given. A re-run reuses the finished stages whose inputs are unchanged; ``--fresh``
 recomputes all. Exit status 0 when every stage completed (failed design criteria are results,
 shown on the page and listed on the terminal), 1 when a stage could not complete, or with
 ``--strict`` also when a criterion failed; 2 for bad input.
@@ -29,12 +31,17 @@ def register(subparsers) -> None:
     add_robot_arguments(p)
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
     p.add_argument("--fresh", action="store_true", help="recompute every stage, ignoring the cache")
+    p.add_argument("--force", action="store_true",
+                   help="write into DIR even when it holds the report of another robot (refused otherwise)")
     p.add_argument("--quick", action="store_true",
                    help="reduced grids and scenarios (spherectl.report.ReportSettings.quick)")
     p.add_argument("--lqr-design", type=Path, metavar="FILE.toml", default=None,
                    help="LQR design file (default: controllers/lqr_cruise.toml)")
     p.add_argument("--sweep-speeds", metavar="START:STOP:N", default=None,
                    help="speeds of the eigenvalue sweeps (default 0:10:401)")
+    p.add_argument("--compare", nargs=2, type=Path, metavar=("DIR_A", "DIR_B"), default=None,
+                   help="put two finished reports side by side (differences highlighted) in DIR/compare.html; "
+                        "computes nothing")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="stages computed at once, each in a worker process (default 1: here, in turn, with each "
@@ -46,6 +53,10 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``spherectl report`` for parsed *args*; returns the exit status."""
+    if args.compare is not None:
+        page, data = report.write_comparison(*args.compare, args.out)
+        print(f"wrote {page} and {data}")
+        return 0
     params = robot_from_arguments(args)
     changes = {}
     if args.lqr_design is not None:
@@ -57,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 1:
         raise ParameterError(f"--workers = {args.workers} is not allowed: an integer >= 1")
     result = report.run_report(params, args.out, settings, fresh=args.fresh, progress=not args.quiet,
-                               workers=args.workers)
+                               workers=args.workers, force=args.force)
     for r in result.records:
         state = ("PASS" if r.passed else "FAIL") if r.status == "completed" else "FAILED"
         origin = "reused" if r.cached else f"{r.seconds:.1f} s"

@@ -1,4 +1,5 @@
-"""The ``spherectl simulate`` command: run a scenario, write its summary, trajectory, plots, animation."""
+"""The ``spherectl simulate`` command: run a scenario, write its summary, trajectory, plots, animation and
+interactive 3D replay (``replay.html``)."""
 
 from __future__ import annotations
 
@@ -24,6 +25,7 @@ def register(subparsers) -> None:
     add_robot_arguments(p)
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
     p.add_argument("--no-animation", action="store_true", help="skip the GIF/MP4 animation")
+    p.add_argument("--no-replay", action="store_true", help="skip the interactive 3D replay.html")
     p.add_argument("--fps", type=float, default=None, help="animation frame rate (default: the scenario's)")
     p.add_argument("--max-frames", type=int, default=None, metavar="N",
                    help="most frames an animation may have (default 400; checked before simulating)")
@@ -48,7 +50,7 @@ def run(args) -> int:
     result = simulation.run_scenario(scenario, robot_from_arguments(args, assignments=False), assignments=args.assignments,
                           progress=not args.quiet)
     written = simulation.write_result(result, args.out, animation=not args.no_animation, fps=args.fps,
-                                      max_frames=max_frames)
+                                      max_frames=max_frames, replay=not args.no_replay)
     t = result.trajectory
     print(f"{scenario.name}: {t.status} ({t.reason}); {t.t[-1]:.3f} s simulated in "
           f"{t.metadata['wall_seconds']:.3f} s")

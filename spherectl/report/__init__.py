@@ -6,12 +6,13 @@ import lazy_loader as _lazy
 
 __getattr__, __dir__, __all__ = _lazy.attach(
     __name__,
-    submodules=['html', 'records', 'runner', 'settings', 'stages'],
+    submodules=['compare', 'html', 'records', 'runner', 'settings', 'stages'],
     submod_attrs={
+        'compare': ['compare_reports', 'render_comparison', 'write_comparison'],
         'html': ['render_html', 'format_value'],
         'records': ['Image', 'StageOutput', 'Stage', 'StageRecord'],
-        'runner': ['DEFAULT_LQR_DESIGN', 'DEFAULT_MPC_DESIGN', 'STAGES', 'Image', 'StageOutput', 'Stage', 'StageRecord', 'ReportSettings', 'Report', 'stage_key', 'source_fingerprint', 'run_report', 'summarise'],
+        'runner': ['DEFAULT_LQR_DESIGN', 'DEFAULT_MPC_DESIGN', 'STAGES', 'Image', 'StageOutput', 'Stage', 'StageRecord', 'ReportSettings', 'Report', 'stage_key', 'source_fingerprint', 'run_report', 'check_same_robot', 'summarise'],
         'settings': ['DEFAULT_LQR_DESIGN', 'DEFAULT_MPC_DESIGN', 'ReportSettings'],
-        'stages': ['PARAM_UNITS', 'model_stage', 'mobility_stage', 'checks_stage', 'scenarios_stage', 'sweep_stage', 'lqr_stage', 'mpc_stage', 'controller_figures', 'stable_intervals'],
+        'stages': ['PARAM_UNITS', 'THESIS_QUOTED', 'NOT_APPLICABLE', 'is_thesis_robot', 'model_stage', 'mobility_stage', 'checks_stage', 'scenarios_stage', 'sweep_stage', 'lqr_stage', 'mpc_stage', 'controller_figures', 'stable_intervals'],
     },
 )

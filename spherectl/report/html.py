@@ -3,8 +3,10 @@
 :func:`render_html` turns a :class:`~spherectl.report.Report` into ``index.html``: the summary
 table on top (stages, onset speeds, controllers side by side, mobility limits, every criterion
 with its verdict), then one section per stage with its tables and figures. Images are embedded
-as base64 ``data:`` URIs (PNG, and the GIF animation), the style sheet is inline, and the page
-has no scripts and loads nothing from the network.
+as base64 ``data:`` URIs (PNG, and the GIF animation), the style sheet is inline. Interactive
+figures (the 3D replays, :mod:`spherectl.simulation.replay`) are drawn by plotly.js, embedded
+once in the page's head from the installed ``plotly`` package; the page loads nothing from the
+network and opens from the file.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import math
 
 from .._version import __version__
 from ..fileio import flatten
+from ..simulation.replay import REPLAY_MIME, plotly_js, replay_html
 
 __all__ = ["render_html", "format_value"]
 
@@ -28,9 +31,9 @@ th,td{border:1px solid #ccc;padding:.25em .6em;text-align:left;vertical-align:to
 th{background:#f3f3f3}td.num{text-align:right;font-variant-numeric:tabular-nums}
 .pass{color:#176d2c;font-weight:bold}.fail{color:#b00020;font-weight:bold}.neutral{color:#666}
 .reason{background:#fff0f0;border-left:4px solid #b00020;padding:.5em 1em;white-space:pre-wrap}
-figure{margin:1em 0;display:inline-block;max-width:100%}figure img{max-width:100%;border:1px solid #eee}
+figure{margin:1em 0;display:inline-block;max-width:100%}figure.interactive{display:block;width:100%}figure img{max-width:100%;border:1px solid #eee}
 figcaption{font-size:.85em;color:#555}.meta{color:#555;font-size:.9em}
-nav a{margin-right:1em}
+nav a{margin-right:1em}details{margin:.5em 0 1em}details>summary{cursor:pointer;color:#0645ad;font-weight:600}
 """
 
 
@@ -55,7 +58,9 @@ def _e(value) -> str:
     return html.escape(format_value(value) if not isinstance(value, str) else value)
 
 
-def _verdict(passed) -> str:
+def _verdict(passed, not_applicable: str | None = None) -> str:
+    if not_applicable:
+        return f'<span class="neutral">not applicable: {html.escape(not_applicable)}</span>'
     if passed is None:
         return '<span class="neutral">compare</span>'
     return '<span class="pass">PASS</span>' if passed else '<span class="fail">FAIL</span>'
@@ -84,9 +89,16 @@ class _Raw:
         self.text = text
 
 
-def _images(record) -> str:
+def _images(record, *, interactive: bool) -> str:
     out = []
     for image in record.output.images:
+        if (image.mime == REPLAY_MIME) != interactive:
+            continue
+        if image.mime == REPLAY_MIME:
+            out.append(f'<figure class="interactive" id="fig_{record.name}_{image.name}">'
+                       f'{replay_html(image.data, f"plot_{record.name}_{image.name}")}'
+                       f"<figcaption>{html.escape(image.title)}</figcaption></figure>")
+            continue
         data = base64.b64encode(image.data).decode("ascii")
         out.append(f'<figure><img alt="{html.escape(image.title)}" src="data:{image.mime};base64,{data}">'
                    f"<figcaption>{html.escape(image.title)}</figcaption></figure>")
@@ -146,7 +158,7 @@ def _summary(summary: dict) -> str:
         parts.append(_table(["figure", "value"], list(summary["mobility"].items())))
     parts.append("<h3>Criteria</h3>")
     parts.append(_table(["stage", "criterion", "what must hold", "verdict"],
-                        [(c["stage"], c["name"], c["criterion"], _Raw(_verdict(c["passed"])))
+                        [(c["stage"], c["name"], c["criterion"], _Raw(_verdict(c["passed"], c.get("not_applicable"))))
                          for c in summary["criteria"]]))
     return "\n".join(parts)
 
@@ -160,6 +172,99 @@ def _range(c: dict):
     if scan:
         text += f" (scan {scan[0]:g} to {scan[1]:.4g} m/s, {scan[2]} speeds)"
     return text
+
+
+# ---------------------------------------------------------------------- answers (the README's results table)
+def _answers(records) -> str:
+    """The one-screen answer to each question of the README's results table, from this run."""
+    by = {r.name: r.output.data for r in records if r.status == "completed" and r.output}
+    crit = {(r.name, c["name"]): c for r in records if r.output for c in r.output.criteria}
+    rows = []
+
+    def row(question, answer, verdict, where):
+        rows.append((question, _Raw(answer), _Raw(verdict), where))
+
+    def v(*keys):
+        cs = [crit[k] for k in keys if k in crit]
+        if not cs:
+            return _verdict(None)
+        na = [c for c in cs if c.get("not_applicable")]
+        if len(na) == len(cs):
+            return _verdict(None, na[0]["not_applicable"])
+        return _verdict(all(c["passed"] is not False for c in cs if not c.get("not_applicable")))
+
+    missing = "<span class='neutral'>stage did not complete</span>"
+    checks = {c["name"]: c for c in by.get("checks", {}).get("checks", [])}
+    if "pendulum_period" in checks:
+        f = checks["pendulum_period"]["figures"]
+        row("pendulum period, thesis 5.3.1 (quoted 2.40 s)",
+            f"{f['measured_period_s']:.6g} s; amplitude-corrected formula {f['amplitude_corrected_formula_s']:.6g} s "
+            f"({f['relative_error_vs_amplitude_corrected']:.1g})",
+            v(("checks", "check pendulum_period (closed form)"), ("checks", "check pendulum_period (thesis 2.40 s)")),
+            "checks")
+    if "energy_conservation" in checks:
+        f = checks["energy_conservation"]["figures"]
+        row(f"energy drift, undamped 3D motion over {f['duration_s']:g} s", f"{f['max_relative_energy_drift']:.2g} "
+            "relative", v(("checks", "check energy_conservation")), "checks")
+    if "small_oscillations" in checks:
+        f = checks["small_oscillations"]["figures"]
+        err = max(f["pitch_wobble"]["relative_error"], f["sideways_rocking"]["relative_error"])
+        row("small oscillations at rest against hand-derived closed forms",
+            f"pitch {f['pitch_wobble']['closed_form_rad_s']:.6g} rad/s, rocking "
+            f"{f['sideways_rocking']['closed_form_rad_s']:.6g} rad/s, error {err:.1g}",
+            v(("checks", "check small_oscillations")), "checks")
+    if "errata_effects" in checks:
+        f = checks["errata_effects"]["figures"]
+        row("what the thesis errata change", f"pendulum c.o.m. off by "
+            f"{1e3 * f['pendulum_inertia']['max_pendulum_com_deviation_m']:.3g} mm (inertia frame) and "
+            f"{1e3 * f['spin_damping']['max_pendulum_com_deviation_m']:.3g} mm (spin damping)",
+            v(("checks", "check errata_effects")), "checks")
+    sweep = by.get("sweep")
+    if sweep:
+        parts = []
+        for mode, e in sweep["tilt_modes"].items():
+            o = e["first_loss"]
+            parts.append(f"{html.escape(mode)} " + ("none on the grid" if o is None else
+                                                    f"{o['speed']:.4g} m/s ({html.escape(o['label'])})"))
+        row("nutation onset speed of straight rolling", ", ".join(parts), _verdict(None), "sweep")
+    else:
+        row("nutation onset speed of straight rolling", missing, _verdict(None), "sweep")
+    row("which load drives it", "<span class='neutral'>not computed by the report: "
+        "<code>python analyses/nutation_sweep.py --out DIR</code></span>", _verdict(None), "-")
+    scen = {x["scenario"]: x for x in by.get("scenarios", {}).get("scenarios", [])}
+    if "nutation" in scen:
+        f = {x["name"]: x["value"] for x in scen["nutation"]["figures"]}
+        row("nutation scenario (1 deg lean, -10 N m): the axle flips",
+            f"passes 45 deg at {_e(f.get('time_axle_45deg'))} s, the vertical at {_e(f.get('time_axle_vertical'))} s "
+            "(thesis: 1.0-2.5 s with an unstated torque); replayed in 3D below", _verdict(None), "scenarios")
+    for name, label in (("lqr", "gain-scheduled LQR"), ("mpc", "linear MPC")):
+        r = next((x for x in records if x.name == name), None)
+        if r is None:
+            continue
+        if name not in by:
+            row(label, f"<span class='fail'>unavailable</span>: {html.escape(r.reason)}", _verdict(False), name)
+            continue
+        c = by[name]["controller"]
+        passed = [k for k, x in c["scenarios"].items() if x["passed"]]
+        rng = c["stabilised_speed_range_m_s"]
+        text = (f"frozen-speed closed loop stable {_e(rng[0])} to {_e(rng[1])} m/s; " if rng else "no stable speed; ")
+        text += f"{len(passed)} of {len(c['scenarios'])} nonlinear verification scenarios pass"
+        if name == "mpc":
+            t = c["tracking"]
+            text += (f"; solve median up to {t['solver_max_median_solve_ms']:.3g} ms, p95 up to "
+                     f"{t['solver_max_p95_solve_ms']:.3g} ms, fallbacks {html.escape(t['solver_fallbacks'])}")
+        row(label, text, _verdict(r.passed), name)
+    mob = by.get("mobility", {}).get("limits")
+    if mob:
+        row("steepest incline / tallest step from rest", f"{mob['max_incline_deg']:.3g} deg / "
+            f"{100 * mob['max_step']:.3g} cm", _verdict(None), "mobility")
+    for question, command in (("CMG climbs, prototype preset", "spherectl mobility --preset prototype --out DIR"),
+                              ("nonlinear MPC", "spherectl design mpc controllers/nmpc_track.toml --out DIR"),
+                              ("LQR and MPC under +-20 % parameter samples",
+                               "python analyses/robustness.py --out DIR")):
+        row(question, f"<span class='neutral'>not computed by the report: <code>{html.escape(command)}</code></span>",
+            _verdict(None), "-")
+    return _table(["question (README results table)", "answer (this robot, this run)", "verdict", "stage"], rows)
 
 
 # ---------------------------------------------------------------------- stages
@@ -191,7 +296,8 @@ def _scenarios(data: dict) -> str:
                    f"</h3><p class='meta'>run {html.escape(s['status'])}: {html.escape(s['reason'])}</p>")
         out.append(_table(["figure", "measured", "unit", "reference", "source", "verdict"], [
             (f["name"], f["value"], f["unit"], f["reference"], f["source"],
-             _Raw("-" if f["reference"] is None else _verdict(f["passed"]))) for f in s["figures"]]))
+             _Raw("-" if f["reference"] is None else _verdict(f["passed"], f.get("not_applicable"))))
+            for f in s["figures"]]))
     return "\n".join(out)
 
 
@@ -236,12 +342,51 @@ def _controller(data: dict) -> str:
         for s in ver["scenarios"]:
             out.append(f"<h4>{html.escape(s['name'])} {_verdict(s['passed'])}</h4><p>{html.escape(s['description'])}."
                        f" Criterion: {html.escape(s['criterion'])}</p>")
-            out.append(_table(["metric", "value"], list(flatten(s["metrics"]))))
+            out.append(_mismatch_grid(s["metrics"]) if s["name"] == "mismatch" else
+                       _table(["metric", "value"], list(flatten(s["metrics"]))))
     return "\n".join(out)
+
+
+def _mismatch_grid(metrics: dict) -> str:
+    """The parameter corners as a grid: one row per corner, one column per figure (with units)."""
+    corners = {k: v for k, v in metrics.items() if isinstance(v, dict)}
+    if not corners:
+        return _table(["metric", "value"], list(flatten(metrics)))
+    columns = list(dict.fromkeys(k for v in corners.values() for k in v))
+    head = ["corner (masses, inertias, dampers)"] + [_with_unit(c) for c in columns]
+    rows = [(k.replace("_", " "), *[_Raw(_verdict(v.get(c))) if isinstance(v.get(c), bool) else v.get(c)
+                                    for c in columns]) for k, v in corners.items()]
+    rest = {k: v for k, v in metrics.items() if k not in corners}
+    return (f"<p>{_e(rest.get('stable_corners'))} of {_e(rest.get('corners'))} corners stable.</p>"
+            + _table(head, rows))
+
+
+def _with_unit(key: str) -> str:
+    for suffix, unit in (("_m_s", "m/s"), ("_nm", "N m"), ("_deg", "deg"), ("_pct", "%"), ("_s", "s")):
+        if key.endswith(suffix):
+            return f"{key[:-len(suffix)].replace('_', ' ')} [{unit}]"
+    return key.replace("_", " ")
 
 
 _RENDERERS = {"model": _model, "mobility": _mobility, "checks": _checks, "scenarios": _scenarios, "sweep": _sweep,
               "lqr": _controller, "mpc": _controller}
+
+
+def _key_plot(records) -> str:
+    """The key plot under the answers: the LQR's frozen-speed scan (open loop against closed loop)."""
+    for r in records:
+        if r.name == "lqr" and r.output:
+            for image in r.output.images:
+                if image.name == "stability_scan":
+                    data = base64.b64encode(image.data).decode("ascii")
+                    return (f'<figure><img alt="key plot: {html.escape(image.title)}" src="data:{image.mime};base64,'
+                            f'{data}"><figcaption>{html.escape(image.title)}: the nutation mode is unstable in open '
+                            "loop from a walking pace on; the LQR stabilises it</figcaption></figure>")
+    return ""
+
+
+def _interactive(report) -> bool:
+    return any(i.mime == REPLAY_MIME for r in report.records if r.output for i in r.output.images)
 
 
 def render_html(report, summary: dict) -> str:
@@ -256,14 +401,21 @@ def render_html(report, summary: dict) -> str:
         '<html lang="en"><head><meta charset="utf-8">',
         '<meta name="viewport" content="width=device-width, initial-scale=1">',
         "<title>spherectl report</title>",
-        f"<style>{_CSS}</style></head><body>",
+        f"<style>{_CSS}</style>",
+        *([f"<script>{plotly_js()}</script>"] if _interactive(report) else []),
+        "</head><body>",
         f"<h1>spherectl report {verdict}</h1>",
         f"<p class='meta'>spherectl {html.escape(__version__)}, written {when}; robot: total mass "
         f"{p.total_mass:g} kg, shell radius {p.shell_radius:g} m, pendulum offset {p.pendulum_offset:g} m. "
         f"This run: {report.wall_seconds:.1f} s; computed {html.escape(', '.join(report.ran) or 'none')}; reused "
         f"{html.escape(', '.join(report.reused) or 'none')}.</p>",
         f"<nav>{nav}</nav>",
-        _summary(summary),
+        "<h2 id='summary'>Summary: the answers</h2>",
+        _answers(report.records),
+        _key_plot(report.records),
+        "<details><summary>every stage and criterion</summary>",
+        _summary(summary).replace("<h2 id='summary'>Summary</h2>", ""),
+        "</details>",
     ]
     for r in report.records:
         n = len(r.output.criteria) if r.output else 0
@@ -274,7 +426,10 @@ def render_html(report, summary: dict) -> str:
         if r.status != "completed":
             parts.append(f"<div class='reason'>stage failed: {html.escape(r.reason)}</div>")
             continue
+        parts.append(_images(r, interactive=True))
+        parts.append("<details><summary>tables and figures</summary>")
         parts.append(_RENDERERS.get(r.name, lambda d: _table(["key", "value"], list(flatten(d))))(r.output.data))
-        parts.append(_images(r))
+        parts.append(_images(r, interactive=False))
+        parts.append("</details>")
     parts.append("</body></html>")
     return "\n".join(parts)

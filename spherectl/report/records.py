@@ -26,7 +26,8 @@ class Image:
     data : bytes
         The encoded image.
     mime : str
-        ``image/png`` or ``image/gif``.
+        ``image/png``, ``image/gif``, or ``application/vnd.plotly.v1+json`` (a plotly figure: an
+        interactive replay or plot, drawn by plotly.js in the page, written as ``.json``).
     """
 
     name: str
@@ -37,7 +38,7 @@ class Image:
     @property
     def suffix(self) -> str:
         """File suffix for :attr:`mime`."""
-        return ".gif" if self.mime == "image/gif" else ".png"
+        return {"image/gif": ".gif", "application/vnd.plotly.v1+json": ".json"}.get(self.mime, ".png")
 
     def to_dict(self) -> dict:
         """Plain dict with the data as base64 (the cache format)."""

@@ -66,6 +66,7 @@ __all__ = [
     "stage_key",
     "source_fingerprint",
     "run_report",
+    "check_same_robot",
     "summarise",
 ]
 
@@ -151,7 +152,7 @@ class Report:
 
 
 def run_report(params: RobotParams, out: str | Path, settings: ReportSettings | None = None, *, fresh: bool = False,
-               progress: bool = True, stages=None, workers: int | None = None) -> Report:
+               progress: bool = True, stages=None, workers: int | None = None, force: bool = False) -> Report:
     """Run the report's stages for *params* and write ``report.json`` and ``index.html`` into *out*.
 
     Parameters
@@ -174,6 +175,10 @@ def run_report(params: RobotParams, out: str | Path, settings: ReportSettings | 
         only when it finishes). Default ``None`` means 1: the stages computed here, one after the
         other, each with its steps on its progress line. Opt-in: the pool measured 0.84x (slower)
         on a loaded 2-core machine (``benchmarks/RESULTS.md``). The results are the same.
+    force : bool
+        Write into *out* even when it holds the report of another robot (other parameters);
+        without it that is refused (:func:`check_same_robot`), so a variant never overwrites a
+        report silently.
 
     Returns
     -------
@@ -190,6 +195,8 @@ def run_report(params: RobotParams, out: str | Path, settings: ReportSettings | 
     settings = ReportSettings() if settings is None else settings
     stages = STAGES if stages is None else tuple(stages)
     out = Path(out)
+    if not force:
+        check_same_robot(out, params)
     (out / "cache").mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     fingerprint = source_fingerprint()
@@ -310,6 +317,25 @@ def _load_cached(path: Path, key: str) -> StageRecord | None:
     return StageRecord(d["name"], d["title"], "completed", "", key, d["seconds"], True, output)
 
 
+
+
+def check_same_robot(out: str | Path, params: RobotParams) -> None:
+    """Raise :class:`~spherectl.exceptions.ParameterError` when *out* holds the ``report.json`` of a
+    robot with other parameters than *params* (naming the first fields that differ)."""
+    path = Path(out) / "report.json"
+    try:
+        held = json.loads(path.read_text()).get("parameters")
+    except (OSError, json.JSONDecodeError, AttributeError):
+        return
+    if not isinstance(held, dict):
+        return
+    mine = json.loads(json.dumps(params.to_dict()))
+    differ = [k for k in sorted(set(held) | set(mine)) if held.get(k) != mine.get(k)]
+    if differ:
+        shown = ", ".join(f"{k} {held.get(k)!r} there, {mine.get(k)!r} here" for k in differ[:3])
+        raise ParameterError(f"out = {str(out)!r} holds the report of another robot ({shown}"
+                             f"{', ...' if len(differ) > 3 else ''}): choose a new folder, or pass --force "
+                             "(force=True) to overwrite it")
 
 
 def _write_json(path: Path, data: dict) -> Path:

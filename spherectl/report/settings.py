@@ -52,6 +52,9 @@ class ReportSettings:
         Length of the closed-loop nutation-case animation [s] (0: none).
     animation_fps : float
         Its frame rate [1/s].
+    replays : bool
+        Interactive 3D replays in the page (:mod:`spherectl.simulation.replay`): the nutation flip
+        (with the thesis scenarios), the closed-loop cruise and a verification scenario (LQR).
     """
 
     sweep_speeds: tuple = (0.0, 10.0, 401)
@@ -65,6 +68,7 @@ class ReportSettings:
     thesis_scenarios: bool = True
     animation_seconds: float = 4.0
     animation_fps: float = 8.0
+    replays: bool = True
 
     def __post_init__(self) -> None:
         for name in ("sweep_speeds", "stability_speeds"):
@@ -113,10 +117,10 @@ class ReportSettings:
     def for_stage(self, stage: str) -> dict:
         """The settings *stage* reads (part of its cache key)."""
         d = self.to_dict()
-        used = {"model": (), "mobility": (), "checks": ("checks",), "scenarios": ("thesis_scenarios",),
+        used = {"model": (), "mobility": (), "checks": ("checks",), "scenarios": ("thesis_scenarios", "replays"),
                 "sweep": ("sweep_speeds", "servo_kp", "servo_kd"),
                 "lqr": ("lqr_design", "scenarios", "stability_speeds", "margins", "animation_seconds",
-                        "animation_fps"),
+                        "animation_fps", "replays"),
                 "mpc": ("scenarios", "stability_speeds")}[stage]
         out = {k: d[k] for k in used}
         if stage == "mpc":

@@ -25,10 +25,11 @@ from ..control.scheduled_lqr import ScheduledLqr
 from ..control.verification import VerificationReport, loop_margins, plot_outcome, run_scenario_named, verify
 from ..figures import figure_bytes, new_figure
 from ..mobility.limits import mobility_limits, plot_limit_geometry, plot_mobility_limits
-from ..model.params import RobotParams
+from ..model.params import RobotParams, preset
 from ..model.sphere import simulation_model
 from ..simulation import thesis_checks as checks
 from ..simulation.animation import animate
+from ..simulation.replay import REPLAY_MIME, figure_json, replay_figure
 from ..simulation.scenarios import BUILTIN, fixed_pendulum_rocking_frequency, run_scenario
 from ..simulation.thesis_checks import pitch_wobble_frequency, rocking_frequency
 from ..stability.steady import max_straight_speed
@@ -40,6 +41,9 @@ from .settings import DEFAULT_MPC_DESIGN
 
 __all__ = [
     "PARAM_UNITS",
+    "THESIS_QUOTED",
+    "NOT_APPLICABLE",
+    "is_thesis_robot",
     "model_stage",
     "mobility_stage",
     "checks_stage",
@@ -50,6 +54,21 @@ __all__ = [
     "controller_figures",
     "stable_intervals",
 ]
+
+THESIS_QUOTED: dict[str, tuple[str, ...]] = {
+    "pendulum-period": ("period",), "nutation": ("time_axle_45deg", "time_axle_vertical", "speed_at_45deg"),
+}
+"""Scenario figures held to numbers the thesis quotes for its own robot (appendix C): they apply only
+to the thesis parameters; the closed-form and conservation figures apply to every robot."""
+
+NOT_APPLICABLE = "not applicable: thesis values"
+"""The verdict of a thesis-quoted check on another robot."""
+
+
+def is_thesis_robot(params: RobotParams) -> bool:
+    """True when *params* are the thesis's (appendix C), the robot its quoted numbers belong to."""
+    return params.to_dict() == preset("thesis").to_dict()
+
 
 PARAM_UNITS: dict[str, str] = {
     "shell_mass": "kg", "shell_radius": "m", "shell_inertia": "kg m^2", "pendulum_mass": "kg",
@@ -113,15 +132,36 @@ def checks_stage(params: RobotParams, settings, progress) -> StageOutput:
         results.append(fn(params, **kwargs))
         progress.step(fn.__name__)
     by_name = {r.name: r for r in results}
-    images = [Image(name, title, figure_bytes(plot(by_name[check]), dpi=110)) for name, check, plot, title in
+    images = [Image(name, title, _page_png(plot(by_name[check]), dpi=110)) for name, check, plot, title in
               (("pendulum_period", "pendulum_period", checks.plot_pendulum_period,
                 "pendulum period test (thesis figure 5-2)"),
                ("energy", "energy_conservation", checks.plot_energy,
                 "energy of the undamped complex motion (thesis figure 5-4)"))
               if check in by_name]
     progress.step("plots")
-    criteria = [{"name": f"check {r.name}", "criterion": r.description, "passed": bool(r.passed)} for r in results]
-    return StageOutput({"mode": settings.checks, "checks": [r.to_dict() for r in results]}, images, criteria)
+    thesis = is_thesis_robot(params)
+    criteria, dicts = [], []
+    for r in results:
+        d = r.to_dict()
+        if r.name == "pendulum_period":  # two criteria: the closed form (every robot), the quoted 2.40 s (thesis)
+            f = r.figures
+            closed = bool(f["relative_error_vs_amplitude_corrected"] < 5e-3)
+            quoted = bool(f["relative_error_vs_2.40"] < 5e-3) if thesis else None
+            criteria.append({"name": "check pendulum_period (closed form)", "passed": closed,
+                             "criterion": "period within 0.5 % of the amplitude-corrected physical-pendulum period "
+                                          f"(measured {f['measured_period_s']:.4g} s, closed form "
+                                          f"{f['amplitude_corrected_formula_s']:.4g} s)"})
+            criteria.append({"name": "check pendulum_period (thesis 2.40 s)", "passed": quoted,
+                             "criterion": "thesis 5.3.1 (figure 5-2): period within 0.5 % of 2.40 s"
+                                          + ("" if thesis else f" ({NOT_APPLICABLE}: this robot is not the thesis's)"),
+                             **({} if thesis else {"not_applicable": "thesis values"})})
+            d["passed"] = closed and quoted is not False
+            if not thesis:
+                d["description"] += f"; the 2.40 s part is {NOT_APPLICABLE}"
+        else:
+            criteria.append({"name": f"check {r.name}", "criterion": r.description, "passed": bool(r.passed)})
+        dicts.append(d)
+    return StageOutput({"mode": settings.checks, "thesis_robot": thesis, "checks": dicts}, images, criteria)
 
 
 def scenarios_stage(params: RobotParams, settings, progress) -> StageOutput:
@@ -130,23 +170,38 @@ def scenarios_stage(params: RobotParams, settings, progress) -> StageOutput:
     if not settings.thesis_scenarios:
         progress.total(1)
         progress.step("not run")
-        return StageOutput({"run": False, "scenarios": []})
+        return StageOutput({"run": False, "thesis_robot": is_thesis_robot(params), "scenarios": []})
     progress.total(len(BUILTIN))
     summaries, criteria, images = [], [], []
+    thesis = is_thesis_robot(params)
     for name in BUILTIN:
         result = run_scenario(name, params)
-        summaries.append(result.summary())
+        summary = result.summary()
+        quoted = () if thesis else THESIS_QUOTED.get(name, ())
+        for entry in summary["figures"]:
+            if entry["name"] in quoted and entry["reference"] is not None:
+                entry["passed"], entry["not_applicable"] = None, "thesis values"
+        if quoted:
+            summary["passed"] = None if summary["passed"] is None else all(
+                e["passed"] is not False for e in summary["figures"])
+        summaries.append(summary)
         for f in result.figures:
             if f.reference is not None:
                 tol = f" within {100 * f.relative_tolerance:g} %" if f.relative_tolerance else ""
+                na = f.name in quoted
                 criteria.append({"name": f"{name}: {f.name}",
                                  "criterion": f"{f.description}: measured {_num(f.value)} {f.unit}, reference "
-                                              f"{_num(f.reference)}{tol} ({f.source})", "passed": f.passed})
+                                              f"{_num(f.reference)}{tol} ({f.source})"
+                                              + (f"; {NOT_APPLICABLE}, this robot is not the thesis's" if na else ""),
+                                 "passed": None if na else f.passed, **({"not_applicable": "thesis values"} if na else {})})
         if name == "nutation" and len(result.trajectory.t) >= 2:
+            if settings.replays:
+                images.append(_replay("nutation_replay", "replay: the nutation flip, open loop (thesis figure 5-7): "
+                                      "10 N m drive torque from rest, 1 deg lean, tilt locked", result.trajectory))
             images.append(Image("nutation", "open-loop nutation scenario (thesis figure 5-7): time histories",
-                                figure_bytes(result.trajectory.plot_time_histories())))
+                                _page_png(result.trajectory.plot_time_histories())))
         progress.step(name)
-    return StageOutput({"run": True, "scenarios": summaries}, images, criteria)
+    return StageOutput({"run": True, "thesis_robot": thesis, "scenarios": summaries}, images, criteria)
 
 
 # ---------------------------------------------------------------------- stability
@@ -171,7 +226,7 @@ def sweep_stage(params: RobotParams, settings, progress) -> StageOutput:
             "growth_rate_at_highest_speed": float(sweep.growth_rates[-1]), "modes": sweep.modes(),
         }
         images.append(Image(f"{mode}_eigenvalues", f"tilt {mode}: eigenvalues of straight rolling versus speed",
-                            figure_bytes(sweep.plot_eigenvalues(), dpi=110)))
+                            _page_png(sweep.plot_eigenvalues(), dpi=110)))
         if losses:
             images.append(Image(f"{mode}_mode_shape", f"tilt {mode}: shape of the {losses[0].label} mode at its "
                                 f"onset {losses[0].speed:.4g} m/s", _shape_png(losses[0], mode)))
@@ -185,12 +240,12 @@ def lqr_stage(params: RobotParams, settings, progress) -> StageOutput:
     grid speeds and midpoints, the frozen-speed scan for the speed range it stabilises, loop
     margins, closed-loop verification and the animation of the nutation case."""
     config = settings.lqr_design
-    progress.total(4 + bool(settings.margins) + (settings.animation_seconds > 0))
+    progress.total(4 + bool(settings.margins) + (settings.animation_seconds > 0) + bool(settings.replays))
     schedule = design_schedule(params, config)
     progress.step("design")
     checks = schedule.stability()
     images = [Image("eigenvalues", "frozen-speed closed loop (LQR) beside the open loop, grid speeds and midpoints",
-                    figure_bytes(plot_eigenvalues(checks)))]
+                    _page_png(plot_eigenvalues(checks)))]
     scan = _stability_scan(schedule, settings)
     images.append(Image("stability_scan", "largest real part of the frozen-speed closed loop versus speed",
                         _scan_png(scan, "LQR", config.top_speed)))
@@ -204,7 +259,10 @@ def lqr_stage(params: RobotParams, settings, progress) -> StageOutput:
                     margins=margins)
     progress.step("verification")
     for o in report.outcomes:
-        images.append(Image(f"verification_{o.name}", f"LQR, {o.name}: {o.description}", figure_bytes(plot_outcome(o))))
+        images.append(Image(f"verification_{o.name}", f"LQR, {o.name}: {o.description}", _page_png(plot_outcome(o))))
+    if settings.replays:
+        images += _controller_replays("LQR", controller, params, report)
+        progress.step("replays")
     if settings.animation_seconds > 0:
         images.append(_animation(controller, params, report, settings))
         progress.step("animation")
@@ -256,7 +314,7 @@ def mpc_stage(params: RobotParams, settings, progress) -> StageOutput:
     report = VerificationReport(f"{type(mpc).__name__} {config.name}: horizon {config.horizon} at "
                                 f"{config.sample_rate:g} Hz", outcomes)
     for o in report.outcomes:
-        images.append(Image(f"verification_{o.name}", f"MPC, {o.name}: {o.description}", figure_bytes(plot_outcome(o))))
+        images.append(Image(f"verification_{o.name}", f"MPC, {o.name}: {o.description}", _page_png(plot_outcome(o))))
     progress.step("plots")
     steps = int(sum(s["steps"] for s in solver.values()))
     fallbacks = int(sum(s["fallbacks"] for s in solver.values()))
@@ -373,14 +431,38 @@ def _animation(controller, params, report, settings) -> Image:
     keep = traj.t <= settings.animation_seconds + 1e-9
     short = dataclasses.replace(traj, t=traj.t[keep], x=traj.x[keep], u=traj.u[keep], events=[])
     with tempfile.TemporaryDirectory() as tmp:
-        path = animate(short, Path(tmp) / "nutation_closed_loop.gif", fps=settings.animation_fps, dpi=60)[0]
+        path = animate(short, Path(tmp) / "nutation_closed_loop.gif", fps=settings.animation_fps, dpi=70)[0]
         data = path.read_bytes()
     return Image("nutation_closed_loop", f"closed loop (LQR), the nutation case: cruise at 3 m/s from a 5 deg lean, "
                  f"first {settings.animation_seconds:g} s at {settings.animation_fps:g} frames/s", data, "image/gif")
 
 
+def _replay(name: str, title: str, trajectory) -> Image:
+    figure = replay_figure(trajectory, title=title, max_frames=100)
+    return Image(name, title, figure_json(figure), REPLAY_MIME)
+
+
+def _controller_replays(label: str, controller, params, report) -> list:
+    """Replays of the closed-loop cruise (the nutation case) and of the heading step (run here when
+    the verification did not)."""
+    out = []
+    for scenario, key, text in (("cruise_lean", "cruise", "the nutation case: cruise at 3 m/s from a 5 deg lean"),
+                                ("heading_step", "heading_step", "verification scenario heading_step")):
+        outcome = next((o for o in report.outcomes if o.name == scenario), None)
+        if outcome is None:
+            outcome = run_scenario_named(scenario, controller, params)
+        out.append(_replay(f"replay_{scenario}", f"replay: closed loop ({label}), {text} ({outcome.description})",
+                           outcome.trajectories[key]))
+    return out
+
+
+def _page_png(fig, *, dpi: int = 100) -> bytes:
+    """A figure for the page: PNG quantised to 128 colours (a third of the bytes, the same look)."""
+    return figure_bytes(fig, dpi=dpi, palette=128)
+
+
 def _png(fig) -> bytes:
-    return figure_bytes(fig, dpi=90)
+    return _page_png(fig, dpi=90)
 
 
 def _shape_png(onset, mode: str) -> bytes:

@@ -1,13 +1,15 @@
 """Headless 3D animation of a trajectory, as the thesis's simulation program (5.1, appendix D).
 
-A translucent sphere drawn as meridians and parallels that turn with the shell (so rolling is
-visible), the pendulum as a cylinder hanging from the centre (radius ``r/10``, length
-``4r/5``, as in appendix D), a ground grid of spacing ``r``, the path traced on the ground and
-an elapsed-time label. As the thesis did, the trajectory is resampled at the chosen frame rate
-by cubic splines (here of the whole simulation-chart state; the interpolated quaternion is
-renormalised). The camera follows the sphere. The GIF is always written (matplotlib's
-PillowWriter); an MP4 as well when ``ffmpeg`` is on the PATH. No display is needed: the figure is matplotlib's own ``Figure``, no pyplot, and the user's
-backend is left as it is.
+The scene of :mod:`spherectl.simulation.scene`: a translucent sphere drawn as meridians and
+parallels that turn with the shell (so rolling is visible; one meridian marked red), the axle
+(black), the pendulum as a cylinder hanging from the centre (radius ``r/10``, length ``4r/5``, as
+in appendix D), the heading arrow on the ground (green), a ground grid of spacing ``r``, the
+contact trail and an elapsed-time label. As the thesis did, the trajectory is resampled at the
+chosen frame rate by cubic splines (here of the whole simulation-chart state; the interpolated
+quaternion is renormalised). The camera follows the sphere. The GIF is always written
+(matplotlib's PillowWriter); an MP4 as well when ``ffmpeg`` is on the PATH. No display is needed:
+the figure is matplotlib's own ``Figure``, no pyplot, and the user's backend is left as it is.
+The interactive counterpart is :func:`spherectl.simulation.replay.replay_html`.
 """
 
 from __future__ import annotations
@@ -17,33 +19,17 @@ import shutil
 from pathlib import Path
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from ..exceptions import SimulationError
 from ..figures import new_figure
 from ..fileio import atomic_path
+from .scene import frame_states, scene_frames, shell_curves
 from .trajectory import Trajectory
 
-__all__ = ["animate", "frame_states"]
+__all__ = ["animate"]
 
 
-def frame_states(trajectory: Trajectory, fps: float) -> tuple[np.ndarray, np.ndarray]:
-    """Frame times ``0, 1/fps, ...`` up to the end of the run and the spline-interpolated
-    states at those times (quaternions renormalised)."""
-    if not (math.isfinite(fps) and fps > 0):
-        raise SimulationError(f"fps = {fps!r} must be a finite number > 0")
-    t = trajectory.t
-    if len(t) < 2:
-        raise SimulationError(f"cannot animate a trajectory of {len(t)} sample(s); it needs at least 2")
-    times = np.arange(0.0, t[-1] + 1e-12, 1.0 / fps)
-    keep = np.concatenate([[True], np.diff(t) > 0])
-    states = CubicSpline(t[keep], trajectory.x[keep], axis=0)(times)
-    q = trajectory.model.index("quat_w")
-    states[:, q:q + 4] /= np.linalg.norm(states[:, q:q + 4], axis=1, keepdims=True)
-    return times, states
-
-
-def animate(trajectory: Trajectory, path, *, fps: float = 12.0, size: tuple[float, float] = (4.0, 3.2),
+def animate(trajectory: Trajectory, path, *, fps: float = 12.0, size: tuple[float, float] = (6.0, 4.8),
             dpi: int = 80, view_half_width: float | None = None, max_frames: int = 400) -> list[Path]:
     """Render *trajectory* to ``path`` (a ``.gif``) and, with ffmpeg, to the same name ``.mp4``.
 
@@ -55,7 +41,7 @@ def animate(trajectory: Trajectory, path, *, fps: float = 12.0, size: tuple[floa
     fps : float
         Frames per second of simulated time (real-time playback).
     size : (float, float)
-        Figure size [inch]; with *dpi* it sets the frame size in pixels.
+        Figure size [inch]; with *dpi* it sets the frame size in pixels (default 480 x 384).
     dpi : int
     view_half_width : float, optional
         [m] half width of the view around the sphere; default ``4 r``.
@@ -72,27 +58,16 @@ def animate(trajectory: Trajectory, path, *, fps: float = 12.0, size: tuple[floa
     path = Path(path)
     if path.suffix != ".gif":
         raise SimulationError(f"animation path {str(path)!r} must end in .gif (an .mp4 is added with ffmpeg)")
-    times, states = frame_states(trajectory, fps)
+    times, _states = frame_states(trajectory, fps)
     if len(times) > max_frames:
         raise SimulationError(f"{len(times)} frames at fps = {fps:g} exceed max_frames = {max_frames}: lower fps "
                               f"or raise max_frames")
-    model, p = trajectory.model, trajectory.params
-    r = p.shell_radius
+    scene = scene_frames(trajectory, fps)
+    r = scene.radius
     n = len(times)
-    pv = np.tile(p.to_vector()[:, None], n)
-    cv = np.tile(trajectory.constants.reshape(-1, 1), n)
-    geo = model.geometry.map(n)(x=states.T, p=pv, c=cv)
-    rot_s = np.asarray(geo["shell_rotation"]).T.reshape(n, 3, 3).transpose(0, 2, 1)
-    rot_p = np.asarray(geo["pendulum_rotation"]).T.reshape(n, 3, 3).transpose(0, 2, 1)
-    centre = np.asarray(geo["centre"]).T
+    centre = scene.centre
     half = view_half_width or 4 * r
-
-    # shell-frame curves: meridians through the axle's poles (+-y) and parallels about the axle
-    s = np.linspace(0, 2 * math.pi, 41)
-    curves = [np.column_stack([np.cos(s) * math.cos(a), np.sin(s), np.cos(s) * math.sin(a)]) * r
-              for a in np.linspace(0, math.pi, 6, endpoint=False)]
-    curves += [np.column_stack([math.cos(b) * np.cos(s), np.full_like(s, math.sin(b)), math.cos(b) * np.sin(s)]) * r
-               for b in np.radians([-60, -30, 0, 30, 60])]
+    curves = shell_curves(r)
     ang, hgt = np.meshgrid(np.linspace(0, 2 * math.pi, 13), np.array([0.0, -0.8 * r]))
     cyl = np.stack([0.1 * r * np.cos(ang), 0.1 * r * np.sin(ang), hgt], axis=-1)
 
@@ -109,17 +84,29 @@ def animate(trajectory: Trajectory, path, *, fps: float = 12.0, size: tuple[floa
     for g in grid:
         ax.plot([g, g], [lo, hi], [0, 0], color="0.8", lw=0.4)
         ax.plot([lo, hi], [g, g], [0, 0], color="0.8", lw=0.4)
-    shell_lines = [ax.plot([], [], [], color="tab:blue", alpha=0.35, lw=0.8)[0] for _ in curves]
+    shell_lines = [ax.plot([], [], [], color="tab:red" if i == 0 else "tab:blue", alpha=0.8 if i == 0 else 0.35,
+                           lw=1.4 if i == 0 else 0.8)[0] for i in range(len(curves))]
+    axle, = ax.plot([], [], [], color="k", lw=2.2)
+    arrow, = ax.plot([], [], [], color="tab:green", lw=2.5)
     trace, = ax.plot([], [], [], color="tab:red", lw=1.0)
-    label = ax.text2D(0.5, 0.95, "", transform=ax.transAxes, ha="center", fontsize=9)
+    label = ax.text2D(0.5, 0.95, "", transform=ax.transAxes, ha="center", fontsize=10)
     holder = {"pendulum": None}
 
     def draw(k):
         c = centre[k]
-        for line, curve in zip(shell_lines, curves):
-            pts = curve @ rot_s[k].T + c
+        for line, pts in zip(shell_lines, scene.curves_at(k, curves)):
             line.set_data_3d(pts[:, 0], pts[:, 1], pts[:, 2])
-        pts = cyl @ rot_p[k].T + c
+        a = scene.axle[k]
+        axle.set_data_3d(a[:, 0], a[:, 1], a[:, 2])
+        h = scene.heading[k]
+        if np.all(np.isfinite(h)):
+            tip = scene.contact[k] + 1.6 * r * h
+            side = 0.25 * r * np.array([-h[1], h[0], 0.0])
+            head = [scene.contact[k], tip, tip - 0.35 * r * h + side, tip, tip - 0.35 * r * h - side]
+            arrow.set_data_3d(*np.array(head).T)
+        else:
+            arrow.set_data_3d([], [], [])
+        pts = cyl @ scene.pendulum_rotation[k].T + c
         if holder["pendulum"] is not None:
             holder["pendulum"].remove()
         holder["pendulum"] = ax.plot_surface(pts[..., 0], pts[..., 1], pts[..., 2], color="tab:orange",
@@ -129,7 +116,7 @@ def animate(trajectory: Trajectory, path, *, fps: float = 12.0, size: tuple[floa
         ax.set_ylim(c[1] - half, c[1] + half)
         ax.set_zlim(0, 1.2 * half)
         label.set_text(f"elapsed time {times[k]:6.3f} s")
-        return shell_lines + [trace, label]
+        return shell_lines + [axle, arrow, trace, label]
 
     anim = FuncAnimation(fig, draw, frames=n, blit=False)
     with atomic_path(path) as tmp:

@@ -6,15 +6,18 @@ from pathlib import Path
 
 from ..fileio import atomic_write_json
 from .animation import animate
+from .replay import write_replay
 from .scenarios import ScenarioResult
 
 __all__ = ["write_result"]
 
 
 def write_result(result: ScenarioResult, out_dir, *, animation: bool = True, fps: float | None = None,
-                 max_frames: int = 400) -> list[Path]:
+                 max_frames: int = 400, replay: bool = True) -> list[Path]:
     """Write ``summary.json``, ``trajectory.csv``, ``trajectory.npz``, ``time_histories.png``,
-    ``path.png``, ``energy.png`` and (with *animation*) ``animation.gif`` into *out_dir*."""
+    ``path.png``, ``energy.png``, (with *animation*) ``animation.gif`` and (with *replay*) the
+    interactive 3D ``replay.html`` (:func:`~spherectl.simulation.replay.write_replay`, self-contained)
+    into *out_dir*."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t = result.trajectory
@@ -25,4 +28,6 @@ def write_result(result: ScenarioResult, out_dir, *, animation: bool = True, fps
                     t.plot_energy(out / "energy.png")]
         if animation:
             written += animate(t, out / "animation.gif", fps=fps or result.scenario.fps, max_frames=max_frames)
+        if replay:
+            written.append(write_replay(t, out / "replay.html", title=f"{result.scenario.name}: {result.scenario.title}"))
     return written
