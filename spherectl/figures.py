@@ -8,16 +8,23 @@ the same in a script, on a headless server and in a notebook (a notebook shows a
 
 The plot functions of spherectl follow one convention: ``plot_x(..., path=None)`` returns the
 ``Figure``, or, given a path, writes it there and returns the path.
+
+:class:`PlotSpec` is the one plotting layer of the report's interactive plots: a plot described
+once (series, limits dotted, criterion bands, panels with units, hover text) and rendered both to
+matplotlib (:meth:`PlotSpec.to_matplotlib`: the PNGs, a notebook's ``Figure``) and to plotly
+(:meth:`PlotSpec.to_plotly`: the page's zoom, hover and legend toggles).
 """
 
 from __future__ import annotations
 
 import io
+import math
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from .fileio import atomic_path
 
-__all__ = ["new_figure", "save_figure", "figure_bytes", "figure_or_file"]
+__all__ = ["new_figure", "save_figure", "figure_bytes", "figure_or_file", "Series", "Guide", "PlotSpec"]
 
 
 def new_figure(nrows: int = 1, ncols: int = 1, *, figsize=(8, 5), **subplot_kw):
@@ -74,3 +81,164 @@ def figure_bytes(fig, *, fmt: str = "png", dpi: int = 100, tight: bool = True, p
     Image.open(buf).convert("RGB").quantize(colors=int(palette), method=Image.Quantize.MEDIANCUT).save(
         out, format="PNG", optimize=True)
     return out.getvalue()
+
+
+# ---------------------------------------------------------------------- one description, two renderers
+@dataclass
+class Series:
+    """One data series of a :class:`PlotSpec`.
+
+    Attributes
+    ----------
+    x, y : sequence of float
+    label : str
+        Legend entry (series with the same *group* toggle together in plotly).
+    kind : {"line", "markers", "bar"}
+    dash : {None, "dot", "dash"}
+    color : str, optional
+        A matplotlib/CSS colour name or ``#rrggbb``.
+    hover : sequence of str, optional
+        Per-point hover text (plotly), e.g. the mode label, frequency and damping.
+    panel : int
+        Which stacked panel (0 on top).
+    group : str, optional
+    """
+
+    x: list
+    y: list
+    label: str = ""
+    kind: str = "line"
+    dash: str | None = None
+    color: str | None = None
+    hover: list | None = None
+    panel: int = 0
+    group: str | None = None
+
+
+@dataclass
+class Guide:
+    """A horizontal line (a limit: dotted) or band (a criterion: shaded from *y* to *y1*) on a panel."""
+
+    y: float
+    label: str = ""
+    y1: float | None = None
+    panel: int = 0
+    dash: str = "dot"
+    color: str = "black"
+
+
+@dataclass
+class PlotSpec:
+    """A plot described once, rendered by :meth:`to_matplotlib` (PNG, notebooks, docs) and by
+    :meth:`to_plotly` (the interactive page: zoom, hover with values and units, series toggled from
+    the legend). Panels share the x axis; labels carry their units.
+    """
+
+    title: str
+    xlabel: str
+    ylabels: list
+    series: list = field(default_factory=list)
+    guides: list = field(default_factory=list)
+    ylog: bool = False
+    height_per_panel: float = 2.6
+
+    def to_matplotlib(self, ax=None):
+        """The plot on matplotlib axes: new ones (a ``Figure`` returned) or the given *ax* (one
+        ``Axes`` or a sequence, one per panel; its figure returned)."""
+        n = len(self.ylabels)
+        if ax is None:
+            fig, axes = new_figure(n, 1, figsize=(9, 1.0 + self.height_per_panel * n), sharex=True, squeeze=False)
+            axes = list(axes[:, 0])
+        else:
+            axes = list(ax) if isinstance(ax, (list, tuple)) or hasattr(ax, "__len__") else [ax]
+            fig = axes[0].figure
+        for s in self.series:
+            a = axes[s.panel]
+            ls = {"dot": ":", "dash": "--", None: "-"}[s.dash]
+            if s.kind == "bar":
+                a.bar(s.x, s.y, label=s.label or None, color=s.color, alpha=0.7)
+            elif s.kind == "markers":
+                a.plot(s.x, s.y, ".", ms=3, label=s.label or None, color=s.color)
+            else:
+                a.plot(s.x, s.y, ls, lw=1.1, label=s.label or None, color=s.color)
+        for g in self.guides:
+            a = axes[g.panel]
+            if g.y1 is None:
+                a.axhline(g.y, color=g.color, lw=0.9, ls=":" if g.dash == "dot" else "--", label=g.label or None)
+            else:
+                a.axhspan(g.y, g.y1, color="tab:green", alpha=0.15, label=g.label or None)
+        for a, label in zip(axes, self.ylabels):
+            a.set_ylabel(label)
+            a.grid(True, alpha=0.3)
+            if self.ylog:
+                a.set_yscale("log")
+            if a.get_legend_handles_labels()[0]:
+                a.legend(fontsize=7, ncol=2)
+        axes[-1].set_xlabel(self.xlabel)
+        axes[0].set_title(self.title)
+        return fig
+
+    def to_plotly(self) -> dict:
+        """The plot as a plotly figure dict (JSON-ready): stacked panels sharing x."""
+        n = len(self.ylabels)
+        gap = 0.06
+        height = (1.0 - gap * (n - 1)) / n
+        layout = {"title": {"text": self.title, "font": {"size": 14}}, "height": int(120 + 230 * n),
+                  "margin": {"l": 70, "r": 20, "t": 50, "b": 50}, "hovermode": "closest",
+                  "legend": {"orientation": "h", "y": -0.08}, "shapes": []}
+        for i, label in enumerate(self.ylabels):
+            top = 1.0 - i * (height + gap)
+            key = "yaxis" if i == 0 else f"yaxis{i + 1}"
+            layout[key] = {"title": {"text": label}, "domain": [max(0.0, top - height), top],
+                           **({"type": "log"} if self.ylog else {}), "anchor": "x"}
+        layout["xaxis"] = {"title": {"text": self.xlabel}, "anchor": "y" if n == 1 else f"y{n}"}
+        data = []
+        for s in self.series:
+            axis = "y" if s.panel == 0 else f"y{s.panel + 1}"
+            trace = {"x": _plain(s.x), "y": _plain(s.y), "name": s.label, "yaxis": axis, "xaxis": "x",
+                     "showlegend": bool(s.label)}
+            if s.group:
+                trace["legendgroup"] = s.group
+            if s.kind == "bar":
+                trace.update(type="bar", opacity=0.7)
+            else:
+                trace.update(type="scatter", mode="markers" if s.kind == "markers" else "lines")
+                style = {"width": 1.5, **({"dash": s.dash} if s.dash else {})}
+                if s.color:
+                    style["color"] = _css(s.color)
+                trace["line" if s.kind == "line" else "marker"] = style if s.kind == "line" else \
+                    {"size": 4, **({"color": _css(s.color)} if s.color else {})}
+            if s.hover is not None:
+                trace["text"] = list(s.hover)
+                trace["hovertemplate"] = "%{text}<extra>%{fullData.name}</extra>"
+            data.append(trace)
+        for g in self.guides:
+            yref = "y" if g.panel == 0 else f"y{g.panel + 1}"
+            if g.y1 is None:
+                layout["shapes"].append({"type": "line", "xref": "paper", "x0": 0, "x1": 1, "yref": yref, "y0": g.y,
+                                         "y1": g.y, "line": {"dash": g.dash, "width": 1, "color": _css(g.color)}})
+            else:
+                layout["shapes"].append({"type": "rect", "xref": "paper", "x0": 0, "x1": 1, "yref": yref, "y0": g.y,
+                                         "y1": g.y1, "fillcolor": "rgba(44,160,44,0.15)", "line": {"width": 0}})
+            if g.label:
+                layout.setdefault("annotations", []).append(
+                    {"xref": "paper", "x": 1.0, "xanchor": "right", "yref": yref, "y": g.y if g.y1 is None else g.y1,
+                     "text": g.label, "showarrow": False, "font": {"size": 10, "color": "#555"}})
+        return {"data": data, "layout": layout}
+
+
+def _plain(values) -> list:
+    out = []
+    for v in values:
+        f = float(v)
+        out.append(round(f, 6) if math.isfinite(f) else None)
+    return out
+
+
+_COLOURS = {"black": "#000000", "k": "#000000", "tab:blue": "#1f77b4", "tab:orange": "#ff7f0e", "tab:green": "#2ca02c",
+            "tab:red": "#d62728", "tab:purple": "#9467bd", "tab:brown": "#8c564b", "tab:gray": "#7f7f7f",
+            "0.5": "#808080"}
+
+
+def _css(colour: str) -> str:
+    return _COLOURS.get(colour, colour)

@@ -66,7 +66,9 @@ def test_report_writes_a_page_and_json_with_every_stage(quick_report):
         assert (out / image["file"]).stat().st_size > 1000
         if image["mime"] == _REPLAY:
             figure = json.loads((out / image["file"]).read_text())
-            assert len(figure["frames"]) >= 10 and f'id="fig_' in own
+            if "replay" in image["name"]:
+                assert len(figure["frames"]) >= 10
+            assert f'id="fig_{image["file"].split("/")[-1][:-5]}"' in own
             continue
         payload = base64.b64encode((out / image["file"]).read_bytes()).decode()
         assert f"data:{image['mime']};base64,{payload}" in page
@@ -233,6 +235,11 @@ def test_page_renders_in_headless_chromium(quick_report):
             answers: document.querySelector('#summary + table').innerText,
             tables: document.querySelectorAll('table').length,
             rows: document.querySelectorAll('tr').length,
+            plots: document.querySelectorAll('.plotly-graph-div').length,
+            drawn: Array.from(document.querySelectorAll('.plotly-graph-div')).filter(d => d.dataset.ready === '1'
+                && d.querySelector('.main-svg')).length,
+            hover: Array.from(document.querySelectorAll('.plotly-graph-div')).filter(d => d.id.includes('eigenvalues'))
+                .map(d => d.data.map(t => (t.text || [''])[0]).join(' | ')).join(' || '),
             title: document.title, h2: Array.from(document.querySelectorAll('h2')).map(h => h.id)})""")
         replays = browser.evaluate(session, _REPLAY_STATE)
         # press the 2x play button of the first replay (a real mouse click) and let it run
@@ -259,13 +266,20 @@ def test_page_renders_in_headless_chromium(quick_report):
     (out / "screenshot.png").write_bytes(shot)
     page = json.loads(state)
     n_images = sum(1 for s in data["stages"].values() for i in s.get("images", []) if i["mime"] != _REPLAY)
-    n_replays = sum(1 for s in data["stages"].values() for i in s.get("images", []) if i["mime"] == _REPLAY)
+    n_replays = sum(1 for s in data["stages"].values() for i in s.get("images", [])
+                    if i["mime"] == _REPLAY and "replay" in i["name"])
     assert len(page["images"]) == n_images
     broken = [alt for complete, width, height, alt in page["images"] if not (complete and width > 0 and height > 0)]
     assert not broken, f"images that did not load: {broken}"
     assert page["tables"] >= 10 and page["rows"] >= 60
     assert page["h2"] == ["summary"] + [s.name for s in STAGES]
     assert page["key_plot"] == 1
+    # interactive plots: every plotly figure of report.json, the LQR/MPC overlays and the solve times, drawn
+    n_plotly = sum(1 for s in data["stages"].values() for i in s.get("images", []) if i["mime"] == _REPLAY)
+    n_overlays = len(data["stages"]["lqr"]["data"]["series"]) + ("solve_time_histograms" in data["stages"]["mpc"].get(
+        "data", {}))
+    assert page["plots"] == page["drawn"] == n_plotly + n_overlays
+    assert "damping ratio" in page["hover"] and "frequency" in page["hover"] and "rad/s" in page["hover"]
     for question in ("pendulum period", "energy drift", "small oscillations", "errata", "nutation onset speed",
                      "gain-scheduled LQR", "steepest incline", "linear MPC"):
         assert question in page["answers"], question
@@ -284,7 +298,8 @@ def test_page_renders_in_headless_chromium(quick_report):
     assert shot.startswith(b"\x89PNG") and len(shot) > 20000
 
 
-_REPLAY_STATE = """Array.from(document.querySelectorAll('figure.interactive .plotly-graph-div')).map(gd => {
+_REPLAY_STATE = """Array.from(document.querySelectorAll('figure.interactive .plotly-graph-div'))
+    .filter(gd => gd._fullLayout.sliders && gd._fullLayout.sliders.length).map(gd => {
     const c = gd.querySelector('.gl-container canvas');
     const gl = c && (c.getContext('webgl2') || c.getContext('webgl'));
     return {id: gd.id, webgl: !!gl, width: c ? c.clientWidth : 0, height: c ? c.clientHeight : 0,

@@ -54,6 +54,7 @@ from typing import Callable
 import casadi as ca
 import numpy as np
 
+from ..display import html_table, one_line
 from ..exceptions import ParameterError, did_you_mean
 from ..figures import new_figure, save_figure
 from ..fileio import atomic_write_json, to_jsonable
@@ -111,6 +112,14 @@ class ScenarioOutcome:
     metrics: dict
     trajectories: dict = field(default_factory=dict, repr=False)
 
+    def __repr__(self) -> str:
+        return one_line("ScenarioOutcome", name=self.name, passed=bool(self.passed), runs=len(self.trajectories))
+
+    def _repr_html_(self) -> str:
+        rows = [("verdict", "PASS" if self.passed else "FAIL"), ("criterion", self.criterion)]
+        rows += [(k, v) for k, v in self.metrics.items() if not isinstance(v, (dict, list))]
+        return html_table(f"ScenarioOutcome {self.name}: {self.description}", rows)
+
     def to_dict(self) -> dict:
         """Plain dict without the trajectories (their status and reason are kept)."""
         return {"name": self.name, "description": self.description, "criterion": self.criterion,
@@ -135,6 +144,15 @@ class VerificationReport:
     controller: str
     outcomes: list
     margins: list = field(default_factory=list)
+
+    def __repr__(self) -> str:
+        return one_line("VerificationReport", controller=self.controller,
+                        passed=f"{sum(o.passed for o in self.outcomes)} of {len(self.outcomes)}")
+
+    def _repr_html_(self) -> str:
+        return html_table(f"VerificationReport: {self.controller}",
+                          [(o.name, "PASS" if o.passed else "FAIL", o.criterion) for o in self.outcomes],
+                          ("scenario", "verdict", "criterion"))
 
     @property
     def passed(self) -> bool:

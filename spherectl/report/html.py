@@ -19,6 +19,7 @@ import math
 from .._version import __version__
 from ..fileio import flatten
 from ..simulation.replay import REPLAY_MIME, plotly_js, replay_html
+from .plots import solve_time_spec, verification_spec
 
 __all__ = ["render_html", "format_value"]
 
@@ -249,6 +250,16 @@ def _answers(records) -> str:
         rng = c["stabilised_speed_range_m_s"]
         text = (f"frozen-speed closed loop stable {_e(rng[0])} to {_e(rng[1])} m/s; " if rng else "no stable speed; ")
         text += f"{len(passed)} of {len(c['scenarios'])} nonlinear verification scenarios pass"
+        if name == "mpc" and by[name].get("limit_scenarios"):
+            ls = by[name]["limit_scenarios"]
+            kept = sum(bool(x["mpc"]["hard_limits_honoured"]) for x in ls.values())
+            broke = sum(not x["lqr"]["hard_limits_honoured"] for x in ls.values())
+            tilt = max(x["mpc"]["peak_tilt_deg"] for x in ls.values())
+            pitch = max(x["mpc"]["peak_pendulum_pitch_deg"] for x in ls.values())
+            lim = by[name]["design"]["limits"]
+            text += (f"; limit scenarios: the MPC keeps the hard limits in {kept} of {len(ls)} (the LQR breaks them "
+                     f"in {broke}): peak tilt {tilt:.4g} deg (limit {lim['tilt_deg']:g}), pendulum pitch "
+                     f"{pitch:.4g} deg (limit {lim['pendulum_pitch_deg']:g})")
         if name == "mpc":
             t = c["tracking"]
             text += (f"; solve median up to {t['solver_max_median_solve_ms']:.3g} ms, p95 up to "
@@ -336,6 +347,20 @@ def _controller(data: dict) -> str:
                           [(k, v["steps"], v["fallbacks"], 1e3 * v["median_s"], 1e3 * v["p95_s"], 1e3 * v["max_s"],
                             "; ".join(f"{r} ({c})" for r, c in v["fallback_reasons"].items()) or "none")
                            for k, v in data["solver"].items()]))
+    if data.get("limit_scenarios"):
+        lim = d.get("limits", {}) if d else {}
+        out.append("<h3>Limit scenarios: the MPC beside the saturated LQR (the figures show the limits dotted)</h3>")
+        cols = [("peak_tilt_deg", "tilt_deg"), ("peak_pendulum_pitch_deg", "pendulum_pitch_deg"),
+                ("peak_drive_torque_rate_nm_s", "drive_torque_rate"), ("peak_tilt_torque_rate_nm_s", "tilt_torque_rate")]
+        rows = [("limit", "-", *[lim.get(k) for _, k in cols], "-")]
+        for name, pair in data["limit_scenarios"].items():
+            for ctrl in ("lqr", "mpc"):
+                m = pair[ctrl]
+                rows.append((name, ctrl.upper(), *[m.get(k) for k, _ in cols],
+                             _Raw(_verdict(bool(m.get("hard_limits_honoured"))))))
+        out.append(_table(["scenario", "controller", "peak tilt [deg]", "peak pendulum pitch [deg]",
+                           "peak drive torque rate [N m/s]", "peak tilt torque rate [N m/s]", "hard limits honoured"],
+                          rows))
     ver = data.get("verification")
     if ver:
         out.append(f"<h3>Closed-loop verification on the nonlinear model: {html.escape(ver['controller'])}</h3>")
@@ -385,8 +410,37 @@ def _key_plot(records) -> str:
     return ""
 
 
+def _interactive_figure(spec, div_id: str, caption: str) -> str:
+    fig = spec.to_plotly()
+    return (f'<figure class="interactive" id="fig_{div_id}">{replay_html(fig, div_id, height=fig["layout"]["height"])}'
+            f"<figcaption>{html.escape(caption)}</figcaption></figure>")
+
+
+def _controllers_overlaid(records) -> str:
+    """The verification runs with the LQR and the MPC overlaid (limits dotted, criterion bands
+    shaded) and the MPC's solve-time histograms: interactive, under the MPC stage."""
+    by = {r.name: r.output.data for r in records if r.status == "completed" and r.output}
+    runs = {label: by[name].get("series", {}) for name, label in (("lqr", "LQR"), ("mpc", "MPC")) if name in by}
+    if not runs:
+        return ""
+    limits = by.get("mpc", {}).get("design", {}).get("limits", {})
+    if not limits and "lqr" in by:
+        limits = {"drive_torque": by["lqr"]["design"]["torque_limits_nm"][0]}
+    out = [f"<h3>Verification runs, {' and '.join(runs)} overlaid (interactive: zoom, hover, click the legend)</h3>"]
+    for name in dict.fromkeys(n for r in runs.values() for n in r):
+        these = {label: r[name] for label, r in runs.items() if name in r}
+        out.append(_interactive_figure(verification_spec(name, these, limits), f"overlay_{name}",
+                                       f"{name}: {', '.join(these)}"))
+    hist = by.get("mpc", {}).get("solve_time_histograms")
+    if hist:
+        out.append(_interactive_figure(solve_time_spec(hist, by["mpc"]["sample_time_ms"]), "solve_times",
+                                       "MPC solve time per step, per scenario"))
+    return "\n".join(out)
+
+
 def _interactive(report) -> bool:
-    return any(i.mime == REPLAY_MIME for r in report.records if r.output for i in r.output.images)
+    return any(i.mime == REPLAY_MIME for r in report.records if r.output for i in r.output.images) or any(
+        r.name in ("lqr", "mpc") and r.status == "completed" for r in report.records)
 
 
 def render_html(report, summary: dict) -> str:
@@ -427,6 +481,9 @@ def render_html(report, summary: dict) -> str:
             parts.append(f"<div class='reason'>stage failed: {html.escape(r.reason)}</div>")
             continue
         parts.append(_images(r, interactive=True))
+        if r.name == "mpc" or (r.name == "lqr" and not any(x.name == "mpc" and x.status == "completed"
+                                                           for x in report.records)):
+            parts.append(_controllers_overlaid(report.records))
         parts.append("<details><summary>tables and figures</summary>")
         parts.append(_RENDERERS.get(r.name, lambda d: _table(["key", "value"], list(flatten(d))))(r.output.data))
         parts.append(_images(r, interactive=False))

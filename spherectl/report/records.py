@@ -10,7 +10,9 @@ import base64
 from dataclasses import dataclass, field
 from typing import Callable
 
-__all__ = ["Image", "StageOutput", "Stage", "StageRecord"]
+from ..display import html_table, one_line
+
+__all__ = ["Image", "StageOutput", "Stage", "StageRecord", "ReportDisplay"]
 
 
 @dataclass(frozen=True)
@@ -119,6 +121,16 @@ class StageRecord:
     cached: bool
     output: StageOutput | None = None
 
+    def __repr__(self) -> str:
+        return one_line("StageRecord", name=self.name, status=self.status, passed=self.passed, cached=self.cached,
+                        seconds=self.seconds, criteria=len(self.output.criteria) if self.output else 0,
+                        images=len(self.output.images) if self.output else 0)
+
+    def _repr_html_(self) -> str:
+        rows = [(c["name"], _verdict(c), c["criterion"]) for c in (self.output.criteria if self.output else [])]
+        title = f"stage {self.name}: {self.title} ({self.status}{', reused' if self.cached else ''})"
+        return html_table(title, rows or [("-", self.reason or "no criteria", "")], ("criterion", "verdict", "what"))
+
     @property
     def passed(self) -> bool:
         """Completed and no criterion failed."""
@@ -135,3 +147,25 @@ class StageRecord:
                              {"name": i.name, "title": i.title, "mime": i.mime,
                               "file": f"figures/{self.name}_{i.name}{i.suffix}"} for i in self.output.images]
         return out
+
+
+def _verdict(c: dict) -> str:
+    if c.get("not_applicable"):
+        return f"not applicable: {c['not_applicable']}"
+    return {True: "PASS", False: "FAIL", None: "compare"}[c["passed"]]
+
+
+class ReportDisplay:
+    """The short ``repr`` and the notebook table of a :class:`~spherectl.report.Report` (its
+    ``records``, ``out`` and ``wall_seconds``)."""
+
+    def __repr__(self) -> str:
+        done = sum(r.status == "completed" for r in self.records)
+        return one_line("Report", out=str(self.out), stages=f"{done} of {len(self.records)} completed",
+                        passed=all(r.passed for r in self.records), reused=len([r for r in self.records if r.cached]),
+                        wall_seconds=float(self.wall_seconds))
+
+    def _repr_html_(self) -> str:
+        rows = [(r.name, r.title, "FAILED" if r.status != "completed" else ("PASS" if r.passed else "FAIL"),
+                 "reused" if r.cached else f"{r.seconds:.1f} s") for r in self.records]
+        return html_table(f"spherectl report in {self.out}", rows, ("stage", "what", "verdict", "time"))

@@ -50,7 +50,7 @@ from ..progress import progress_bar
 from ..model.params import RobotParams
 from . import stages as s
 from .html import render_html
-from .records import Image, Stage, StageOutput, StageRecord
+from .records import Image, ReportDisplay, Stage, StageOutput, StageRecord
 from .settings import DEFAULT_LQR_DESIGN, DEFAULT_MPC_DESIGN, ReportSettings
 
 __all__ = [
@@ -98,8 +98,8 @@ def stage_key(stage: Stage, params: RobotParams, settings: ReportSettings, *, fi
 
 
 # ---------------------------------------------------------------------- report
-@dataclass
-class Report:
+@dataclass(repr=False)
+class Report(ReportDisplay):
     """The result of :func:`run_report`.
 
     Attributes

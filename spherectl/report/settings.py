@@ -52,6 +52,10 @@ class ReportSettings:
         Length of the closed-loop nutation-case animation [s] (0: none).
     animation_fps : float
         Its frame rate [1/s].
+    limit_scenarios : bool
+        Run the MPC beside the saturated LQR in the scenarios where the hard limits bind
+        (:data:`~spherectl.control.mpc.design.LIMIT_SCENARIOS`: tilt, torque and pendulum-pitch
+        limits; 28 s of simulated time per controller).
     replays : bool
         Interactive 3D replays in the page (:mod:`spherectl.simulation.replay`): the nutation flip
         (with the thesis scenarios), the closed-loop cruise and a verification scenario (LQR).
@@ -68,6 +72,7 @@ class ReportSettings:
     thesis_scenarios: bool = True
     animation_seconds: float = 4.0
     animation_fps: float = 8.0
+    limit_scenarios: bool = True
     replays: bool = True
 
     def __post_init__(self) -> None:
@@ -99,10 +104,10 @@ class ReportSettings:
     def quick(cls, **changes) -> "ReportSettings":
         """A reduced configuration for tests and a first look (tens of seconds): 61-speed
         sweeps, quick checks, no thesis scenarios, verification ``cruise_lean`` and
-        ``heading_step`` only, a 21-speed stability scan, no margins, a 2 s animation at 4 fps."""
+        ``heading_step`` only, a 21-speed stability scan, no margins, a 2 s animation at 4 fps, no MPC limit scenarios."""
         base = dict(sweep_speeds=(0.0, 10.0, 61), checks="quick", thesis_scenarios=False,
                     scenarios=("cruise_lean", "heading_step"), stability_speeds=(0.0, 30.0, 21), margins=False,
-                    animation_seconds=2.0, animation_fps=4.0)
+                    animation_seconds=2.0, animation_fps=4.0, limit_scenarios=False)
         base.update(changes)
         return cls(**base)
 
@@ -121,7 +126,7 @@ class ReportSettings:
                 "sweep": ("sweep_speeds", "servo_kp", "servo_kd"),
                 "lqr": ("lqr_design", "scenarios", "stability_speeds", "margins", "animation_seconds",
                         "animation_fps", "replays"),
-                "mpc": ("scenarios", "stability_speeds")}[stage]
+                "mpc": ("scenarios", "stability_speeds", "limit_scenarios")}[stage]
         out = {k: d[k] for k in used}
         if stage == "mpc":
             out["design_files"] = {p.name: (hashlib.sha256(p.read_bytes()).hexdigest() if p.exists() else "missing")

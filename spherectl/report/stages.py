@@ -19,7 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from ..control.lqr_design import plot_eigenvalues
-from ..control.mpc.design import design_mpc, load_mpc_config
+from ..control.mpc.design import LIMIT_SCENARIOS, compare_on_limits, design_mpc, load_mpc_config
+from ..control.mpc.plots import plot_limit_comparison
 from ..control.schedule import design_schedule
 from ..control.scheduled_lqr import ScheduledLqr
 from ..control.verification import VerificationReport, loop_margins, plot_outcome, run_scenario_named, verify
@@ -36,6 +37,7 @@ from ..stability.steady import max_straight_speed
 from ..stability.modes import NEUTRAL_TOL
 from ..stability.sweep import speed_sweep
 from ..testing.assertions import frozen_speed_eigenvalues
+from .plots import run_series, solve_time_histogram, sweep_spec
 from .records import Image, StageOutput
 from .settings import DEFAULT_MPC_DESIGN
 
@@ -225,6 +227,9 @@ def sweep_stage(params: RobotParams, settings, progress) -> StageOutput:
             "first_loss": first, "stable_at_lowest_speed": bool(sweep.growth_rates[0] <= NEUTRAL_TOL),
             "growth_rate_at_highest_speed": float(sweep.growth_rates[-1]), "modes": sweep.modes(),
         }
+        images.append(Image(f"{mode}_eigenvalues_interactive", f"tilt {mode}: real part of the eigenvalues of "
+                            "straight rolling versus speed (interactive: hover for mode, frequency, damping)",
+                            figure_json(sweep_spec(sweep, mode).to_plotly()), REPLAY_MIME))
         images.append(Image(f"{mode}_eigenvalues", f"tilt {mode}: eigenvalues of straight rolling versus speed",
                             _page_png(sweep.plot_eigenvalues(), dpi=110)))
         if losses:
@@ -282,6 +287,7 @@ def lqr_stage(params: RobotParams, settings, progress) -> StageOutput:
         "margin_summary": _margin_summary(margins),
         "verification": report.to_dict(),
         "controller": controller_figures("LQR", report, scan, (config.drive_torque_limit, config.tilt_torque_limit)),
+        "series": {o.name: run_series(o) for o in report.outcomes},
     }
     return StageOutput(data, images, criteria)
 
@@ -295,7 +301,7 @@ def mpc_stage(params: RobotParams, settings, progress) -> StageOutput:
     active the MPC's first input is the LQR's (the theorem of the :mod:`spherectl.control.mpc.base`
     docstring). Each scenario also reports the solver statistics of its (last) run.
     """
-    progress.total(3 + len(settings.scenarios))
+    progress.total(3 + len(settings.scenarios) + bool(settings.limit_scenarios))
     config = load_mpc_config(DEFAULT_MPC_DESIGN)
     schedule, mpc = design_mpc(params, config)
     progress.step("design")
@@ -305,17 +311,35 @@ def mpc_stage(params: RobotParams, settings, progress) -> StageOutput:
                     f"(its terminal LQR at {config.sample_rate:g} Hz) versus speed", _scan_png(scan, "MPC", top))]
     progress.step("stability")
     limits = config.limits
-    outcomes, solver = [], {}
+    outcomes, solver, histograms = [], {}, {}
     for name in settings.scenarios:
         outcome = run_scenario_named(name, mpc, params)
         outcomes.append(outcome)
         solver[name] = mpc.log.statistics()
+        histograms[name] = solve_time_histogram(mpc.log)
         progress.step(name)
     report = VerificationReport(f"{type(mpc).__name__} {config.name}: horizon {config.horizon} at "
                                 f"{config.sample_rate:g} Hz", outcomes)
     for o in report.outcomes:
         images.append(Image(f"verification_{o.name}", f"MPC, {o.name}: {o.description}", _page_png(plot_outcome(o))))
     progress.step("plots")
+    limit_runs, limit_criteria = {}, []
+    if settings.limit_scenarios:
+        comparison = compare_on_limits(mpc, schedule, params, limits, LIMIT_SCENARIOS)
+        for name, res in comparison.items():
+            images.append(Image(f"limits_{name}", f"limit scenario {name}: the MPC beside the saturated LQR "
+                                "(dotted: the hard limits)", _page_png(plot_limit_comparison(name, res, limits))))
+            limit_runs[name] = {"mpc": res["mpc"], "lqr": res["lqr"]}
+            m = res["mpc"]
+            limit_criteria.append({"name": f"MPC limits {name}", "passed": bool(m["hard_limits_honoured"]
+                                                                               and m["status"] != "failed"),
+                                   "criterion": "every hard limit honoured (tilt, pendulum pitch, torques and their "
+                                                f"rates): peak tilt {m['peak_tilt_deg']:.4g} deg (limit "
+                                                f"{limits.tilt_deg:g}; LQR {res['lqr']['peak_tilt_deg']:.4g}), peak "
+                                                f"pendulum pitch {m['peak_pendulum_pitch_deg']:.4g} deg (limit "
+                                                f"{limits.pendulum_pitch_deg:g}; LQR "
+                                                f"{res['lqr']['peak_pendulum_pitch_deg']:.4g})"})
+        progress.step("limit scenarios")
     steps = int(sum(s["steps"] for s in solver.values()))
     fallbacks = int(sum(s["fallbacks"] for s in solver.values()))
     reasons: dict = {}
@@ -327,6 +351,7 @@ def mpc_stage(params: RobotParams, settings, progress) -> StageOutput:
                  + (f"; reasons: {', '.join(f'{k} ({v})' for k, v in reasons.items())}" if reasons else "") + ")",
                  "passed": fallbacks == 0}]
     criteria += [{"name": f"MPC {o.name}", "criterion": o.criterion, "passed": bool(o.passed)} for o in outcomes]
+    criteria += limit_criteria
     figures = controller_figures("MPC", report, scan, (limits.drive_torque, limits.tilt_torque))
     figures["tracking"]["solver_max_median_solve_ms"] = 1e3 * max(s["median_s"] for s in solver.values())
     figures["tracking"]["solver_max_p95_solve_ms"] = 1e3 * max(s["p95_s"] for s in solver.values())
@@ -334,7 +359,9 @@ def mpc_stage(params: RobotParams, settings, progress) -> StageOutput:
     data = {"design": {"controller": report.controller, "design_file": str(DEFAULT_MPC_DESIGN),
                        "grid_speeds": list(schedule.config.speeds), "sample_rate_hz": config.sample_rate,
                        "horizon": config.horizon, "limits": limits.to_dict()},
-            "stability_scan": scan, "solver": solver, "verification": report.to_dict(), "controller": figures}
+            "stability_scan": scan, "solver": solver, "verification": report.to_dict(), "controller": figures,
+            "limit_scenarios": limit_runs, "series": {o.name: run_series(o) for o in outcomes},
+            "solve_time_histograms": histograms, "sample_time_ms": 1e3 / config.sample_rate}
     return StageOutput(data, images, criteria)
 
 

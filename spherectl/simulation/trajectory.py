@@ -23,6 +23,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from ..display import html_table, one_line
 from .._version import __version__
 from ..exceptions import SimulationError, did_you_mean
 from ..figures import figure_or_file, new_figure
@@ -111,6 +112,16 @@ class Trajectory:
         self.constants = np.asarray(self.constants, dtype=float).ravel()
 
     # ------------------------------------------------------------------ signals
+    def __repr__(self) -> str:
+        return one_line("Trajectory", chart=self.spec.chart, status=self.status,
+                        duration_s=float(self.t[-1] - self.t[0]) if len(self.t) else 0.0, samples=len(self.t),
+                        events=len(self.events))
+
+    def _repr_html_(self) -> str:
+        return html_table("Trajectory", [("chart", self.spec.chart), ("status", f"{self.status} ({self.reason})"),
+                                         ("duration [s]", float(self.t[-1] - self.t[0]) if len(self.t) else 0.0),
+                                         ("samples", len(self.t)), ("events", len(self.events))])
+
     @property
     def model(self):
         """The (cached) model of :attr:`spec`."""

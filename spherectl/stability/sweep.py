@@ -26,6 +26,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from .._version import __version__
+from ..display import html_table, one_line
 from ..figures import figure_or_file, new_figure
 from ..fileio import atomic_write_json, atomic_write_text
 from ..model.params import RobotParams
@@ -64,6 +65,18 @@ class SpeedSweep:
     state_names: list[str]
     residuals: np.ndarray
     onsets: list[Onset] = field(default_factory=list)
+
+    def __repr__(self) -> str:
+        return one_line("SpeedSweep", tilt_mode=self.tilt_mode, speeds=f"{self.speeds[0]:g}..{self.speeds[-1]:g} m/s "
+                        f"({len(self.speeds)})", modes=len(self.mode_labels),
+                        onset_speeds=[round(v, 4) for v in self.onset_speeds])
+
+    def _repr_html_(self) -> str:
+        rows = [("tilt mode", self.tilt_mode), ("speeds [m/s]", f"{self.speeds[0]:g} to {self.speeds[-1]:g}, "
+                                                                f"{len(self.speeds)} points"),
+                ("modes", ", ".join(dict.fromkeys(self.mode_labels)))]
+        rows += [(f"onset at {o.speed:.4g} m/s", f"{o.label} {o.direction}") for o in self.onsets]
+        return html_table("SpeedSweep", rows)
 
     # ------------------------------------------------------------------ derived
     @property

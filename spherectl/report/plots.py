@@ -1,0 +1,117 @@
+"""The report's interactive plots, each described once as a :class:`~spherectl.figures.PlotSpec` and
+rendered to plotly for the page (zoom, hover with values and units, series toggled from the legend)
+and to matplotlib for a PNG or a notebook: the eigenvalue sweeps (hover: mode label, frequency,
+damping ratio), the verification runs with the LQR and the MPC overlaid (limits dotted, the
+criterion band of the lean and heading scenarios shaded), and the MPC's solve-time histograms.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..figures import Guide, PlotSpec, Series
+
+__all__ = ["sweep_spec", "run_series", "verification_spec", "solve_time_histogram", "solve_time_spec"]
+
+_TRACK_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:gray", "black")
+_MAX_POINTS = 400
+
+
+def sweep_spec(sweep, mode: str) -> PlotSpec:
+    """Real part of every tracked eigenvalue of straight rolling over speed (*sweep*: a
+    :class:`~spherectl.stability.sweep.SpeedSweep`); hover: mode label, frequency, damping ratio."""
+    v = np.asarray(sweep.speeds, dtype=float)
+    ev = np.asarray(sweep.eigenvalues)
+    series = []
+    labels = sweep.mode_labels
+    for j in range(ev.shape[1]):
+        lam = ev[:, j]
+        if j > 0 and np.allclose(lam, np.conj(ev[:, j - 1]), atol=1e-12) and labels[j] == labels[j - 1]:
+            continue  # the conjugate of the previous track: the same real part
+        wn = np.abs(lam)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            zeta = np.where(wn > 1e-12, -lam.real / wn, np.nan)
+        hover = [f"{labels[j]}<br>speed {a:.4g} m/s<br>real part {b.real:.4g} 1/s<br>frequency {abs(b.imag):.4g} "
+                 f"rad/s<br>damping ratio {z:.3g}" for a, b, z in zip(v, lam, zeta)]
+        series.append(Series(v, lam.real, f"{labels[j]} (track {j})", color=_TRACK_COLOURS[j % len(_TRACK_COLOURS)],
+                             hover=hover))
+    return PlotSpec(f"tilt {mode}: real part of the eigenvalues of straight rolling (hover: mode, frequency, damping)",
+                    "forward speed [m/s]", ["real part [1/s]"], series, [Guide(0.0, "stability boundary", dash="dash")])
+
+
+def run_series(outcome) -> dict:
+    """The first run of a verification outcome, decimated to at most 400 samples, for the page:
+    ``{"t", "forward_speed_m_s", "heading_deg", "lean_deg", "tilt_deg", "pendulum_pitch_deg",
+    "drive_torque_nm", "tilt_torque_nm"}``."""
+    traj = next(iter(outcome.trajectories.values()))
+    keep = np.unique(np.linspace(0, len(traj.t) - 1, min(_MAX_POINTS, len(traj.t))).astype(int))
+    s = traj.signals
+
+    def r(values, digits=4):
+        return [round(float(x), digits) for x in np.asarray(values)[keep]]
+
+    return {"t": r(traj.t, 3), "forward_speed_m_s": r(s["forward_speed"]), "heading_deg": r(np.degrees(s["heading"])),
+            "lean_deg": r(np.degrees(s["lean"])), "tilt_deg": r(np.degrees(s["tilt"])),
+            "pendulum_pitch_deg": r(np.degrees(np.angle(np.exp(1j * s["pendulum_pitch"])))),
+            "drive_torque_nm": r(traj.u[:, 0]), "tilt_torque_nm": r(traj.u[:, 1])}
+
+
+_BANDS = {"cruise_lean": (2, -0.25, 0.25, "criterion: |lean| within 0.25 deg"),
+          "heading_step": (1, 88.2, 91.8, "criterion: heading within 2 % of 90 deg")}
+"""Criterion bands drawn on a verification scenario (panel, low, high, label): the criteria of
+:mod:`spherectl.control.verification` for those scenarios."""
+
+
+def verification_spec(name: str, runs: dict, limits: dict) -> PlotSpec:
+    """One verification scenario with each controller's run overlaid (*runs*: ``{label:
+    run_series(...)}``); the hard limits (*limits*: ``tilt_deg``, ``pendulum_pitch_deg``,
+    ``drive_torque``) dotted and the scenario's criterion band shaded."""
+    panels = ["forward speed [m/s]", "heading [deg]", "lean [deg]", "tilt / pendulum pitch [deg]", "torque [N m]"]
+    series, guides = [], []
+    colours = {"LQR": "tab:blue", "MPC": "tab:orange"}
+    for label, s in runs.items():
+        c = colours.get(label)
+        for panel, key, dash, text in ((0, "forward_speed_m_s", None, "speed"), (1, "heading_deg", None, "heading"),
+                                       (2, "lean_deg", None, "lean"), (3, "tilt_deg", None, "tilt"),
+                                       (3, "pendulum_pitch_deg", "dash", "pendulum pitch"),
+                                       (4, "drive_torque_nm", None, "drive torque"),
+                                       (4, "tilt_torque_nm", "dash", "tilt torque")):
+            series.append(Series(s["t"], s[key], f"{label} {text}", dash=dash, color=c, panel=panel, group=label))
+    for key, panel, text in (("tilt_deg", 3, "tilt limit"), ("pendulum_pitch_deg", 3, "pendulum pitch limit"),
+                             ("drive_torque", 4, "torque limit")):
+        lim = limits.get(key)
+        if lim is not None and math.isfinite(lim):
+            guides += [Guide(lim, f"{text} {lim:g}", panel=panel), Guide(-lim, "", panel=panel)]
+    if name in _BANDS:
+        panel, lo, hi, text = _BANDS[name]
+        guides.append(Guide(lo, text, y1=hi, panel=panel))
+    return PlotSpec(f"{name}: {' and '.join(runs)} overlaid (dotted: hard limits; shaded: criterion)", "time [s]",
+                    panels, series, guides, height_per_panel=1.9)
+
+
+def solve_time_histogram(log, bins: int = 30) -> dict:
+    """Histogram of the MPC's per-step solve times [ms] of *log* (a
+    :class:`~spherectl.control.mpc.records.SolveLog`), log-spaced bins: ``{"edges_ms", "counts"}``."""
+    t = np.array([r.solve_seconds for r in log.records], dtype=float) * 1e3
+    t = t[np.isfinite(t) & (t > 0)]
+    if t.size == 0:
+        return {"edges_ms": [], "counts": []}
+    edges = np.geomspace(t.min(), t.max() * (1 + 1e-9), bins + 1) if t.max() > t.min() else np.array([t.min(), t.min() * 1.01])
+    counts, edges = np.histogram(t, bins=edges)
+    return {"edges_ms": [round(float(e), 5) for e in edges], "counts": counts.astype(int).tolist()}
+
+
+def solve_time_spec(histograms: dict, sample_time_ms: float) -> PlotSpec:
+    """The solve-time histograms of every scenario, with the sample period dotted."""
+    series = []
+    for j, (name, h) in enumerate(histograms.items()):
+        e = np.asarray(h["edges_ms"])
+        if e.size < 2:
+            continue
+        centres = np.sqrt(e[:-1] * e[1:])
+        hover = [f"{name}<br>{a:.3g} to {b:.3g} ms: {n} steps" for a, b, n in zip(e[:-1], e[1:], h["counts"])]
+        series.append(Series(centres, h["counts"], name, kind="line", color=_TRACK_COLOURS[j % 8], hover=hover))
+    return PlotSpec(f"MPC solve time per step (histograms; the sample period is {sample_time_ms:g} ms)",
+                    "solve time [ms] (log-spaced bins, centres)", ["steps per bin"], series, [])
