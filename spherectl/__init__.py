@@ -70,7 +70,7 @@ _EXPORTS = {
     'control.mpc.records': ['SolveLog', 'StepRecord'],
     'control.mpc.design': ['LIMIT_SCENARIOS', 'MPC_KINDS', 'MpcConfig', 'compare_on_limits', 'design_mpc', 'limit_violations', 'load_mpc_config'],
     'control.mpc.nonlinear': ['NLP_SOLVERS', 'NonlinearMpc'],
-    'report.show': ['Replay', 'show', 'show_replay'],
+    'report.notebook': ['Replay', 'show', 'show_replay'],
 }
 
 # names exported under another name than their module's

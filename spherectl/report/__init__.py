@@ -6,15 +6,15 @@ import lazy_loader as _lazy
 
 __getattr__, __dir__, __all__ = _lazy.attach(
     __name__,
-    submodules=['compare', 'html', 'plots', 'records', 'runner', 'settings', 'show', 'stages'],
+    submodules=['compare', 'html', 'notebook', 'plots', 'records', 'runner', 'settings', 'stages'],
     submod_attrs={
         'compare': ['compare_reports', 'render_comparison', 'write_comparison'],
         'html': ['render_html', 'format_value'],
+        'notebook': ['show', 'show_replay', 'Replay'],
         'plots': ['sweep_spec', 'run_series', 'verification_spec', 'solve_time_histogram', 'solve_time_spec'],
         'records': ['Image', 'StageOutput', 'Stage', 'StageRecord', 'ReportDisplay'],
         'runner': ['DEFAULT_LQR_DESIGN', 'DEFAULT_MPC_DESIGN', 'STAGES', 'Image', 'StageOutput', 'Stage', 'StageRecord', 'ReportSettings', 'Report', 'stage_key', 'source_fingerprint', 'run_report', 'check_same_robot', 'summarise'],
         'settings': ['DEFAULT_LQR_DESIGN', 'DEFAULT_MPC_DESIGN', 'ReportSettings'],
-        'show': ['show', 'show_replay', 'Replay'],
         'stages': ['PARAM_UNITS', 'THESIS_QUOTED', 'NOT_APPLICABLE', 'is_thesis_robot', 'model_stage', 'mobility_stage', 'checks_stage', 'scenarios_stage', 'sweep_stage', 'lqr_stage', 'mpc_stage', 'controller_figures', 'stable_intervals'],
     },
 )

@@ -28,8 +28,12 @@ shown in the page; the other stages still run.
 
 **Outputs** (each written atomically): ``DIR/report.json`` (:meth:`Report.to_dict`: every
 number the page shows, per stage, and the summary), ``DIR/index.html`` (one self-contained page,
-:mod:`spherectl.report.html`: figures embedded as base64 PNG, the animation as a base64 GIF),
-and every image also as a file under ``DIR/figures/``.
+:mod:`spherectl.report.html`: figures embedded as base64 PNG, the animation as a base64 GIF, the
+3D replays and interactive plots as plotly figures drawn by the plotly.js embedded once), and
+every image also as a file under ``DIR/figures/`` (a plotly figure as ``.json``).
+
+**Variants.** A folder whose ``report.json`` belongs to a robot with other parameters is not
+written into unless ``force=True`` (:func:`check_same_robot`; ``--force``).
 """
 
 from __future__ import annotations
