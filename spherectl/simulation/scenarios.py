@@ -49,6 +49,9 @@ from .trajectory import Trajectory
 
 __all__ = [
     "Scenario",
+    "FPS_RANGE",
+    "SCENARIO_LIMITS",
+    "check_fps",
     "ScenarioError",
     "ScenarioResult",
     "Figure",
@@ -60,6 +63,24 @@ __all__ = [
     "fixed_pendulum_rocking_frequency",
     "fixed_pendulum_damping_ratio",
 ]
+
+SCENARIO_LIMITS: dict[str, tuple[float, str]] = {"torque": (1e4, "N m"), "reference": (100.0, "rad"),
+                                                 "kp": (1e6, "N m/rad"), "kd": (1e5, "N m s/rad")}
+"""Largest constant input (a torque; a servo's reference angle) and servo gain a scenario may ask
+for: far beyond any robot's motors, small enough for the integrator (1e300 N m ended inside
+CVODES with "too much work")."""
+
+FPS_RANGE: tuple[float, float] = (1.0, 100.0)
+"""[frames/s] animation frame rates allowed: a GIF stores a frame's duration in centiseconds
+(16 bits), so below 1 frame/s a frame lasts minutes, and above 100 it cannot be shown."""
+
+
+def check_fps(value: Any, name: str = "fps") -> float:
+    """*value* as a frame rate in :data:`FPS_RANGE`; else :class:`ParameterError` naming *name*."""
+    lo, hi = FPS_RANGE
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (lo <= value <= hi):
+        raise ParameterError(f"{name} = {value!r} must be a number of frames per second in [{lo:g}, {hi:g}]")
+    return float(value)
 
 SCENARIO_DIR = builtin_path("scenarios", "nutation").parent
 """Folder of the built-in scenario files."""
@@ -272,7 +293,11 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario
             raise ScenarioError(f"{where}: [constants] {key!r} is not a constant of this model (drive={spec.drive}, "
                                 f"tilt={spec.tilt}){did_you_mean(key, servo_names)}; it takes "
                                 f"{servo_names or 'none'} (lock angles come from [initial])")
-        _number(value, f"[constants] {key}", where)
+        gain = _number(value, f"[constants] {key}", where)
+        limit, unit = SCENARIO_LIMITS["kd" if key.endswith("_kd") else "kp"]
+        if not 0.0 <= gain <= limit:
+            raise ScenarioError(f"{where}: [constants] {key} = {value!r} {unit} is not allowed: a servo gain lies "
+                                f"in [0, {limit:g}] {unit}")
     missing = [n for n in servo_names if n not in constants]
     if missing:
         raise ScenarioError(f"{where}: [constants] is missing {missing} (servo gains of this model)")
@@ -282,7 +307,11 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario
             raise ScenarioError(f"{where}: [inputs] {key!r} is not an input of this model (drive={spec.drive}, "
                                 f"tilt={spec.tilt}){did_you_mean(key, model.input_names)}; inputs: "
                                 f"{model.input_names or 'none'}")
-        _number(value, f"[inputs] {key}", where)
+        amount = _number(value, f"[inputs] {key}", where)
+        limit, unit = SCENARIO_LIMITS["torque" if key.endswith("_torque") else "reference"]
+        if abs(amount) > limit:
+            raise ScenarioError(f"{where}: [inputs] {key} = {value!r} {unit} is not allowed: |{key}| <= {limit:g} "
+                                f"{unit} (far beyond any motor; the integrator's range)")
     try:
         initial = InitialCondition.from_mapping(data["initial"], where="initial")
         option_values = check_table(data.get("options", {}), OPTIONS_SCHEMA, where=where, name="options")
@@ -299,8 +328,10 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario
         if key != "fps":
             raise ScenarioError(f"{where}: [animation] {key!r} is unknown{did_you_mean(key, ('fps',))}; keys: fps")
     fps = _number(anim.get("fps", 12.0), "[animation] fps", where)
-    if not fps > 0:
-        raise ScenarioError(f"{where}: [animation] fps = {fps!r} must be > 0")
+    try:
+        check_fps(fps, "[animation] fps")
+    except ParameterError as exc:
+        raise ScenarioError(f"{where}: {exc}") from None
     return Scenario(name=name, title=_string(data, "title", where, default=name),
                     thesis=_string(data, "thesis", where, default=""),
                     description=_string(data, "description", where, default=""), duration=float(duration),
