@@ -256,8 +256,10 @@ def run_report(params: RobotParams, out: str | Path, settings: ReportSettings | 
         for image in (r.output.images if r.output else []):
             atomic_write_bytes(out / "figures" / f"{r.name}_{image.name}{image.suffix}", image.data)
     data = report.to_dict()
-    _write_json(out / "report.json", data)
+    # the page first, report.json last: a run killed while the page (plotly.js, the replays) is written
+    # leaves no report.json, so the folder never claims a finished report it does not hold
     atomic_write_bytes(out / "index.html", render_html(report, data["summary"]).encode("utf-8"))
+    _write_json(out / "report.json", data)
     return report
 
 

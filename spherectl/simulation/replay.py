@@ -180,7 +180,7 @@ def replay_html(figure: dict | bytes, div_id: str, *, height: int = 600) -> str:
     data = figure if isinstance(figure, bytes) else figure_json(figure)
     if isinstance(figure, bytes) and height == 600:  # a stored figure: its own height when it names one
         height = int(json.loads(figure).get("layout", {}).get("height", 600))
-    packed = base64.b64encode(gzip.compress(data, compresslevel=9, mtime=0)).decode("ascii")
+    packed = base64.b64encode(gzip.compress(data, compresslevel=6, mtime=0)).decode("ascii")
     return (f'<div id="{div_id}" class="plotly-graph-div" style="height:{height}px;width:100%"></div>'
             f'<script type="application/octet-stream" id="{div_id}_data">{packed}</script>'
             "<script>(async () => {"
