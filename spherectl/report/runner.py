@@ -28,8 +28,12 @@ shown in the page; the other stages still run.
 
 **Outputs** (each written atomically): ``DIR/report.json`` (:meth:`Report.to_dict`: every
 number the page shows, per stage, and the summary), ``DIR/index.html`` (one self-contained page,
-:mod:`spherectl.report.html`: figures embedded as base64 PNG, the animation as a base64 GIF),
-and every image also as a file under ``DIR/figures/``.
+:mod:`spherectl.report.html`: figures embedded as base64 PNG, the animation as a base64 GIF, the
+3D replays and interactive plots as plotly figures drawn by the plotly.js embedded once), and
+every image also as a file under ``DIR/figures/`` (a plotly figure as ``.json``).
+
+**Variants.** A folder whose ``report.json`` belongs to a robot with other parameters is not
+written into unless ``force=True`` (:func:`check_same_robot`; ``--force``).
 """
 
 from __future__ import annotations
@@ -50,7 +54,7 @@ from ..progress import progress_bar
 from ..model.params import RobotParams
 from . import stages as s
 from .html import render_html
-from .records import Image, Stage, StageOutput, StageRecord
+from .records import Image, ReportDisplay, Stage, StageOutput, StageRecord
 from .settings import DEFAULT_LQR_DESIGN, DEFAULT_MPC_DESIGN, ReportSettings
 
 __all__ = [
@@ -66,6 +70,7 @@ __all__ = [
     "stage_key",
     "source_fingerprint",
     "run_report",
+    "check_same_robot",
     "summarise",
 ]
 
@@ -97,8 +102,8 @@ def stage_key(stage: Stage, params: RobotParams, settings: ReportSettings, *, fi
 
 
 # ---------------------------------------------------------------------- report
-@dataclass
-class Report:
+@dataclass(repr=False)
+class Report(ReportDisplay):
     """The result of :func:`run_report`.
 
     Attributes
@@ -151,7 +156,7 @@ class Report:
 
 
 def run_report(params: RobotParams, out: str | Path, settings: ReportSettings | None = None, *, fresh: bool = False,
-               progress: bool = True, stages=None, workers: int | None = None) -> Report:
+               progress: bool = True, stages=None, workers: int | None = None, force: bool = False) -> Report:
     """Run the report's stages for *params* and write ``report.json`` and ``index.html`` into *out*.
 
     Parameters
@@ -174,6 +179,10 @@ def run_report(params: RobotParams, out: str | Path, settings: ReportSettings | 
         only when it finishes). Default ``None`` means 1: the stages computed here, one after the
         other, each with its steps on its progress line. Opt-in: the pool measured 0.84x (slower)
         on a loaded 2-core machine (``benchmarks/RESULTS.md``). The results are the same.
+    force : bool
+        Write into *out* even when it holds the report of another robot (other parameters);
+        without it that is refused (:func:`check_same_robot`), so a variant never overwrites a
+        report silently.
 
     Returns
     -------
@@ -190,6 +199,8 @@ def run_report(params: RobotParams, out: str | Path, settings: ReportSettings | 
     settings = ReportSettings() if settings is None else settings
     stages = STAGES if stages is None else tuple(stages)
     out = Path(out)
+    if not force:
+        check_same_robot(out, params)
     (out / "cache").mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     fingerprint = source_fingerprint()
@@ -245,8 +256,10 @@ def run_report(params: RobotParams, out: str | Path, settings: ReportSettings | 
         for image in (r.output.images if r.output else []):
             atomic_write_bytes(out / "figures" / f"{r.name}_{image.name}{image.suffix}", image.data)
     data = report.to_dict()
-    _write_json(out / "report.json", data)
+    # the page first, report.json last: a run killed while the page (plotly.js, the replays) is written
+    # leaves no report.json, so the folder never claims a finished report it does not hold
     atomic_write_bytes(out / "index.html", render_html(report, data["summary"]).encode("utf-8"))
+    _write_json(out / "report.json", data)
     return report
 
 
@@ -310,6 +323,25 @@ def _load_cached(path: Path, key: str) -> StageRecord | None:
     return StageRecord(d["name"], d["title"], "completed", "", key, d["seconds"], True, output)
 
 
+
+
+def check_same_robot(out: str | Path, params: RobotParams) -> None:
+    """Raise :class:`~spherectl.exceptions.ParameterError` when *out* holds the ``report.json`` of a
+    robot with other parameters than *params* (naming the first fields that differ)."""
+    path = Path(out) / "report.json"
+    try:
+        held = json.loads(path.read_text()).get("parameters")
+    except (OSError, json.JSONDecodeError, AttributeError):
+        return
+    if not isinstance(held, dict):
+        return
+    mine = json.loads(json.dumps(params.to_dict()))
+    differ = [k for k in sorted(set(held) | set(mine)) if held.get(k) != mine.get(k)]
+    if differ:
+        shown = ", ".join(f"{k} {held.get(k)!r} there, {mine.get(k)!r} here" for k in differ[:3])
+        raise ParameterError(f"out = {str(out)!r} holds the report of another robot ({shown}"
+                             f"{', ...' if len(differ) > 3 else ''}): choose a new folder, or pass --force "
+                             "(force=True) to overwrite it")
 
 
 def _write_json(path: Path, data: dict) -> Path:

@@ -19,27 +19,33 @@ from pathlib import Path
 import numpy as np
 
 from ..control.lqr_design import plot_eigenvalues
-from ..control.mpc.design import design_mpc, load_mpc_config
+from ..control.mpc.design import LIMIT_SCENARIOS, compare_on_limits, design_mpc, load_mpc_config
+from ..control.mpc.plots import plot_limit_comparison
 from ..control.schedule import design_schedule
 from ..control.scheduled_lqr import ScheduledLqr
 from ..control.verification import VerificationReport, loop_margins, plot_outcome, run_scenario_named, verify
 from ..figures import figure_bytes, new_figure
 from ..mobility.limits import mobility_limits, plot_limit_geometry, plot_mobility_limits
-from ..model.params import RobotParams
+from ..model.params import RobotParams, preset
 from ..model.sphere import simulation_model
 from ..simulation import thesis_checks as checks
 from ..simulation.animation import animate
+from ..simulation.replay import REPLAY_MIME, figure_json, replay_figure
 from ..simulation.scenarios import BUILTIN, fixed_pendulum_rocking_frequency, run_scenario
 from ..simulation.thesis_checks import pitch_wobble_frequency, rocking_frequency
 from ..stability.steady import max_straight_speed
 from ..stability.modes import NEUTRAL_TOL
 from ..stability.sweep import speed_sweep
 from ..testing.assertions import frozen_speed_eigenvalues
+from .plots import run_series, solve_time_histogram, sweep_spec
 from .records import Image, StageOutput
 from .settings import DEFAULT_MPC_DESIGN
 
 __all__ = [
     "PARAM_UNITS",
+    "THESIS_QUOTED",
+    "NOT_APPLICABLE",
+    "is_thesis_robot",
     "model_stage",
     "mobility_stage",
     "checks_stage",
@@ -50,6 +56,21 @@ __all__ = [
     "controller_figures",
     "stable_intervals",
 ]
+
+THESIS_QUOTED: dict[str, tuple[str, ...]] = {
+    "pendulum-period": ("period",), "nutation": ("time_axle_45deg", "time_axle_vertical", "speed_at_45deg"),
+}
+"""Scenario figures held to numbers the thesis quotes for its own robot (appendix C): they apply only
+to the thesis parameters; the closed-form and conservation figures apply to every robot."""
+
+NOT_APPLICABLE = "not applicable: thesis values"
+"""The verdict of a thesis-quoted check on another robot."""
+
+
+def is_thesis_robot(params: RobotParams) -> bool:
+    """True when *params* are the thesis's (appendix C), the robot its quoted numbers belong to."""
+    return params.to_dict() == preset("thesis").to_dict()
+
 
 PARAM_UNITS: dict[str, str] = {
     "shell_mass": "kg", "shell_radius": "m", "shell_inertia": "kg m^2", "pendulum_mass": "kg",
@@ -113,15 +134,36 @@ def checks_stage(params: RobotParams, settings, progress) -> StageOutput:
         results.append(fn(params, **kwargs))
         progress.step(fn.__name__)
     by_name = {r.name: r for r in results}
-    images = [Image(name, title, figure_bytes(plot(by_name[check]), dpi=110)) for name, check, plot, title in
+    images = [Image(name, title, _page_png(plot(by_name[check]), dpi=110)) for name, check, plot, title in
               (("pendulum_period", "pendulum_period", checks.plot_pendulum_period,
                 "pendulum period test (thesis figure 5-2)"),
                ("energy", "energy_conservation", checks.plot_energy,
                 "energy of the undamped complex motion (thesis figure 5-4)"))
               if check in by_name]
     progress.step("plots")
-    criteria = [{"name": f"check {r.name}", "criterion": r.description, "passed": bool(r.passed)} for r in results]
-    return StageOutput({"mode": settings.checks, "checks": [r.to_dict() for r in results]}, images, criteria)
+    thesis = is_thesis_robot(params)
+    criteria, dicts = [], []
+    for r in results:
+        d = r.to_dict()
+        if r.name == "pendulum_period":  # two criteria: the closed form (every robot), the quoted 2.40 s (thesis)
+            f = r.figures
+            closed = bool(f["relative_error_vs_amplitude_corrected"] < 5e-3)
+            quoted = bool(f["relative_error_vs_2.40"] < 5e-3) if thesis else None
+            criteria.append({"name": "check pendulum_period (closed form)", "passed": closed,
+                             "criterion": "period within 0.5 % of the amplitude-corrected physical-pendulum period "
+                                          f"(measured {f['measured_period_s']:.4g} s, closed form "
+                                          f"{f['amplitude_corrected_formula_s']:.4g} s)"})
+            criteria.append({"name": "check pendulum_period (thesis 2.40 s)", "passed": quoted,
+                             "criterion": "thesis 5.3.1 (figure 5-2): period within 0.5 % of 2.40 s"
+                                          + ("" if thesis else f" ({NOT_APPLICABLE}: this robot is not the thesis's)"),
+                             **({} if thesis else {"not_applicable": "thesis values"})})
+            d["passed"] = closed and quoted is not False
+            if not thesis:
+                d["description"] += f"; the 2.40 s part is {NOT_APPLICABLE}"
+        else:
+            criteria.append({"name": f"check {r.name}", "criterion": r.description, "passed": bool(r.passed)})
+        dicts.append(d)
+    return StageOutput({"mode": settings.checks, "thesis_robot": thesis, "checks": dicts}, images, criteria)
 
 
 def scenarios_stage(params: RobotParams, settings, progress) -> StageOutput:
@@ -130,23 +172,38 @@ def scenarios_stage(params: RobotParams, settings, progress) -> StageOutput:
     if not settings.thesis_scenarios:
         progress.total(1)
         progress.step("not run")
-        return StageOutput({"run": False, "scenarios": []})
+        return StageOutput({"run": False, "thesis_robot": is_thesis_robot(params), "scenarios": []})
     progress.total(len(BUILTIN))
     summaries, criteria, images = [], [], []
+    thesis = is_thesis_robot(params)
     for name in BUILTIN:
         result = run_scenario(name, params)
-        summaries.append(result.summary())
+        summary = result.summary()
+        quoted = () if thesis else THESIS_QUOTED.get(name, ())
+        for entry in summary["figures"]:
+            if entry["name"] in quoted and entry["reference"] is not None:
+                entry["passed"], entry["not_applicable"] = None, "thesis values"
+        if quoted:
+            summary["passed"] = None if summary["passed"] is None else all(
+                e["passed"] is not False for e in summary["figures"])
+        summaries.append(summary)
         for f in result.figures:
             if f.reference is not None:
                 tol = f" within {100 * f.relative_tolerance:g} %" if f.relative_tolerance else ""
+                na = f.name in quoted
                 criteria.append({"name": f"{name}: {f.name}",
                                  "criterion": f"{f.description}: measured {_num(f.value)} {f.unit}, reference "
-                                              f"{_num(f.reference)}{tol} ({f.source})", "passed": f.passed})
+                                              f"{_num(f.reference)}{tol} ({f.source})"
+                                              + (f"; {NOT_APPLICABLE}, this robot is not the thesis's" if na else ""),
+                                 "passed": None if na else f.passed, **({"not_applicable": "thesis values"} if na else {})})
         if name == "nutation" and len(result.trajectory.t) >= 2:
+            if settings.replays:
+                images.append(_replay("nutation_replay", "replay: the nutation flip, open loop (thesis figure 5-7): "
+                                      "10 N m drive torque from rest, 1 deg lean, tilt locked", result.trajectory))
             images.append(Image("nutation", "open-loop nutation scenario (thesis figure 5-7): time histories",
-                                figure_bytes(result.trajectory.plot_time_histories())))
+                                _page_png(result.trajectory.plot_time_histories())))
         progress.step(name)
-    return StageOutput({"run": True, "scenarios": summaries}, images, criteria)
+    return StageOutput({"run": True, "thesis_robot": thesis, "scenarios": summaries}, images, criteria)
 
 
 # ---------------------------------------------------------------------- stability
@@ -170,8 +227,11 @@ def sweep_stage(params: RobotParams, settings, progress) -> StageOutput:
             "first_loss": first, "stable_at_lowest_speed": bool(sweep.growth_rates[0] <= NEUTRAL_TOL),
             "growth_rate_at_highest_speed": float(sweep.growth_rates[-1]), "modes": sweep.modes(),
         }
+        images.append(Image(f"{mode}_eigenvalues_interactive", f"tilt {mode}: real part of the eigenvalues of "
+                            "straight rolling versus speed (interactive: hover for mode, frequency, damping)",
+                            figure_json(sweep_spec(sweep, mode).to_plotly()), REPLAY_MIME))
         images.append(Image(f"{mode}_eigenvalues", f"tilt {mode}: eigenvalues of straight rolling versus speed",
-                            figure_bytes(sweep.plot_eigenvalues(), dpi=110)))
+                            _page_png(sweep.plot_eigenvalues(), dpi=110)))
         if losses:
             images.append(Image(f"{mode}_mode_shape", f"tilt {mode}: shape of the {losses[0].label} mode at its "
                                 f"onset {losses[0].speed:.4g} m/s", _shape_png(losses[0], mode)))
@@ -185,12 +245,12 @@ def lqr_stage(params: RobotParams, settings, progress) -> StageOutput:
     grid speeds and midpoints, the frozen-speed scan for the speed range it stabilises, loop
     margins, closed-loop verification and the animation of the nutation case."""
     config = settings.lqr_design
-    progress.total(4 + bool(settings.margins) + (settings.animation_seconds > 0))
+    progress.total(4 + bool(settings.margins) + (settings.animation_seconds > 0) + bool(settings.replays))
     schedule = design_schedule(params, config)
     progress.step("design")
     checks = schedule.stability()
     images = [Image("eigenvalues", "frozen-speed closed loop (LQR) beside the open loop, grid speeds and midpoints",
-                    figure_bytes(plot_eigenvalues(checks)))]
+                    _page_png(plot_eigenvalues(checks)))]
     scan = _stability_scan(schedule, settings)
     images.append(Image("stability_scan", "largest real part of the frozen-speed closed loop versus speed",
                         _scan_png(scan, "LQR", config.top_speed)))
@@ -204,7 +264,10 @@ def lqr_stage(params: RobotParams, settings, progress) -> StageOutput:
                     margins=margins)
     progress.step("verification")
     for o in report.outcomes:
-        images.append(Image(f"verification_{o.name}", f"LQR, {o.name}: {o.description}", figure_bytes(plot_outcome(o))))
+        images.append(Image(f"verification_{o.name}", f"LQR, {o.name}: {o.description}", _page_png(plot_outcome(o))))
+    if settings.replays:
+        images += _controller_replays("LQR", controller, params, report)
+        progress.step("replays")
     if settings.animation_seconds > 0:
         images.append(_animation(controller, params, report, settings))
         progress.step("animation")
@@ -224,6 +287,7 @@ def lqr_stage(params: RobotParams, settings, progress) -> StageOutput:
         "margin_summary": _margin_summary(margins),
         "verification": report.to_dict(),
         "controller": controller_figures("LQR", report, scan, (config.drive_torque_limit, config.tilt_torque_limit)),
+        "series": {o.name: run_series(o) for o in report.outcomes},
     }
     return StageOutput(data, images, criteria)
 
@@ -237,7 +301,7 @@ def mpc_stage(params: RobotParams, settings, progress) -> StageOutput:
     active the MPC's first input is the LQR's (the theorem of the :mod:`spherectl.control.mpc.base`
     docstring). Each scenario also reports the solver statistics of its (last) run.
     """
-    progress.total(3 + len(settings.scenarios))
+    progress.total(3 + len(settings.scenarios) + bool(settings.limit_scenarios))
     config = load_mpc_config(DEFAULT_MPC_DESIGN)
     schedule, mpc = design_mpc(params, config)
     progress.step("design")
@@ -247,17 +311,35 @@ def mpc_stage(params: RobotParams, settings, progress) -> StageOutput:
                     f"(its terminal LQR at {config.sample_rate:g} Hz) versus speed", _scan_png(scan, "MPC", top))]
     progress.step("stability")
     limits = config.limits
-    outcomes, solver = [], {}
+    outcomes, solver, histograms = [], {}, {}
     for name in settings.scenarios:
         outcome = run_scenario_named(name, mpc, params)
         outcomes.append(outcome)
         solver[name] = mpc.log.statistics()
+        histograms[name] = solve_time_histogram(mpc.log)
         progress.step(name)
     report = VerificationReport(f"{type(mpc).__name__} {config.name}: horizon {config.horizon} at "
                                 f"{config.sample_rate:g} Hz", outcomes)
     for o in report.outcomes:
-        images.append(Image(f"verification_{o.name}", f"MPC, {o.name}: {o.description}", figure_bytes(plot_outcome(o))))
+        images.append(Image(f"verification_{o.name}", f"MPC, {o.name}: {o.description}", _page_png(plot_outcome(o))))
     progress.step("plots")
+    limit_runs, limit_criteria = {}, []
+    if settings.limit_scenarios:
+        comparison = compare_on_limits(mpc, schedule, params, limits, LIMIT_SCENARIOS)
+        for name, res in comparison.items():
+            images.append(Image(f"limits_{name}", f"limit scenario {name}: the MPC beside the saturated LQR "
+                                "(dotted: the hard limits)", _page_png(plot_limit_comparison(name, res, limits))))
+            limit_runs[name] = {"mpc": res["mpc"], "lqr": res["lqr"]}
+            m = res["mpc"]
+            limit_criteria.append({"name": f"MPC limits {name}", "passed": bool(m["hard_limits_honoured"]
+                                                                               and m["status"] != "failed"),
+                                   "criterion": "every hard limit honoured (tilt, pendulum pitch, torques and their "
+                                                f"rates): peak tilt {m['peak_tilt_deg']:.4g} deg (limit "
+                                                f"{limits.tilt_deg:g}; LQR {res['lqr']['peak_tilt_deg']:.4g}), peak "
+                                                f"pendulum pitch {m['peak_pendulum_pitch_deg']:.4g} deg (limit "
+                                                f"{limits.pendulum_pitch_deg:g}; LQR "
+                                                f"{res['lqr']['peak_pendulum_pitch_deg']:.4g})"})
+        progress.step("limit scenarios")
     steps = int(sum(s["steps"] for s in solver.values()))
     fallbacks = int(sum(s["fallbacks"] for s in solver.values()))
     reasons: dict = {}
@@ -269,6 +351,7 @@ def mpc_stage(params: RobotParams, settings, progress) -> StageOutput:
                  + (f"; reasons: {', '.join(f'{k} ({v})' for k, v in reasons.items())}" if reasons else "") + ")",
                  "passed": fallbacks == 0}]
     criteria += [{"name": f"MPC {o.name}", "criterion": o.criterion, "passed": bool(o.passed)} for o in outcomes]
+    criteria += limit_criteria
     figures = controller_figures("MPC", report, scan, (limits.drive_torque, limits.tilt_torque))
     figures["tracking"]["solver_max_median_solve_ms"] = 1e3 * max(s["median_s"] for s in solver.values())
     figures["tracking"]["solver_max_p95_solve_ms"] = 1e3 * max(s["p95_s"] for s in solver.values())
@@ -276,7 +359,9 @@ def mpc_stage(params: RobotParams, settings, progress) -> StageOutput:
     data = {"design": {"controller": report.controller, "design_file": str(DEFAULT_MPC_DESIGN),
                        "grid_speeds": list(schedule.config.speeds), "sample_rate_hz": config.sample_rate,
                        "horizon": config.horizon, "limits": limits.to_dict()},
-            "stability_scan": scan, "solver": solver, "verification": report.to_dict(), "controller": figures}
+            "stability_scan": scan, "solver": solver, "verification": report.to_dict(), "controller": figures,
+            "limit_scenarios": limit_runs, "series": {o.name: run_series(o) for o in outcomes},
+            "solve_time_histograms": histograms, "sample_time_ms": 1e3 / config.sample_rate}
     return StageOutput(data, images, criteria)
 
 
@@ -373,14 +458,38 @@ def _animation(controller, params, report, settings) -> Image:
     keep = traj.t <= settings.animation_seconds + 1e-9
     short = dataclasses.replace(traj, t=traj.t[keep], x=traj.x[keep], u=traj.u[keep], events=[])
     with tempfile.TemporaryDirectory() as tmp:
-        path = animate(short, Path(tmp) / "nutation_closed_loop.gif", fps=settings.animation_fps, dpi=60)[0]
+        path = animate(short, Path(tmp) / "nutation_closed_loop.gif", fps=settings.animation_fps, dpi=70)[0]
         data = path.read_bytes()
     return Image("nutation_closed_loop", f"closed loop (LQR), the nutation case: cruise at 3 m/s from a 5 deg lean, "
                  f"first {settings.animation_seconds:g} s at {settings.animation_fps:g} frames/s", data, "image/gif")
 
 
+def _replay(name: str, title: str, trajectory) -> Image:
+    figure = replay_figure(trajectory, title=title, max_frames=100)
+    return Image(name, title, figure_json(figure), REPLAY_MIME)
+
+
+def _controller_replays(label: str, controller, params, report) -> list:
+    """Replays of the closed-loop cruise (the nutation case) and of the heading step (run here when
+    the verification did not)."""
+    out = []
+    for scenario, key, text in (("cruise_lean", "cruise", "the nutation case: cruise at 3 m/s from a 5 deg lean"),
+                                ("heading_step", "heading_step", "verification scenario heading_step")):
+        outcome = next((o for o in report.outcomes if o.name == scenario), None)
+        if outcome is None:
+            outcome = run_scenario_named(scenario, controller, params)
+        out.append(_replay(f"replay_{scenario}", f"replay: closed loop ({label}), {text} ({outcome.description})",
+                           outcome.trajectories[key]))
+    return out
+
+
+def _page_png(fig, *, dpi: int = 100) -> bytes:
+    """A figure for the page: PNG quantised to 128 colours (a third of the bytes, the same look)."""
+    return figure_bytes(fig, dpi=dpi, palette=128)
+
+
 def _png(fig) -> bytes:
-    return figure_bytes(fig, dpi=90)
+    return _page_png(fig, dpi=90)
 
 
 def _shape_png(onset, mode: str) -> bytes:
