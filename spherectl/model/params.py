@@ -165,9 +165,11 @@ class RobotParams:
                      "drive_coulomb", "tilt_coulomb", "drive_stiction", "tilt_stiction", "tilt_stop_stiffness",
                      "tilt_stop_damping"):
             if getattr(self, name) < 0.0:
+                what = ("a damping coefficient" if name.endswith("damping") else
+                        "a mass" if name.endswith("mass") else
+                        "a friction torque" if name.endswith(("coulomb", "stiction")) else "a stiffness")
                 raise ParameterError(
-                    f"{name} = {getattr(self, name)!r} is not allowed: a damping coefficient "
-                    "must be >= 0 (use 0 for none)"
+                    f"{name} = {getattr(self, name)!r} is not allowed: {what} must be >= 0 (use 0 for none)"
                 )
         for name, (limit, unit) in UPPER_LIMITS.items():
             values = getattr(self, name)
