@@ -1,0 +1,76 @@
+"""Build an estimator for a design: the EKF or the speed-scheduled constant-gain filter, and the loop around a controller.
+
+:func:`build_filter` makes the filter of an :class:`~spherectl.estimation.config.EstimatorConfig`
+on the design's parameters and sample time; :func:`output_feedback` wraps a full-state controller in
+:class:`~spherectl.estimation.loop.OutputFeedback`. The constant-gain table
+(:func:`steady_gain_table`) is computed at straight rolling at every speed of the design's grid,
+with the heading left out of the Riccati equation (it is not detectable: no compass).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..model.params import RobotParams
+from ..model.sphere import simulation_model
+from ..simulation.controller import Controller
+from ..stability.steady import straight_rolling
+from .config import EstimatorConfig
+from .filters import ExtendedKalmanFilter, SteadyStateFilter, ekf_functions, kalman_gain
+from .loop import OutputFeedback
+from .model import EstimatorModel, estimator_model
+
+__all__ = ["build_filter", "steady_gain_table", "output_feedback", "forward_speed_of"]
+
+
+def forward_speed_of(model: EstimatorModel, radius: float):
+    """``z -> forward speed`` [m/s] ``r (axle_rate cos(lean) - normal_rate sin(lean))`` of an estimate."""
+    i_lean, i_axle, i_normal = model.index("lean"), model.index("axle_rate"), model.index("normal_rate")
+
+    def speed(z) -> float:
+        return radius * (z[i_axle] * math.cos(z[i_lean]) - z[i_normal] * math.sin(z[i_lean]))
+
+    return speed
+
+
+def steady_gain_table(model: EstimatorModel, params: RobotParams, config: EstimatorConfig, speeds):
+    """``(speeds, gains, covariances)``: the steady-state gain and prior covariance
+    (:func:`~spherectl.estimation.filters.kalman_gain`) at straight rolling at every speed [m/s]."""
+    pv = params.to_vector()
+    Q, R = model.process_covariance(config.process_noise), model.measurement_covariance()
+    keep = [i for i, name in enumerate(model.state_names) if name not in ("x", "y", "heading")]
+    gains, covs = [], []
+    for v in speeds:
+        x, u, _ = straight_rolling(params, float(v)).vectors("torque")
+        z = model.from_analysis(x)
+        F = np.asarray(model.step_jacobian(z, u, pv)[0])
+        H = np.asarray(model.measure_jacobian(z, u, pv))
+        K, P = kalman_gain(F, H, Q, R, keep=keep)
+        gains.append(K)
+        covs.append(P)
+    return np.asarray(speeds, dtype=float), np.array(gains), np.array(covs)
+
+
+def build_filter(params: RobotParams, config: EstimatorConfig, sample_time: float, *, speeds=(0.0, 1.0, 2.0, 3.0),
+                 functions=None):
+    """``(filter, estimator_model)`` for *config* at *sample_time* [s] (module docstring); *speeds* is the
+    grid of the constant-gain table; *functions* may give compiled EKF Functions."""
+    model = estimator_model(config.sensors, float(sample_time))
+    if config.kind == "ekf":
+        fns = functions or ekf_functions(model.step, model.step_jacobian, model.measure, model.measure_jacobian)
+        flt = ExtendedKalmanFilter(fns, params.to_vector(), model.process_covariance(config.process_noise),
+                                   model.measurement_covariance())
+    else:
+        grid, gains, _ = steady_gain_table(model, params, config, speeds)
+        flt = SteadyStateFilter(model.step, model.measure, params.to_vector(), grid, gains,
+                                forward_speed_of(model, params.shell_radius))
+    return flt, model
+
+
+def output_feedback(controller: Controller, params: RobotParams, config: EstimatorConfig, *,
+                    speeds=(0.0, 1.0, 2.0, 3.0), seed: int = 0) -> OutputFeedback:
+    """*controller* run on the estimate of the filter of *config* (:class:`OutputFeedback`)."""
+    flt, model = build_filter(params, config, controller.sample_time, speeds=speeds)
+    return OutputFeedback(controller, flt, model, simulation_model(), params, config, seed=seed)

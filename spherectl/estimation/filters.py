@@ -1,0 +1,205 @@
+"""Kalman filters on a discrete model: the extended Kalman filter and its constant-gain (steady-state) variant.
+
+Both run on any discrete model given as CasADi Functions ``f(z, u, p) -> z_next``, ``F, G =
+df/dz, df/du`` and ``h(z, u, p) -> y``, ``H = dh/dz`` (the robot's are
+:func:`~spherectl.estimation.model.estimator_model`; a linear model works too, which is how the
+filter is tested against python-control's ``dlqe``).
+
+**EKF** (:class:`ExtendedKalmanFilter`), one sample ``k``:
+
+* update with ``y[k]`` (taken with the torques ``u[k-1]`` held): innovation ``nu = y - h(z, u)``,
+  ``S = H P H' + R``, ``K = P H' S^-1``, ``z += K nu`` and the **Joseph form** ``P = (I - K H) P
+  (I - K H)' + K R K'``, which keeps ``P`` symmetric and positive definite for any gain;
+* predict with the torques ``u[k]``: ``z = f(z, u)``, ``P = F P F' + Q``.
+
+The update and the predict are each one CasADi Function (``ekf_update``, ``ekf_predict``), and
+``ekf_step`` is both in one, which :func:`compile_filter` turns into C.
+NEES ``e' P^-1 e`` and NIS ``nu' S^-1 nu`` are what the consistency tests check.
+
+**Steady-state filter** (:class:`SteadyStateFilter`): the same nonlinear prediction and measurement
+function, with a constant gain ``K(v)`` from the discrete algebraic Riccati equation of the
+linearised model at each straight-rolling operating point of a design, interpolated linearly in the
+estimated forward speed like the LQR's gains (:func:`steady_gain_table`). States that are not
+detectable (the heading without a compass) are left out of the Riccati equation: their rows of
+``K`` are zero, so they are dead-reckoned from the estimated rates.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import scipy.linalg
+
+from ..model.codegen import compile_functions
+
+__all__ = ["ekf_functions", "ExtendedKalmanFilter", "SteadyStateFilter", "kalman_gain", "compile_filter"]
+
+
+def ekf_functions(step: ca.Function, step_jacobian: ca.Function, measure: ca.Function,
+                  measure_jacobian: ca.Function) -> dict[str, ca.Function]:
+    """The Functions ``ekf_update(z, P, y, u, p, R) -> (z, P, nu, S)``, ``ekf_predict(z, P, u, p,
+    Q) -> (z, P)`` and ``ekf_step(z, P, y, u_prev, u, p, Q, R) -> (z, P, z_post, P_post, nu, S)``
+    of the model Functions (module docstring). (CasADi compares I/O names without case, so the
+    covariance ``P`` is named ``covariance`` beside the parameters ``p``.)"""
+    nz = step.size1_in(0)
+    nu_ = step.size1_in(1)
+    ny = measure.size1_out(0)
+    npar = step.size1_in(2)
+    z, y = ca.MX.sym("z", nz), ca.MX.sym("y", ny)
+    P = ca.MX.sym("P", nz, nz)
+    u, u_prev, p = ca.MX.sym("u", nu_), ca.MX.sym("u_prev", nu_), ca.MX.sym("p", npar)
+    Q, R = ca.MX.sym("Q", nz, nz), ca.MX.sym("R", ny, ny)
+
+    def update(z, P, y, u):
+        H = measure_jacobian(z, u, p)
+        innovation = y - measure(z, u, p)
+        S = H @ P @ H.T + R
+        S = (S + S.T) / 2
+        K = ca.solve(S, H @ P, "qr").T  # "qr": CasADi's sparse QR, which generates C
+        IKH = ca.MX.eye(nz) - K @ H
+        P_post = IKH @ P @ IKH.T + K @ R @ K.T
+        return z + K @ innovation, (P_post + P_post.T) / 2, innovation, S
+
+    def predict(z, P, u):
+        F = step_jacobian(z, u, p)[0]
+        P_next = F @ P @ F.T + Q
+        return step(z, u, p), (P_next + P_next.T) / 2
+
+    z_post, P_post, innovation, S = update(z, P, y, u_prev)
+    z_next, P_next = predict(z_post, P_post, u)
+    z_pred, P_pred = predict(z, P, u)
+    return {
+        "ekf_update": ca.Function("ekf_update", [z, P, y, u_prev, p, R], [z_post, P_post, innovation, S],
+                                  ["z", "covariance", "y", "u", "p", "R"], ["z_post", "covariance_post", "innovation", "S"]),
+        "ekf_predict": ca.Function("ekf_predict", [z, P, u, p, Q], [z_pred, P_pred],
+                                   ["z", "covariance", "u", "p", "Q"], ["z_next", "covariance_next"]),
+        "ekf_step": ca.Function("ekf_step", [z, P, y, u_prev, u, p, Q, R],
+                                [z_next, P_next, z_post, P_post, innovation, S],
+                                ["z", "covariance", "y", "u_prev", "u", "p", "Q", "R"],
+                                ["z_next", "covariance_next", "z_post", "covariance_post", "innovation", "S"]),
+    }
+
+
+def compile_filter(functions: dict[str, ca.Function], *, name: str = "ekf",
+                   flags: tuple[str, ...] = ("-O2",)) -> dict[str, ca.Function]:
+    """The Functions of :func:`ekf_functions` compiled to C (cached shared library,
+    :func:`~spherectl.model.codegen.compile_functions`)."""
+    loaded, _, _ = compile_functions(list(functions.values()), name=name, flags=flags)
+    return loaded
+
+
+class ExtendedKalmanFilter:
+    """The EKF of the module docstring on the Functions of :func:`ekf_functions`.
+
+    Parameters
+    ----------
+    functions : dict
+        From :func:`ekf_functions` (or :func:`compile_filter`).
+    params : array
+        The model parameter vector ``p``.
+    Q, R : array
+        Process (per step) and measurement covariances.
+    """
+
+    def __init__(self, functions: dict[str, ca.Function], params, Q, R):
+        self._update = functions["ekf_update"]
+        self._predict = functions["ekf_predict"]
+        self.p = np.asarray(params, dtype=float).ravel()
+        self.Q = np.asarray(Q, dtype=float)
+        self.R = np.asarray(R, dtype=float)
+        self.z = np.zeros(self.Q.shape[0])
+        self.P = np.eye(self.Q.shape[0])
+        self.innovation = np.zeros(self.R.shape[0])
+        self.S = np.array(self.R)
+
+    def reset(self, z0, P0) -> None:
+        """Start from the estimate *z0* with covariance *P0*."""
+        self.z = np.asarray(z0, dtype=float).ravel().copy()
+        self.P = np.asarray(P0, dtype=float).copy()
+
+    def update(self, y, u_prev) -> None:
+        """Fuse the measurement *y* taken with the torques *u_prev* held."""
+        out = self._update(self.z, self.P, np.asarray(y, dtype=float), np.asarray(u_prev, dtype=float), self.p, self.R)
+        self.z = np.asarray(out[0]).ravel()
+        self.P = np.asarray(out[1])
+        self.innovation = np.asarray(out[2]).ravel()
+        self.S = np.asarray(out[3])
+
+    def predict(self, u) -> None:
+        """Propagate one sample with the torques *u*."""
+        out = self._predict(self.z, self.P, np.asarray(u, dtype=float), self.p, self.Q)
+        self.z = np.asarray(out[0]).ravel()
+        self.P = np.asarray(out[1])
+
+    def nis(self) -> float:
+        """Normalised innovation squared of the last update."""
+        return float(self.innovation @ np.linalg.solve(self.S, self.innovation))
+
+
+def kalman_gain(F, H, Q, R, *, keep=None) -> tuple[np.ndarray, np.ndarray]:
+    """Steady-state gain ``K`` (filtered form, ``z += K (y - h)``) and prior covariance ``P`` of the
+    discrete model ``(F, H)`` with noises ``Q, R``, from the discrete algebraic Riccati equation.
+
+    *keep* lists the state indices to include (the others are left out of the Riccati equation and
+    get zero rows in ``K``: undetectable states such as the heading). Raises ``ValueError`` naming the
+    problem when the kept system is not detectable."""
+    F, H, Q, R = (np.asarray(a, dtype=float) for a in (F, H, Q, R))
+    n = F.shape[0]
+    keep = list(range(n)) if keep is None else list(keep)
+    Fk, Hk, Qk = F[np.ix_(keep, keep)], H[:, keep], Q[np.ix_(keep, keep)]
+    try:
+        Pk = scipy.linalg.solve_discrete_are(Fk.T, Hk.T, Qk, R)
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        raise ValueError(f"no steady-state Kalman gain: the kept states are not detectable ({exc})") from None
+    Kk = Pk @ Hk.T @ np.linalg.inv(Hk @ Pk @ Hk.T + R)
+    K = np.zeros((n, H.shape[0]))
+    K[keep, :] = Kk
+    P = np.zeros((n, n))
+    P[np.ix_(keep, keep)] = Pk
+    return K, P
+
+
+class SteadyStateFilter:
+    """The constant-gain filter of the module docstring.
+
+    Parameters
+    ----------
+    step, measure : casadi.Function
+        ``f(z, u, p)`` and ``h(z, u, p)``.
+    params : array
+    speeds : array
+        [m/s] the grid of the gain table, increasing.
+    gains : array
+        ``(len(speeds), nz, ny)`` gains :func:`kalman_gain` at each speed.
+    speed_of : callable
+        ``z -> forward speed`` [m/s] of an estimate, the scheduling variable.
+    """
+
+    def __init__(self, step: ca.Function, measure: ca.Function, params, speeds, gains, speed_of):
+        self._step, self._measure = step, measure
+        self.p = np.asarray(params, dtype=float).ravel()
+        self.speeds = np.asarray(speeds, dtype=float)
+        self.gains = np.asarray(gains, dtype=float)
+        self._speed_of = speed_of
+        self.z = np.zeros(self.gains.shape[1])
+        self.innovation = np.zeros(self.gains.shape[2])
+
+    def reset(self, z0, P0=None) -> None:
+        """Start from *z0* (a covariance is accepted and ignored: the gain is fixed)."""
+        self.z = np.asarray(z0, dtype=float).ravel().copy()
+
+    def gain(self, speed: float) -> np.ndarray:
+        """``K(v)``: linear interpolation in the table, held beyond its ends."""
+        v = float(np.clip(abs(speed), self.speeds[0], self.speeds[-1]))
+        j = int(np.clip(np.searchsorted(self.speeds, v) - 1, 0, len(self.speeds) - 2))
+        w = (v - self.speeds[j]) / (self.speeds[j + 1] - self.speeds[j])
+        return (1.0 - w) * self.gains[j] + w * self.gains[j + 1]
+
+    def update(self, y, u_prev) -> None:
+        """Correct the estimate with *y* (taken with *u_prev* held)."""
+        self.innovation = np.asarray(y, dtype=float) - np.asarray(self._measure(self.z, u_prev, self.p)).ravel()
+        self.z = self.z + self.gain(self._speed_of(self.z)) @ self.innovation
+
+    def predict(self, u) -> None:
+        """Propagate one sample with *u*."""
+        self.z = np.asarray(self._step(self.z, np.asarray(u, dtype=float), self.p)).ravel()

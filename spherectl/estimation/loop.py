@@ -1,0 +1,175 @@
+"""The output-feedback loop: plant -> sensors -> estimator -> controller -> actuators.
+
+:class:`OutputFeedback` is a :class:`~spherectl.simulation.controller.Controller` that wraps any
+full-state controller (the scheduled LQR, the MPCs). The simulator hands it the true
+simulation-chart state ``x`` at every sample, as to any controller; it never passes ``x`` on.
+Instead, at sample ``k``:
+
+1. the :class:`~spherectl.estimation.noise.SensorStream` samples the plant (noise, bias,
+   quantisation) and delivers the measurement taken ``delay`` samples ago, if one arrives;
+2. the filter (:class:`~spherectl.estimation.filters.ExtendedKalmanFilter` or the constant-gain
+   :class:`~spherectl.estimation.filters.SteadyStateFilter`) fuses it, at the time it was taken
+   (the filter runs ``delay`` samples behind), then the estimate is predicted to now with the
+   torques sent since (the standard compensation of a known latency);
+3. the estimate is turned into a simulation-chart state (analysis chart -> physical state ->
+   simulation chart) and given to the wrapped controller, whose torques go to the plant;
+4. the filter is predicted one sample with the torques of its own time.
+
+**Initial estimate.** The estimate starts at the true state plus an error drawn from the initial
+covariance (seeded), the biases at zero (their truth drawn by the stream): an honest start, and
+the one the NEES test needs. The heading is therefore known at the start to the initial angle
+sigma and dead-reckoned after (no compass).
+
+The loop keeps a log (:attr:`OutputFeedback.log`) of every update: time, estimate, true state,
+covariance diagonal, NEES and NIS.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..model.params import RobotParams
+from ..model.sphere import SphereModel
+from ..simulation.controller import Controller
+from .config import EstimatorConfig
+from .model import ANGLE_STATES, EstimatorModel
+from .noise import SensorStream
+
+__all__ = ["OutputFeedback", "EstimationLog", "wrap_errors"]
+
+
+class EstimationLog:
+    """Per-update records of an output-feedback run (lists, one entry per fused measurement)."""
+
+    def __init__(self):
+        self.t: list[float] = []
+        self.estimate: list[np.ndarray] = []
+        self.truth: list[np.ndarray] = []
+        self.sigma: list[np.ndarray] = []
+        self.nees: list[float] = []
+        self.nis: list[float] = []
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The records as arrays: ``t`` (K,), ``error`` and ``sigma`` (K, nz), ``nees``, ``nis`` (K,)."""
+        est, tru = np.array(self.estimate), np.array(self.truth)
+        return {"t": np.array(self.t), "estimate": est, "truth": tru,
+                "error": est - tru if est.size else est, "sigma": np.array(self.sigma),
+                "nees": np.array(self.nees), "nis": np.array(self.nis)}
+
+
+def wrap_errors(error: np.ndarray, state_names) -> np.ndarray:
+    """*error* with its angle entries wrapped to [-pi, pi)."""
+    e = np.array(error, dtype=float)
+    for i, name in enumerate(state_names):
+        if name in ANGLE_STATES:
+            e[..., i] = (e[..., i] + math.pi) % (2 * math.pi) - math.pi
+    return e
+
+
+class OutputFeedback(Controller):
+    """A full-state *controller* run on the estimate of a filter fed by sensors (module docstring).
+
+    Parameters
+    ----------
+    controller : Controller
+        The full-state controller (simulation-chart state in, torques out).
+    filter : ExtendedKalmanFilter or SteadyStateFilter
+        Built on *estimator_model* with the design's (nominal) parameters.
+    estimator_model : EstimatorModel
+    plant : SphereModel
+        The simulation-chart model of the plant (torque drive and tilt).
+    params : RobotParams
+        The parameters the estimator assumes (the plant may differ, as in the mismatch scenario).
+    config : EstimatorConfig
+    seed : int
+        Seeds the sensor noise and the initial estimation error.
+    """
+
+    def __init__(self, controller: Controller, filter, estimator_model: EstimatorModel, plant: SphereModel,
+                 params: RobotParams, config: EstimatorConfig, *, seed: int = 0):
+        if abs(estimator_model.sample_time - controller.sample_time) > 1e-12:
+            raise ValueError(f"the estimator's sample time {estimator_model.sample_time} s differs from the "
+                             f"controller's {controller.sample_time} s")
+        self.controller, self.filter, self.em = controller, filter, estimator_model
+        self.plant, self.params, self.config = plant, params, config
+        self.sample_time = controller.sample_time
+        self.seed = int(seed)
+        self.stream = SensorStream(plant, params, config.sensors, self.sample_time, seed=self.seed)
+        self._pv = params.to_vector()
+        self._drive = plant.index("drive_angle")
+        self.reset()
+
+    def reset(self) -> None:
+        """Reset the controller, the sensors and the filter (the estimate starts at the next call)."""
+        self.controller.reset()
+        self.stream.reset()
+        self._rng = np.random.default_rng(self.seed + 7919)
+        self._k = 0
+        self._tf = 0
+        self._u: list[np.ndarray] = []
+        self._truth: list[np.ndarray] = []
+        self.log = EstimationLog()
+
+    # ------------------------------------------------------------------ conversions
+    def true_estimator_state(self, x) -> np.ndarray:
+        """The estimator state of the true plant state *x* with the stream's true biases."""
+        s = self.plant.to_physical(x, self.params)
+        xa = self.em.analysis.from_physical(s, self.params)
+        z = self.em.from_analysis(xa, np.concatenate([self.stream.gyro_bias, self.stream.accel_bias])
+                                  [:self.em.nz - (12 if self.em.position else 10)])
+        # the multi-turn drive angle: spin = pendulum_pitch - alpha, as the encoder counts it
+        z[self.em.index("spin")] = z[self.em.index("pendulum_pitch")] - float(np.asarray(x)[self._drive])
+        return z
+
+    def simulation_state(self, z) -> np.ndarray:
+        """The simulation-chart state of the estimate *z*."""
+        s = self.em.analysis.to_physical(self.em.to_analysis(z), self.params)
+        return self.plant.from_physical(s, self.params)
+
+    # ------------------------------------------------------------------ the loop
+    def __call__(self, t: float, x, reference) -> np.ndarray:
+        k = self._k
+        nu = len(self.plant.inputs)
+        u_prev = self._u[-1] if self._u else np.zeros(nu)
+        truth = self.true_estimator_state(x)
+        self._truth.append(truth)
+        if k == 0:
+            p0 = self.em.initial_covariance(self.config)
+            z0 = truth + np.sqrt(np.diag(p0)) * self._rng.standard_normal(truth.size)
+            z0[self.em.nz - 3 - (3 if self.em.accel_bias else 0):] = 0.0
+            self.filter.reset(z0, p0)
+        arrived = self.stream.sample(k, x, u_prev)
+        if arrived is not None:
+            s, y = arrived
+            u_at_sample = self._u[s - 1] if s >= 1 else np.zeros(nu)
+            self.filter.update(y, u_at_sample)
+            self._record(s, self._truth[s])
+        z_now = self.filter.z
+        for j in range(self._tf, k):
+            z_now = np.asarray(self.em.step(z_now, self._u[j], self._pv)).ravel()
+        u = np.asarray(self.controller(t, self.simulation_state(z_now), reference), dtype=float).ravel()
+        self._u.append(u)
+        if k - self.stream.delay >= 0:
+            self.filter.predict(self._u[self._tf])
+            self._tf += 1
+        self._k += 1
+        return u
+
+    def _record(self, s: int, truth: np.ndarray) -> None:
+        z = self.filter.z
+        e = wrap_errors(z - truth, self.em.state_names)
+        log = self.log
+        log.t.append(s * self.sample_time)
+        log.estimate.append(z.copy())
+        log.truth.append(z - e)
+        if hasattr(self.filter, "P"):
+            P = self.filter.P
+            log.sigma.append(np.sqrt(np.maximum(np.diag(P), 0.0)))
+            log.nees.append(float(e @ np.linalg.solve(P, e)))
+            log.nis.append(self.filter.nis())
+        else:
+            log.sigma.append(np.full(z.size, np.nan))
+            log.nees.append(float("nan"))
+            log.nis.append(float("nan"))

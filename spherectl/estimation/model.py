@@ -1,0 +1,209 @@
+"""The estimator's model: the analysis-chart robot, discretised, with sensor-bias states.
+
+**State** ``z`` (:attr:`EstimatorModel.state_names`): the analysis chart without the position
+(cyclic, never measured, not needed by any controller) -- ``heading, lean, spin, pendulum_pitch,
+tilt, lean_rate, axle_rate, normal_rate, pendulum_pitch_rate, tilt_rate`` -- then the gyro biases
+``gyro_bias_x/y/z`` [rad/s] and, with ``accel_bias=True``, ``accel_bias_x/y/z`` [m/s^2] (random
+walks). With ``position=True`` the position ``x, y`` leads the state (for the observability
+table, :mod:`spherectl.estimation.observability`).
+
+**Discrete model** at the sample time ``Ts`` with the torques held (zero-order hold):
+``z[k+1] = f(z[k], u[k])``, one classical Runge-Kutta step of order 4 of the model's ``dynamics``
+per ``substeps`` (biases constant). ``F = df/dz`` and ``G = df/du`` are exact (algorithmic
+differentiation of the Runge-Kutta step, not the ZOH of a linearisation).
+
+**Measurement** ``y[k] = h(z[k], u[k-1])``: :func:`~spherectl.estimation.sensors.sensor_function`
+on the analysis chart plus the bias states on the gyro (and accelerometer) rows. The torques are
+those held up to the sample, since the accelerometer sees the acceleration they cause.
+
+**Noise covariances** from the sensor figures (:class:`~spherectl.estimation.config.SensorConfig`):
+``R`` = :meth:`~spherectl.estimation.config.SensorConfig.measurement_variances`; ``Q`` per step:
+the speeds ``q^2 Ts`` (``q`` = ``process_noise``, a white angular acceleration standing for
+everything the model leaves out), the angles ``q^2 Ts^3 / 3`` (its integral), the biases
+``Nb^2 Ts``.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ..model.params import PARAM_NAMES
+from ..model.sphere import ModelSpec, SphereModel, build_model
+from .config import EstimatorConfig, SensorConfig
+from .sensors import measurement_names, sensor_function
+
+__all__ = ["EstimatorModel", "estimator_model", "PLANT_STATES", "ANGLE_STATES", "RATE_STATES"]
+
+ANGLE_STATES: tuple[str, ...] = ("heading", "lean", "spin", "pendulum_pitch", "tilt")
+RATE_STATES: tuple[str, ...] = ("lean_rate", "axle_rate", "normal_rate", "pendulum_pitch_rate", "tilt_rate")
+PLANT_STATES: tuple[str, ...] = ANGLE_STATES + RATE_STATES
+
+
+@dataclass(eq=False)
+class EstimatorModel:
+    """The discrete estimator model (module docstring); Functions take ``(z, u, p)``."""
+
+    analysis: SphereModel
+    sensors: SensorConfig
+    sample_time: float
+    state_names: list[str]
+    measurement_names: list[str]
+    step: ca.Function  # (z, u, p) -> z_next
+    step_jacobian: ca.Function  # (z, u, p) -> (F, G)
+    measure: ca.Function  # (z, u, p) -> y
+    measure_jacobian: ca.Function  # (z, u, p) -> H
+    position: bool = False
+    accel_bias: bool = False
+
+    @property
+    def nz(self) -> int:
+        """Length of the estimator state."""
+        return len(self.state_names)
+
+    @property
+    def ny(self) -> int:
+        """Length of the measurement vector."""
+        return len(self.measurement_names)
+
+    def index(self, name: str) -> int:
+        """Position of the state *name*."""
+        return self.state_names.index(name)
+
+    def measurement_covariance(self) -> np.ndarray:
+        """``R`` [SI^2] from the sensor figures (module docstring)."""
+        return np.diag(self.sensors.measurement_variances())
+
+    def process_covariance(self, process_noise: float) -> np.ndarray:
+        """``Q`` per step for the white angular-acceleration density *process_noise* (module docstring)."""
+        ts, s = self.sample_time, self.sensors
+        q = np.zeros(self.nz)
+        for i, name in enumerate(self.state_names):
+            if name in RATE_STATES:
+                q[i] = process_noise ** 2 * ts
+            elif name in ANGLE_STATES or name in ("x", "y"):
+                q[i] = process_noise ** 2 * ts ** 3 / 3.0
+            elif name.startswith("gyro_bias"):
+                q[i] = s.gyro_bias_random_walk ** 2 * ts
+            else:
+                q[i] = s.accel_bias_random_walk ** 2 * ts
+        return np.diag(q)
+
+    def initial_covariance(self, config: EstimatorConfig) -> np.ndarray:
+        """``P0``: angles and rates from *config*'s sigmas, biases from the sensors' initial bias."""
+        angle, rate = np.radians(config.initial_angle_sigma_deg), np.radians(config.initial_rate_sigma_deg_s)
+        p = np.zeros(self.nz)
+        for i, name in enumerate(self.state_names):
+            if name in RATE_STATES:
+                p[i] = rate ** 2
+            elif name in ANGLE_STATES or name in ("x", "y"):
+                p[i] = angle ** 2
+            elif name.startswith("gyro_bias"):
+                p[i] = max(self.sensors.gyro_initial_bias, 1e-6) ** 2
+            else:
+                p[i] = max(self.sensors.accel_initial_bias, 1e-4) ** 2
+        return np.diag(p)
+
+    def from_analysis(self, x_analysis, biases=None) -> np.ndarray:
+        """The estimator state of an analysis-chart state (12 entries) and bias values (zero by default)."""
+        x = np.asarray(x_analysis, dtype=float).ravel()
+        plant = x if self.position else x[2:]
+        nb = self.nz - plant.size
+        b = np.zeros(nb) if biases is None else np.asarray(biases, dtype=float).ravel()
+        return np.concatenate([plant, b])
+
+    def to_analysis(self, z) -> np.ndarray:
+        """The analysis-chart state (12 entries; position zero unless estimated) of *z*."""
+        z = np.asarray(z, dtype=float).ravel()
+        return z[:12].copy() if self.position else np.concatenate([[0.0, 0.0], z[:10]])
+
+
+@functools.lru_cache(maxsize=16)
+def estimator_model(sensors: SensorConfig, sample_time: float, *, substeps: int = 1, position: bool = False,
+                    accel_bias: bool = False) -> EstimatorModel:
+    """Build the :class:`EstimatorModel` (module docstring) for a torque drive and tilt (cached).
+
+    The robot parameters stay a symbolic input ``p`` of every Function
+    (:meth:`~spherectl.model.params.RobotParams.to_vector`)."""
+    if not (np.isfinite(sample_time) and sample_time > 0):
+        raise ValueError(f"sample_time = {sample_time!r} s must be a finite number > 0")
+    analysis = build_model(ModelSpec(chart="analysis", drive="torque", tilt="torque"))
+    n_plant = 12 if position else 10
+    names = (["x", "y"] if position else []) + list(PLANT_STATES)
+    names += ["gyro_bias_x", "gyro_bias_y", "gyro_bias_z"]
+    if accel_bias:
+        names += ["accel_bias_x", "accel_bias_y", "accel_bias_z"]
+    z = ca.SX.sym("z", len(names))
+    u = ca.SX.sym("u", 2)
+    p = ca.SX.sym("p", len(PARAM_NAMES))
+    c = ca.SX(0, 1)
+    n_bias = len(names) - n_plant
+    full = z[:12] if position else ca.vertcat(0, 0, z[:10])
+    h = sample_time / substeps
+    xk = full
+    for _ in range(substeps):
+        k1 = analysis.dynamics(xk, u, p, c)
+        k2 = analysis.dynamics(xk + h / 2 * k1, u, p, c)
+        k3 = analysis.dynamics(xk + h / 2 * k2, u, p, c)
+        k4 = analysis.dynamics(xk + h * k3, u, p, c)
+        xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    plant_next = xk if position else xk[2:]
+    z_next = ca.cse(ca.vertcat(plant_next, z[n_plant:]))
+    y = sensor_function(analysis, sensors)(full, u, p, c)[0]
+    bias = ca.vertcat(z[n_plant:n_plant + 3], z[n_plant + 3:n_plant + 6] if accel_bias else ca.SX.zeros(3),
+                      ca.SX.zeros(y.numel() - 6))
+    y = ca.cse(y + bias)
+    names_in = ["z", "u", "p"]
+    step = ca.Function("estimator_step", [z, u, p], [z_next], names_in, ["z_next"])
+    return EstimatorModel(
+        analysis=analysis, sensors=sensors, sample_time=float(sample_time), state_names=names,
+        measurement_names=measurement_names(sensors), step=step,
+        step_jacobian=_rk4_jacobian(analysis, len(names), n_plant, n_bias, h, substeps, position),
+        measure=ca.Function("estimator_measure", [z, u, p], [y], names_in, ["y"]),
+        measure_jacobian=ca.Function("estimator_measure_jacobian", [z, u, p],
+                                     [ca.cse(ca.densify(ca.jacobian(y, z)))], names_in, ["H"]),
+        position=position, accel_bias=accel_bias,
+    )
+
+
+def _rk4_jacobian(analysis: SphereModel, nz: int, n_plant: int, n_bias: int, h: float, substeps: int,
+                  position: bool) -> ca.Function:
+    """``(F, G)`` of the Runge-Kutta step by the chain rule through its four stages, each with the
+    model's exact ``dynamics_jacobian`` ``(A, B)``: ``J2 = A(x2) (I + h/2 J1)``, ... -- the same
+    derivative as differentiating the whole step, at a fraction of the expression size (the
+    differentiated step is 160 000 instructions, too large to compile quickly)."""
+    z, u, p = ca.MX.sym("z", nz), ca.MX.sym("u", 2), ca.MX.sym("p", len(PARAM_NAMES))
+    c = ca.MX(0, 1)
+    x = z[:12] if position else ca.vertcat(0, 0, z[:10])
+    eye = ca.MX.eye(12)
+    # d x / d z_plant: the analysis state's position rows are constant without position
+    dx = ca.MX.eye(12) if position else ca.vertcat(ca.MX.zeros(2, 10), ca.MX.eye(10))
+    jx, ju = dx, ca.MX.zeros(12, 2)
+    for _ in range(substeps):
+        k1 = analysis.dynamics(x, u, p, c)
+        a1, b1 = analysis.dynamics_jacobian(x, u, p, c)
+        x2 = x + h / 2 * k1
+        k2 = analysis.dynamics(x2, u, p, c)
+        a2, b2 = analysis.dynamics_jacobian(x2, u, p, c)
+        x3 = x + h / 2 * k2
+        k3 = analysis.dynamics(x3, u, p, c)
+        a3, b3 = analysis.dynamics_jacobian(x3, u, p, c)
+        x4 = x + h * k3
+        a4, b4 = analysis.dynamics_jacobian(x4, u, p, c)
+        k4 = analysis.dynamics(x4, u, p, c)
+        # stage derivatives with respect to the stage's start state (s) and the input (i)
+        s1, i1 = a1, b1
+        s2, i2 = a2 @ (eye + h / 2 * s1), a2 @ (h / 2 * i1) + b2
+        s3, i3 = a3 @ (eye + h / 2 * s2), a3 @ (h / 2 * i2) + b3
+        s4, i4 = a4 @ (eye + h * s3), a4 @ (h * i3) + b4
+        step_x = eye + h / 6 * (s1 + 2 * s2 + 2 * s3 + s4)
+        step_u = h / 6 * (i1 + 2 * i2 + 2 * i3 + i4)
+        jx, ju = step_x @ jx, step_x @ ju + step_u
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    rows = slice(0, 12) if position else slice(2, 12)
+    F = ca.diagcat(jx[rows, :], ca.MX.eye(n_bias))
+    G = ca.vertcat(ju[rows, :], ca.MX.zeros(n_bias, 2))
+    return ca.Function("estimator_step_jacobian", [z, u, p], [F, G], ["z", "u", "p"], ["F", "G"])

@@ -1,0 +1,147 @@
+"""Observability of the linearised discrete estimator model at the operating points of a design.
+
+For the pair ``(F, H)`` of the discrete model (:mod:`spherectl.estimation.model`) the observable
+subspace is the span of ``H', F' H', F'^2 H', ...``. Numerically the powers of ``F = I + A Ts +
+...`` are nearly equal at a short sample time, so the test uses the same Krylov space of
+``D = (F - I) / Ts`` (``span{H', D' H', ...}`` is the same space: ``F = I + Ts D``), orthonormalised
+step by step (:func:`observable_subspace`): the rank is the dimension of that space and the
+**unobservable directions** are an orthonormal basis of its complement, each named by the states it
+moves (components above 0.1 of a unit vector). The **condition number** is the ratio of the largest
+to the smallest non-zero singular value of ``[H; H D; ...; H D^(n-1)]`` in SI units (a large value
+means a direction that is observable only weakly, through small model couplings).
+
+What the directions mean for the controller (:data:`MEANING`): without a compass the heading is
+unobservable (every sensor and the dynamics are invariant to a rotation about the vertical), so
+the estimate dead-reckons and a heading reference holds only relative to the start, with an error
+that grows with the integrated gyro noise; the position is never measured, and no controller here
+uses it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..model.params import RobotParams
+from ..stability.steady import straight_rolling
+from .config import SensorConfig
+from .model import EstimatorModel, estimator_model
+
+__all__ = ["ObservabilityRow", "observable_subspace", "observability", "observability_table", "MEANING"]
+
+MEANING: dict[str, str] = {
+    "x": "position: never measured; no controller here uses it",
+    "y": "position: never measured; no controller here uses it",
+    "heading": "heading: no compass; it dead-reckons, a heading reference holds relative to the start",
+    "spin": "shell spin angle: the controllers use it only through the pendulum pitch",
+}
+
+
+@dataclass(frozen=True)
+class ObservabilityRow:
+    """The observability of ``(F, H)`` at one operating point."""
+
+    speed: float
+    n_states: int
+    rank: int
+    condition: float
+    unobservable: list[list[str]] = field(default_factory=list)
+
+    def to_dict(self) -> dict:
+        """Plain dict."""
+        return {"speed": self.speed, "n_states": self.n_states, "rank": self.rank,
+                "condition": self.condition if np.isfinite(self.condition) else None,
+                "unobservable": self.unobservable}
+
+
+def observable_subspace(F, H, *, sample_time: float = 1.0, tol: float = 1e-9) -> tuple[np.ndarray, float]:
+    """Orthonormal basis (columns) of the observable subspace of ``(F, H)`` and the condition number
+    of the scaled observability matrix (module docstring). *tol* is relative to the largest singular
+    value; ``sample_time`` scales ``D = (F - I) / Ts``."""
+    F, H = np.asarray(F, dtype=float), np.atleast_2d(np.asarray(H, dtype=float))
+    n = F.shape[0]
+    D = (F - np.eye(n)) / sample_time
+    blocks, row = [], H
+    for _ in range(n):
+        blocks.append(row)
+        row = row @ D
+    obs = np.vstack(blocks)
+    sv = np.linalg.svd(obs, compute_uv=False)
+    basis = np.zeros((n, 0))
+    vectors = H.T
+    top = max(float(np.linalg.norm(H)), 1e-300)
+    for _ in range(n):
+        for v in vectors.T:
+            w = v - basis @ (basis.T @ v)
+            w = w - basis @ (basis.T @ w)
+            norm = np.linalg.norm(w)
+            if norm > tol * max(np.linalg.norm(v), top * tol):
+                basis = np.column_stack([basis, w / norm])
+        if basis.shape[1] == n:
+            break
+        vectors = D.T @ basis
+        vectors = vectors / np.maximum(np.linalg.norm(vectors, axis=0), 1e-300)
+    nonzero = sv[sv > tol * sv[0]] if sv.size and sv[0] > 0 else sv[:0]
+    condition = float(nonzero[0] / nonzero[-1]) if nonzero.size else float("inf")
+    return basis, condition
+
+
+def observability(F, H, state_names, *, sample_time: float = 1.0, tol: float = 1e-9,
+                  speed: float = float("nan")) -> ObservabilityRow:
+    """Rank, condition and the named unobservable directions of ``(F, H)`` (module docstring)."""
+    basis, condition = observable_subspace(F, H, sample_time=sample_time, tol=tol)
+    n = len(state_names)
+    # complement: the null space of basis'
+    if basis.shape[1] < n:
+        _, _, vt = np.linalg.svd(basis.T if basis.size else np.zeros((1, n)))
+        null = vt[basis.shape[1]:].T
+    else:
+        null = np.zeros((n, 0))
+    directions = []
+    for v in _rotate_to_states(null).T:
+        v = v / np.max(np.abs(v))
+        directions.append([state_names[i] for i in np.flatnonzero(np.abs(v) > 0.1)])
+    return ObservabilityRow(float(speed), n, int(basis.shape[1]), condition, sorted(directions))
+
+
+def observability_table(params: RobotParams, sensors: SensorConfig, speeds, sample_time: float, *,
+                        accel_bias: bool = True, position: bool = True) -> list[ObservabilityRow]:
+    """:func:`observability` of the estimator model at straight rolling at every speed of *speeds*
+    [m/s] (a design's grid), with the position and the accelerometer biases in the state unless
+    told otherwise."""
+    model: EstimatorModel = estimator_model(sensors, float(sample_time), position=position, accel_bias=accel_bias)
+    pv = params.to_vector()
+    rows = []
+    for v in speeds:
+        op = straight_rolling(params, float(v))
+        x, u, _ = op.vectors("torque")
+        z = model.from_analysis(x)
+        F = np.asarray(model.step_jacobian(z, u, pv)[0])
+        H = np.asarray(model.measure_jacobian(z, u, pv))
+        rows.append(observability(F, H, model.state_names, sample_time=sample_time, speed=float(v)))
+    return rows
+
+
+def _rotate_to_states(null: np.ndarray) -> np.ndarray:
+    """A basis of the same space whose vectors are as close to single states as possible (reduced
+    row echelon form of the basis' transpose, pivots on the largest entries), so that a direction that
+    is one state reads as that state alone."""
+    if null.shape[1] == 0:
+        return null
+    m = null.T.copy()
+    rows, cols = m.shape
+    r = 0
+    for c in range(cols):
+        if r == rows:
+            break
+        pivot = r + int(np.argmax(np.abs(m[r:, c])))
+        if abs(m[pivot, c]) < 1e-9:
+            continue
+        m[[r, pivot]] = m[[pivot, r]]
+        m[r] /= m[r, c]
+        for i in range(rows):
+            if i != r:
+                m[i] -= m[i, c] * m[r]
+        r += 1
+    return m.T
