@@ -18,6 +18,9 @@ DOCS = {
  'stability': ('Steady motions (straight rolling, steady turns), linearisation about them, batched compiled\n'
                'evaluation, eigenvalue sweeps over speed (sweep) and onset maps over parameters (onset_map), with\n'
                'mode tracking and labels (modes) and onset speeds (onset).'),
+ 'estimation': ('Output feedback: sensor models as CasADi Functions (IMU, encoders, currents) and their noise,\n'
+                'observability of the linearised model, the extended and the constant-gain Kalman filter, and the\n'
+                'loop plant -> sensors -> estimator -> controller.'),
  'control': ('Controllers for the drive and tilt torques: LQR and its gain schedule over speed, references,\n'
              'closed-loop verification on the nonlinear model, and the MPCs (:mod:`spherectl.control.mpc`).'),
  'control/mpc': ('Model predictive control of drive and tilt, one module per route: the shared receding-horizon\n'

@@ -1,0 +1,21 @@
+"""Output feedback: sensor models as CasADi Functions (IMU, encoders, currents) and their noise,
+observability of the linearised model, the extended and the constant-gain Kalman filter, and the
+loop plant -> sensors -> estimator -> controller.
+"""
+
+import lazy_loader as _lazy
+
+__getattr__, __dir__, __all__ = _lazy.attach(
+    __name__,
+    submodules=['config', 'design', 'filters', 'loop', 'model', 'noise', 'observability', 'sensors'],
+    submod_attrs={
+        'config': ['SensorConfig', 'EstimatorConfig', 'SENSOR_SCHEMA', 'ESTIMATOR_SCHEMA', 'ESTIMATOR_KINDS', 'IMU_BODIES'],
+        'design': ['build_filter', 'steady_gain_table', 'output_feedback', 'forward_speed_of'],
+        'filters': ['ekf_functions', 'ExtendedKalmanFilter', 'SteadyStateFilter', 'kalman_gain', 'compile_filter'],
+        'loop': ['OutputFeedback', 'EstimationLog', 'wrap_errors'],
+        'model': ['EstimatorModel', 'estimator_model', 'PLANT_STATES', 'ANGLE_STATES', 'RATE_STATES'],
+        'noise': ['SensorStream', 'sample_schedule'],
+        'observability': ['ObservabilityRow', 'observable_subspace', 'observability', 'observability_table', 'MEANING'],
+        'sensors': ['measurement_names', 'sensor_function', 'sensor_jacobian', 'sensor_expressions'],
+    },
+)
