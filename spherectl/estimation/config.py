@@ -25,7 +25,7 @@ encoders, figures and sources in docs/guide/estimation.md)::
 
     [estimator]
     kind = "ekf"                     # "ekf" (extended Kalman filter) or "steady" (scheduled constant gain)
-    process_noise = 0.5              # [rad/s^2/sqrt(Hz)] white angular-acceleration noise on every speed
+    process_noise = 0.02             # [rad/s^2/sqrt(Hz)] white angular-acceleration noise on every speed
     initial_angle_sigma_deg = 2.0    # one sigma of the initial angle errors
     initial_rate_sigma_deg_s = 5.0   # one sigma of the initial rate errors
 
@@ -171,7 +171,7 @@ class EstimatorConfig:
     """The state estimator of an output-feedback design (module docstring)."""
 
     kind: str = "ekf"
-    process_noise: float = 0.5
+    process_noise: float = 0.02
     initial_angle_sigma_deg: float = 2.0
     initial_rate_sigma_deg_s: float = 5.0
     sensors: SensorConfig = field(default_factory=SensorConfig)
