@@ -6,9 +6,12 @@ subspace is the span of ``H', F' H', F'^2 H', ...``. Numerically the powers of `
 ``D = (F - I) / Ts`` (``span{H', D' H', ...}`` is the same space: ``F = I + Ts D``), orthonormalised
 step by step (:func:`observable_subspace`): the rank is the dimension of that space and the
 **unobservable directions** are an orthonormal basis of its complement, each named by the states it
-moves (components above 0.1 of a unit vector). The **condition number** is the ratio of the largest
-to the smallest non-zero singular value of ``[H; H D; ...; H D^(n-1)]`` in SI units (a large value
-means a direction that is observable only weakly, through small model couplings).
+moves (components above 0.1 of a unit vector). **Conditioning** is measured on the information
+that a horizon of measurements carries (without process noise): ``W = sum_{k<N} (H F^k)' R^-1 (H
+F^k)`` over ``N`` samples (1 s by default), restricted to the observable subspace. Its condition
+number is ``sqrt(lambda_max / lambda_min)``, and ``1 / sqrt(lambda_min)`` is the smallest standard
+deviation with which the **weakest** observable direction (named like the others) can be known from
+that horizon: a large value means a direction observable only through small model couplings.
 
 What the directions mean for the controller (:data:`MEANING`): without a compass the heading is
 unobservable (every sensor and the dynamics are invariant to a rotation about the vertical), so
@@ -47,27 +50,24 @@ class ObservabilityRow:
     rank: int
     condition: float
     unobservable: list[list[str]] = field(default_factory=list)
+    weakest: list[str] = field(default_factory=list)
+    weakest_sigma: float = float("nan")
 
     def to_dict(self) -> dict:
         """Plain dict."""
         return {"speed": self.speed, "n_states": self.n_states, "rank": self.rank,
                 "condition": self.condition if np.isfinite(self.condition) else None,
-                "unobservable": self.unobservable}
+                "unobservable": self.unobservable, "weakest": self.weakest,
+                "weakest_sigma": self.weakest_sigma if np.isfinite(self.weakest_sigma) else None}
 
 
-def observable_subspace(F, H, *, sample_time: float = 1.0, tol: float = 1e-9) -> tuple[np.ndarray, float]:
-    """Orthonormal basis (columns) of the observable subspace of ``(F, H)`` and the condition number
-    of the scaled observability matrix (module docstring). *tol* is relative to the largest singular
-    value; ``sample_time`` scales ``D = (F - I) / Ts``."""
+def observable_subspace(F, H, *, sample_time: float = 1.0, tol: float = 1e-9) -> np.ndarray:
+    """Orthonormal basis (columns) of the observable subspace of ``(F, H)`` (module docstring);
+    ``sample_time`` scales ``D = (F - I) / Ts``, *tol* is the relative size of a new direction below
+    which it counts as already spanned."""
     F, H = np.asarray(F, dtype=float), np.atleast_2d(np.asarray(H, dtype=float))
     n = F.shape[0]
     D = (F - np.eye(n)) / sample_time
-    blocks, row = [], H
-    for _ in range(n):
-        blocks.append(row)
-        row = row @ D
-    obs = np.vstack(blocks)
-    sv = np.linalg.svd(obs, compute_uv=False)
     basis = np.zeros((n, 0))
     vectors = H.T
     top = max(float(np.linalg.norm(H)), 1e-300)
@@ -82,16 +82,30 @@ def observable_subspace(F, H, *, sample_time: float = 1.0, tol: float = 1e-9) ->
             break
         vectors = D.T @ basis
         vectors = vectors / np.maximum(np.linalg.norm(vectors, axis=0), 1e-300)
-    nonzero = sv[sv > tol * sv[0]] if sv.size and sv[0] > 0 else sv[:0]
-    condition = float(nonzero[0] / nonzero[-1]) if nonzero.size else float("inf")
-    return basis, condition
+    return basis
 
 
-def observability(F, H, state_names, *, sample_time: float = 1.0, tol: float = 1e-9,
-                  speed: float = float("nan")) -> ObservabilityRow:
-    """Rank, condition and the named unobservable directions of ``(F, H)`` (module docstring)."""
-    basis, condition = observable_subspace(F, H, sample_time=sample_time, tol=tol)
+def observability(F, H, state_names, *, R=None, sample_time: float = 1.0, horizon: float = 1.0,
+                  tol: float = 1e-9, speed: float = float("nan")) -> ObservabilityRow:
+    """Rank, conditioning and the named unobservable and weakest directions of ``(F, H)`` (module
+    docstring); *R* is the measurement covariance (identity when not given), *horizon* [s] the length
+    of the information sum."""
+    F, H = np.asarray(F, dtype=float), np.atleast_2d(np.asarray(H, dtype=float))
+    basis = observable_subspace(F, H, sample_time=sample_time, tol=tol)
     n = len(state_names)
+    r_inv = np.eye(H.shape[0]) if R is None else np.linalg.inv(np.asarray(R, dtype=float))
+    info, hk = np.zeros((n, n)), H.copy()
+    for _ in range(max(1, int(round(horizon / sample_time)))):
+        info += hk.T @ r_inv @ hk
+        hk = hk @ F
+    lam, vec = np.linalg.eigh(basis.T @ info @ basis) if basis.size else (np.zeros(0), np.zeros((0, 0)))
+    condition = float(np.sqrt(lam[-1] / lam[0])) if lam.size and lam[0] > 0 else float("inf")
+    weakest_sigma = float(1.0 / np.sqrt(lam[0])) if lam.size and lam[0] > 0 else float("inf")
+    weakest = []
+    if lam.size:
+        w = basis @ vec[:, 0]
+        w = w / np.max(np.abs(w))
+        weakest = [state_names[i] for i in np.flatnonzero(np.abs(w) > 0.1)]
     # complement: the null space of basis'
     if basis.shape[1] < n:
         _, _, vt = np.linalg.svd(basis.T if basis.size else np.zeros((1, n)))
@@ -102,7 +116,8 @@ def observability(F, H, state_names, *, sample_time: float = 1.0, tol: float = 1
     for v in _rotate_to_states(null).T:
         v = v / np.max(np.abs(v))
         directions.append([state_names[i] for i in np.flatnonzero(np.abs(v) > 0.1)])
-    return ObservabilityRow(float(speed), n, int(basis.shape[1]), condition, sorted(directions))
+    return ObservabilityRow(float(speed), n, int(basis.shape[1]), condition, sorted(directions), weakest,
+                            weakest_sigma)
 
 
 def observability_table(params: RobotParams, sensors: SensorConfig, speeds, sample_time: float, *,
@@ -119,7 +134,8 @@ def observability_table(params: RobotParams, sensors: SensorConfig, speeds, samp
         z = model.from_analysis(x)
         F = np.asarray(model.step_jacobian(z, u, pv)[0])
         H = np.asarray(model.measure_jacobian(z, u, pv))
-        rows.append(observability(F, H, model.state_names, sample_time=sample_time, speed=float(v)))
+        rows.append(observability(F, H, model.state_names, R=model.measurement_covariance(), sample_time=sample_time,
+                                  speed=float(v)))
     return rows
 
 
