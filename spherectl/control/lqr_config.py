@@ -5,6 +5,10 @@ controller's sample rate, the speed grid of the gain schedule from standstill to
 the speed below which the heading is left out of the design, the motor limits, the clip of the
 heading error, the anti-windup rule and the LQR weights -- by Bryson's rule in physical units or
 raw ``Q`` and ``R``. The schedule is designed from it by :func:`spherectl.control.schedule.design_schedule`.
+
+Optional ``[sensors]`` and ``[estimator]`` tables (:mod:`spherectl.estimation.config`) make it an
+output-feedback design: ``spherectl design lqr`` then also verifies the controller on the estimate
+(``controllers/lqr_cruise_imu.toml``). A file without them is a full-state design, as before.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ import tomli_w
 from ..exceptions import ParameterError, did_you_mean
 from ..fileio import atomic_write_bytes, read_toml
 from ..schema import check_table, number, number_list, require_table, string
+from ..estimation.config import EstimatorConfig
 from ..model.params import RobotParams
 from .lqr import LqrWeights
 
@@ -63,6 +68,8 @@ class LqrConfig:
         [deg] clip of the heading error fed back, in (0, 180].
     anti_windup : str
         One of :data:`ANTI_WINDUP_MODES`.
+    estimator : EstimatorConfig or None
+        The ``[estimator]`` and ``[sensors]`` tables of an output-feedback design; ``None`` for full state.
     weights : dict
         ``{"allowed_deviation": {...}, "allowed_input": {...}}`` (Bryson's rule,
         :meth:`~spherectl.control.lqr.LqrWeights.bryson`) or ``{"Q": [[...]], "R": [[...]]}`` (raw, SI).
@@ -78,6 +85,7 @@ class LqrConfig:
     heading_error_limit_deg: float = 180.0
     anti_windup: str = "clamp"
     description: str = ""
+    estimator: EstimatorConfig | None = None
 
     def __post_init__(self) -> None:
         _finite_positive("sample_rate", self.sample_rate, "Hz")
@@ -130,17 +138,23 @@ class LqrConfig:
 
     def to_mapping(self) -> dict:
         """The TOML tables of this design (inverse of :meth:`from_mapping`)."""
-        design = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in ("weights",)}
+        design = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in ("weights", "estimator")}
         design["speeds"] = list(self.speeds)
-        return {"design": design, "weights": self.weights}
+        out = {"design": design, "weights": self.weights}
+        if self.estimator is not None:
+            est = self.estimator.to_dict()
+            out["sensors"] = est.pop("sensors")
+            out["estimator"] = est
+        return out
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any], *, source: str = "design file") -> "LqrConfig":
         """Build from the tables ``[design]`` and ``[weights]``; unknown keys raise with a suggestion."""
+        tables = ("design", "weights", "sensors", "estimator")
         for key in data:
-            if key not in ("design", "weights"):
-                raise ParameterError(f"{source}: unknown table [{key}]{did_you_mean(key, ('design', 'weights'))}; "
-                                     "tables: [design], [weights]")
+            if key not in tables:
+                raise ParameterError(f"{source}: unknown table [{key}]{did_you_mean(key, tables)}; "
+                                     "tables: [design], [weights], [sensors], [estimator]")
         if "design" not in data or "weights" not in data:
             raise ParameterError(f"{source} needs the tables [design] and [weights]")
         design = check_table(data["design"], LQR_DESIGN_SCHEMA, where=source, name="design")
@@ -158,8 +172,9 @@ class LqrConfig:
                                                       and math.isfinite(x) for x in row) for row in value)):
                     raise ParameterError(f"{source}: [weights] {key} = {value!r} must be a square matrix, a list "
                                          "of rows of finite numbers")
+        estimator = EstimatorConfig.from_tables(data.get("estimator"), data.get("sensors"), source=source)
         try:
-            return cls(weights=weights, **design)
+            return cls(weights=weights, estimator=estimator, **design)
         except ParameterError as exc:
             raise ParameterError(f"{source}: {exc}") from None
 

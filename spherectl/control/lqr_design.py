@@ -13,7 +13,10 @@ and writes, atomically:
 * ``DIR/verification.json`` -- per scenario the criterion, the metrics and pass/fail, and the
   margins per grid speed;
 * ``DIR/eigenvalues_vs_speed.png`` (closed-loop beside open-loop), ``DIR/verification_*.png``
-  (time histories).
+  (time histories);
+* with ``[sensors]``/``[estimator]`` tables, ``DIR/output_feedback.json``: the same scenarios with
+  the estimator in the loop, side by side with the full-state results
+  (:mod:`spherectl.control.output_feedback`).
 """
 
 from __future__ import annotations
@@ -24,10 +27,12 @@ from pathlib import Path
 import numpy as np
 
 from ..exceptions import ParameterError, did_you_mean
+from ..fileio import atomic_write_json
 from ..figures import new_figure, save_figure
 from ..model.params import RobotParams
 from ..model.sphere import simulation_model
 from .lqr_config import LqrConfig
+from .output_feedback import OutputFeedbackReport, verify_output_feedback
 from .schedule import GainSchedule, design_schedule
 from .scheduled_lqr import ScheduledLqr
 from .verification import SCENARIOS, VerificationReport, loop_margins, verify
@@ -47,12 +52,15 @@ class LqrDesignRun:
     report : VerificationReport
         The closed-loop scenarios (none with ``verify=False``) and the margins.
     files : list of Path
+    output_feedback : OutputFeedbackReport or None
+        The scenarios with the estimator in the loop (designs with ``[sensors]``/``[estimator]``).
     """
 
     schedule: GainSchedule
     checks: list
     report: VerificationReport
     files: list
+    output_feedback: OutputFeedbackReport | None = None
 
     @property
     def stable(self) -> bool:
@@ -61,8 +69,8 @@ class LqrDesignRun:
 
     @property
     def passed(self) -> bool:
-        """Stable everywhere and every scenario passed."""
-        return self.stable and self.report.passed
+        """Stable everywhere and every scenario passed (with the estimator too, when there is one)."""
+        return self.stable and self.report.passed and (self.output_feedback is None or self.output_feedback.passed)
 
 
 def run_lqr_design(params: RobotParams, config: LqrConfig, out: str | Path, *, scenarios=None,
@@ -95,7 +103,13 @@ def run_lqr_design(params: RobotParams, config: LqrConfig, out: str | Path, *, s
         report = VerificationReport(f"ScheduledLqr {config.name}", [], margins)
     report.save(out)
     files.append(out / "verification.json")
-    return LqrDesignRun(schedule, checks, report, files)
+    of_report = None
+    if verify_closed_loop and config.estimator is not None:
+        of_report = verify_output_feedback(controller, params, config.estimator, scenarios=scenarios,
+                                           speeds=config.speeds, full_state=report.outcomes,
+                                           description=f"ScheduledLqr {config.name}")
+        files.append(atomic_write_json(out / "output_feedback.json", of_report.to_dict(), indent=1))
+    return LqrDesignRun(schedule, checks, report, files, of_report)
 
 
 def plot_eigenvalues(checks, fig=None):

@@ -36,6 +36,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from ...estimation.config import EstimatorConfig
 from ...exceptions import ParameterError, did_you_mean
 from ...figures import save_figure
 from ...fileio import JSON_CONVENTIONS, atomic_write_json, read_toml
@@ -46,6 +47,7 @@ from ...simulation.controller import Controller
 from ...simulation.initial import InitialCondition
 from ...simulation.simulator import SimulationOptions, Simulator
 from ..lqr_config import load_lqr_config
+from ..output_feedback import verify_output_feedback
 from ..schedule import GainSchedule, design_schedule
 from ..scheduled_lqr import Reference, ScheduledLqr
 from ..verification import SCENARIOS, plot_outcome, verify
@@ -121,6 +123,8 @@ class MpcConfig:
         LQR-issue scenarios to verify with.
     limit_scenarios : tuple of str
         :data:`LIMIT_SCENARIOS` to run beside the LQR.
+    estimator : EstimatorConfig or None
+        The ``[estimator]`` and ``[sensors]`` tables of an output-feedback design; ``None`` for full state.
     """
 
     name: str
@@ -135,6 +139,7 @@ class MpcConfig:
     constraint_tail: int = 0
     scenarios: tuple[str, ...] = ("cruise_lean", "heading_step")
     limit_scenarios: tuple[str, ...] = LIMIT_SCENARIOS
+    estimator: EstimatorConfig | None = None
 
     def __post_init__(self) -> None:
         if self.kind not in MPC_KINDS:
@@ -175,7 +180,8 @@ class MpcConfig:
                 "horizon": self.horizon, "route": self.route if self.kind == "linear" else None,
                 "solver": self.solver, "constraint_tail": self.constraint_tail, "description": self.description,
                 "limits": self.limits.to_dict(),
-                "scenarios": list(self.scenarios), "limit_scenarios": list(self.limit_scenarios)}
+                "scenarios": list(self.scenarios), "limit_scenarios": list(self.limit_scenarios),
+                "estimator": None if self.estimator is None else self.estimator.to_dict()}
 
 
 def load_mpc_config(path: str | Path) -> MpcConfig:
@@ -187,10 +193,11 @@ def load_mpc_config(path: str | Path) -> MpcConfig:
 
 def _config_from_mapping(data: Mapping[str, Any], path: Path) -> MpcConfig:
     src = f"design file {path.name}"
+    tables = ("design", "limits", "verification", "sensors", "estimator")
     for key in data:
-        if key not in ("design", "limits", "verification"):
-            raise ParameterError(f"{src}: unknown table [{key}]{did_you_mean(key, ('design', 'limits', 'verification'))}"
-                                 "; tables: [design], [limits], [verification]")
+        if key not in tables:
+            raise ParameterError(f"{src}: unknown table [{key}]{did_you_mean(key, tables)}"
+                                 "; tables: [design], [limits], [verification], [sensors], [estimator]")
     if "design" not in data or "limits" not in data:
         raise ParameterError(f"{src} needs the tables [design] and [limits]")
     design = check_table(data["design"], MPC_DESIGN_SCHEMA, where=src, name="design")
@@ -204,8 +211,9 @@ def _config_from_mapping(data: Mapping[str, Any], path: Path) -> MpcConfig:
     lqr = lqr if lqr.is_absolute() else (path.parent / lqr)
     if design.get("kind") == "nonlinear" and "solver" not in design:
         design["solver"] = "ipopt"
+    estimator = EstimatorConfig.from_tables(data.get("estimator"), data.get("sensors"), source=src)
     try:
-        return MpcConfig(lqr_file=lqr.resolve(), limits=limits, **design, **ver)
+        return MpcConfig(lqr_file=lqr.resolve(), limits=limits, estimator=estimator, **design, **ver)
     except ParameterError as exc:
         raise ParameterError(f"{src}: {exc}") from None
 
@@ -366,6 +374,13 @@ def run_mpc_design(params: RobotParams, config: MpcConfig, out: str | Path) -> M
                     "scenarios": [o.to_dict() for o in report.outcomes],
                     "solve_time_last_scenario": stats_all,
                     "limit_scenarios": {k: {"mpc": v["mpc"], "lqr": v["lqr"]} for k, v in comparison.items()}}
+    if config.estimator is not None and report.outcomes:
+        of_report = verify_output_feedback(mpc, params, config.estimator, scenarios=config.scenarios,
+                                           speeds=tuple(schedule.speeds), full_state=report.outcomes,
+                                           description=f"{type(mpc).__name__} {config.name}")
+        verification["output_feedback"] = of_report.to_dict()
+        verification["all_passed"] = bool(verification["all_passed"] and of_report.passed)
+        files.append(atomic_write_json(out / "output_feedback.json", of_report.to_dict(), indent=1))
     files.append(atomic_write_json(out / "verification.json", verification, indent=1))
     for o in report.outcomes:
         files.append(plot_outcome(o, out / f"verification_{o.name}.png"))
