@@ -14,7 +14,10 @@ stages (:data:`STAGES`, computed in :mod:`spherectl.report.stages`):
                loops, the speed range it stabilises, its loop margins and the closed-loop
                verification on the nonlinear model, with the animation of the nutation case;
 ``mpc``        the MPC of :mod:`spherectl.control.mpc.base`, verified by the same scenarios, when that module
-               is importable; otherwise the stage fails with the import error as its reason.
+               is importable; otherwise the stage fails with the import error as its reason;
+``estimation`` the output-feedback LQR (``controllers/lqr_cruise_imu.toml``): observability table, EKF
+               estimation error with its 3-sigma band, the scenarios with the estimator in the loop beside
+               the full-state runs (:mod:`spherectl.report.estimation_stage`).
 
 **Cache.** Each finished stage is stored in ``DIR/cache/<stage>.json`` (atomically) under a key:
 the SHA-256 of the parameters the stage reads (every field, except ``mobility``, which reads
@@ -49,6 +52,7 @@ from ..fileio import atomic_write_bytes, atomic_write_json
 from ..progress import progress_bar
 from ..model.params import RobotParams
 from . import stages as s
+from .estimation_stage import estimation_stage
 from .html import render_html
 from .records import Image, Stage, StageOutput, StageRecord
 from .settings import DEFAULT_LQR_DESIGN, DEFAULT_MPC_DESIGN, ReportSettings
@@ -361,6 +365,8 @@ def _stages() -> tuple:
         Stage("sweep", "eigenvalue sweep per tilt mode, onset speeds", None, s.sweep_stage),
         Stage("lqr", "LQR design and closed-loop verification", None, s.lqr_stage),
         Stage("mpc", "MPC design and closed-loop verification", None, s.mpc_stage),
+        Stage("estimation", "output feedback: observability, estimation error, full state vs estimator in the loop",
+              None, estimation_stage),
     )
 
 

@@ -117,11 +117,14 @@ class ReportSettings:
                 "sweep": ("sweep_speeds", "servo_kp", "servo_kd"),
                 "lqr": ("lqr_design", "scenarios", "stability_speeds", "margins", "animation_seconds",
                         "animation_fps"),
-                "mpc": ("scenarios", "stability_speeds")}[stage]
+                "mpc": ("scenarios", "stability_speeds"), "estimation": ("scenarios",)}[stage]
         out = {k: d[k] for k in used}
         if stage == "mpc":
             out["design_files"] = {p.name: (hashlib.sha256(p.read_bytes()).hexdigest() if p.exists() else "missing")
                                    for p in (DEFAULT_MPC_DESIGN, DEFAULT_LQR_DESIGN)}
+        if stage == "estimation":
+            path = builtin_path("controllers", "lqr_cruise_imu")
+            out["design_files"] = {path.name: hashlib.sha256(path.read_bytes()).hexdigest() if path.exists() else "missing"}
         return out
 
 

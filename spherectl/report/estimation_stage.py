@@ -1,0 +1,116 @@
+"""The report's ``estimation`` stage: observability, estimation error with its 3-sigma band, full state vs output feedback.
+
+It reads the output-feedback LQR design ``controllers/lqr_cruise_imu.toml`` (:data:`DEFAULT_IMU_DESIGN`)
+and computes, with the same public functions as ``spherectl design lqr`` on that file:
+
+* the observability of the estimator's linearised model at straight rolling at the design's grid
+  speeds (:func:`spherectl.estimation.observability.observability_table`): rank, unobservable and
+  weakest directions, conditioning; criterion: only the position and the heading are unobservable;
+* the estimation error of the EKF in the ``cruise_lean`` scenario with its 3-sigma band (figure);
+* the verification scenarios of the report in both modes, side by side
+  (:func:`spherectl.control.output_feedback.verify_output_feedback`), with the filter's NEES/NIS;
+  criteria: each scenario passes with the estimator in the loop.
+
+Kept in its own module so that the page's layout (:mod:`spherectl.report.html`) stays untouched: the
+page shows the stage's data with its generic table and its images.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..control.output_feedback import verify_output_feedback
+from ..control.lqr_config import load_lqr_config
+from ..control.schedule import design_schedule
+from ..control.scheduled_lqr import ScheduledLqr
+from ..control.verification import run_scenario_named
+from ..data import builtin_path
+from ..estimation.design import output_feedback
+from ..estimation.observability import observability_table
+from ..figures import figure_bytes, new_figure
+from ..model.params import RobotParams
+from ..model.sphere import simulation_model
+from .records import Image, StageOutput
+
+__all__ = ["DEFAULT_IMU_DESIGN", "estimation_stage", "plot_estimation_error"]
+
+DEFAULT_IMU_DESIGN = builtin_path("controllers", "lqr_cruise_imu")
+"""The output-feedback LQR design file the stage reads."""
+
+_BAND_STATES = ("lean", "pendulum_pitch", "tilt", "axle_rate", "normal_rate", "gyro_bias_z")
+
+
+def estimation_stage(params: RobotParams, settings, progress) -> StageOutput:
+    """The stage of the module docstring (``settings.scenarios`` are the scenarios run in both modes)."""
+    config = load_lqr_config(DEFAULT_IMU_DESIGN)
+    est = config.estimator
+    progress.total(3)
+    speeds = [v for v in config.speeds if float(v).is_integer()]
+    rows = observability_table(params, est.sensors, speeds, config.sample_time)
+    progress.step("observability")
+    controller = ScheduledLqr(design_schedule(params, config).table(), simulation_model())
+    loop = output_feedback(controller, params, est, speeds=config.speeds, seed=0)
+    run_scenario_named("cruise_lean", loop, params)
+    images = [Image("estimation_error", "EKF estimation error with its 3-sigma band, cruise_lean (LQR on the estimate)",
+                    figure_bytes(plot_estimation_error(loop)))]
+    progress.step("estimation error")
+    report = verify_output_feedback(controller, params, est, scenarios=settings.scenarios, speeds=config.speeds,
+                                    description=f"ScheduledLqr {config.name}")
+    progress.step("full state vs output feedback")
+    expected = [["heading"], ["x"], ["y"]]
+    criteria = [{"name": "observability", "criterion": "at every grid speed only the position and the heading (no "
+                 "compass) are unobservable", "passed": all(r.unobservable == expected for r in rows)}]
+    side = report.side_by_side()
+    for row in side:
+        criteria.append({"name": f"LQR + EKF {row['scenario']}",
+                         "criterion": f"{row['criterion']} -- with the estimator in the loop (full state: "
+                                      f"{'pass' if row['passed_full_state'] else 'FAIL'})",
+                         "passed": bool(row["passed_output_feedback"])})
+    data = {
+        "design": config.name,
+        "estimator": {k: v for k, v in est.to_dict().items() if k != "sensors"},
+        "observability": {f"{r.speed:g} m/s": {"rank": f"{r.rank} of {r.n_states}",
+                                               "unobservable": ", ".join("+".join(d) for d in r.unobservable),
+                                               "weakest": "+".join(r.weakest), "weakest_sigma": r.weakest_sigma,
+                                               "condition": r.condition} for r in rows},
+        "full_state_vs_output_feedback": {row["scenario"]: _compact(row) for row in side},
+    }
+    return StageOutput(data, images, criteria)
+
+
+def plot_estimation_error(loop, states=_BAND_STATES, fig=None):
+    """Estimation error (estimate minus truth) of *states* over the run of *loop* (an
+    :class:`~spherectl.estimation.loop.OutputFeedback` after a run) with its 3-sigma band."""
+    a = loop.log.arrays()
+    states = [s for s in states if s in loop.em.state_names]
+    if fig is None:
+        fig, axes = new_figure(len(states), 1, figsize=(8, 1.6 * len(states) + 1), sharex=True)
+    else:
+        axes = fig.subplots(len(states), 1, sharex=True)
+    for ax, name in zip(np.atleast_1d(axes), states):
+        i = loop.em.index(name)
+        scale, unit = (np.degrees(1.0), "deg" if "rate" not in name and "bias" not in name else "deg/s")
+        ax.fill_between(a["t"], -3 * scale * a["sigma"][:, i], 3 * scale * a["sigma"][:, i], color="tab:blue",
+                        alpha=0.2, label="3 sigma")
+        ax.plot(a["t"], scale * a["error"][:, i], color="tab:blue", lw=0.8, label="error")
+        ax.set_ylabel(f"{name}\n[{unit}]")
+        ax.grid(True, alpha=0.3)
+    np.atleast_1d(axes)[0].legend(loc="upper right")
+    np.atleast_1d(axes)[-1].set_xlabel("time [s]")
+    np.atleast_1d(axes)[0].set_title("estimate minus truth, and the filter's own 3-sigma band")
+    return fig
+
+
+def _compact(row: dict) -> dict:
+    c = row.get("consistency") or {}
+    out = {"full_state": "pass" if row["passed_full_state"] else "FAIL",
+           "output_feedback": "pass" if row["passed_output_feedback"] else "FAIL",
+           "NEES per state": c.get("mean_nees_per_state"), "NIS per measurement": c.get("mean_nis_per_measurement")}
+    for key, m in row["metrics"].items():
+        if key.startswith(("peak_lean", "lean_settling", "rms_", "settling", "recovery", "overshoot")):
+            out[key] = f"{_num(m['full'])} -> {_num(m['output'])}"
+    return out
+
+
+def _num(value) -> str:
+    return "n/a" if value is None else f"{value:.4g}"

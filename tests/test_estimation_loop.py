@@ -1,0 +1,105 @@
+"""The output-feedback loop on the nonlinear plant: NEES/NIS consistency over Monte Carlo runs, a biased gyro
+estimated within its covariance, the constant-gain filter in the loop, and the design files."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+import spherectl as sc
+from spherectl.control.mpc.design import load_mpc_config
+from spherectl.control.output_feedback import monte_carlo_consistency
+from spherectl.control.verification import run_scenario_named
+from spherectl.estimation.config import EstimatorConfig, SensorConfig
+from spherectl.estimation.design import output_feedback
+from spherectl.exceptions import ParameterError
+from spherectl.model.sphere import simulation_model
+
+P = sc.preset()
+
+
+@pytest.fixture(scope="module")
+def lqr():
+    config = sc.load_lqr_config("controllers/lqr_cruise_imu.toml")
+    schedule = sc.design_schedule(P, config)
+    return sc.ScheduledLqr(schedule.table(), simulation_model()), config
+
+
+def test_nees_and_nis_inside_their_95_percent_bounds_over_monte_carlo_runs(lqr):
+    controller, config = lqr
+    mc = monte_carlo_consistency(controller, P, config.estimator, scenario="cruise_lean", runs=6,
+                                 speeds=config.speeds, duration=1.5)
+    assert mc["updates"] == 300 and mc["n_states"] == 13 and mc["n_measurements"] == 8
+    lo, hi = mc["nees_bounds"]
+    assert lo < 13 < hi
+    # the Monte Carlo averages lie inside the two-sided 95 % interval at (nearly) every update
+    assert mc["anees_inside_95"] >= 0.9, mc["mean_anees"]
+    assert mc["anis_inside_95"] >= 0.9, mc["mean_anis"]
+    assert lo <= mc["mean_anees"] <= hi and mc["nis_bounds"][0] <= mc["mean_anis"] <= mc["nis_bounds"][1]
+
+
+def test_a_biased_gyro_is_estimated_within_its_predicted_covariance(lqr):
+    controller, config = lqr
+    est = dataclasses.replace(config.estimator, sensors=dataclasses.replace(config.estimator.sensors,
+                                                                              gyro_initial_bias=0.05))
+    loop = output_feedback(controller, P, est, speeds=config.speeds, seed=4)
+    outcome = run_scenario_named("cruise_lean", loop, P, duration=3.0)
+    assert outcome.metrics["peak_lean_deg"] < 6.0
+    true_bias = loop.stream.gyro_bias
+    assert np.all(np.abs(true_bias) > 0.005)  # a bias worth estimating on every axis (seeded draw)
+    a = loop.log.arrays()
+    i = [loop.em.index(f"gyro_bias_{c}") for c in "xyz"]
+    error, sigma = a["error"][-1, i], a["sigma"][-1, i]
+    assert np.all(np.abs(error) < 3.0 * sigma), (error, sigma)
+    assert np.all(sigma < 0.5 * 0.05)  # the filter learned: its sigma fell well below the turn-on sigma
+    assert np.all(np.abs(error) < 0.2 * np.abs(true_bias).max())
+
+
+def test_constant_gain_filter_in_the_loop_holds_the_cruise(lqr):
+    controller, config = lqr
+    loop = output_feedback(controller, P, dataclasses.replace(config.estimator, kind="steady"), speeds=config.speeds)
+    outcome = run_scenario_named("cruise_lean", loop, P, duration=6.0)
+    assert outcome.passed, outcome.metrics
+    a = loop.log.arrays()
+    lean = loop.em.index("lean")
+    assert np.sqrt(np.mean(a["error"][100:, lean] ** 2)) < math.radians(0.2)
+
+
+def test_latency_is_compensated_by_prediction(lqr):
+    # 30 ms of latency (6 samples): the loop still settles the 5 deg lean at 3 m/s
+    controller, config = lqr
+    est = dataclasses.replace(config.estimator, sensors=dataclasses.replace(config.estimator.sensors, latency=0.03))
+    loop = output_feedback(controller, P, est, speeds=config.speeds)
+    assert loop.stream.delay == 6
+    outcome = run_scenario_named("cruise_lean", loop, P, duration=6.0)
+    assert outcome.passed, outcome.metrics
+
+
+def test_design_files_with_and_without_an_estimator():
+    assert sc.load_lqr_config("controllers/lqr_cruise.toml").estimator is None
+    imu = sc.load_lqr_config("controllers/lqr_cruise_imu.toml")
+    assert imu.estimator.kind == "ekf" and imu.estimator.sensors.encoder_counts == 4096
+    mpc = load_mpc_config("controllers/mpc_cruise_imu.toml")
+    assert mpc.estimator.sensors.sample_rate == 50.0
+    assert load_mpc_config("controllers/mpc_cruise.toml").estimator is None
+
+
+def test_bad_estimator_tables_in_a_design_file_name_file_and_field(tmp_path):
+    text = open("controllers/lqr_cruise_imu.toml").read()
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text.replace('imu_body = "pendulum"', 'imu_body = "hull"'))
+    with pytest.raises(ParameterError, match=r"bad.toml.*imu_body"):
+        sc.load_lqr_config(bad)
+    bad.write_text(text.replace("[estimator]", "[estimater]"))
+    with pytest.raises(ParameterError, match=r"unknown table \[estimater\].*estimator"):
+        sc.load_lqr_config(bad)
+
+
+def test_sensor_defaults_are_the_documented_hardware_figures():
+    s = SensorConfig()
+    assert s.gyro_noise_density == pytest.approx(math.radians(0.014), rel=0.02)  # BMI088: 0.014 deg/s/sqrt(Hz)
+    assert s.accel_noise_density == pytest.approx(175e-6 * 9.80665, rel=0.02)  # BMI088: 175 ug/sqrt(Hz)
+    assert s.gyro_lsb == pytest.approx(math.radians(2000.0 / 32768.0), rel=0.01)
+    assert s.accel_lsb == pytest.approx(16 * 9.80665 / 32768.0, rel=0.01)
+    assert EstimatorConfig().sensors == s
