@@ -158,7 +158,7 @@ def test_python_dash_m_spherectl():
 def test_package_data_is_found_through_importlib_resources():
     from spherectl.data import builtin_names, builtin_path
 
-    assert builtin_names("controllers") == ("lqr_cruise", "mpc_cruise", "nmpc_track")
+    assert builtin_names("controllers") == ("lqr_cruise", "lqr_cruise_imu", "mpc_cruise", "mpc_cruise_imu", "nmpc_track")
     assert set(builtin_names("scenarios")) == set(spherectl.BUILTIN_SCENARIOS)
     assert builtin_path("studies", "onset_robustness").is_file()
     # the repository's folders are links to the package data: one copy

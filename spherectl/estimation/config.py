@@ -25,7 +25,8 @@ encoders, figures and sources in docs/guide/estimation.md)::
 
     [estimator]
     kind = "ekf"                     # "ekf" (extended Kalman filter) or "steady" (scheduled constant gain)
-    process_noise = 0.02             # [rad/s^2/sqrt(Hz)] white angular-acceleration noise on every speed
+    process_noise = 0.005            # [rad/s^2/sqrt(Hz)] white angular-acceleration noise on every speed
+    inflation_quantile = 0.999       # EKF: inflate the covariance on an innovation beyond this chi-square quantile
     initial_angle_sigma_deg = 2.0    # one sigma of the initial angle errors
     initial_rate_sigma_deg_s = 5.0   # one sigma of the initial rate errors
 
@@ -74,6 +75,7 @@ ESTIMATOR_SCHEMA = {
     "process_noise": number("rad/s^2/sqrt(Hz)", 0.0, 1e3, low_open=True),
     "initial_angle_sigma_deg": number("deg", 0.0, 90.0, low_open=True),
     "initial_rate_sigma_deg_s": number("deg/s", 0.0, 1e3, low_open=True),
+    "inflation_quantile": number("", 0.5, 1.0, low_open=True, high_open=True),
 }
 """The ``[estimator]`` table (:mod:`spherectl.schema`)."""
 
@@ -137,10 +139,13 @@ class SensorConfig:
 
     def measurement_variances(self) -> list[float]:
         """Variance of every measurement in :func:`~spherectl.estimation.sensors.measurement_names`
-        order: white noise plus the quantisation ``q^2 / 12``."""
+        order: white noise plus the quantisation ``q^2 / 12`` (IMU); an encoder, whose only error is its
+        quantisation, gets ``q^2 / 3``: its error is not white -- it holds while the angle stays within a
+        count (a slow tilt) -- and the filter fusing it as white at ``q^2 / 12`` was overconfident in the
+        tilt (NEES per state about 2 in the consistency runs)."""
         gyro = self.gyro_sigma() ** 2 + self.gyro_lsb ** 2 / 12.0
         accel = self.accel_sigma() ** 2 + self.accel_lsb ** 2 / 12.0
-        enc = self.encoder_quantum ** 2 / 12.0
+        enc = self.encoder_quantum ** 2 / 3.0
         out = [gyro] * 3 + [accel] * 3 + [enc] * 2
         if self.current:
             out += [self.current_noise ** 2] * 2
@@ -171,9 +176,10 @@ class EstimatorConfig:
     """The state estimator of an output-feedback design (module docstring)."""
 
     kind: str = "ekf"
-    process_noise: float = 0.02
+    process_noise: float = 0.005
     initial_angle_sigma_deg: float = 2.0
     initial_rate_sigma_deg_s: float = 5.0
+    inflation_quantile: float | None = 0.999
     sensors: SensorConfig = field(default_factory=SensorConfig)
 
     def __post_init__(self) -> None:
@@ -183,11 +189,16 @@ class EstimatorConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ParameterError(f"[estimator] {name} = {value!r} must be a finite number > 0")
+        q = self.inflation_quantile
+        if q is not None and not (0.5 < q < 1.0):
+            raise ParameterError(f"[estimator] inflation_quantile = {q!r} must lie in (0.5, 1)")
 
     def to_dict(self) -> dict:
         """Plain dict: the ``[estimator]`` table with the ``sensors`` table inside."""
         d = {k: getattr(self, k) for k in ("kind", "process_noise", "initial_angle_sigma_deg",
                                            "initial_rate_sigma_deg_s")}
+        if self.inflation_quantile is not None:
+            d["inflation_quantile"] = self.inflation_quantile
         d["sensors"] = self.sensors.to_dict()
         return d
 

@@ -20,7 +20,7 @@ from ..stability.steady import straight_rolling
 from .config import EstimatorConfig
 from .filters import ExtendedKalmanFilter, SteadyStateFilter, ekf_functions, kalman_gain
 from .loop import OutputFeedback
-from .model import EstimatorModel, estimator_model
+from .model import RATE_STATES, EstimatorModel, estimator_model
 
 __all__ = ["build_filter", "steady_gain_table", "output_feedback", "forward_speed_of"]
 
@@ -61,7 +61,8 @@ def build_filter(params: RobotParams, config: EstimatorConfig, sample_time: floa
     if config.kind == "ekf":
         fns = functions or ekf_functions(model.step, model.step_jacobian, model.measure, model.measure_jacobian)
         flt = ExtendedKalmanFilter(fns, params.to_vector(), model.process_covariance(config.process_noise),
-                                   model.measurement_covariance())
+                                   model.measurement_covariance(), inflation_quantile=config.inflation_quantile,
+                                   inflate=[model.index(name) for name in RATE_STATES])
     else:
         grid, gains, _ = steady_gain_table(model, params, config, speeds)
         flt = SteadyStateFilter(model.step, model.measure, params.to_vector(), grid, gains,

@@ -12,6 +12,14 @@ filter is tested against python-control's ``dlqe``).
   (I - K H)' + K R K'``, which keeps ``P`` symmetric and positive definite for any gain;
 * predict with the torques ``u[k]``: ``z = f(z, u)``, ``P = F P F' + Q``.
 
+**Manoeuvre detection** (``inflation_quantile``, e.g. 0.999; ``None`` switches it off): an innovation
+whose NIS exceeds that chi-square quantile is a disturbance the model does not know (a push, a
+bump). The prior covariance of the states it can jump (``inflate``: the speeds, which an impulse
+changes) is then scaled by ``NIS / m`` before the update, ``P += (NIS / m - 1) S P S'`` with ``S``
+selecting them (the covariance inflation of a detected manoeuvre, Bar-Shalom, Li and Kirubarajan, *Estimation with Applications to
+Tracking and Navigation*, 2001, ch. 11), so the filter trusts the measurements again instead of
+folding the disturbance into the bias states.
+
 The update and the predict are each one CasADi Function (``ekf_update``, ``ekf_predict``), and
 ``ekf_step`` is both in one, which :func:`compile_filter` turns into C.
 NEES ``e' P^-1 e`` and NIS ``nu' S^-1 nu`` are what the consistency tests check.
@@ -26,9 +34,12 @@ detectable (the heading without a compass) are left out of the Riccati equation:
 
 from __future__ import annotations
 
+import math
+
 import casadi as ca
 import numpy as np
 import scipy.linalg
+import scipy.stats
 
 from ..model.codegen import compile_functions
 
@@ -99,9 +110,15 @@ class ExtendedKalmanFilter:
         The model parameter vector ``p``.
     Q, R : array
         Process (per step) and measurement covariances.
+    inflation_quantile : float or None
+        Manoeuvre detection (module docstring); ``None``: off.
+    inflate : sequence of int, optional
+        The states whose covariance a detection inflates (default all). Leave out states no sensor
+        sees (the heading): their inflated variance would never come down again.
     """
 
-    def __init__(self, functions: dict[str, ca.Function], params, Q, R):
+    def __init__(self, functions: dict[str, ca.Function], params, Q, R, *, inflation_quantile: float | None = None,
+                 inflate=None):
         self._update = functions["ekf_update"]
         self._predict = functions["ekf_predict"]
         self.p = np.asarray(params, dtype=float).ravel()
@@ -111,6 +128,13 @@ class ExtendedKalmanFilter:
         self.P = np.eye(self.Q.shape[0])
         self.innovation = np.zeros(self.R.shape[0])
         self.S = np.array(self.R)
+        self.threshold = (math.inf if inflation_quantile is None
+                          else float(scipy.stats.chi2.ppf(inflation_quantile, self.R.shape[0])))
+        self.inflations = 0
+        n = self.Q.shape[0]
+        self._select = np.zeros((n, n))
+        idx = list(range(n)) if inflate is None else list(inflate)
+        self._select[idx, idx] = 1.0
 
     def reset(self, z0, P0) -> None:
         """Start from the estimate *z0* with covariance *P0*."""
@@ -119,7 +143,14 @@ class ExtendedKalmanFilter:
 
     def update(self, y, u_prev) -> None:
         """Fuse the measurement *y* taken with the torques *u_prev* held."""
-        out = self._update(self.z, self.P, np.asarray(y, dtype=float), np.asarray(u_prev, dtype=float), self.p, self.R)
+        y, u_prev = np.asarray(y, dtype=float), np.asarray(u_prev, dtype=float)
+        out = self._update(self.z, self.P, y, u_prev, self.p, self.R)
+        innovation, S = np.asarray(out[2]).ravel(), np.asarray(out[3])
+        nis = float(innovation @ np.linalg.solve(S, innovation))
+        if nis > self.threshold:
+            self.inflations += 1
+            extra = (nis / innovation.size - 1.0) * (self._select @ self.P @ self._select)
+            out = self._update(self.z, self.P + extra, y, u_prev, self.p, self.R)
         self.z = np.asarray(out[0]).ravel()
         self.P = np.asarray(out[1])
         self.innovation = np.asarray(out[2]).ravel()

@@ -6,9 +6,9 @@ import lazy_loader as _lazy
 
 __getattr__, __dir__, __all__ = _lazy.attach(
     __name__,
-    submodules=['estimation_stage', 'html', 'records', 'runner', 'settings', 'stages'],
+    submodules=['estimation', 'html', 'records', 'runner', 'settings', 'stages'],
     submod_attrs={
-        'estimation_stage': ['DEFAULT_IMU_DESIGN', 'estimation_stage', 'plot_estimation_error'],
+        'estimation': ['DEFAULT_IMU_DESIGN', 'estimation_stage', 'plot_estimation_error'],
         'html': ['render_html', 'format_value'],
         'records': ['Image', 'StageOutput', 'Stage', 'StageRecord'],
         'runner': ['DEFAULT_LQR_DESIGN', 'DEFAULT_MPC_DESIGN', 'STAGES', 'Image', 'StageOutput', 'Stage', 'StageRecord', 'ReportSettings', 'Report', 'stage_key', 'source_fingerprint', 'run_report', 'summarise'],

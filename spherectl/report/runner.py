@@ -17,7 +17,7 @@ stages (:data:`STAGES`, computed in :mod:`spherectl.report.stages`):
                is importable; otherwise the stage fails with the import error as its reason;
 ``estimation`` the output-feedback LQR (``controllers/lqr_cruise_imu.toml``): observability table, EKF
                estimation error with its 3-sigma band, the scenarios with the estimator in the loop beside
-               the full-state runs (:mod:`spherectl.report.estimation_stage`).
+               the full-state runs (:mod:`spherectl.report.estimation`).
 
 **Cache.** Each finished stage is stored in ``DIR/cache/<stage>.json`` (atomically) under a key:
 the SHA-256 of the parameters the stage reads (every field, except ``mobility``, which reads
@@ -52,7 +52,7 @@ from ..fileio import atomic_write_bytes, atomic_write_json
 from ..progress import progress_bar
 from ..model.params import RobotParams
 from . import stages as s
-from .estimation_stage import estimation_stage
+from .estimation import estimation_stage
 from .html import render_html
 from .records import Image, Stage, StageOutput, StageRecord
 from .settings import DEFAULT_LQR_DESIGN, DEFAULT_MPC_DESIGN, ReportSettings
