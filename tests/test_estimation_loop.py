@@ -3,6 +3,7 @@ estimated within its covariance, the constant-gain filter in the loop, and the d
 
 import dataclasses
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -15,6 +16,7 @@ from spherectl.estimation.config import EstimatorConfig, SensorConfig
 from spherectl.estimation.design import output_feedback
 from spherectl.exceptions import ParameterError
 from spherectl.model.sphere import simulation_model
+from spherectl.report.estimation import estimation_stage
 
 P = sc.preset()
 
@@ -28,9 +30,9 @@ def lqr():
 
 def test_nees_and_nis_inside_their_95_percent_bounds_over_monte_carlo_runs(lqr):
     controller, config = lqr
-    mc = monte_carlo_consistency(controller, P, config.estimator, scenario="cruise_lean", runs=6,
-                                 speeds=config.speeds, duration=1.5)
-    assert mc["updates"] == 300 and mc["n_states"] == 13 and mc["n_measurements"] == 8
+    mc = monte_carlo_consistency(controller, P, config.estimator, scenario="cruise_lean", runs=10,
+                                 speeds=config.speeds, duration=1.0)
+    assert mc["updates"] == 200 and mc["n_states"] == 13 and mc["n_measurements"] == 8
     lo, hi = mc["nees_bounds"]
     assert lo < 13 < hi
     # the Monte Carlo averages lie inside the two-sided 95 % interval at (nearly) every update
@@ -103,3 +105,21 @@ def test_sensor_defaults_are_the_documented_hardware_figures():
     assert s.gyro_lsb == pytest.approx(math.radians(2000.0 / 32768.0), rel=0.01)
     assert s.accel_lsb == pytest.approx(16 * 9.80665 / 32768.0, rel=0.01)
     assert EstimatorConfig().sensors == s
+
+
+def test_report_stage_shows_observability_error_band_and_both_modes():
+    class _Progress:
+        def total(self, n):
+            self.n = n
+
+        def step(self, text):
+            pass
+
+    out = estimation_stage(P, SimpleNamespace(scenarios=("cruise_lean",)), _Progress())
+    assert [i.name for i in out.images] == ["estimation_error"] and out.images[0].data[:4] == b"\x89PNG"
+    names = [c["name"] for c in out.criteria]
+    assert names == ["observability", "LQR + EKF cruise_lean"]
+    assert all(c["passed"] for c in out.criteria), out.criteria
+    assert out.data["observability"]["2 m/s"]["unobservable"] == "heading, x, y"
+    row = out.data["full_state_vs_output_feedback"]["cruise_lean"]
+    assert row["full_state"] == "pass" and row["output_feedback"] == "pass" and " -> " in row["peak_lean_deg"]

@@ -113,7 +113,7 @@ def test_noise_figures_become_covariances_by_the_stated_convention():
     var = cfg.measurement_variances()
     assert var[0] == pytest.approx(cfg.gyro_noise_density ** 2 * 100.0 + cfg.gyro_lsb ** 2 / 12, rel=1e-12)
     assert var[3] == pytest.approx(cfg.accel_noise_density ** 2 * 100.0 + cfg.accel_lsb ** 2 / 12, rel=1e-12)
-    assert var[6] == pytest.approx((2 * math.pi / 4096) ** 2 / 3, rel=1e-12)  # correlated quantisation
+    assert var[6] == pytest.approx((2 * math.pi / 4096) ** 2 / 12, rel=1e-12)
     assert measurement_names(cfg)[6:] == ["drive_encoder", "tilt_encoder"]
 
 

@@ -139,13 +139,13 @@ class SensorConfig:
 
     def measurement_variances(self) -> list[float]:
         """Variance of every measurement in :func:`~spherectl.estimation.sensors.measurement_names`
-        order: white noise plus the quantisation ``q^2 / 12`` (IMU); an encoder, whose only error is its
-        quantisation, gets ``q^2 / 3``: its error is not white -- it holds while the angle stays within a
-        count (a slow tilt) -- and the filter fusing it as white at ``q^2 / 12`` was overconfident in the
-        tilt (NEES per state about 2 in the consistency runs)."""
+        order: white noise plus the quantisation ``q^2 / 12``. (An encoder's quantisation error is not
+        white -- it holds while a slow tilt stays within a count --, so fused as white it leaves the filter
+        somewhat overconfident in the tilt: NEES per state about 2 in the push runs; ``q^2 / 3`` fixed the
+        tilt but made the whole filter pessimistic, mean NEES/n 0.63 and NIS/m 0.80 against 0.84 and 0.99.)"""
         gyro = self.gyro_sigma() ** 2 + self.gyro_lsb ** 2 / 12.0
         accel = self.accel_sigma() ** 2 + self.accel_lsb ** 2 / 12.0
-        enc = self.encoder_quantum ** 2 / 3.0
+        enc = self.encoder_quantum ** 2 / 12.0
         out = [gyro] * 3 + [accel] * 3 + [enc] * 2
         if self.current:
             out += [self.current_noise ** 2] * 2

@@ -1,0 +1,49 @@
+"""Latency and sample-rate sweep of the output-feedback designs (issue 16): where each stops meeting its criteria.
+
+    python tools/estimation_sweep.py --out results/estimation_sweep [--quick]
+
+Runs :func:`spherectl.control.output_feedback.latency_sweep` for the LQR of
+``controllers/lqr_cruise_imu.toml`` (sensor rates 200 and 50 Hz) and the MPC of
+``controllers/mpc_cruise_imu.toml`` (50 Hz) over sensor latencies, on the scenarios ``cruise_lean`` and
+``heading_step`` with the estimator in the loop, and writes ``estimation_sweep.json`` (atomically): per
+grid point pass/fail and the metrics, per scenario and rate the first failing latency.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import spherectl as sc
+from spherectl.control.mpc.design import design_mpc, load_mpc_config
+from spherectl.control.output_feedback import latency_sweep
+from spherectl.fileio import atomic_write_json
+from spherectl.model.sphere import simulation_model
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default="results/estimation_sweep")
+    parser.add_argument("--quick", action="store_true", help="cruise_lean only, fewer latencies")
+    args = parser.parse_args(argv)
+    params = sc.preset()
+    scenarios = ("cruise_lean",) if args.quick else ("cruise_lean", "heading_step")
+    latencies = (0.0, 0.05, 0.1) if args.quick else (0.0, 0.02, 0.05, 0.1, 0.2)
+    lqr_config = sc.load_lqr_config("controllers/lqr_cruise_imu.toml")
+    lqr = sc.ScheduledLqr(sc.design_schedule(params, lqr_config).table(), simulation_model())
+    out = {"lqr_cruise_imu": latency_sweep(lqr, params, lqr_config.estimator, latencies=latencies,
+                                           sample_rates=(200.0, 50.0), scenarios=scenarios,
+                                           speeds=lqr_config.speeds)}
+    mpc_config = load_mpc_config("controllers/mpc_cruise_imu.toml")
+    schedule, mpc = design_mpc(params, mpc_config)
+    out["mpc_cruise_imu"] = latency_sweep(mpc, params, mpc_config.estimator, latencies=latencies,
+                                          sample_rates=(50.0,), scenarios=scenarios, speeds=tuple(schedule.speeds))
+    path = atomic_write_json(Path(args.out) / "estimation_sweep.json", out, indent=1)
+    for name, result in out.items():
+        print(name, "first failing latency [s] per scenario and sensor rate:", result["first_failing_latency"])
+    print("wrote", path)
+    return out
+
+
+if __name__ == "__main__":
+    main()
