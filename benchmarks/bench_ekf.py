@@ -9,7 +9,10 @@ biases; 8 measurements), its Runge-Kutta step ``f``, the exact ``F = df/dz``, th
 compiled model Functions too and the comparison is of the filter around them:
 
 * ``spherectl compiled``: ``ekf_step`` (update with the Joseph form, then predict) as *one* generated C
-  Function (:func:`spherectl.estimation.filters.compile_filter`), one call per step;
+  Function (:func:`spherectl.estimation.filters.compile_filter`), one call per step on preallocated
+  buffers (:class:`spherectl.estimation.filters.BufferedEkfStep`);
+* ``spherectl compiled, plain call``: the same Function called with numpy arguments (each call converts
+  the eight inputs);
 * ``filterpy``: ``ExtendedKalmanFilter`` (Joseph-form update as well) with ``predict_x`` overridden to the
   model step and ``F`` set from the compiled Jacobian at each step, ``update(y, HJacobian, Hx)``;
 * ``spherectl CasADi VM``: the same ``ekf_step`` Function uncompiled, for reference.
@@ -33,7 +36,7 @@ import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
 import spherectl as sc
-from spherectl.estimation.filters import compile_filter, ekf_functions
+from spherectl.estimation.filters import BufferedEkfStep, compile_filter, ekf_functions
 from spherectl.estimation.model import estimator_model
 from spherectl.fileio import atomic_write_json
 from spherectl.model.codegen import compile_functions
@@ -86,6 +89,12 @@ def main(argv=None) -> dict:
 
     # --- the same step by both routes
     ours = [np.asarray(m) for m in compiled["ekf_step"](z0, P0, ys[0], u, u, pv, Q, R)[:2]]
+    check = BufferedEkfStep(compiled["ekf_step"], pv, Q, R)
+    check.z[:], check.P[:], check.y[:], check.u_prev[:], check.u[:] = z0, P0, ys[0], u, u
+    check()
+    if not (np.allclose(check.z_next, ours[0].ravel(), rtol=1e-12, atol=0)
+            and np.allclose(check.P_next, ours[1], rtol=1e-12, atol=1e-300)):
+        raise SystemExit("the buffered step differs from the plain call")
     fp = _ModelEkf(parts["estimator_step"], parts["estimator_step_jacobian"], pv, model.nz, model.ny)
     fp.x, fp.P, fp.Q, fp.R, fp.u = z0.reshape(-1, 1).copy(), P0.copy(), Q, R, u
     hj = parts["estimator_measure_jacobian"]
@@ -102,7 +111,15 @@ def main(argv=None) -> dict:
     # --- timing, one route after the other in this process
     state = {"z": z0.copy(), "P": P0.copy()}
 
-    def ours_step(k, fn=compiled["ekf_step"]):
+    buffered = BufferedEkfStep(compiled["ekf_step"], pv, Q, R)
+    buffered.u_prev[:], buffered.u[:] = u, u
+
+    def ours_step(k):
+        buffered.y[:] = ys[k]
+        buffered()
+        buffered.z[:], buffered.P[:] = buffered.z_next, buffered.P_next
+
+    def plain_step(k, fn=compiled["ekf_step"]):
         out = fn(state["z"], state["P"], ys[k], u, u, pv, Q, R)
         state["z"], state["P"] = np.asarray(out[0]).ravel(), np.asarray(out[1])
 
@@ -117,8 +134,9 @@ def main(argv=None) -> dict:
     load_before = os.getloadavg()
     results = {}
     for name, fn in (("spherectl_compiled", ours_step), ("filterpy", filterpy_step),
-                     ("spherectl_casadi_vm", vm_step)):
+                     ("spherectl_compiled_plain_call", plain_step), ("spherectl_casadi_vm", vm_step)):
         state["z"], state["P"] = z0.copy(), P0.copy()
+        buffered.z[:], buffered.P[:] = z0, P0
         fp.x, fp.P = z0.reshape(-1, 1).copy(), P0.copy()
         fn(0)
         t = _time(fn, args.steps)

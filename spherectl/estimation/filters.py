@@ -43,7 +43,8 @@ import scipy.stats
 
 from ..model.codegen import compile_functions
 
-__all__ = ["ekf_functions", "ExtendedKalmanFilter", "SteadyStateFilter", "kalman_gain", "compile_filter"]
+__all__ = ["ekf_functions", "ExtendedKalmanFilter", "SteadyStateFilter", "kalman_gain", "compile_filter",
+           "BufferedEkfStep"]
 
 
 def ekf_functions(step: ca.Function, step_jacobian: ca.Function, measure: ca.Function,
@@ -97,6 +98,44 @@ def compile_filter(functions: dict[str, ca.Function], *, name: str = "ekf",
     :func:`~spherectl.model.codegen.compile_functions`)."""
     loaded, _, _ = compile_functions(list(functions.values()), name=name, flags=flags)
     return loaded
+
+
+class BufferedEkfStep:
+    """One ``ekf_step`` call on preallocated arrays (CasADi's ``Function.buffer``), without the
+    conversion of numpy arguments that a plain call pays (about 45 us for this many inputs).
+
+    Parameters
+    ----------
+    step : casadi.Function
+        ``ekf_step`` of :func:`ekf_functions`, compiled (:func:`compile_filter`) or not.
+    params, Q, R : array
+        Fixed for the object's lifetime.
+
+    Load the inputs into :attr:`z`, :attr:`P`, :attr:`y`, :attr:`u_prev`, :attr:`u` (in place) and call;
+    the results are in :attr:`z_next` and :attr:`P_next`.
+    """
+
+    def __init__(self, step: ca.Function, params, Q, R):
+        nz, ny = step.size1_in(0), step.size1_in(2)
+        nu = step.size1_in(3)
+        self.z, self.y = np.zeros(nz), np.zeros(ny)
+        self.P = np.zeros((nz, nz), order="F")
+        self.u_prev, self.u = np.zeros(nu), np.zeros(nu)
+        self.p = np.asarray(params, dtype=float).ravel().copy()
+        self.Q = np.asfortranarray(np.asarray(Q, dtype=float))
+        self.R = np.asfortranarray(np.asarray(R, dtype=float))
+        self.z_next, self.P_next = np.zeros(nz), np.zeros((nz, nz), order="F")
+        self.z_post, self.P_post = np.zeros(nz), np.zeros((nz, nz), order="F")
+        self.innovation, self.S = np.zeros(ny), np.zeros((ny, ny), order="F")
+        self._buf, self._eval = step.buffer()
+        for i, arr in enumerate((self.z, self.P, self.y, self.u_prev, self.u, self.p, self.Q, self.R)):
+            self._buf.set_arg(i, memoryview(arr.reshape(-1, order="F")))
+        for i, arr in enumerate((self.z_next, self.P_next, self.z_post, self.P_post, self.innovation, self.S)):
+            self._buf.set_res(i, memoryview(arr.reshape(-1, order="F")))
+
+    def __call__(self) -> None:
+        """Evaluate the step on the loaded inputs."""
+        self._eval()
 
 
 class ExtendedKalmanFilter:
