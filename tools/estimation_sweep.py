@@ -1,6 +1,6 @@
 """Latency and sample-rate sweep of the output-feedback designs (issue 16): where each stops meeting its criteria.
 
-    python tools/estimation_sweep.py --out results/estimation_sweep [--quick]
+    python tools/estimation_sweep.py --out results/estimation_sweep [--quick] [--latencies 0.2 0.4]
 
 Runs :func:`spherectl.control.output_feedback.latency_sweep` for the LQR of
 ``controllers/lqr_cruise_imu.toml`` (sensor rates 200 and 50 Hz) and the MPC of
@@ -25,10 +25,12 @@ def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="results/estimation_sweep")
     parser.add_argument("--quick", action="store_true", help="cruise_lean only, fewer latencies")
+    parser.add_argument("--latencies", type=float, nargs="+", help="[s] the latencies (default per mode)")
     args = parser.parse_args(argv)
     params = sc.preset()
     scenarios = ("cruise_lean",) if args.quick else ("cruise_lean", "heading_step")
-    latencies = (0.0, 0.05, 0.1) if args.quick else (0.0, 0.02, 0.05, 0.1, 0.2)
+    latencies = tuple(args.latencies) if args.latencies else ((0.0, 0.05, 0.1) if args.quick
+                                                              else (0.0, 0.02, 0.05, 0.1, 0.2))
     lqr_config = sc.load_lqr_config("controllers/lqr_cruise_imu.toml")
     lqr = sc.ScheduledLqr(sc.design_schedule(params, lqr_config).table(), simulation_model())
     out = {"lqr_cruise_imu": latency_sweep(lqr, params, lqr_config.estimator, latencies=latencies,

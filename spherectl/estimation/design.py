@@ -13,12 +13,13 @@ import math
 
 import numpy as np
 
+from ..exceptions import CompilerNotFoundError
 from ..model.params import RobotParams
 from ..model.sphere import simulation_model
 from ..simulation.controller import Controller
 from ..stability.steady import straight_rolling
 from .config import EstimatorConfig
-from .filters import ExtendedKalmanFilter, SteadyStateFilter, ekf_functions, kalman_gain
+from .filters import ExtendedKalmanFilter, SteadyStateFilter, compile_filter, ekf_functions, kalman_gain
 from .loop import OutputFeedback
 from .model import RATE_STATES, EstimatorModel, estimator_model
 
@@ -54,12 +55,19 @@ def steady_gain_table(model: EstimatorModel, params: RobotParams, config: Estima
 
 
 def build_filter(params: RobotParams, config: EstimatorConfig, sample_time: float, *, speeds=(0.0, 1.0, 2.0, 3.0),
-                 functions=None):
+                 compiled: bool = True):
     """``(filter, estimator_model)`` for *config* at *sample_time* [s] (module docstring); *speeds* is the
-    grid of the constant-gain table; *functions* may give compiled EKF Functions."""
+    grid of the constant-gain table. With *compiled* the EKF's update and predict run as generated C
+    (:func:`~spherectl.estimation.filters.compile_filter`, cached; the same Functions, about ten times
+    faster than CasADi's virtual machine), falling back to the virtual machine without a C compiler."""
     model = estimator_model(config.sensors, float(sample_time))
     if config.kind == "ekf":
-        fns = functions or ekf_functions(model.step, model.step_jacobian, model.measure, model.measure_jacobian)
+        fns = ekf_functions(model.step, model.step_jacobian, model.measure, model.measure_jacobian)
+        if compiled:
+            try:
+                fns = compile_filter({k: fns[k] for k in ("ekf_update", "ekf_predict")}, name="ekf_loop")
+            except (CompilerNotFoundError, RuntimeError):
+                pass
         flt = ExtendedKalmanFilter(fns, params.to_vector(), model.process_covariance(config.process_noise),
                                    model.measurement_covariance(), inflation_quantile=config.inflation_quantile,
                                    inflate=[model.index(name) for name in RATE_STATES])
