@@ -11,8 +11,8 @@ __getattr__, __dir__, __all__ = _lazy.attach(
     submod_attrs={
         'config': ['SensorConfig', 'EstimatorConfig', 'SENSOR_SCHEMA', 'ESTIMATOR_SCHEMA', 'ESTIMATOR_KINDS', 'IMU_BODIES'],
         'design': ['build_filter', 'steady_gain_table', 'output_feedback', 'forward_speed_of'],
-        'filters': ['ekf_functions', 'ExtendedKalmanFilter', 'SteadyStateFilter', 'kalman_gain', 'compile_filter'],
-        'loop': ['OutputFeedback', 'EstimationLog', 'wrap_errors'],
+        'filters': ['ekf_functions', 'ExtendedKalmanFilter', 'SteadyStateFilter', 'kalman_gain', 'compile_filter', 'BufferedEkfStep'],
+        'loop': ['OutputFeedback', 'EstimationLog', 'wrap_errors', 'HEADING_START_VARIANCE'],
         'model': ['EstimatorModel', 'estimator_model', 'PLANT_STATES', 'ANGLE_STATES', 'RATE_STATES'],
         'noise': ['SensorStream', 'sample_schedule'],
         'observability': ['ObservabilityRow', 'observable_subspace', 'observability', 'observability_table', 'MEANING'],

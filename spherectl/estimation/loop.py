@@ -17,8 +17,11 @@ Instead, at sample ``k``:
 
 **Initial estimate.** The estimate starts at the true state plus an error drawn from the initial
 covariance (seeded), the biases at zero (their truth drawn by the stream): an honest start, and
-the one the NEES test needs. The heading is therefore known at the start to the initial angle
-sigma and dead-reckoned after (no compass).
+the one the NEES test needs. The heading is the exception: without a compass there is no absolute
+heading, so it is defined by the start -- the robot's heading at power-on is the zero of every heading
+reference -- and its estimate starts exact (variance :data:`HEADING_START_VARIANCE`), then
+dead-reckons. (Started with a 2 degree error instead, the heading-step and figure-eight criteria
+failed by that error alone, which no sensor here can remove.)
 
 The loop keeps a log (:attr:`OutputFeedback.log`) of every update: time, estimate, true state,
 covariance diagonal, NEES and NIS.
@@ -37,7 +40,10 @@ from .config import EstimatorConfig
 from .model import ANGLE_STATES, EstimatorModel
 from .noise import SensorStream
 
-__all__ = ["OutputFeedback", "EstimationLog", "wrap_errors"]
+__all__ = ["OutputFeedback", "EstimationLog", "wrap_errors", "HEADING_START_VARIANCE"]
+
+HEADING_START_VARIANCE = 1e-8
+"""[rad^2] variance of the heading estimate at the start (the heading is defined by the start)."""
 
 
 class EstimationLog:
@@ -137,6 +143,8 @@ class OutputFeedback(Controller):
         self._truth.append(truth)
         if k == 0:
             p0 = self.em.initial_covariance(self.config)
+            ih = self.em.index("heading")
+            p0[ih, ih] = HEADING_START_VARIANCE
             z0 = truth + np.sqrt(np.diag(p0)) * self._rng.standard_normal(truth.size)
             z0[self.em.nz - 3 - (3 if self.em.accel_bias else 0):] = 0.0
             self.filter.reset(z0, p0)
