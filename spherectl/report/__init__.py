@@ -6,9 +6,10 @@ import lazy_loader as _lazy
 
 __getattr__, __dir__, __all__ = _lazy.attach(
     __name__,
-    submodules=['compare', 'html', 'notebook', 'plots', 'records', 'runner', 'settings', 'stages'],
+    submodules=['compare', 'estimation', 'html', 'notebook', 'plots', 'records', 'runner', 'settings', 'stages'],
     submod_attrs={
         'compare': ['compare_reports', 'render_comparison', 'write_comparison'],
+        'estimation': ['DEFAULT_IMU_DESIGN', 'estimation_stage', 'plot_estimation_error'],
         'html': ['render_html', 'format_value'],
         'notebook': ['show', 'show_replay', 'Replay'],
         'plots': ['sweep_spec', 'run_series', 'verification_spec', 'solve_time_histogram', 'solve_time_spec'],
