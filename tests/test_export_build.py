@@ -173,12 +173,12 @@ static casadi_int iw[lqr_cruise_dynamics_SZ_IW + 1];
 static casadi_real w[lqr_cruise_dynamics_SZ_W + 1];
 int main(void)
 {
-    double x[13], u[2], p[15], xdot[13];
+    double x[13], u[2], p[NPARAM], xdot[13];
     int i;
     while (1) {
         for (i = 0; i < 13; ++i) if (scanf("%lf", &x[i]) != 1) return 0;
         for (i = 0; i < 2; ++i) if (scanf("%lf", &u[i]) != 1) return 2;
-        for (i = 0; i < 15; ++i) if (scanf("%lf", &p[i]) != 1) return 2;
+        for (i = 0; i < NPARAM; ++i) if (scanf("%lf", &p[i]) != 1) return 2;
         arg[0] = x; arg[1] = u; arg[2] = p; arg[3] = 0; res[0] = xdot;
         if (lqr_cruise_dynamics(arg, res, iw, w, 0)) return 3;
         for (i = 0; i < 13; ++i) printf("%.17g ", xdot[i]);
@@ -204,7 +204,7 @@ def test_a_casadi_module_joins_the_library(exports, tmp_path):
     write_library(folder, modules, prefix="lqr_cruise", manifest={**lqr.manifest, "kind": "lqr"})
     lib = build_library(folder)
     src = tmp_path / "h.c"
-    src.write_text(CASADI_HARNESS)
+    src.write_text(CASADI_HARNESS.replace("NPARAM", str(len(sc.PARAM_NAMES))))  # every robot parameter
     subprocess.run(["cc", "-std=c99", "-Wall", "-Wextra", "-Werror", f"-I{folder / 'include'}", str(src), str(lib), "-lm",
                     "-o", str(tmp_path / "h")], check=True)
     rng = np.random.default_rng(3)

@@ -22,7 +22,9 @@ def _blas_threads():
 def test_one_thread_inside_and_the_callers_count_after():
     with threadpool_limits(limits=2, user_api="blas"):  # as on a 2-core machine, whatever this one has
         before = _blas_threads()
-        assert before and all(n == 2 for n in before)
+        # a BLAS loaded after OPENBLAS_NUM_THREADS=1 was set (the CLI's main() run in this process by
+        # another test) cannot go above 1: at least one library must be at 2 for the test to mean anything
+        assert before and max(before) == 2
         with one_blas_thread():
             assert all(n == 1 for n in _blas_threads())
         assert _blas_threads() == before
@@ -60,6 +62,8 @@ def test_an_mpc_step_runs_on_one_thread(monkeypatch):
     model = sc.build_model(sc.ModelSpec(chart="simulation"))
     mpc = sc.LinearMpc(schedule, model, sc.MpcLimits(10.0, 10.0), horizon=5)
     with threadpool_limits(limits=2, user_api="blas"):
+        outside = _blas_threads()
+        assert max(outside) == 2  # see test_one_thread_inside_and_the_callers_count_after
         mpc(0.0, sc.InitialCondition(speed=2.0).state(model, sc.preset()), sc.Reference(2.0, 0.0))
-        assert all(n == 2 for n in _blas_threads())
+        assert _blas_threads() == outside
     assert seen and all(n == 1 for n in seen[0])
