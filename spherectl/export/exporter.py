@@ -14,6 +14,10 @@ its schedule at the MPC's sample rate) and writes into the output folder::
     export.json                 what was exported: kind, prefix, sample time, modules, files, versions
     README.md                   how to build, call and check it
 
+With an ``[estimator]`` table (issue 16) the design's extended Kalman filter is in the same library:
+``include/<prefix>_ekf.h`` and its sources (:mod:`spherectl.export.ekf_c`), and ``export.json``
+names it under ``estimator``.
+
 Every file is written atomically. An export is built of :class:`~spherectl.export.ccode.CModule`
 parts that the build files list; a later estimator (issue 16) is one more module -- its named CasADi
 Functions through :func:`~spherectl.export.ccode.casadi_module` -- and one more call in the header's
@@ -35,6 +39,7 @@ from ..model.params import RobotParams
 from ..model.sphere import simulation_model
 from ..simulation.controller import Controller
 from .ccode import CModule, c_identifier, render_template
+from .ekf_c import estimator_modules
 from .lqr_c import lqr_module
 from .mpc_c import mpc_module
 
@@ -71,6 +76,8 @@ class ExportResult:
     schedule: object
     manifest: dict
     files: list = field(default_factory=list)
+    estimator: object = None
+    estimator_model: object = None
 
     @property
     def header(self) -> Path:
@@ -171,10 +178,19 @@ def export_c(design_file: str | Path, params: RobotParams, out: str | Path, *, p
         design_json = atomic_write_json(out / "design.json", design, indent=1)
         extra = {"horizon": controller.horizon, "constraint_tail": controller.constraint_tail,
                  "max_iter": controller.max_iter}
+    flt = em = None
+    estimator = getattr(config, "estimator", None)
+    if estimator is not None:  # the [estimator] table: the EKF in the same library (ekf_c.py)
+        ekf_mods, flt, em = estimator_modules(estimator, params, float(controller.sample_time), prefix=prefix,
+                                              design=config.name, source=path.name)
+        modules += ekf_mods
+        extra["estimator"] = {"kind": estimator.kind, "header": f"include/{prefix}_ekf.h", "n_states": em.nz,
+                              "states": list(em.state_names), "measurements": list(em.measurement_names),
+                              "config": estimator.to_dict()}
     manifest = {"format": "spherectl.c_export", "format_version": 1, "kind": kind, "prefix": prefix,
                 "design": config.name, "design_file": str(path), "sample_time": float(controller.sample_time),
                 "spherectl_version": __version__, "precisions": ["double", "single"],
                 "header": f"include/{prefix}.h", "library": f"build/lib{prefix}.a", **extra}
     files = [design_json] + write_library(out, modules, prefix=prefix, manifest=manifest)
     manifest = json.loads((out / "export.json").read_text())
-    return ExportResult(kind, prefix, out, controller, schedule, manifest, files)
+    return ExportResult(kind, prefix, out, controller, schedule, manifest, files, flt, em)

@@ -1,0 +1,166 @@
+"""The extended Kalman filter of a design's ``[estimator]`` table as C, and its ctypes loader.
+
+:func:`estimator_modules` builds the design's filter exactly as the output-feedback runs do
+(:func:`~spherectl.estimation.design.build_filter` on the design's parameters and sample time) and
+writes two modules of the exported library:
+
+* ``estimator``: CasADi's ``CodeGenerator`` output (:func:`~spherectl.export.ccode.casadi_module`)
+  of the filter's own Functions ``ekf_update`` and ``ekf_predict``
+  (:func:`~spherectl.estimation.filters.ekf_functions`), renamed into the library's namespace
+  (``<prefix>_cs_update``, ``<prefix>_cs_predict``) with dense outputs (:data:`EKF_FUNCTIONS`);
+* ``ekf``: ``<prefix>_ekf.h`` (the documented API: ``init``, ``reset``, ``update``, ``predict``,
+  ``step``) and ``<prefix>_ekf.c``: the noise covariances, the parameters and the initial state
+  and covariance as ``const`` arrays, static work arrays sized from the Functions' ``sz_arg``,
+  ``sz_res``, ``sz_iw``, ``sz_w`` (nothing is allocated), and the manoeuvre detection of
+  :class:`~spherectl.estimation.filters.ExtendedKalmanFilter` (NIS against its chi-square quantile,
+  the rates' prior covariance inflated and the update redone).
+
+Only the EKF is exported (``kind = "ekf"``). The constant-gain filter (``kind = "steady"``) is
+refused with a one-line error: its C would be the same prediction and measurement Functions with a
+gain table in place of the covariance update (docs/guide/firmware.md).
+
+:class:`ExportedEkf` loads a built library through ctypes with the same ``reset``, ``update``,
+``predict`` as the Python filter, for the software-in-the-loop tests.
+"""
+
+from __future__ import annotations
+
+import ctypes
+
+import casadi as ca
+import numpy as np
+
+from .._version import __version__
+from ..estimation.config import EstimatorConfig
+from ..estimation.design import build_filter
+from ..estimation.filters import ekf_functions
+from ..estimation.model import RATE_STATES
+from ..exceptions import ParameterError
+from ..model.params import RobotParams
+from .ccode import CModule, c_array, c_identifier, c_number, casadi_module, render_template
+
+__all__ = ["estimator_modules", "ExportedEkf", "EKF_FUNCTIONS"]
+
+EKF_FUNCTIONS: tuple[str, ...] = ("ekf_update", "ekf_predict")
+"""The filter Functions generated as C (``<prefix>_cs_update``, ``<prefix>_cs_predict``). The C
+``<prefix>_ekf_step`` is the two in a row: the fused ``ekf_step`` Function computes the same, but
+generated beside them it doubled the code (about 600 kB more on the host) for no time saved, and
+the output-feedback loop needs the update and the prediction apart (the torques come between)."""
+
+
+def _renamed(fn: ca.Function, name: str) -> ca.Function:
+    """*fn* under *name*, every output dense (the C API has full column-major arrays)."""
+    args = fn.mx_in()
+    outs = [ca.densify(o) for o in fn.call(args)]
+    return ca.Function(name, args, outs, fn.name_in(), fn.name_out())
+
+
+def estimator_modules(config: EstimatorConfig, params: RobotParams, sample_time: float, *, prefix: str,
+                      design: str, source: str = "") -> tuple[list[CModule], object, object]:
+    """``(modules, filter, estimator_model)``: the C modules of the filter of *config* (module
+    docstring) and the Python filter they compute."""
+    prefix = c_identifier(prefix)
+    if config.kind != "ekf":
+        raise ParameterError(f"[estimator] kind = {config.kind!r} cannot be exported to C: only kind = \"ekf\" "
+                             "(the constant-gain filter is not exported, docs/guide/firmware.md)")
+    flt, model = build_filter(params, config, sample_time)
+    functions = ekf_functions(model.step, model.step_jacobian, model.measure, model.measure_jacobian)
+    cs = [_renamed(functions[name], f"{prefix}_cs_{name[4:]}") for name in EKF_FUNCTIONS]
+    generated = casadi_module("estimator", cs, prefix=prefix)
+    nz, ny = model.nz, len(model.measurement_names)
+    z0 = np.zeros(nz)
+    P0 = model.initial_covariance(config)
+    real = f"{prefix}_real"
+    data = "\n".join([
+        c_array(real, f"{prefix}_ekf_params", flt.p, comment="robot parameters (RobotParams.to_vector), SI"),
+        c_array(real, f"{prefix}_ekf_Q", flt.Q.reshape(-1, order="F"), comment="process noise per step, column-major"),
+        c_array(real, f"{prefix}_ekf_R", flt.R.reshape(-1, order="F"), comment="measurement noise, column-major"),
+        c_array(real, f"{prefix}_ekf_z0", z0, comment="initial estimate: upright at rest, zero biases"),
+        c_array(real, f"{prefix}_ekf_P0", P0.reshape(-1, order="F"), comment="initial covariance, column-major"),
+    ])
+    quantile = config.inflation_quantile
+    inflate = [1 if name in RATE_STATES else 0 for name in model.state_names]
+    values = {"PREFIX": prefix, "UPREFIX": prefix.upper(), "VERSION": __version__, "DESIGN": design,
+              "SOURCE": source or "(in Python)", "SAMPLE_TIME": c_number(sample_time), "NZ": nz, "NY": ny,
+              "NP": flt.p.size, "STATES": ", ".join(model.state_names),
+              "MEASUREMENTS": ", ".join(model.measurement_names), "IMU_BODY": config.sensors.imu_body,
+              "THRESHOLD": "inf" if quantile is None else f"{flt.threshold:.6g}",
+              "QUANTILE": "(off)" if quantile is None else f"{quantile:g}",
+              "THRESHOLD_C": c_number(flt.threshold if quantile is not None else 0.0),
+              "DETECT": 0 if quantile is None else 1, "INFLATE": ", ".join(map(str, inflate)), "DATA": data}
+    ekf = CModule("ekf", headers={f"{prefix}_ekf.h": render_template("ekf.h", values)},
+                  sources={f"{prefix}_ekf.c": render_template("ekf.c", values)})
+    return [generated, ekf], flt, model
+
+
+class ExportedEkf:
+    """A built library's EKF through ctypes, with the Python filter's ``reset``, ``update``, ``predict``.
+
+    Attributes ``z``, ``P``, ``innovation``, ``S`` (copies) and ``inflations`` after each call.
+    """
+
+    def __init__(self, library, prefix: str, nz: int, ny: int, *, precision: str = "double"):
+        self.lib = library if isinstance(library, ctypes.CDLL) else ctypes.CDLL(str(library))
+        self.prefix, self.nz, self.ny = prefix, nz, ny
+        self._real = ctypes.c_double if precision == "double" else ctypes.c_float
+        self._np_real = np.float64 if precision == "double" else np.float32
+        size = getattr(self.lib, f"{prefix}_ekf_state_size")
+        size.restype = ctypes.c_size_t
+        self._state = ctypes.create_string_buffer(int(size()))
+        self._reset = getattr(self.lib, f"{prefix}_ekf_reset")
+        self._update = getattr(self.lib, f"{prefix}_ekf_update")
+        self._predict = getattr(self.lib, f"{prefix}_ekf_predict")
+        self._step = getattr(self.lib, f"{prefix}_ekf_step")
+        for fn in (self._update, self._predict, self._step):
+            fn.restype = ctypes.c_int
+        getattr(self.lib, f"{prefix}_ekf_init")(self._state)
+
+    def _arr(self, values) -> ctypes.Array:
+        a = np.ascontiguousarray(np.asarray(values, dtype=float).reshape(-1, order="F"), dtype=self._np_real)
+        return (self._real * a.size)(*a.tolist())
+
+    def _view(self, offset: int, n: int) -> np.ndarray:
+        item = ctypes.sizeof(self._real)
+        return np.frombuffer(self._state, dtype=self._np_real, count=n, offset=offset * item).astype(float)
+
+    @property
+    def z(self) -> np.ndarray:
+        return self._view(0, self.nz)
+
+    @property
+    def P(self) -> np.ndarray:
+        return self._view(self.nz, self.nz * self.nz).reshape(self.nz, self.nz, order="F")
+
+    @property
+    def innovation(self) -> np.ndarray:
+        return self._view(self.nz + self.nz ** 2, self.ny)
+
+    @property
+    def S(self) -> np.ndarray:
+        return self._view(self.nz + self.nz ** 2 + self.ny, self.ny ** 2).reshape(self.ny, self.ny, order="F")
+
+    def nis(self) -> float:
+        """NIS of the last update (computed in C)."""
+        return float(self._view(self.nz + self.nz ** 2 + self.ny + self.ny ** 2, 1)[0])
+
+    def reset(self, z0=None, P0=None) -> None:
+        """Restart from *z0*, *P0* (``None``: the design's)."""
+        self._reset(self._state, None if z0 is None else self._arr(z0), None if P0 is None else self._arr(P0))
+
+    def _check(self, code: int, what: str) -> None:
+        if code != 0:
+            raise RuntimeError(f"{self.prefix}_ekf_{what} returned {code}")
+
+    def update(self, y, u_prev) -> None:
+        """``<prefix>_ekf_update``."""
+        self._check(self._update(self._state, self._arr(y), self._arr(u_prev)), "update")
+
+    def predict(self, u) -> None:
+        """``<prefix>_ekf_predict``."""
+        self._check(self._predict(self._state, self._arr(u)), "predict")
+
+    def step(self, y, u_prev, u) -> np.ndarray:
+        """``<prefix>_ekf_step``: the posterior estimate (the state is then predicted)."""
+        out = (self._real * self.nz)()
+        self._check(self._step(self._state, self._arr(y), self._arr(u_prev), self._arr(u), out), "step")
+        return np.array(out[:], dtype=float)

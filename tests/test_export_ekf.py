@@ -1,0 +1,192 @@
+"""The exported extended Kalman filter (``spherectl export c controllers/lqr_cruise_imu.toml``): built with the
+system C compiler (-std=c99 -Wall -Wextra -Werror), loaded through ctypes, and checked against the Python filter
+over a logged run of the nonlinear simulation; the exported LQR on the exported EKF's estimate (output feedback)
+in the loop against the Python output-feedback controller."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+import spherectl as sc
+from spherectl.control.verification import run_scenario_named
+from spherectl.data import builtin_path
+from spherectl.estimation.design import output_feedback
+from spherectl.estimation.loop import OutputFeedback
+from spherectl.exceptions import ParameterError
+from spherectl.export import ExportedEkf, ExportedLqr, RecordingController, build_library, export_c
+from spherectl.model.sphere import simulation_model
+
+from .export_helpers import needs_toolchain
+
+pytestmark = needs_toolchain
+P = sc.preset()
+DESIGN = builtin_path("controllers", "lqr_cruise_imu.toml")
+
+
+class RecordingFilter:
+    """The Python filter, every call and the state after it recorded."""
+
+    def __init__(self, inner):
+        self.inner, self.calls = inner, []
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+    def reset(self, z0, P0):
+        self.inner.reset(z0, P0)
+        self.calls.append(("reset", (np.array(z0), np.array(P0)), self.inner.z.copy(), self.inner.P.copy()))
+
+    def update(self, y, u_prev):
+        self.inner.update(y, u_prev)
+        self.calls.append(("update", (np.array(y), np.array(u_prev)), self.inner.z.copy(), self.inner.P.copy()))
+
+    def predict(self, u):
+        self.inner.predict(u)
+        self.calls.append(("predict", (np.array(u),), self.inner.z.copy(), self.inner.P.copy()))
+
+    def nis(self):
+        return self.inner.nis()
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ekf") / "lqr_cruise_imu"
+    result = export_c(DESIGN, P, out)
+    lib = build_library(out, shared=True, build="build-double")
+    return result, lib
+
+
+def _c_filter(result, lib):
+    em = result.estimator_model
+    return ExportedEkf(lib, result.prefix, em.nz, len(em.measurement_names))
+
+
+@pytest.fixture(scope="module")
+def logged(exported):
+    """The Python output-feedback loop on the cruise scenario, every filter call recorded."""
+    result, _ = exported
+    config = sc.load_lqr_config(DESIGN)
+    loop = output_feedback(result.controller, P, config.estimator, speeds=config.speeds, seed=3)
+    loop.filter = RecordingFilter(loop.filter)
+    outcome = run_scenario_named("cruise_lean", loop, P, duration=2.0)
+    return loop, outcome
+
+
+def test_export_writes_the_estimator_into_the_library(exported):
+    result, lib = exported
+    names = {p.name for p in result.files}
+    assert {"lqr_cruise_imu_ekf.h", "lqr_cruise_imu_ekf.c", "lqr_cruise_imu_estimator.c"} <= names
+    manifest = json.loads((result.folder / "export.json").read_text())
+    assert manifest["modules"] == ["lqr", "estimator", "ekf"]
+    assert manifest["estimator"]["n_states"] == 13 and len(manifest["estimator"]["measurements"]) == 8
+    source = (result.folder / "src" / "lqr_cruise_imu_ekf.c").read_text()
+    generated = (result.folder / "src" / "lqr_cruise_imu_estimator.c").read_text()
+    assert "malloc" not in source + generated and "static casadi_real work_w[SZ_W + 1];" in source
+    assert "const lqr_cruise_imu_real lqr_cruise_imu_ekf_Q[169]" in source
+    assert lib.is_file()
+
+
+def test_c_ekf_equals_the_python_ekf_over_a_logged_cruise_run(exported, logged):
+    result, lib = exported
+    loop, outcome = logged
+    calls = loop.filter.calls
+    assert sum(c[0] == "update" for c in calls) == 400  # 2 s at 200 Hz
+    c = _c_filter(result, lib)
+    worst_z = worst_P = 0.0
+    for kind, args, z, Pm in calls:
+        getattr(c, kind)(*args)
+        worst_z = max(worst_z, float(np.max(np.abs(c.z - z))))
+        worst_P = max(worst_P, float(np.max(np.abs(c.P - Pm))))
+    assert worst_z < 1e-9 and worst_P < 1e-9, (worst_z, worst_P)
+    # the covariance moved (a filter that skipped the update would fail above, but say so)
+    assert np.max(np.abs(calls[-1][3] - calls[0][3])) > 1e-4
+
+
+def test_a_push_inflates_the_rates_in_c_as_in_python(exported, logged):
+    # a measurement far off (every gyro axis 0.5 rad/s high): the NIS passes the 0.999 quantile and both
+    # filters inflate the rates' prior covariance and redo the update
+    result, lib = exported
+    loop, _ = logged
+    reset = next(c for c in loop.filter.calls if c[0] == "reset")
+    update = next(c for c in loop.filter.calls if c[0] == "update")
+    y, u_prev = update[1]
+    y_push = y.copy()
+    y_push[:3] += 0.5
+    py = loop.filter.inner
+    before = py.inflations
+    for flt in (py, c := _c_filter(result, lib)):
+        flt.reset(*reset[1])
+        flt.update(y_push, u_prev)
+    assert py.inflations == before + 1  # detected (the NIS reported is that of the redone update)
+    assert np.max(np.abs(c.z - py.z)) < 1e-9 and np.max(np.abs(c.P - py.P)) < 1e-9
+    assert abs(c.nis() - py.nis()) < 1e-9 * py.nis()
+    # without the inflation the update would differ: the check above can tell
+    plain = dataclasses.replace(sc.load_lqr_config(DESIGN).estimator, inflation_quantile=None)
+    other = output_feedback(result.controller, P, plain).filter
+    other.reset(*reset[1])
+    other.update(y_push, u_prev)
+    assert np.max(np.abs(other.z - py.z)) > 1e-3
+
+
+def test_fused_step_equals_update_then_predict(exported, logged):
+    result, lib = exported
+    loop, _ = logged
+    calls = loop.filter.calls
+    c_step, c_ref = _c_filter(result, lib), _c_filter(result, lib)
+    first = next(i for i, c in enumerate(calls) if c[0] == "reset")
+    for flt in (c_step, c_ref):
+        flt.reset(*calls[first][1])
+    i = first + 1
+    steps = 0
+    while i + 1 < len(calls) and steps < 100:
+        if calls[i][0] == "update" and calls[i + 1][0] == "predict":
+            (y, u_prev), (u,) = calls[i][1], calls[i + 1][1]
+            est = c_step.step(y, u_prev, u)
+            c_ref.update(y, u_prev)
+            assert np.max(np.abs(est - c_ref.z)) < 1e-12
+            c_ref.predict(u)
+            assert np.max(np.abs(c_step.z - c_ref.z)) < 1e-12 and np.max(np.abs(c_step.P - c_ref.P)) < 1e-12
+            assert np.max(np.abs(c_step.z - calls[i + 1][2])) < 1e-9
+            steps += 1
+            i += 2
+        else:
+            i += 1
+    assert steps == 100
+
+
+def test_c_output_feedback_torques_equal_the_python_ones(exported, logged):
+    # the exported LQR on the exported EKF's estimate, in the nonlinear cruise scenario, against the Python
+    # output-feedback loop of the same seed: the torques at every step to 1e-9 N m
+    result, lib = exported
+    loop, outcome = logged
+    config = sc.load_lqr_config(DESIGN)
+    c_ctrl = RecordingController(ExportedLqr(lib, result.prefix, simulation_model(), result.controller.sample_time))
+    c_loop = OutputFeedback(c_ctrl, _c_filter(result, lib), loop.em, simulation_model(), P, config.estimator, seed=3)
+    py_ctrl = RecordingController(result.controller)
+    py_loop = output_feedback(py_ctrl, P, config.estimator, speeds=config.speeds, seed=3)
+    c_out = run_scenario_named("cruise_lean", c_loop, P, duration=2.0)
+    py_out = run_scenario_named("cruise_lean", py_loop, P, duration=2.0)
+    u_c = np.array([r.torque for r in c_ctrl.records])
+    u_py = np.array([r.torque for r in py_ctrl.records])
+    assert u_c.shape == u_py.shape and len(u_c) >= 400
+    assert np.max(np.abs(u_c - u_py)) < 1e-9, np.max(np.abs(u_c - u_py))
+    assert np.max(np.abs(u_py)) > 0.1  # the torques did something
+    assert c_out.passed == py_out.passed
+
+
+def test_steady_state_filter_is_refused_with_the_field_named(tmp_path):
+    text = DESIGN.read_text().replace('kind = "ekf"', 'kind = "steady"')
+    path = tmp_path / "steady.toml"
+    path.write_text(text)
+    with pytest.raises(ParameterError, match=r"\[estimator\] kind = 'steady' cannot be exported"):
+        export_c(path, P, tmp_path / "out")
+
+
+def test_single_precision_builds_warning_free(exported):
+    result, _ = exported
+    lib = build_library(result.folder, precision="single")
+    assert lib.is_file()
