@@ -17,7 +17,8 @@ from spherectl.data import builtin_path
 from spherectl.estimation.design import output_feedback
 from spherectl.estimation.loop import OutputFeedback
 from spherectl.exceptions import ParameterError
-from spherectl.export import ExportedEkf, ExportedLqr, RecordingController, build_library, export_c
+from spherectl.export import (ExportedEkf, ExportedLqr, ExportedOutputFeedback, RecordingController, build_library,
+                              export_c)
 from spherectl.model.sphere import simulation_model
 
 from .export_helpers import needs_toolchain
@@ -176,6 +177,41 @@ def test_c_output_feedback_torques_equal_the_python_ones(exported, logged):
     assert np.max(np.abs(u_c - u_py)) < 1e-9, np.max(np.abs(u_c - u_py))
     assert np.max(np.abs(u_py)) > 0.1  # the torques did something
     assert c_out.passed == py_out.passed
+
+
+def test_of_step_in_c_returns_the_python_output_feedback_torques(exported):
+    # <prefix>_of_step (update, LQR on the estimate, predict: all in C, the estimate handed to the LQR in C)
+    # fed the measurements of a Python output-feedback run of the push scenario: the torques of every step
+    result, lib = exported
+    config = sc.load_lqr_config(DESIGN)
+    rec = RecordingController(result.controller)
+    loop = output_feedback(rec, P, config.estimator, speeds=config.speeds, seed=5)
+    loop.filter = RecordingFilter(loop.filter)
+    run_scenario_named("push", loop, P, times=(1.0, 2.5), duration=3.5)
+    calls = loop.filter.calls
+    assert calls[0][0] == "reset" and len(rec.records) == sum(c[0] == "update" for c in calls) >= 600
+    of = ExportedOutputFeedback(_c_filter(result, lib),
+                                ExportedLqr(lib, result.prefix, simulation_model(), result.controller.sample_time))
+    of.reset(*calls[0][1])
+    updates = [c for c in calls if c[0] == "update"]
+    u_c = np.array([of.step(r.t, upd[1][0], r.reference) for r, upd in zip(rec.records, updates)])
+    u_py = np.array([r.torque for r in rec.records])
+    assert np.max(np.abs(u_c - u_py)) < 1e-9, np.max(np.abs(u_c - u_py))
+    assert np.max(np.abs(u_py[:, 0])) > 1.0  # the push made the controller work
+    assert loop.filter.inner.inflations >= 1  # and the filter detected it: the inflation path ran in C too
+    assert np.max(np.abs(of.ekf.z - loop.filter.inner.z)) < 1e-9  # and the filter ended where Python's did
+    # the wrong torques held in the update (u[k] instead of u[k-1]) would show: the accelerometer sees them
+    bad = _c_filter(result, lib)
+    bad.reset(*calls[0][1])
+    for upd, u in zip(updates[:200], u_py[:200]):
+        bad.update(upd[1][0], u)
+        bad.predict(u)
+    good = _c_filter(result, lib)
+    good.reset(*calls[0][1])
+    for upd, u in zip(updates[:200], u_py[:200]):
+        good.update(*upd[1])
+        good.predict(u)
+    assert np.max(np.abs(bad.z - good.z)) > 1e-6
 
 
 def test_steady_state_filter_is_refused_with_the_field_named(tmp_path):

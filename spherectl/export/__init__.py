@@ -10,7 +10,7 @@ __getattr__, __dir__, __all__ = _lazy.attach(
     submod_attrs={
         'build': ['PRECISIONS', 'CORTEX_M4F_FLAGS', 'find_tool', 'build_library', 'ObjectSize', 'object_sizes'],
         'ccode': ['CModule', 'c_identifier', 'c_number', 'c_array', 'render_template', 'template_text', 'casadi_module'],
-        'ekf_c': ['estimator_modules', 'ExportedEkf', 'EKF_FUNCTIONS'],
+        'ekf_c': ['estimator_modules', 'ExportedEkf', 'ExportedOutputFeedback', 'EKF_FUNCTIONS'],
         'exporter': ['EXPORT_KINDS', 'ExportResult', 'design_kind', 'export_c', 'write_library'],
         'lqr_c': ['schedule_values', 'schedule_data', 'lqr_module'],
         'mpc_c': ['QP_TOLERANCES', 'mpc_values', 'mpc_module'],

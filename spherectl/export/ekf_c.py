@@ -20,7 +20,8 @@ refused with a one-line error: its C would be the same prediction and measuremen
 gain table in place of the covariance update (docs/guide/firmware.md).
 
 :class:`ExportedEkf` loads a built library through ctypes with the same ``reset``, ``update``,
-``predict`` as the Python filter, for the software-in-the-loop tests.
+``predict`` as the Python filter, and :class:`ExportedOutputFeedback` its ``<prefix>_of_step`` (the LQR
+on the estimate), for the software-in-the-loop tests.
 """
 
 from __future__ import annotations
@@ -35,11 +36,12 @@ from ..estimation.config import EstimatorConfig
 from ..estimation.design import build_filter
 from ..estimation.filters import ekf_functions
 from ..estimation.model import RATE_STATES
+from ..control import Reference
 from ..exceptions import ParameterError
 from ..model.params import RobotParams
 from .ccode import CModule, c_array, c_identifier, c_number, casadi_module, render_template
 
-__all__ = ["estimator_modules", "ExportedEkf", "EKF_FUNCTIONS"]
+__all__ = ["estimator_modules", "ExportedEkf", "ExportedOutputFeedback", "EKF_FUNCTIONS"]
 
 EKF_FUNCTIONS: tuple[str, ...] = ("ekf_update", "ekf_predict")
 """The filter Functions generated as C (``<prefix>_cs_update``, ``<prefix>_cs_predict``). The C
@@ -55,10 +57,43 @@ def _renamed(fn: ca.Function, name: str) -> ca.Function:
     return ca.Function(name, args, outs, fn.name_in(), fn.name_out())
 
 
+OF_DECL = """/* The output-feedback law (the LQR on the estimate), one call per sample: fuse y (taken with the
+ * torques of the previous call held, ekf->u_last), @PREFIX@_step_estimate on the estimate ekf->z,
+ * then predict with the torques returned. As spherectl.estimation.loop.OutputFeedback around the
+ * Python LQR without latency. Returns @UPREFIX@_OK, the controller's negative code (torques 0, filter
+ * updated but not predicted) or the filter's @UPREFIX@_EKF_ERROR_* (torques 0). */
+int @PREFIX@_of_step(@PREFIX@_ekf_state *ekf, @PREFIX@_state *ctrl, @PREFIX@_real t, const @PREFIX@_real y[@NY@],
+                     const @PREFIX@_reference *ref, @PREFIX@_real torque[2]);
+
+"""
+OF_USE = """ *   or the whole output-feedback law (LQR on the estimate) in one call:
+ *       @PREFIX@_of_step(&ekf, &ctrl, t, y, &ref, torque);
+"""
+OF_DEF = """
+int @PREFIX@_of_step(@PREFIX@_ekf_state *ekf, @PREFIX@_state *ctrl, @PREFIX@_real t, const @PREFIX@_real y[NY],
+                     const @PREFIX@_reference *ref, @PREFIX@_real torque[2])
+{
+    @PREFIX@_real u_prev[2];
+    int code;
+    torque[0] = torque[1] = 0;
+    u_prev[0] = ekf->u_last[0];
+    u_prev[1] = ekf->u_last[1];
+    code = @PREFIX@_ekf_update(ekf, y, u_prev);
+    if (code != @UPREFIX@_EKF_OK) return code;
+    code = @PREFIX@_step_estimate(ctrl, t, ekf->z, ref, torque);
+    if (code < 0) return code;
+    code = @PREFIX@_ekf_predict(ekf, torque);
+    if (code != @UPREFIX@_EKF_OK) torque[0] = torque[1] = 0;
+    return code;
+}
+"""
+
+
 def estimator_modules(config: EstimatorConfig, params: RobotParams, sample_time: float, *, prefix: str,
-                      design: str, source: str = "") -> tuple[list[CModule], object, object]:
+                      design: str, source: str = "", output_feedback: bool = False) -> tuple[list[CModule], object, object]:
     """``(modules, filter, estimator_model)``: the C modules of the filter of *config* (module
-    docstring) and the Python filter they compute."""
+    docstring) and the Python filter they compute; with *output_feedback* (an LQR export) also
+    ``<prefix>_of_step``, the LQR on the estimate."""
     prefix = c_identifier(prefix)
     if config.kind != "ekf":
         raise ParameterError(f"[estimator] kind = {config.kind!r} cannot be exported to C: only kind = \"ekf\" "
@@ -88,6 +123,9 @@ def estimator_modules(config: EstimatorConfig, params: RobotParams, sample_time:
               "QUANTILE": "(off)" if quantile is None else f"{quantile:g}",
               "THRESHOLD_C": c_number(flt.threshold if quantile is not None else 0.0),
               "DETECT": 0 if quantile is None else 1, "INFLATE": ", ".join(map(str, inflate)), "DATA": data}
+    for key, text in (("OF_DECL", OF_DECL), ("OF_USE", OF_USE), ("OF_DEF", OF_DEF)):
+        values[key] = (text.replace("@PREFIX@", prefix).replace("@UPREFIX@", prefix.upper())
+                       .replace("@NY@", str(ny))) if output_feedback else ""
     ekf = CModule("ekf", headers={f"{prefix}_ekf.h": render_template("ekf.h", values)},
                   sources={f"{prefix}_ekf.c": render_template("ekf.c", values)})
     return [generated, ekf], flt, model
@@ -164,3 +202,29 @@ class ExportedEkf:
         out = (self._real * self.nz)()
         self._check(self._step(self._state, self._arr(y), self._arr(u_prev), self._arr(u), out), "step")
         return np.array(out[:], dtype=float)
+
+
+class ExportedOutputFeedback:
+    """``<prefix>_of_step`` of a built LQR library with an estimator: the exported LQR (an
+    :class:`~spherectl.export.sil.ExportedLqr`, for its state and reference struct) on the exported EKF
+    (an :class:`ExportedEkf`), one call per sample with the sensors' measurement."""
+
+    def __init__(self, ekf: ExportedEkf, lqr):
+        self.ekf, self.lqr = ekf, lqr
+        self._of = getattr(ekf.lib, f"{ekf.prefix}_of_step")
+        self._of.restype = ctypes.c_int
+        self.torque = (ekf._real * 2)()
+
+    def reset(self, z0=None, P0=None) -> None:
+        """Reset the controller and start the filter at *z0*, *P0* (``None``: the design's)."""
+        self.lqr.reset()
+        self.ekf.reset(z0, P0)
+
+    def step(self, t: float, y, reference) -> np.ndarray:
+        """Torques [N m] of one sample with the measurement *y*."""
+        ref = Reference.parse(reference)
+        code = self._of(self.ekf._state, self.lqr.state, self.ekf._real(float(t)), self.ekf._arr(y),
+                        ctypes.byref(self.lqr.reference(ref)), self.torque)
+        if code != 0:
+            raise RuntimeError(f"{self.ekf.prefix}_of_step returned {code}")
+        return np.array(self.torque[:], dtype=float)

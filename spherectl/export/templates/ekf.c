@@ -40,6 +40,7 @@ void @PREFIX@_ekf_reset(@PREFIX@_ekf_state *s, const @PREFIX@_real z0[NZ], const
     memset(s->innovation, 0, sizeof s->innovation);
     memcpy(s->S, @PREFIX@_ekf_R, sizeof s->S);
     s->nis = 0;
+    s->u_last[0] = s->u_last[1] = 0;
     s->updates = 0;
     s->inflations = 0;
 }
@@ -149,6 +150,8 @@ int @PREFIX@_ekf_predict(@PREFIX@_ekf_state *s, const @PREFIX@_real u[2])
     if (!finite_all(z_tmp, NZ) || !finite_all(P_tmp, NZ * NZ)) return @UPREFIX@_EKF_ERROR_NUMERIC;
     memcpy(s->z, z_tmp, sizeof s->z);
     memcpy(s->P, P_tmp, sizeof s->P);
+    s->u_last[0] = u[0];
+    s->u_last[1] = u[1];
     return @UPREFIX@_EKF_OK;
 }
 
@@ -162,3 +165,4 @@ int @PREFIX@_ekf_step(@PREFIX@_ekf_state *s, const @PREFIX@_real y[NY], const @P
     if (estimate) memcpy(estimate, s->z, sizeof s->z);
     return @PREFIX@_ekf_predict(s, u);
 }
+@OF_DEF@

@@ -34,7 +34,7 @@
  *       ... torques u from the controller on ekf.z ...
  *       @PREFIX@_ekf_predict(&ekf, u);
  *   or, when u is known before the update, @PREFIX@_ekf_step(&ekf, y, u_prev, u, estimate).
- *   @PREFIX@_ekf_reset(&ekf, z0, P0) restarts from an estimate (NULL: the design's).
+@OF_USE@ *   @PREFIX@_ekf_reset(&ekf, z0, P0) restarts from an estimate (NULL: the design's).
  *
  * Not reentrant: one filter per library (the work arrays are shared static storage).
  */
@@ -53,8 +53,8 @@ extern "C" {
 
 /* return codes */
 #define @UPREFIX@_EKF_OK 0
-#define @UPREFIX@_EKF_ERROR_INPUT (-1)    /* a non-finite measurement or torque: nothing changed */
-#define @UPREFIX@_EKF_ERROR_NUMERIC (-2)  /* S not positive definite or a non-finite result: state kept */
+#define @UPREFIX@_EKF_ERROR_INPUT (-11)   /* a non-finite measurement or torque: nothing changed */
+#define @UPREFIX@_EKF_ERROR_NUMERIC (-12) /* S not positive definite or a non-finite result: state kept */
 
 /* the filter's memory (owned by the caller) */
 typedef struct {
@@ -63,6 +63,7 @@ typedef struct {
     @PREFIX@_real innovation[@NY@]; /* y - h(z) of the last update */
     @PREFIX@_real S[@NY@ * @NY@];   /* its covariance, column-major */
     @PREFIX@_real nis;              /* innovation' S^-1 innovation of the last update */
+    @PREFIX@_real u_last[2];        /* [N m] the torques of the last predict (0 after reset) */
     unsigned long updates;          /* updates since reset */
     unsigned long inflations;       /* updates with a detected manoeuvre */
 } @PREFIX@_ekf_state;
@@ -90,7 +91,7 @@ int @PREFIX@_ekf_predict(@PREFIX@_ekf_state *s, const @PREFIX@_real u[2]);
 int @PREFIX@_ekf_step(@PREFIX@_ekf_state *s, const @PREFIX@_real y[@NY@], const @PREFIX@_real u_prev[2],
                       const @PREFIX@_real u[2], @PREFIX@_real estimate[@NZ@]);
 
-/* sizeof(@PREFIX@_ekf_state), for a loader that allocates it (ctypes). */
+@OF_DECL@/* sizeof(@PREFIX@_ekf_state), for a loader that allocates it (ctypes). */
 size_t @PREFIX@_ekf_state_size(void);
 
 #ifdef __cplusplus

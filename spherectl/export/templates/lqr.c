@@ -69,20 +69,19 @@ int @PREFIX@_law(const @PREFIX@_real x[10], @PREFIX@_real speed, const @PREFIX@_
     return @UPREFIX@_OK;
 }
 
-int @PREFIX@_step(@PREFIX@_state *state, @PREFIX@_real t, const @PREFIX@_measurement *y,
-                  const @PREFIX@_reference *ref, @PREFIX@_real torque[2])
+static int reference_finite(const @PREFIX@_reference *ref)
 {
-    @PREFIX@_analysis m;
+    return R_ISFINITE(ref->speed) && R_ISFINITE(ref->yaw_rate) && (ref->hold_heading || R_ISFINITE(ref->heading));
+}
+
+/* the step on the analysis-chart quantities m (of a measurement or of an estimate) */
+static int step_analysis(@PREFIX@_state *state, const @PREFIX@_analysis *mp, const @PREFIX@_reference *ref,
+                         @PREFIX@_real torque[2])
+{
+    const @PREFIX@_analysis m = *mp;
     @PREFIX@_real x0[@UPREFIX@_NX], u0[@UPREFIX@_NU], dev[@UPREFIX@_NX], k[@UPREFIX@_NU][@UPREFIX@_NX];
     @PREFIX@_real u_raw[@UPREFIX@_NU], heading_ref, step;
     int c, saturated[@UPREFIX@_NU], any;
-    (void)t;
-    torque[0] = torque[1] = RL(0.0);
-    if (!@PREFIX@_finite_measurement(y) || !R_ISFINITE(ref->speed) || !R_ISFINITE(ref->yaw_rate)
-        || (!ref->hold_heading && !R_ISFINITE(ref->heading)))
-        return @UPREFIX@_ERROR_INPUT;
-    if (!reference_ok(ref)) return @UPREFIX@_ERROR_REFERENCE;
-    @PREFIX@_measure(y, &m);
     if (ref->hold_heading) {
         if (!state->heading_held) {
             state->held_heading = m.heading;
@@ -114,4 +113,41 @@ int @PREFIX@_step(@PREFIX@_state *state, @PREFIX@_real t, const @PREFIX@_measure
     state->integral += step;
     state->steps += 1;
     return @UPREFIX@_OK;
+}
+
+int @PREFIX@_step(@PREFIX@_state *state, @PREFIX@_real t, const @PREFIX@_measurement *y,
+                  const @PREFIX@_reference *ref, @PREFIX@_real torque[2])
+{
+    @PREFIX@_analysis m;
+    (void)t;
+    torque[0] = torque[1] = RL(0.0);
+    if (!@PREFIX@_finite_measurement(y) || !reference_finite(ref)) return @UPREFIX@_ERROR_INPUT;
+    if (!reference_ok(ref)) return @UPREFIX@_ERROR_REFERENCE;
+    @PREFIX@_measure(y, &m);
+    return step_analysis(state, &m, ref, torque);
+}
+
+int @PREFIX@_step_estimate(@PREFIX@_state *state, @PREFIX@_real t, const @PREFIX@_real z[10],
+                           const @PREFIX@_reference *ref, @PREFIX@_real torque[2])
+{
+    @PREFIX@_analysis m;
+    int c;
+    (void)t;
+    torque[0] = torque[1] = RL(0.0);
+    for (c = 0; c < 10; ++c)
+        if (!R_ISFINITE(z[c])) return @UPREFIX@_ERROR_INPUT;
+    if (!reference_finite(ref)) return @UPREFIX@_ERROR_INPUT;
+    if (!reference_ok(ref)) return @UPREFIX@_ERROR_REFERENCE;
+    m.heading = @PREFIX@_wrap(z[0]);
+    m.lean = z[1];
+    m.spin = z[2];
+    m.pitch = @PREFIX@_wrap(z[3]);
+    m.tilt = z[4];
+    m.lean_rate = z[5];
+    m.axle_rate = z[6];
+    m.normal_rate = z[7];
+    m.pitch_rate = z[8];
+    m.tilt_rate = z[9];
+    m.forward_speed = @UPREFIX@_RADIUS * (m.axle_rate * R_COS(m.lean) - m.normal_rate * R_SIN(m.lean));
+    return step_analysis(state, &m, ref, torque);
 }
