@@ -29,7 +29,10 @@
    (software floating point): its estimate uses the cycle costs of libgcc's soft-float routines,
    rougher still.
 
-Goals: LQR step under 2 us; condensed MPC step under 200 us median and at least 5x faster than the
+7. The EKF of ``controllers/lqr_cruise_imu.toml`` (``benchmarks/bench_export_ekf.py``, its row here):
+   ``<prefix>_ekf_step`` in C against the Python filter on the same logged inputs, and its sizes.
+
+Goals: LQR step under 2 us; EKF step under 20 us; condensed MPC step under 200 us median and at least 5x faster than the
 Python condensed route; MPC object size on the Cortex-M4F under 256 KB. Writes
 ``benchmarks/results/export.json`` (atomically).
 """
@@ -60,6 +63,8 @@ from spherectl.export import (CORTEX_M4F_FLAGS, ExportedLqr, ExportedMpc, Record
                               build_library, export_c, object_sizes)
 from spherectl.fileio import atomic_write_json, to_jsonable
 from spherectl.model.sphere import simulation_model
+
+from bench_export_ekf import ekf_row, summary  # noqa: E402 -- benchmarks/ is the script's folder
 
 HERE = Path(__file__).resolve().parent
 SCENARIOS = ("cruise_lean", "speed_steps", "heading_step", "figure_eight", "push")
@@ -252,6 +257,7 @@ def main() -> None:
     ap.add_argument("--python-repetitions", type=int, default=2,
                     help="replays of the recorded steps through the Python controller (timed) after the closed-loop run")
     ap.add_argument("--quick", action="store_true", help="two scenarios per controller, 3 repetitions")
+    ap.add_argument("--no-ekf", action="store_true", help="leave out the EKF row (bench_export_ekf.py)")
     ap.add_argument("--solvers", action="store_true", help="also time DAQP's setup and CasADi's qrqp on the MPC's QPs")
     args = ap.parse_args()
     global SCENARIOS, LIMIT_SCENARIOS
@@ -374,6 +380,10 @@ def main() -> None:
                       f"{1e6 * est['single']['max_s']:.0f} us; double (soft float) median "
                       f"{1e6 * est['double']['median_s']:.0f} us, p99 {1e6 * est['double']['p99_s']:.0f} us, worst "
                       f"{1e6 * est['double']['max_s']:.0f} us", flush=True)
+        if not args.no_ekf:
+            row = results["controllers"]["lqr_cruise_imu_ekf"] = ekf_row(
+                params, tmp, repetitions=args.repetitions, duration=2.0 if args.quick else 5.0, compiled=not args.quick)
+            print(summary(row), flush=True)
     if args.solvers:
         results["solver_comparison"] = cmp_ = _solver_comparison(params)
         d, q = cmp_["daqp_cold_primal_tol_1e-9"], cmp_["qrqp_hardest_qp"]
@@ -386,6 +396,8 @@ def main() -> None:
     results["goals"] = {
         "lqr_step_under_2us": {"goal_s": 2e-6, "median_s": lqr["c"]["median_s"], "p99_s": lqr["c"]["p99_s"],
                                "met_median": lqr["c"]["median_s"] < 2e-6},
+        **({"ekf_step_under_20us": results["controllers"]["lqr_cruise_imu_ekf"]["goal_step_under_20us"]}
+           if "lqr_cruise_imu_ekf" in results["controllers"] else {}),
         "mpc_median_under_200us": {"goal_s": 200e-6, "median_s": mpc["c"]["median_s"],
                                    "met": mpc["c"]["median_s"] < 200e-6},
         "mpc_5x_faster_than_python_condensed": {"speedup": mpc["median_speedup_c_vs_python"],
