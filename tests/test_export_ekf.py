@@ -226,3 +226,11 @@ def test_single_precision_builds_warning_free(exported):
     result, _ = exported
     lib = build_library(result.folder, precision="single")
     assert lib.is_file()
+
+
+def test_an_mpc_design_with_an_estimator_exports_the_filter_too(tmp_path):
+    result = export_c(builtin_path("controllers", "mpc_cruise_imu.toml"), P, tmp_path / "mpc_imu")
+    header = (result.folder / "include" / "mpc_cruise_imu_ekf.h").read_text()
+    assert "mpc_cruise_imu_ekf_update" in header and "of_step" not in header  # no output-feedback call for the MPC
+    assert result.manifest["modules"] == ["mpc", "estimator", "ekf"]
+    assert build_library(result.folder).is_file()  # -std=c99 -Wall -Wextra -Werror
