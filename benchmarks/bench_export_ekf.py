@@ -1,6 +1,6 @@
 """Benchmark: the exported EKF in C against the Python routes, in the same run (issue 17, the estimator).
 
-    python benchmarks/bench_export_ekf.py [--out benchmarks/results] [--repetitions 20] [--duration 5]
+    python benchmarks/bench_export_ekf.py [--out benchmarks/results] [--repetitions 20] [--duration 5] [--kind steady]
 
 1. Exports ``controllers/lqr_cruise_imu.toml`` (``spherectl export c``: the LQR and its EKF in one
    library) and builds it with its own Makefile (``-O2``, double precision).
@@ -13,7 +13,9 @@
    compiled Functions (``compile_filter``: CasADi's C of the same Functions, called from Python).
 4. ``size`` of the EKF's objects, host and (with ``arm-none-eabi-gcc``) Cortex-M4F, single and double.
 
-Goal: EKF step under 20 us (host). Writes ``benchmarks/results/export_ekf.json``; :func:`ekf_row` is
+``--kind steady`` does the same for the constant-gain filter (the design file with ``kind = "steady"``;
+no compiled Python route). Goal: EKF step under 20 us (host). Writes
+``benchmarks/results/export_<kind>.json``; :func:`ekf_row` is
 the row ``benchmarks/bench_export.py`` adds to its table.
 """
 
@@ -110,11 +112,18 @@ def _sizes(objs, tool) -> dict:
             "total_bytes": sum(r.total for r in rows)}
 
 
-def ekf_row(params, tmp: Path, *, repetitions: int = 20, duration: float = 5.0, compiled: bool = True) -> dict:
-    """The EKF's figures (module docstring) as a dict."""
-    export = export_c(builtin_path("controllers", DESIGN), params, tmp / DESIGN)
+def ekf_row(params, tmp: Path, *, repetitions: int = 20, duration: float = 5.0, compiled: bool = True,
+            kind: str = "ekf") -> dict:
+    """The EKF's figures (module docstring) as a dict; *kind* ``"steady"``: the constant-gain filter
+    (the design file with ``kind = "steady"``)."""
+    design = builtin_path("controllers", DESIGN)
+    if kind != "ekf":
+        design = tmp / f"{DESIGN}_{kind}.toml"
+        design.write_text(builtin_path("controllers", DESIGN).read_text().replace('kind = "ekf"', f'kind = "{kind}"'))
+        compiled = False
+    export = export_c(design, params, tmp / f"{DESIGN}_{kind}")
     folder, prefix, em = export.folder, export.prefix, export.estimator_model
-    config = sc.load_lqr_config(builtin_path("controllers", DESIGN))
+    config = sc.load_lqr_config(design)
     loop = output_feedback(export.controller, params, config.estimator, speeds=config.speeds, seed=3)
     loop.filter = _Log(loop.filter)
     run_scenario_named("cruise_lean", loop, params, duration=duration)
@@ -135,11 +144,11 @@ def ekf_row(params, tmp: Path, *, repetitions: int = 20, duration: float = 5.0, 
     data = np.fromfile(out, dtype="<f8")
     times = data[:n * repetitions].reshape(repetitions, n) * 1e-9
     est = data[n * repetitions:n * repetitions + n * nz].reshape(n, nz)
-    row = {"design": DESIGN, "scenario": "cruise_lean", "duration_s": duration, "steps": n, "repetitions": repetitions,
+    row = {"design": DESIGN, "kind": kind, "scenario": "cruise_lean", "duration_s": duration, "steps": n, "repetitions": repetitions,
            "c": {**_stats(times.ravel()), "per_step_minimum": _stats(times.min(axis=0)),
                  "build": "make (gcc -O2), double", "api": f"{prefix}_ekf_step (update + predict)",
                  "max_estimate_difference_to_python": float(np.max(np.abs(est - np.array([s[3] for s in steps]))))}}
-    vm, _ = build_filter(params, config.estimator, export.controller.sample_time)
+    vm, _ = build_filter(params, config.estimator, export.controller.sample_time, speeds=config.speeds)
     py = np.array([_time_python(vm, z0, P0, steps) for _ in range(2)])
     row["python_vm"] = {**_stats(py.ravel()), "per_step_minimum": _stats(py.min(axis=0)),
                         "route": "ExtendedKalmanFilter.update + predict, CasADi VM Functions (as the design runs it)"}
@@ -168,7 +177,7 @@ def ekf_row(params, tmp: Path, *, repetitions: int = 20, duration: float = 5.0, 
 def summary(row: dict) -> str:
     """One printed line per figure group of :func:`ekf_row`."""
     us = lambda st: f"median {1e6 * st['median_s']:.2f} us, p99 {1e6 * st['p99_s']:.2f} us"  # noqa: E731
-    lines = [f"EKF {row['design']}: {row['steps']} steps | C {us(row['c'])} (per-step min {us(row['c']['per_step_minimum'])})"
+    lines = [f"{row['kind']} {row['design']}: {row['steps']} steps | C {us(row['c'])} (per-step min {us(row['c']['per_step_minimum'])})"
              f" | max |z_C - z_Python| {row['c']['max_estimate_difference_to_python']:.1e}"]
     for key in ("python_vm", "python_compiled"):
         if key in row:
@@ -184,15 +193,16 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=HERE / "results")
     ap.add_argument("--repetitions", type=int, default=20)
     ap.add_argument("--duration", type=float, default=5.0, help="[s] of the logged cruise_lean run")
+    ap.add_argument("--kind", choices=("ekf", "steady"), default="ekf", help="the EKF or the constant-gain filter")
     ap.add_argument("--no-compiled", action="store_true", help="skip the compiled Python route (a long C compile)")
     args = ap.parse_args()
     load_start = list(os.getloadavg())
     with tempfile.TemporaryDirectory(prefix="bench_export_ekf_") as tmp:
         row = ekf_row(sc.preset(), Path(tmp), repetitions=args.repetitions, duration=args.duration,
-                      compiled=not args.no_compiled)
+                      compiled=not args.no_compiled, kind=args.kind)
     row["machine"] = {"cpus": os.cpu_count(), "load_average_start": load_start, "load_average_end": list(os.getloadavg())}
     print(summary(row))
-    path = atomic_write_json(args.out / "export_ekf.json", row, indent=1)
+    path = atomic_write_json(args.out / f"export_{args.kind}.json", row, indent=1)
     print("goal:", json.dumps(row["goal_step_under_20us"]))
     print(f"wrote {path}")
 

@@ -16,7 +16,6 @@ from spherectl.control.verification import run_scenario_named
 from spherectl.data import builtin_path
 from spherectl.estimation.design import output_feedback
 from spherectl.estimation.loop import OutputFeedback
-from spherectl.exceptions import ParameterError
 from spherectl.export import (ExportedEkf, ExportedLqr, ExportedOutputFeedback, RecordingController, build_library,
                               export_c)
 from spherectl.model.sphere import simulation_model
@@ -37,17 +36,20 @@ class RecordingFilter:
     def __getattr__(self, name):
         return getattr(self.inner, name)
 
+    def _P(self):
+        return np.array(getattr(self.inner, "P", np.nan))
+
     def reset(self, z0, P0):
         self.inner.reset(z0, P0)
-        self.calls.append(("reset", (np.array(z0), np.array(P0)), self.inner.z.copy(), self.inner.P.copy()))
+        self.calls.append(("reset", (np.array(z0), np.array(P0)), self.inner.z.copy(), self._P()))
 
     def update(self, y, u_prev):
         self.inner.update(y, u_prev)
-        self.calls.append(("update", (np.array(y), np.array(u_prev)), self.inner.z.copy(), self.inner.P.copy()))
+        self.calls.append(("update", (np.array(y), np.array(u_prev)), self.inner.z.copy(), self._P()))
 
     def predict(self, u):
         self.inner.predict(u)
-        self.calls.append(("predict", (np.array(u),), self.inner.z.copy(), self.inner.P.copy()))
+        self.calls.append(("predict", (np.array(u),), self.inner.z.copy(), self._P()))
 
     def nis(self):
         return self.inner.nis()
@@ -214,12 +216,36 @@ def test_of_step_in_c_returns_the_python_output_feedback_torques(exported):
     assert np.max(np.abs(bad.z - good.z)) > 1e-6
 
 
-def test_steady_state_filter_is_refused_with_the_field_named(tmp_path):
-    text = DESIGN.read_text().replace('kind = "ekf"', 'kind = "steady"')
+def test_the_constant_gain_filter_exports_and_equals_python(tmp_path):
+    # [estimator] kind = "steady": the same API, the gain table in C; replayed on a logged Python run of
+    # cruise_lean (2 s), the estimate after every call to 1e-9, and of_step's torques to 1e-9 N m
     path = tmp_path / "steady.toml"
-    path.write_text(text)
-    with pytest.raises(ParameterError, match=r"\[estimator\] kind = 'steady' cannot be exported"):
-        export_c(path, P, tmp_path / "out")
+    path.write_text(DESIGN.read_text().replace('kind = "ekf"', 'kind = "steady"'))
+    result = export_c(path, P, tmp_path / "out")
+    lib = build_library(result.folder, shared=True, build="build-double")
+    config = sc.load_lqr_config(path)
+    rec = RecordingController(result.controller)
+    loop = output_feedback(rec, P, config.estimator, speeds=config.speeds, seed=3)
+    loop.filter = RecordingFilter(loop.filter)
+    run_scenario_named("cruise_lean", loop, P, duration=2.0)
+    calls = loop.filter.calls
+    c = _c_filter(result, lib)
+    worst = 0.0
+    for kind, args, z, _ in calls:
+        getattr(c, kind)(*args)
+        worst = max(worst, float(np.max(np.abs(c.z - z))))
+    assert worst < 1e-9, worst
+    of = ExportedOutputFeedback(_c_filter(result, lib),
+                                ExportedLqr(lib, result.prefix, simulation_model(), result.controller.sample_time))
+    of.reset(*calls[0][1])
+    updates = [u for u in calls if u[0] == "update"]
+    u_c = np.array([of.step(r.t, upd[1][0], r.reference) for r, upd in zip(rec.records, updates)])
+    assert np.max(np.abs(u_c - np.array([r.torque for r in rec.records]))) < 1e-9
+    # the gain varies with speed (a table held at one speed would differ at 3 m/s)
+    g = loop.filter.inner.gains
+    assert np.max(np.abs(g[0] - g[-1])) > 1e-3 * np.max(np.abs(g))
+    header = (result.folder / "include" / f"{result.prefix}_ekf.h").read_text()
+    assert "constant-gain (steady-state) filter" in header
 
 
 def test_single_precision_builds_warning_free(exported):

@@ -15,9 +15,10 @@ writes two modules of the exported library:
   :class:`~spherectl.estimation.filters.ExtendedKalmanFilter` (NIS against its chi-square quantile,
   the rates' prior covariance inflated and the update redone).
 
-Only the EKF is exported (``kind = "ekf"``). The constant-gain filter (``kind = "steady"``) is
-refused with a one-line error: its C would be the same prediction and measurement Functions with a
-gain table in place of the covariance update (docs/guide/firmware.md).
+The constant-gain filter (``kind = "steady"``, :class:`~spherectl.estimation.filters.SteadyStateFilter`)
+is exported with the same API: CasADi's code of the measurement and prediction Functions
+(``<prefix>_cs_measure``, ``<prefix>_cs_f``) and its gain table as ``const`` arrays, interpolated in
+the estimated forward speed (``templates/steady.c``); no covariance.
 
 :class:`ExportedEkf` loads a built library through ctypes with the same ``reset``, ``update``,
 ``predict`` as the Python filter, and :class:`ExportedOutputFeedback` its ``<prefix>_of_step`` (the LQR
@@ -37,7 +38,6 @@ from ..estimation.design import build_filter
 from ..estimation.filters import ekf_functions
 from ..estimation.model import RATE_STATES
 from ..control import Reference
-from ..exceptions import ParameterError
 from ..model.params import RobotParams
 from .ccode import CModule, c_array, c_identifier, c_number, casadi_module, render_template
 
@@ -57,6 +57,34 @@ def _renamed(fn: ca.Function, name: str) -> ca.Function:
     return ca.Function(name, args, outs, fn.name_in(), fn.name_out())
 
 
+EKF_WHAT = """ * WHAT IT COMPUTES: exactly spherectl.estimation.filters.ExtendedKalmanFilter on the discrete
+ * estimator model of spherectl.estimation.model (tested to 1e-9 against it over a logged run of the
+ * nonlinear simulation). The model, its Jacobians, the update and the prediction are CasADi's own
+ * generated code (@PREFIX@_estimator.c) of the very Functions the Python filter evaluates
+ * (ekf_update and ekf_predict of spherectl.estimation.filters.ekf_functions; @PREFIX@_ekf_step is
+ * the two in a row, as the fused Function ekf_step computes them). Every
+ * @SAMPLE_TIME@ s:
+ *
+ *   update with y[k] (taken with the torques u[k-1] held):  nu = y - h(z, u[k-1]),
+ *       S = H P H' + R,  K = P H' S^-1,  z += K nu,
+ *       P = (I - K H) P (I - K H)' + K R K'                     (Joseph form)
+ *     manoeuvre detection: if NIS = nu' S^-1 nu > @THRESHOLD@ (chi-square @QUANTILE@ quantile,
+ *     @NY@ dof) the prior covariance of the rates is scaled by NIS/@NY@ and the update redone;
+ *   predict with the torques u[k]:  z = f(z, u[k]),  P = F P F' + Q   (RK4 over @SAMPLE_TIME@ s).
+ *
+"""
+STEADY_WHAT = """ * WHAT IT COMPUTES: exactly spherectl.estimation.filters.SteadyStateFilter (the constant-gain filter,
+ * [estimator] kind = "steady") on the discrete estimator model of spherectl.estimation.model; the
+ * model and the measurement function are CasADi's generated code (@PREFIX@_estimator.c) of the very
+ * Functions the Python filter evaluates. Every @SAMPLE_TIME@ s:
+ *
+ *   update with y[k] (taken with the torques u[k-1] held):  nu = y - h(z, u[k-1]),  z += K(v) nu,
+ *     K(v) the steady-state Kalman gain of the linearised model at straight rolling, linear in the
+ *     estimated forward speed |v| over the grid @GRID@ m/s (held beyond its ends), the heading's rows 0;
+ *   predict with the torques u[k]:  z = f(z, u[k])   (RK4 over @SAMPLE_TIME@ s).
+ *   No covariance: P keeps P0, nis is 0.
+ *
+"""
 OF_DECL = """/* The output-feedback law (the LQR on the estimate), one call per sample: fuse y (taken with the
  * torques of the previous call held, ekf->u_last), @PREFIX@_step_estimate on the estimate ekf->z,
  * then predict with the torques returned. As spherectl.estimation.loop.OutputFeedback around the
@@ -90,30 +118,38 @@ int @PREFIX@_of_step(@PREFIX@_ekf_state *ekf, @PREFIX@_state *ctrl, @PREFIX@_rea
 
 
 def estimator_modules(config: EstimatorConfig, params: RobotParams, sample_time: float, *, prefix: str,
-                      design: str, source: str = "", output_feedback: bool = False) -> tuple[list[CModule], object, object]:
+                      design: str, source: str = "", output_feedback: bool = False,
+                      speeds=(0.0, 1.0, 2.0, 3.0)) -> tuple[list[CModule], object, object]:
     """``(modules, filter, estimator_model)``: the C modules of the filter of *config* (module
     docstring) and the Python filter they compute; with *output_feedback* (an LQR export) also
-    ``<prefix>_of_step``, the LQR on the estimate."""
+    ``<prefix>_of_step``, the LQR on the estimate. *speeds* [m/s]: the grid of the constant-gain
+    filter's table (``kind = "steady"``; the design's speeds, as the output-feedback runs use)."""
     prefix = c_identifier(prefix)
-    if config.kind != "ekf":
-        raise ParameterError(f"[estimator] kind = {config.kind!r} cannot be exported to C: only kind = \"ekf\" "
-                             "(the constant-gain filter is not exported, docs/guide/firmware.md)")
-    flt, model = build_filter(params, config, sample_time)
-    functions = ekf_functions(model.step, model.step_jacobian, model.measure, model.measure_jacobian)
-    cs = [_renamed(functions[name], f"{prefix}_cs_{name[4:]}") for name in EKF_FUNCTIONS]
+    steady = config.kind == "steady"
+    flt, model = build_filter(params, config, sample_time, speeds=speeds)
+    if steady:
+        cs = [_renamed(model.measure, f"{prefix}_cs_measure"), _renamed(model.step, f"{prefix}_cs_f")]
+    else:
+        functions = ekf_functions(model.step, model.step_jacobian, model.measure, model.measure_jacobian)
+        cs = [_renamed(functions[name], f"{prefix}_cs_{name[4:]}") for name in EKF_FUNCTIONS]
     generated = casadi_module("estimator", cs, prefix=prefix)
     nz, ny = model.nz, len(model.measurement_names)
     z0 = np.zeros(nz)
     P0 = model.initial_covariance(config)
     real = f"{prefix}_real"
-    data = "\n".join([
+    Q = np.zeros((nz, nz)) if steady else flt.Q
+    R = np.diag(config.sensors.measurement_variances()) if steady else flt.R
+    table = [] if not steady else [
+        c_array(real, f"{prefix}_ekf_speeds", flt.speeds, comment="[m/s] gain-table speeds"),
+        c_array(real, f"{prefix}_ekf_gain", flt.gains, comment="K [speed][state][measurement]")]
+    data = "\n".join(table + [
         c_array(real, f"{prefix}_ekf_params", flt.p, comment="robot parameters (RobotParams.to_vector), SI"),
-        c_array(real, f"{prefix}_ekf_Q", flt.Q.reshape(-1, order="F"), comment="process noise per step, column-major"),
-        c_array(real, f"{prefix}_ekf_R", flt.R.reshape(-1, order="F"), comment="measurement noise, column-major"),
+        c_array(real, f"{prefix}_ekf_Q", Q.reshape(-1, order="F"), comment="process noise per step, column-major"),
+        c_array(real, f"{prefix}_ekf_R", R.reshape(-1, order="F"), comment="measurement noise, column-major"),
         c_array(real, f"{prefix}_ekf_z0", z0, comment="initial estimate: upright at rest, zero biases"),
         c_array(real, f"{prefix}_ekf_P0", P0.reshape(-1, order="F"), comment="initial covariance, column-major"),
     ])
-    quantile = config.inflation_quantile
+    quantile = None if steady else config.inflation_quantile
     inflate = [1 if name in RATE_STATES else 0 for name in model.state_names]
     values = {"PREFIX": prefix, "UPREFIX": prefix.upper(), "VERSION": __version__, "DESIGN": design,
               "SOURCE": source or "(in Python)", "SAMPLE_TIME": c_number(sample_time), "NZ": nz, "NY": ny,
@@ -122,12 +158,20 @@ def estimator_modules(config: EstimatorConfig, params: RobotParams, sample_time:
               "THRESHOLD": "inf" if quantile is None else f"{flt.threshold:.6g}",
               "QUANTILE": "(off)" if quantile is None else f"{quantile:g}",
               "THRESHOLD_C": c_number(flt.threshold if quantile is not None else 0.0),
+              "TITLE": "constant-gain (steady-state) filter" if steady else "extended Kalman filter",
+              "NG": len(flt.speeds) if steady else 0, "RADIUS": c_number(params.shell_radius),
+              "I_AXLE": model.index("axle_rate"), "I_LEAN": model.index("lean"), "I_NORMAL": model.index("normal_rate"),
+              "GRID": ", ".join(f"{v:g}" for v in getattr(flt, "speeds", ())),
               "DETECT": 0 if quantile is None else 1, "INFLATE": ", ".join(map(str, inflate)), "DATA": data}
+    values["WHAT"] = (STEADY_WHAT if steady else EKF_WHAT).replace("@PREFIX@", prefix).replace(
+        "@SAMPLE_TIME@", values["SAMPLE_TIME"]).replace("@GRID@", values["GRID"])
+    for key in ("THRESHOLD", "QUANTILE", "NY"):
+        values["WHAT"] = values["WHAT"].replace(f"@{key}@", str(values[key]))
     for key, text in (("OF_DECL", OF_DECL), ("OF_USE", OF_USE), ("OF_DEF", OF_DEF)):
         values[key] = (text.replace("@PREFIX@", prefix).replace("@UPREFIX@", prefix.upper())
                        .replace("@NY@", str(ny))) if output_feedback else ""
     ekf = CModule("ekf", headers={f"{prefix}_ekf.h": render_template("ekf.h", values)},
-                  sources={f"{prefix}_ekf.c": render_template("ekf.c", values)})
+                  sources={f"{prefix}_ekf.c": render_template("steady.c" if steady else "ekf.c", values)})
     return [generated, ekf], flt, model
 
 
