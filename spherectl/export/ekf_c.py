@@ -207,18 +207,22 @@ class ExportedEkf:
 
     @property
     def z(self) -> np.ndarray:
+        """The filter's estimate (a copy of the C state)."""
         return self._view(0, self.nz)
 
     @property
     def P(self) -> np.ndarray:
+        """Its covariance, nz x nz (a copy of the C state)."""
         return self._view(self.nz, self.nz * self.nz).reshape(self.nz, self.nz, order="F")
 
     @property
     def innovation(self) -> np.ndarray:
+        """The last update's innovation ``y - h(z)``."""
         return self._view(self.nz + self.nz ** 2, self.ny)
 
     @property
     def S(self) -> np.ndarray:
+        """The last update's innovation covariance, ny x ny."""
         return self._view(self.nz + self.nz ** 2 + self.ny, self.ny ** 2).reshape(self.ny, self.ny, order="F")
 
     def nis(self) -> float:
