@@ -1,8 +1,12 @@
-"""Benchmark: identification time, IPOPT multiple shooting with exact CasADi derivatives against a
-scipy ``least_squares`` single-shooting fit with finite-difference Jacobians, on the same problem, in
-the same run (issue 15).
+"""Benchmark: identification time, Gauss-Newton with the exact Jacobian from compiled C (and, for
+comparison, the same through CasADi's virtual machine, and optionally IPOPT multiple shooting) against
+a scipy ``least_squares`` single-shooting fit with finite-difference Jacobians, on the same problem,
+in the same run (issue 15).
 
-    python benchmarks/bench_identify.py [--segment 0] [--repeat 1]
+    python benchmarks/bench_identify.py [--segment 0] [--repeat 3] [--ipopt]
+
+The C build of the residual+Jacobian Function is made (or loaded from the cache) once before the
+timed runs; its one-off build time is printed separately.
 
 The problem is ``spherectl/data/roboball/stand_study.toml`` (RoboBall's stand log, one free swing:
 steer viscous and Coulomb friction, the bob's roll inertia, the sensor offset and the swing's initial
@@ -22,14 +26,15 @@ from importlib.resources import files
 import numpy as np
 from scipy.optimize import least_squares
 
-from spherectl.identification.solve import identify
+from spherectl.identification.solve import identify, residual_function
 from spherectl.identification.study import build_problem, load_study
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--segment", type=int, default=0)
-    parser.add_argument("--repeat", type=int, default=1)
+    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--ipopt", action="store_true", help="time IPOPT multiple shooting too (slow)")
     args = parser.parse_args()
     study = load_study(files("spherectl.data") / "roboball" / "stand_study.toml")
     study.logs = [(study.logs[0][0], [args.segment])]
@@ -42,11 +47,19 @@ def main() -> None:
     lower = np.concatenate([[f.lower for f in problem.free], np.full(z0.size - len(problem.free), -np.inf)])
     upper = np.concatenate([[f.upper for f in problem.free], np.full(z0.size - len(problem.free), np.inf)])
     print(f"load average before: {os.getloadavg()}")
-    t_ipopt, t_gn, t_scipy = [], [], []
+    start = time.perf_counter()
+    residual_function(problem, compiled=True)
+    print(f"C build of the residual+Jacobian (or cache load): {time.perf_counter() - start:.1f} s (one-off)")
+    t_ipopt, t_gn, t_c, t_scipy = [], [], [], []
+    ours = None
     for _ in range(args.repeat):
+        if args.ipopt:
+            start = time.perf_counter()
+            ours = identify(problem, method="ipopt")
+            t_ipopt.append(time.perf_counter() - start)
         start = time.perf_counter()
-        ours = identify(problem, method="ipopt")
-        t_ipopt.append(time.perf_counter() - start)
+        comp = identify(problem, method="gauss-newton", compiled=True)
+        t_c.append(time.perf_counter() - start)
         start = time.perf_counter()
         gn = identify(problem, method="gauss-newton")
         t_gn.append(time.perf_counter() - start)
@@ -55,16 +68,22 @@ def main() -> None:
                              jac="2-point", x_scale="jac", xtol=1e-10, ftol=1e-10, gtol=1e-10, max_nfev=2000)
         t_scipy.append(time.perf_counter() - start)
     names = [f.name for f in problem.free] + [f"offset.{s}" for s in problem.offsets]
-    print(f"{'':<22s} {'MS IPOPT exact':>16s} {'SS GN exact J':>16s} {'SS scipy FD':>16s}")
-    print(f"{'time [s] (best)':<22s} {min(t_ipopt):>16.2f} {min(t_gn):>16.2f} {min(t_scipy):>16.2f}")
-    print(f"{'cost 0.5|r|^2':<22s} {ours.cost:>16.6f} {gn.cost:>16.6f} {base.cost:>16.6f}")
-    print(f"{'iterations / nfev':<22s} {ours.iterations:>16d} {gn.iterations:>16d} {base.nfev:>16d}")
-    ours_z = np.concatenate([ours.values, list(ours.offsets.values())])
-    gn_z = np.concatenate([gn.values, list(gn.offsets.values())])
-    for n, a, g, b in zip(names, ours_z, gn_z, base.x):
-        print(f"{n:<22s} {a:>16.6g} {g:>16.6g} {b:>16.6g}")
-    print(f"ratio scipy FD / IPOPT: {min(t_scipy) / min(t_ipopt):.2f}x; scipy FD / exact-J GN: "
-          f"{min(t_scipy) / min(t_gn):.2f}x (best of {args.repeat}); load average after: {os.getloadavg()}")
+    runs = [("SS GN C exact J", comp, t_c, comp.iterations), ("SS GN VM exact J", gn, t_gn, gn.iterations)]
+    if ours is not None:
+        runs.append(("MS IPOPT exact", ours, t_ipopt, ours.iterations))
+    print(f"{'':<22s} " + " ".join(f"{n:>17s}" for n, *_ in runs) + f" {'SS scipy FD':>17s}")
+    print(f"{'time [s] (best)':<22s} " + " ".join(f"{min(t):>17.3f}" for _, _, t, _ in runs)
+          + f" {min(t_scipy):>17.3f}")
+    print(f"{'cost 0.5|r|^2':<22s} " + " ".join(f"{r.cost:>17.8f}" for _, r, _, _ in runs) + f" {base.cost:>17.8f}")
+    print(f"{'iterations / nfev':<22s} " + " ".join(f"{k:>17d}" for *_, k in runs) + f" {base.nfev:>17d}")
+    zs = [np.concatenate([r.values, list(r.offsets.values())]) for _, r, _, _ in runs]
+    for j, n in enumerate(names):
+        print(f"{n:<22s} " + " ".join(f"{z[j]:>17.8g}" for z in zs) + f" {base.x[j]:>17.8g}")
+    rel = np.max(np.abs(zs[0] - base.x[:len(names)]) / np.maximum(np.abs(base.x[:len(names)]), 1e-12))
+    print(f"largest relative parameter difference, C GN vs scipy FD: {rel:.2e}")
+    print(f"ratio scipy FD / C GN: {min(t_scipy) / min(t_c):.2f}x; scipy FD / VM GN: {min(t_scipy) / min(t_gn):.2f}x"
+          + (f"; scipy FD / IPOPT: {min(t_scipy) / min(t_ipopt):.2f}x" if t_ipopt else "")
+          + f" (best of {args.repeat}); load average after: {os.getloadavg()}")
 
 
 if __name__ == "__main__":

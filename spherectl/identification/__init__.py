@@ -12,7 +12,7 @@ __getattr__, __dir__, __all__ = _lazy.attach(
         'logs': ['SIGNALS', 'TIME_UNITS', 'SignalMap', 'ReleaseDetector', 'LogMapping', 'Log', 'Segment', 'load_log_mapping', 'read_log', 'detect_releases', 'resample'],
         'output': ['write_identification', 'plot_fit', 'validate'],
         'problem': ['SegmentData', 'FreeParameter', 'Problem', 'interval_function'],
-        'solve': ['Identification', 'identify', 'fit_percent', 'covariance', 'assemble_result'],
+        'solve': ['Identification', 'identify', 'fit_percent', 'covariance', 'assemble_result', 'residual_function'],
         'study': ['Study', 'load_study', 'build_problem', 'EXPERIMENT_CHARTS', 'model_for'],
     },
 )

@@ -8,6 +8,14 @@
 
 Then the Gauss-Newton covariance from the exact single-shooting Jacobian.
 
+``compiled=True`` (Gauss-Newton only) evaluates the residual and its Jacobian through one C build of
+the single-shooting Function (``r`` and ``J`` together, :func:`spherectl.model.codegen.compile_functions`,
+cached by the hash of its source): the same numbers as CasADi's virtual machine (to rounding), about
+20x faster per call on the stand problem, but the first build of a problem takes minutes of C
+compilation (the RK4 chain's Jacobian is megabytes of C). Profile of the uncompiled route (issue 15,
+stand release 0): each residual+Jacobian call spent about 0.05-0.1 s in the virtual machine, the
+rest (numpy conversion, scipy's trust region) was negligible; no Function is rebuilt per iteration.
+
 Standard errors: with the residual ``r(z)`` of all unknowns ``z`` (free parameters, sensor
 offsets, initial states) and its exact Jacobian ``J`` at the optimum, ``cov = s^2 (J^T J)^-1`` with
 ``s^2 = |r|^2 / (N - n_z)`` (the residual variance, so that a mis-stated ``sigma`` does not bias the
@@ -25,10 +33,11 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from ..exceptions import ParameterError
+from ..model.codegen import compile_functions
 from ..model.params import RobotParams
 from .problem import Problem
 
-__all__ = ["Identification", "identify", "fit_percent", "covariance", "assemble_result"]
+__all__ = ["Identification", "identify", "fit_percent", "covariance", "assemble_result", "residual_function"]
 
 
 def fit_percent(measured: np.ndarray, simulated: np.ndarray) -> tuple[float, float]:
@@ -75,9 +84,20 @@ class Identification:
         }
 
 
-def covariance(problem: Problem, theta, offsets, x0s):
-    """``(cov of [theta, offsets], s, r)`` from the exact single-shooting Jacobian at the point."""
+def residual_function(problem: Problem, compiled: bool = False) -> ca.Function:
+    """``z -> (r, J)``: the problem's single-shooting Function, or its compiled C build (cached)."""
     fn = problem.single_shooting()
+    if not compiled:
+        return fn
+    if getattr(problem, "_compiled_single", None) is None:
+        loaded, _, _ = compile_functions([fn], name="identify_residual")
+        problem._compiled_single = loaded[fn.name()]
+    return problem._compiled_single
+
+
+def covariance(problem: Problem, theta, offsets, x0s, compiled: bool = False):
+    """``(cov of [theta, offsets], s, r)`` from the exact single-shooting Jacobian at the point."""
+    fn = residual_function(problem, compiled)
     z = np.concatenate([np.asarray(theta, float), np.asarray(offsets, float)]
                        + [np.asarray(x0, float)[problem.estimated_states] for x0 in x0s])
     r, jac = fn(z)
@@ -94,11 +114,13 @@ def covariance(problem: Problem, theta, offsets, x0s):
 
 
 def identify(problem: Problem, *, method: str = "gauss-newton", max_iter: int = 200, tol: float = 1e-10,
-             print_level: int = 0) -> Identification:
+             print_level: int = 0, compiled: bool = False) -> Identification:
     """Fit the free parameters, sensor offsets and initial states of *problem* (module docstring)."""
     start = time.perf_counter()
+    if compiled and method != "gauss-newton":
+        raise ParameterError(f"compiled = true is not allowed with method = {method!r}: only with gauss-newton")
     if method == "gauss-newton":
-        fn = problem.single_shooting()
+        fn = residual_function(problem, compiled)
         z0 = np.concatenate([[f.initial for f in problem.free], np.zeros(len(problem.offsets))]
                             + [seg.x0_guess[problem.estimated_states] for seg in problem.segments])
         nfree = len(problem.free)
@@ -124,7 +146,8 @@ def identify(problem: Problem, *, method: str = "gauss-newton", max_iter: int = 
             x0s.append(problem.full_x0(seg, sol.x[k + j * n:k + (j + 1) * n]))
         status = "Solve_Succeeded" if sol.status > 0 else f"least_squares status {sol.status}: {sol.message}"
         return assemble_result(problem, theta, off, x0s, iterations=int(sol.nfev),
-                               seconds=time.perf_counter() - start, status=status, cost=float(sol.cost))
+                               seconds=time.perf_counter() - start, status=status, cost=float(sol.cost),
+                               compiled=compiled)
     if method != "ipopt":
         raise ParameterError(f"method = {method!r} is not allowed: gauss-newton or ipopt")
     nlp, w0, lbw, ubw, lbg, ubg = problem.multiple_shooting()
@@ -140,9 +163,10 @@ def identify(problem: Problem, *, method: str = "gauss-newton", max_iter: int = 
                    status=str(stats.get("return_status", "")), cost=float(sol["f"]))
 
 
-def assemble_result(problem: Problem, theta, off, x0s, *, iterations, seconds, status, cost) -> Identification:
+def assemble_result(problem: Problem, theta, off, x0s, *, iterations, seconds, status, cost,
+                    compiled: bool = False) -> Identification:
     """The :class:`Identification` at a solution: covariance, fits, the robot (also for validation)."""
-    cov, sigma, _ = covariance(problem, theta, off, x0s)
+    cov, sigma, _ = covariance(problem, theta, off, x0s, compiled)
     se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(se, se)
