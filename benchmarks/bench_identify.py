@@ -34,10 +34,15 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--segment", type=int, default=0)
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--substeps", type=int, default=None,
+                        help="RK4 steps per sample (default: the study's); the step of 0.02 s is already far "
+                             "below the swing's period of about 1 s")
     parser.add_argument("--ipopt", action="store_true", help="time IPOPT multiple shooting too (slow)")
     args = parser.parse_args()
     study = load_study(files("spherectl.data") / "roboball" / "stand_study.toml")
     study.logs = [(study.logs[0][0], [args.segment])]
+    if args.substeps is not None:
+        study.substeps = args.substeps
     problem = build_problem(study)
     fn = problem.single_shooting()
     residual = fn.factory("r_only", ["z"], ["r"])

@@ -13,7 +13,7 @@ import pytest
 import spherectl as sc
 from spherectl.identification.output import validate, write_identification
 from spherectl.identification.problem import FreeParameter, Problem, SegmentData
-from spherectl.identification.solve import fit_percent, identify
+from spherectl.identification.solve import fit_percent, identify, residual_function
 from spherectl.identification.study import build_problem, load_study
 from spherectl.model.integrator import integrate
 
@@ -113,3 +113,35 @@ def test_identify_errors_are_one_line_with_exit_status_2(tmp_path):
     assert run.returncode == 2
     assert len(run.stderr.strip().splitlines()) == 1
     assert "[free.tilt_dampin] is not a parameter (did you mean 'tilt_damping'?)" in run.stderr
+
+
+def test_compiled_gauss_newton_reaches_the_same_optimum_as_the_virtual_machine(tmp_path, monkeypatch):
+    """compiled=True evaluates the same r and J through C: same residual and Jacobian to rounding, the
+    same optimum; a short, coarse problem keeps the C build small."""
+    monkeypatch.setenv("SPHERECTL_CACHE", str(tmp_path))
+    t, y = _synthetic(0, duration=1.0)
+    model = sc.build_model(MODEL_SPEC)
+    seg = SegmentData.from_log("short", t, {"tilt": y}, ("tilt",), 0.02, 5, model, np.zeros(2))
+    free = [FreeParameter("tilt_damping", 0.2, 0.0, 20.0), FreeParameter("tilt_coulomb", 0.6, 0.0, 20.0)]
+    problem = Problem(model, TRUE, free, ["tilt"], [seg], {"tilt": SIGMA}, 0.02, 5, 1, np.array([0.0]))
+    z = np.array([0.4, 0.2, 0.01, -1.0, 0.1])
+    r_vm, j_vm = (np.asarray(a) for a in residual_function(problem)(z))
+    r_c, j_c = (np.asarray(a) for a in residual_function(problem, compiled=True)(z))
+    assert np.max(np.abs(r_c - r_vm)) < 1e-9 * np.max(np.abs(r_vm))
+    assert np.max(np.abs(j_c - j_vm)) < 1e-9 * np.max(np.abs(j_vm))
+    assert j_vm.shape == (seg.y.shape[1], 5) and np.all(np.abs(j_vm[:, 0]).sum() > 0)
+    vm, comp = identify(problem), identify(problem, compiled=True)
+    assert comp.status == "Solve_Succeeded"
+    np.testing.assert_allclose(comp.values, vm.values, rtol=1e-7)
+    assert comp.cost == pytest.approx(vm.cost, rel=1e-9)
+    with pytest.raises(sc.ParameterError, match="compiled = true is not allowed with method = 'ipopt'"):
+        identify(problem, method="ipopt", compiled=True)
+
+
+def test_simulated_outputs_from_the_residual_equal_a_fresh_simulation():
+    """assemble_result takes the model's outputs from the residual (y - r / w); a fresh RK4 run of
+    Problem.simulate from the same point gives the same curves, offsets included."""
+    problem = _problem(*_synthetic(1))
+    res = identify(problem)
+    fresh = problem.simulate(res.values, list(res.offsets.values()), res.x0s)
+    np.testing.assert_allclose(res.simulated[0], fresh[0], rtol=0, atol=1e-12)

@@ -192,8 +192,13 @@ class Problem:
     def _build_single_shooting(self) -> ca.Function:
         theta = ca.MX.sym("theta", len(self.free))
         off = ca.MX.sym("off", len(self.offsets))
-        p = self.p_of(theta)
         offsets = self._offset_vector(off)
+        # the interval on the free parameters alone: the fixed ones enter as constants, so the Jacobian
+        # carries no derivative path through them (a quarter of the operations on the stand problem)
+        xs, th = ca.MX.sym("xs", self.model.nx), ca.MX.sym("th", len(self.free))
+        reduced = ca.Function("interval_free", [xs, th], list(self.interval(xs, self.p_of(th))))
+        if self.interval.is_a("SXFunction"):
+            reduced = reduced.expand()
         parts, rs = [theta, off], []
         for seg in self.segments:
             x0_free = ca.MX.sym(f"x0_{seg.label}", len(self.estimated_states))
@@ -201,12 +206,14 @@ class Problem:
             x = ca.MX(ca.DM(seg.x0_guess))
             for j, i in enumerate(self.estimated_states):
                 x[i] = x0_free[j]
-            nodes = [x]
+            ys = []
             for _ in range(self.n_intervals(seg)):
-                x = self.interval(x, p)[0]
-                nodes.append(x)
-            r, _ = self._segment_residual(seg, ca.horzcat(*nodes), p, offsets)
-            rs.append(r)
+                x, y = reduced(x, theta)
+                ys.append(y)
+            y = ca.horzcat(*ys, x[self.out_idx])
+            n = y.shape[1]
+            r = (ca.DM(seg.y) - y - ca.repmat(offsets, 1, n)) * ca.repmat(ca.DM(self.weights), 1, n)
+            rs.append(ca.vec(r.T))
         z = ca.vertcat(*parts)
         r = ca.vertcat(*rs, self.prior_residual(theta))
         return ca.Function("residual", [z], [r, ca.jacobian(r, z)], ["z"], ["r", "J"])

@@ -166,11 +166,18 @@ def identify(problem: Problem, *, method: str = "gauss-newton", max_iter: int = 
 def assemble_result(problem: Problem, theta, off, x0s, *, iterations, seconds, status, cost,
                     compiled: bool = False) -> Identification:
     """The :class:`Identification` at a solution: covariance, fits, the robot (also for validation)."""
-    cov, sigma, _ = covariance(problem, theta, off, x0s, compiled)
+    cov, sigma, r = covariance(problem, theta, off, x0s, compiled)
     se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(se, se)
-    simulated = problem.simulate(theta, off, x0s)
+    # the model's outputs (plus offsets) from the residual just evaluated: r = (y - model - offset) w,
+    # segment by segment, signal-major (no second simulation)
+    simulated, k = [], 0
+    for seg in problem.segments:
+        m = seg.y.size
+        block = r[k:k + m].reshape(len(problem.signals), -1)
+        simulated.append(seg.y - block / problem.weights[:, None])
+        k += m
     fits = []
     for seg, sim in zip(problem.segments, simulated):
         entry = {"segment": seg.label, "duration_s": float(seg.t[-1])}
