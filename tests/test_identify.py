@@ -4,6 +4,7 @@ parameters and noise, are recovered within their reported standard errors; study
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
@@ -145,3 +146,20 @@ def test_simulated_outputs_from_the_residual_equal_a_fresh_simulation():
     res = identify(problem)
     fresh = problem.simulate(res.values, list(res.offsets.values()), res.x0s)
     np.testing.assert_allclose(res.simulated[0], fresh[0], rtol=0, atol=1e-12)
+
+
+def test_cli_identify_compiled_gives_the_same_fit(tmp_path):
+    """``spherectl identify --compiled`` (C build of r and J) prints the same values as the default."""
+    study = _files(tmp_path)
+    text = study.read_text().replace('offsets = ["tilt"]\n', 'offsets = ["tilt"]\nsubsteps = 1\n')
+    study.write_text(text)
+    (tmp_path / "swing.toml").write_text((tmp_path / "swing.toml").read_text().replace("end = 3.0", "end = 1.0"))
+    env = {**os.environ, "SPHERECTL_CACHE": str(tmp_path / "cache")}
+    runs = [subprocess.run([sys.executable, "-m", "spherectl", "identify", str(study), "--out", str(tmp_path / k),
+                            *flag], capture_output=True, text=True, env=env) for k, flag in (("a", []),
+                                                                                            ("b", ["--compiled"]))]
+    assert [r.returncode for r in runs] == [0, 0], runs[1].stderr
+    values = [[line.split("=")[1].split("+-")[0].strip() for line in r.stdout.splitlines() if "+-" in line]
+              for r in runs]
+    assert len(values[0]) == 3 and values[0] == values[1]
+    assert (tmp_path / "cache").is_dir() and any((tmp_path / "cache").glob("identify_residual_*.so"))

@@ -20,6 +20,9 @@ def register(subparsers) -> None:
     p = subparsers.add_parser("identify", help="fit model parameters to measured logs (grey-box identification)")
     p.add_argument("study", type=Path, metavar="STUDY.toml", help="the study: free parameters, logs, experiment")
     p.add_argument("--out", type=path_argument, required=True, metavar="DIR", help="output folder")
+    p.add_argument("--compiled", action="store_true",
+                   help="evaluate the residual and its exact Jacobian through a C build (cached; the first build "
+                        "of a study takes minutes, later fits about ten times less per iteration)")
     p.set_defaults(func=run_identify)
     v = subparsers.add_parser("validate", help="the fit of a parameter set on logs, without fitting it")
     add_robot_arguments(v)
@@ -38,7 +41,7 @@ def run_identify(args) -> int:
     """Run an identification study; exit status 0."""
     study = load_study(args.study)
     problem = build_problem(study)
-    result = identify(problem)
+    result = identify(problem, compiled=args.compiled)
     paths = write_identification(problem, result, args.out, extra={"study": str(args.study)})
     for name, value, err in zip(result.names, result.values, result.standard_errors):
         print(f"{name:<22s} = {value:.6g} +- {err:.2g}")
