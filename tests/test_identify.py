@@ -4,6 +4,7 @@ parameters and noise, are recovered within their reported standard errors; study
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
@@ -13,7 +14,7 @@ import pytest
 import spherectl as sc
 from spherectl.identification.output import validate, write_identification
 from spherectl.identification.problem import FreeParameter, Problem, SegmentData
-from spherectl.identification.solve import fit_percent, identify
+from spherectl.identification.solve import fit_percent, identify, residual_function
 from spherectl.identification.study import build_problem, load_study
 from spherectl.model.integrator import integrate
 
@@ -113,3 +114,52 @@ def test_identify_errors_are_one_line_with_exit_status_2(tmp_path):
     assert run.returncode == 2
     assert len(run.stderr.strip().splitlines()) == 1
     assert "[free.tilt_dampin] is not a parameter (did you mean 'tilt_damping'?)" in run.stderr
+
+
+def test_compiled_gauss_newton_reaches_the_same_optimum_as_the_virtual_machine(tmp_path, monkeypatch):
+    """compiled=True evaluates the same r and J through C: same residual and Jacobian to rounding, the
+    same optimum; a short, coarse problem keeps the C build small."""
+    monkeypatch.setenv("SPHERECTL_CACHE", str(tmp_path))
+    t, y = _synthetic(0, duration=1.0)
+    model = sc.build_model(MODEL_SPEC)
+    seg = SegmentData.from_log("short", t, {"tilt": y}, ("tilt",), 0.02, 5, model, np.zeros(2))
+    free = [FreeParameter("tilt_damping", 0.2, 0.0, 20.0), FreeParameter("tilt_coulomb", 0.6, 0.0, 20.0)]
+    problem = Problem(model, TRUE, free, ["tilt"], [seg], {"tilt": SIGMA}, 0.02, 5, 1, np.array([0.0]))
+    z = np.array([0.4, 0.2, 0.01, -1.0, 0.1])
+    r_vm, j_vm = (np.asarray(a) for a in residual_function(problem)(z))
+    r_c, j_c = (np.asarray(a) for a in residual_function(problem, compiled=True)(z))
+    assert np.max(np.abs(r_c - r_vm)) < 1e-9 * np.max(np.abs(r_vm))
+    assert np.max(np.abs(j_c - j_vm)) < 1e-9 * np.max(np.abs(j_vm))
+    assert j_vm.shape == (seg.y.shape[1], 5) and np.all(np.abs(j_vm[:, 0]).sum() > 0)
+    vm, comp = identify(problem), identify(problem, compiled=True)
+    assert comp.status == "Solve_Succeeded"
+    np.testing.assert_allclose(comp.values, vm.values, rtol=1e-7)
+    assert comp.cost == pytest.approx(vm.cost, rel=1e-9)
+    with pytest.raises(sc.ParameterError, match="compiled = true is not allowed with method = 'ipopt'"):
+        identify(problem, method="ipopt", compiled=True)
+
+
+def test_simulated_outputs_from_the_residual_equal_a_fresh_simulation():
+    """assemble_result takes the model's outputs from the residual (y - r / w); a fresh RK4 run of
+    Problem.simulate from the same point gives the same curves, offsets included."""
+    problem = _problem(*_synthetic(1))
+    res = identify(problem)
+    fresh = problem.simulate(res.values, list(res.offsets.values()), res.x0s)
+    np.testing.assert_allclose(res.simulated[0], fresh[0], rtol=0, atol=1e-12)
+
+
+def test_cli_identify_compiled_gives_the_same_fit(tmp_path):
+    """``spherectl identify --compiled`` (C build of r and J) prints the same values as the default."""
+    study = _files(tmp_path)
+    text = study.read_text().replace('offsets = ["tilt"]\n', 'offsets = ["tilt"]\nsubsteps = 1\n')
+    study.write_text(text)
+    (tmp_path / "swing.toml").write_text((tmp_path / "swing.toml").read_text().replace("end = 3.0", "end = 1.0"))
+    env = {**os.environ, "SPHERECTL_CACHE": str(tmp_path / "cache")}
+    runs = [subprocess.run([sys.executable, "-m", "spherectl", "identify", str(study), "--out", str(tmp_path / k),
+                            *flag], capture_output=True, text=True, env=env) for k, flag in (("a", []),
+                                                                                            ("b", ["--compiled"]))]
+    assert [r.returncode for r in runs] == [0, 0], runs[1].stderr
+    values = [[line.split("=")[1].split("+-")[0].strip() for line in r.stdout.splitlines() if "+-" in line]
+              for r in runs]
+    assert len(values[0]) == 3 and values[0] == values[1]
+    assert (tmp_path / "cache").is_dir() and any((tmp_path / "cache").glob("identify_residual_*.so"))
