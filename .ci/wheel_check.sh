@@ -11,6 +11,8 @@ python3 -m venv "$work/venv"
 cd "$work"
 bin="$work/venv/bin"
 "$bin/spherectl" params --preset prototype > /dev/null
+"$bin/spherectl" params --preset roboball > /dev/null   # the URDF and logs are package data
+"$bin/spherectl" design lqr lqr_cruise_imu --out "$work/lqr_imu" --no-verify   # [sensors]/[estimator] design
 "$bin/python" -m spherectl --help > /dev/null
 "$bin/spherectl" simulate nutation --out "$work/nutation" --no-animation --quiet
 "$bin/spherectl" design lqr lqr_cruise --out "$work/lqr" --no-verify
