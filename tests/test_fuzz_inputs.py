@@ -34,6 +34,8 @@ from spherectl.control.lqr_config import load_lqr_config
 from spherectl.control.mpc.design import load_mpc_config
 from spherectl.data import builtin_path
 from spherectl.exceptions import ParameterError
+from spherectl.identification.logs import load_log_mapping
+from spherectl.identification.study import load_study as load_identification_study
 from spherectl.model.params import load_params
 from spherectl.simulation.scenarios import load_scenario
 from spherectl.studies.study import load_study
@@ -50,9 +52,16 @@ def _shipped() -> dict[str, tuple[Path, callable, list[str]]]:
     files = {}
     for path in sorted((DATA / "scenarios").glob("*.toml")):
         files[f"scenario {path.stem}"] = (path, load_scenario, ["simulate", "{file}", "--no-animation"])
-    files["lqr_cruise"] = (DATA / "controllers" / "lqr_cruise.toml", load_lqr_config, ["design", "lqr", "{file}"])
-    for name in ("mpc_cruise", "nmpc_track"):
+    for name in ("lqr_cruise", "lqr_cruise_imu"):
+        files[name] = (DATA / "controllers" / f"{name}.toml", load_lqr_config, ["design", "lqr", "{file}"])
+    for name in ("mpc_cruise", "nmpc_track", "mpc_cruise_imu"):
         files[name] = (DATA / "controllers" / f"{name}.toml", load_mpc_config, ["design", "mpc", "{file}"])
+    for name in ("stand_study", "ground_study"):  # identification studies (issue 15)
+        files[f"identification {name}"] = (DATA / "roboball" / f"{name}.toml", load_identification_study,
+                                           ["identify", "{file}"])
+    for name in ("stand", "ground"):  # log mappings (issue 15)
+        files[f"log mapping {name}"] = (DATA / "roboball" / f"{name}.toml", load_log_mapping,
+                                        ["validate", "--preset", "roboball", "--log", "{file}"])
     for path in sorted((DATA / "studies").glob("*.toml")):
         files[f"study {path.stem}"] = (path, load_study, ["batch", "{file}", "--backend", "inprocess", "--quiet"])
     return files
@@ -187,8 +196,9 @@ def test_mutated_shipped_files_load_or_fail_with_one_line(name, data, tmp_path_f
     if text is None:
         return
     folder = tmp_path_factory.mktemp("mutated")
-    for sibling in source.parent.glob("*.toml"):  # an MPC file names its LQR file beside it
-        shutil.copy(sibling, folder / sibling.name)
+    for sibling in source.parent.iterdir():  # an MPC file names its LQR file beside it, a log mapping its CSV
+        if sibling.suffix in (".toml", ".csv", ".urdf"):
+            shutil.copy(sibling, folder / sibling.name)
     target = folder / source.name
     target.write_text(text)
     try:
@@ -207,7 +217,8 @@ def test_mutated_shipped_files_load_or_fail_with_one_line(name, data, tmp_path_f
 
 
 # ---------------------------------------------------------------------- random bytes
-READERS = [load_params, load_scenario, load_lqr_config, load_mpc_config, load_study]
+READERS = [load_params, load_scenario, load_lqr_config, load_mpc_config, load_study, load_identification_study,
+           load_log_mapping]
 
 
 @FUZZ

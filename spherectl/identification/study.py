@@ -100,7 +100,11 @@ def load_study(path: str | Path) -> Study:
         raise ParameterError(f"{where}: [study] give preset or params, not both")
     base = load_params(path.parent / st["params"]) if "params" in st else preset(st.get("preset", "thesis"))
     if data.get("set"):
-        base = base.replace(**{k: tuple(v) if isinstance(v, list) else v for k, v in data["set"].items()})
+        changes = require_table(data["set"], "set", where)
+        try:
+            base = base.replace(**{k: tuple(v) if isinstance(v, list) else v for k, v in changes.items()})
+        except (ParameterError, TypeError) as exc:
+            raise ParameterError(f"{where}: [set] {exc}") from None
     free = []
     for name, table in require_table(data.get("free", {}), "free", where).items():
         if name not in PARAM_NAMES:
@@ -115,13 +119,18 @@ def load_study(path: str | Path) -> Study:
             raise ParameterError(f"{where}: [free.{name}] give prior_mean and prior_sigma together")
         prior = (f["prior_mean"], f["prior_sigma"]) if "prior_mean" in f else None
         free.append(FreeParameter(name, f["initial"], lower, upper, prior))
-    sigma = {k: float(v) for k, v in require_table(data.get("sigma", {}), "sigma", where).items()}
+    sigma = {}
+    for k, v in require_table(data.get("sigma", {}), "sigma", where).items():
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v < 1e6:
+            raise ParameterError(f"{where}: [sigma] {k} = {v!r} is not allowed: a measurement's standard deviation "
+                                 "in its signal's unit, a number in (0, 1e6)")
+        sigma[str(k)] = float(v)
     logs = []
     raw_logs = data.get("logs")
     if not isinstance(raw_logs, list) or not raw_logs:
         raise ParameterError(f"{where}: logs = {raw_logs!r}: give at least one [[logs]] table with a mapping")
     for i, entry in enumerate(raw_logs):
-        if not isinstance(entry, dict) or "mapping" not in entry:
+        if not isinstance(entry, dict) or not isinstance(entry.get("mapping"), str):
             raise ParameterError(f"{where}: [[logs]] entry {i} = {entry!r} must be a table with mapping = \"LOG.toml\"")
         for key in entry:
             if key not in _LOGS:
