@@ -170,6 +170,7 @@ def estimator_modules(config: EstimatorConfig, params: RobotParams, sample_time:
     for key, text in (("OF_DECL", OF_DECL), ("OF_USE", OF_USE), ("OF_DEF", OF_DEF)):
         values[key] = (text.replace("@PREFIX@", prefix).replace("@UPREFIX@", prefix.upper())
                        .replace("@NY@", str(ny))) if output_feedback else ""
+    values["FILTER_COMMON"] = render_template("filter_common.c", values)
     ekf = CModule("ekf", headers={f"{prefix}_ekf.h": render_template("ekf.h", values)},
                   sources={f"{prefix}_ekf.c": render_template("steady.c" if steady else "ekf.c", values)})
     return [generated, ekf], flt, model

@@ -31,29 +31,7 @@ static const unsigned char INFLATE[NZ] = {@INFLATE@};
 
 @DATA@
 
-size_t @PREFIX@_ekf_state_size(void) { return sizeof(@PREFIX@_ekf_state); }
-
-void @PREFIX@_ekf_reset(@PREFIX@_ekf_state *s, const @PREFIX@_real z0[NZ], const @PREFIX@_real P0[NZ * NZ])
-{
-    memcpy(s->z, z0 ? z0 : @PREFIX@_ekf_z0, sizeof s->z);
-    memcpy(s->P, P0 ? P0 : @PREFIX@_ekf_P0, sizeof s->P);
-    memset(s->innovation, 0, sizeof s->innovation);
-    memcpy(s->S, @PREFIX@_ekf_R, sizeof s->S);
-    s->nis = 0;
-    s->u_last[0] = s->u_last[1] = 0;
-    s->updates = 0;
-    s->inflations = 0;
-}
-
-void @PREFIX@_ekf_init(@PREFIX@_ekf_state *s) { @PREFIX@_ekf_reset(s, NULL, NULL); }
-
-static int finite_all(const @PREFIX@_real *a, int n)
-{
-    int i;
-    for (i = 0; i < n; ++i)
-        if (!isfinite(a[i])) return 0;
-    return 1;
-}
+@FILTER_COMMON@
 
 /* nu' S^-1 nu by the Cholesky factor of S (column-major); -1 when S is not positive definite */
 static int nis_of(const @PREFIX@_real *S, const @PREFIX@_real *nu, @PREFIX@_real *out)
