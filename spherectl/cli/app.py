@@ -9,7 +9,7 @@ command; ``report`` only with ``--strict``); 2 bad input, reported as one line n
 the value and what is allowed, never a traceback; 3 an environment failure (an output folder that
 cannot be created or written, a full disk, no permission), also one line.
 
-Before a subcommand does any work, its ``--out`` folder is created and tried with a write
+Before a subcommand does any work, its ``--out`` folder (``model``'s ``--export``) is created and tried with a write
 (:func:`spherectl.fileio.check_out_dir`) and, except for ``batch`` (whose study run locks it
 itself), locked (:class:`spherectl.fileio.DirLock`), so two runs never write into one folder.
 A folder this command created is removed again when the command fails (bad input, an environment
@@ -44,6 +44,7 @@ EXIT_STATUSES = {0: "success", 1: "a result failed its criteria (report: only wi
 """The exit statuses of ``spherectl``, as its ``--help`` lists them."""
 
 _LOCKS_ITSELF = ("batch",)
+_OUT_OPTION = {"model": "export"}  # the option naming the output folder, where it is not --out
 _FILE_OUT = ("params",)  # --out names a file: its folder is checked, the file is written atomically
 _NEGATIVE = re.compile(r"^-(\d|\.\d|inf|nan)", re.IGNORECASE)
 
@@ -92,7 +93,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     argv = join_negative_values(list(sys.argv[1:] if argv is None else argv))
     args = parser.parse_args(argv)
-    out = getattr(args, "out", None)
+    dest = _OUT_OPTION.get(args.command, "out")
+    flag = "--" + dest
+    out = getattr(args, dest, None)
     created = out is not None and not Path(out).exists()
     status = 2
     previous = _catch_sigterm()
@@ -110,10 +113,10 @@ def main(argv: list[str] | None = None) -> int:
             check_out_dir(out, error=ParameterError)
             status = args.func(args)
         elif args.command in _LOCKS_ITSELF:
-            check_out_dir(out, error=ParameterError)
+            check_out_dir(out, what=flag, error=ParameterError)
             status = args.func(args)
         else:
-            check_out_dir(out, error=ParameterError)
+            check_out_dir(out, what=flag, error=ParameterError)
             with DirLock(out, error=ParameterError, who=f"another spherectl {args.command}"):
                 status = args.func(args)
         return status

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-
 from ..fileio import flatten
 from .. import simulation
 from .common import add_robot_arguments, path_argument, robot_from_arguments

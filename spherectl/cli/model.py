@@ -3,12 +3,6 @@ Functions for plain CasADi (:func:`spherectl.interop.casadi_files.save_casadi`).
 
 from __future__ import annotations
 
-import contextlib
-
-from pathlib import Path
-
-from ..exceptions import ParameterError
-from ..fileio import DirLock, check_out_dir
 from ..interop.casadi_files import save_casadi
 from ..model.sphere import ERRATA, JOINT_MODES, ModelSpec, build_model
 from .common import add_robot_arguments, path_argument, robot_from_arguments
@@ -32,26 +26,16 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    """Print the description of the model *args* name (and save it with ``--export``); exit status 0."""
+    """Print the description of the model *args* name (and save it with ``--export``, a folder the
+    command line has checked and locked like any ``--out``); exit status 0."""
     spec = ModelSpec(chart=args.chart, drive=args.drive, tilt=args.tilt, errata=tuple(args.errata))
     # The robot is read (and so checked) before any work even when only --export uses it: a
     # --params/--set the command would otherwise ignore is still an error the user should see.
     robot = robot_from_arguments(args)
-    folder = None if args.export is None else Path(args.export)
-    created = folder is not None and not folder.exists()
-    if folder is not None:
-        check_out_dir(folder, what="--export", error=ParameterError)  # before the derivation
-    try:
-        built = build_model(spec)
-        print(built.describe())
-        print(f"derived and compiled in {built.build_seconds:.3f} s")
-        if folder is not None:
-            with DirLock(folder, error=ParameterError, who="another spherectl model --export"):
-                for path in save_casadi(built, folder, robot):
-                    print(f"wrote {path}")
-    except BaseException:
-        if created:  # a folder this command made and could not fill is not left behind empty
-            with contextlib.suppress(OSError):
-                folder.rmdir()
-        raise
+    built = build_model(spec)
+    print(built.describe())
+    print(f"derived and compiled in {built.build_seconds:.3f} s")
+    if args.export is not None:
+        for path in save_casadi(built, args.export, robot):
+            print(f"wrote {path}")
     return 0
