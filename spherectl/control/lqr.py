@@ -55,6 +55,7 @@ from ..stability.steady import OperatingPoint
 __all__ = [
     "STATE_INDEX",
     "BRYSON_SPAN",
+    "bryson_value",
     "N_STATES",
     "N_INPUTS",
     "DESIGN_STATES",
@@ -122,6 +123,13 @@ BRYSON_SPAN: tuple[float, float] = (1e-4, 1e4)
 m/s, m, N m): the weights ``1 / max^2`` then span at most 1e16, what a double-precision Riccati
 solve resolves (an allowed lean of 1e-9 deg failed inside it as "not stabilisable")."""
 
+
+def bryson_value(what: str, value, *, allow_inf: bool = False) -> float:
+    """*value* as an allowed deviation or input of Bryson's rule: a number > 0 within
+    :data:`BRYSON_SPAN` (``inf`` too when *allow_inf*: not weighted); else a one-line
+    :class:`ParameterError` naming *what*."""
+    return _positive(what, value, allow_inf=allow_inf, span=BRYSON_SPAN)
+
 @dataclass(frozen=True)
 class LqrWeights:
     """LQR weights on the design states and the inputs (SI units throughout).
@@ -175,7 +183,7 @@ class LqrWeights:
             state, scale = _deviation_key(key, shell_radius)
             if state in maxima:
                 raise ParameterError(f"allowed deviation of {state!r} given twice (as {key!r} and another key)")
-            maxima[state] = _positive(f"allowed deviation {key}", value, allow_inf=True, span=BRYSON_SPAN) * scale
+            maxima[state] = bryson_value(f"allowed deviation {key}", value, allow_inf=True) * scale
         missing = [s for s in DESIGN_STATES if s not in maxima]
         if missing:
             raise ParameterError(f"allowed deviations missing for {', '.join(missing)}: give every design state "
@@ -187,7 +195,7 @@ class LqrWeights:
         missing = [u for u in DESIGN_INPUTS if u not in allowed_input]
         if missing:
             raise ParameterError(f"allowed input missing for {', '.join(missing)} [N m]")
-        rmax = [_positive(f"allowed input {u}", allowed_input[u], span=BRYSON_SPAN) for u in DESIGN_INPUTS]
+        rmax = [bryson_value(f"allowed input {u}", allowed_input[u]) for u in DESIGN_INPUTS]
         q = np.diag([0.0 if math.isinf(maxima[s]) else 1.0 / maxima[s] ** 2 for s in DESIGN_STATES])
         r = np.diag([1.0 / m ** 2 for m in rmax])
         source = {"rule": "bryson", "allowed_deviation": dict(allowed_deviation),

@@ -25,7 +25,7 @@ from ..fileio import atomic_write_bytes, read_toml
 from ..schema import check_table, number, number_list, require_table, string
 from ..estimation.config import EstimatorConfig
 from ..model.params import RobotParams
-from .lqr import BRYSON_SPAN, LqrWeights
+from .lqr import LqrWeights, bryson_value
 
 __all__ = ["ANTI_WINDUP_MODES", "LQR_DESIGN_SCHEMA", "LqrConfig", "load_lqr_config"]
 
@@ -166,12 +166,7 @@ class LqrConfig:
                     if not (v == "inf" or isinstance(v, (int, float)) and not isinstance(v, bool)):
                         raise ParameterError(f"{source}: [weights.{key}] {k} = {v!r} must be a number > 0 "
                                              "(or \"inf\" for no weight)")
-                    lo, hi = BRYSON_SPAN
-                    if v != "inf" and not (lo <= v <= hi or (math.isinf(v) and v > 0 and key == "allowed_deviation")):
-                        raise ParameterError(f"{source}: [weights.{key}] {k} = {v!r} is not allowed: it must lie in "
-                                             f"[{lo:g}, {hi:g}] of its unit"
-                                             + (" (inf: not weighted)" if key == "allowed_deviation" else "")
-                                             + "; beyond, the weights span more than the Riccati solver resolves")
+                    bryson_value(f"{source}: [weights.{key}] {k}", v, allow_inf=key == "allowed_deviation")
             elif key in ("Q", "R"):
                 if not (isinstance(value, list) and value and all(
                         isinstance(row, list) and all(isinstance(x, (int, float)) and not isinstance(x, bool)
