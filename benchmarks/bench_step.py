@@ -1,6 +1,7 @@
 """Benchmark: one controller step, today's route against the route before issue 19, interleaved.
 
     python benchmarks/bench_step.py [--out benchmarks/results/step.json] [--repeat 5] [--duration 1]
+                                    [--only lqr|mpc|structured]
 
 1. ``ScheduledLqr.__call__`` (3 m/s, 5 deg lean, heading held): the scalar step against the array
    route it replaced (kept below as :class:`ArrayRouteLqr`: numpy rotations, ``ScheduleTable.gain`` /
@@ -154,13 +155,65 @@ def mpc_steps(repeat: int, duration: float) -> dict:
     return out
 
 
+def mpc_structured(repeat: int, duration: float, horizons=(10, 20, 30, 60)) -> dict:
+    """The condensed route's structured solve (the Hessian by its backward recursion, DAQP handed the
+    LDP form: spherectl/control/mpc/structured.py) against today's route before it (``2 R' R`` and
+    DAQP's own factoring, ``CondensedQp(structured=False)``), horizon by horizon, the two alternating
+    run by run on the cruise case with the heading step (the tilt limit binds)."""
+    params = sc.preset()
+    cfg = sc.load_mpc_config(ROOT / "controllers" / "mpc_cruise.toml")
+    schedule, _ = sc.design_mpc(params, cfg)
+    model = sc.build_model(sc.ModelSpec(chart="simulation"))
+    x0 = sc.InitialCondition(speed=3.0, lean_deg=5.0).state(model, params)
+
+    def ref(t):
+        return sc.Reference(3.0, math.radians(90.0) if t >= duration / 2 else 0.0)
+
+    sim = sc.Simulator(model, params)
+    original = CondensedQp.__init__
+    variants = {"structured": True, "today": False}
+    solve = {(h, k): [] for h in horizons for k in variants}
+    torques, load = {}, [os.getloadavg()[0]]
+    try:
+        for _ in range(repeat):
+            for horizon in horizons:
+                for name, structured in variants.items():
+                    CondensedQp.__init__ = (lambda self, *a, _s=structured, **kw:  # noqa: E731
+                                            original(self, *a, **kw, structured=_s))
+                    mpc = sc.LinearMpc(schedule, model, cfg.limits, horizon=horizon, constraint_tail=cfg.constraint_tail)
+                    traj = sim.run(x0, duration, mpc, reference=ref)
+                    solve[horizon, name] += [r.solve_seconds for r in mpc.log.records]
+                    torques[horizon, name] = traj.u
+    finally:
+        CondensedQp.__init__ = original
+    load.append(os.getloadavg()[0])
+    out = {"load_average_1min": load, "sample_period_ms": 1e3 * mpc.sample_time}
+    for horizon in horizons:
+        stats = {k: {"median_ms": 1e3 * float(np.median(solve[horizon, k])),
+                     "p95_ms": 1e3 * float(np.percentile(solve[horizon, k], 95)), "steps": len(solve[horizon, k])}
+                 for k in variants}
+        out[f"horizon_{horizon}"] = {
+            **stats, "median_ratio_today_to_structured": stats["today"]["median_ms"] / stats["structured"]["median_ms"],
+            "p95_ratio_today_to_structured": stats["today"]["p95_ms"] / stats["structured"]["p95_ms"],
+            "max_torque_difference_nm": float(np.max(np.abs(torques[horizon, "structured"] - torques[horizon, "today"])))}
+    return out
+
+
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "step.json")
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--duration", type=float, default=1.0, help="[s] simulated per MPC run")
+    ap.add_argument("--only", choices=("lqr", "mpc", "structured"), help="run one part only")
     args = ap.parse_args(argv)
-    result = {"cpus": os.cpu_count(), "lqr_call": lqr_calls(args.repeat), "linear_mpc": mpc_steps(max(1, args.repeat // 2), args.duration)}
+    result = {"cpus": os.cpu_count()}
+    if args.only in (None, "lqr"):
+        result["lqr_call"] = lqr_calls(args.repeat)
+    if args.only in (None, "mpc"):
+        result["linear_mpc"] = mpc_steps(max(1, args.repeat // 2), args.duration)
+    if args.only in (None, "structured"):
+        with one_blas_thread():
+            result["linear_mpc_structured"] = mpc_structured(max(1, args.repeat // 2), args.duration)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_json(args.out, result, indent=2)
     print(json.dumps(result, indent=2))

@@ -8,7 +8,7 @@ import lazy_loader as _lazy
 
 __getattr__, __dir__, __all__ = _lazy.attach(
     __name__,
-    submodules=['base', 'condensed', 'design', 'limits', 'nonlinear', 'plots', 'prediction', 'problem', 'records', 'sparse'],
+    submodules=['base', 'condensed', 'design', 'limits', 'nonlinear', 'plots', 'prediction', 'problem', 'records', 'sparse', 'structured'],
     submod_attrs={
         'base': ['ROUTES', 'SOLVERS', 'ROUTE_SOLVERS', 'check_route_solver', 'MPC_ROUTES', 'QP_SOLVERS', 'LinearMpc'],
         'condensed': ['CONDENSED_SOLVERS', 'PRIMAL_TOL', 'CondensedQp'],
@@ -20,5 +20,6 @@ __getattr__, __dir__, __all__ = _lazy.attach(
         'problem': ['QP_FORMULATION', 'qp_description', 'check_step', 'design_check_steps'],
         'records': ['StepRecord', 'SolveLog'],
         'sparse': ['SparseQp', 'DirectOsqp'],
+        'structured': ['condensed_hessian', 'ldp_rows', 'solve_lower', 'ldp_model', 'ldp_matrix', 'ldp_gradient'],
     },
 )

@@ -43,6 +43,7 @@ import numpy as np
 
 from ...exceptions import ParameterError
 from ..lqr import N_INPUTS, N_STATES, STATE_INDEX
+from .structured import condensed_hessian, ldp_gradient, ldp_matrix, ldp_model, ldp_rows, solve_lower
 
 __all__ = ["CONDENSED_SOLVERS", "PRIMAL_TOL", "CondensedQp"]
 
@@ -70,9 +71,14 @@ class CondensedQp:
     tail : int
         Constraint-tail stages, >= 0 (module docstring): the softened state limits are also imposed
         on ``tail`` stages after the horizon, along which the LQR alone acts.
+    structured : bool
+        True (default): the Hessian by the backward recursion and DAQP handed the LDP form
+        (:mod:`~spherectl.control.mpc.structured`); False: ``2 R' R`` and DAQP's own factoring, the
+        route before issue 19's structured solve (the same QP; kept to test against).
     """
 
-    def __init__(self, mpc, solver: str = "daqp", iter_limit: int | None = None, tail: int = 0):
+    def __init__(self, mpc, solver: str = "daqp", iter_limit: int | None = None, tail: int = 0,
+                 structured: bool = True):
         if solver not in CONDENSED_SOLVERS:
             raise ParameterError(f"solver = {solver!r} is not one of {', '.join(CONDENSED_SOLVERS)}")
         self.mpc, self.solver_name = mpc, solver
@@ -106,6 +112,9 @@ class CondensedQp:
         self.h_slack = np.array([2.0 * m * q for m in stages for *_, q in self.soft])
         self.g_slack = np.array([m * lin for m in stages for *_, lin, _ in self.soft])
         self.state_slacks = [b for b, (name, *_) in enumerate(self.soft) if name != "lean"]  # the horizon's
+        self.sqrt_h_slack = np.sqrt(self.h_slack)
+        self.structured = bool(structured)
+        self._identity = np.eye(self.nz)
         self.lam = None
         self.matrix_cache: dict = {}
 
@@ -152,7 +161,7 @@ class CondensedQp:
         g_all = gather(powers, n + 1 + t)
         kg = gather(np.matmul(k, powers), n).reshape(n * nu, n * nu)
         rx = gather(np.matmul(wx, powers), n).reshape(n * nx, n * nu)
-        return g_all, kg, rx
+        return g_all, kg, rx, powers
 
     def data(self, values):
         """``(H, g, A, lba, uba)`` of the dense QP for the parameter values of the sparse problem.
@@ -162,6 +171,10 @@ class CondensedQp:
         the residual rows, ``H`` and the constraint rows -- are computed once per key and kept
         (:attr:`matrix_cache`); a step then forms only the free response, the gradient and the
         bounds. Without it every step condenses afresh (the same arithmetic)."""
+        return self._vectors(values, self._model_matrices(values))
+
+    def _model_matrices(self, values):
+        """The model's matrices of :meth:`data`, from :attr:`matrix_cache` where ``model_key`` names them."""
         key = values.get("model_key")
         mats = self.matrix_cache.get(key) if key is not None else None
         if mats is None:
@@ -170,7 +183,7 @@ class CondensedQp:
                 if len(self.matrix_cache) >= _CACHE_SIZE:
                     self.matrix_cache.pop(next(iter(self.matrix_cache)))
                 self.matrix_cache[key] = mats
-        return self._vectors(values, mats)
+        return mats
 
     def _matrices(self, values):
         """The parts of the dense QP that depend on the prediction model alone (:meth:`data`)."""
@@ -178,8 +191,9 @@ class CondensedQp:
         mpc = self.mpc
         acl, bd, k = values["Acl"], values["Bd"], values["K"]
         wx, wu = mpc._wx, mpc._wu
+        powers = None
         if acl.ndim == 2:  # one model: G is block Toeplitz (_toeplitz), the tail its continuation
-            g_all, kg, rx = self._toeplitz(acl, bd, k, wx)
+            g_all, kg, rx, powers = self._toeplitz(acl, bd, k, wx)
             g, gt = g_all[:n + 1], g_all[n + 1:]
         else:
             g, _ = self._prediction(acl, bd, np.zeros(nx), np.zeros((nx, n)))
@@ -195,7 +209,10 @@ class CondensedQp:
         r = np.vstack([rx, ru, rh, rt])
         ns = self.ns
         hmat = np.zeros((self.nz, self.nz))
-        hmat[ns:, ns:] = 2.0 * (r.T @ r)
+        if self.structured and powers is not None:  # the backward recursion (structured.py), not R' R
+            hmat[ns:, ns:] = condensed_hessian(powers, acl, k, wx, wu, w, self.h, lp, n)
+        else:
+            hmat[ns:, ns:] = 2.0 * (r.T @ r)
         hmat[:ns, :ns] = np.diag(self.h_slack)
         ext = lambda m_: np.hstack([np.zeros((m_.shape[0], ns)), m_])  # noqa: E731
         rows = [ext(mu)]
@@ -214,13 +231,39 @@ class CondensedQp:
                 eye[n:, ns_h + block] = 1.0  # the tail's own slack
             rows.append(np.hstack([-eye, gs]))  # x - s <= hi
             rows.append(np.hstack([eye, gs]))  # x + s >= lo
-        return {"g": g, "r": r, "hmat": hmat, "a": np.vstack(rows), "acl": acl, "k": k, "lp": lp, "w": w}
+        return {"g": g, "gt": gt, "mu": mu, "r": r, "hmat": hmat, "a": np.vstack(rows), "acl": acl, "k": k,
+                "lp": lp, "w": w}
+
+    def _ldp(self, hvv, mu, g, gt):
+        """The LDP form of the constraint rows *a* (:mod:`~spherectl.control.mpc.structured`): ``(L_V,
+        M)`` with ``M = A L^-T``, the triangular solve on the distinct rows only (the input rows; the
+        rate rows are their differences; each softened state's rows once for its two sides)."""
+        distinct = [mu] + [np.vstack([g[1:, idx, :], gt[:, idx, :]]) for _, idx, *_ in self.soft]
+        chol, solved = ldp_rows(hvv, np.vstack(distinct))
+        return chol, ldp_matrix(self, solved)
 
     def _vectors(self, values, mats):
         """``(H, g, A, lba, uba)`` from the model's matrices *mats* (:meth:`_matrices`) and this step's
         state, references and bounds: the free response ``X0``, the gradient and the bounds."""
+        x0, u0 = self._free_response(values, mats)
+        self.last_prediction = (mats["g"], x0)
         n, nx, nu = self.n, self.nx, self.nu
-        acl, k, g, r = mats["acl"], mats["k"], mats["g"], mats["r"]
+        k, r = mats["k"], mats["r"]
+        xref, uref = values["xref"].T, values["uref"].T  # (n, nx), (n, nu)
+        wx, wu = self.mpc._wx, self.mpc._wu
+        bx = ((x0[:n] - xref) @ wx.T).reshape(n * nx)
+        bu = ((u0.reshape(n, nu) - uref) @ wu.T).reshape(n * nu)
+        bh = mats["w"] * x0[:n, self.h] - values["heading_target"]
+        bt = mats["lp"] @ x0[n] - values["terminal_target"]
+        b = np.concatenate([bx, bu, bh, bt])
+        gvec = np.concatenate([self.g_slack, 2.0 * (r.T @ b)])
+        lo, hi = self._bounds(values, mats["acl"], x0, u0)
+        return mats["hmat"], gvec, mats["a"], lo, hi
+
+    def _free_response(self, values, mats):
+        """The free response ``X0`` (N+1, nx) and the inputs ``U0`` (nu N) it implies (``-K X0``)."""
+        n, nx, nu = self.n, self.nx, self.nu
+        acl, k = mats["acl"], mats["k"]
         c = values["c"]
         x0 = np.empty((n + 1, nx))
         x0[0] = values["x_init"]
@@ -230,18 +273,12 @@ class CondensedQp:
         else:
             for j in range(n):
                 x0[j + 1] = acl[j] @ x0[j] + c[:, j]
-        self.last_prediction = (g, x0)
-        u0 = -(x0[:n] @ k.T).reshape(n * nu)
-        xref, uref = values["xref"].T, values["uref"].T  # (n, nx), (n, nu)
-        wx, wu = self.mpc._wx, self.mpc._wu
-        bx = ((x0[:n] - xref) @ wx.T).reshape(n * nx)
-        bu = ((u0.reshape(n, nu) - uref) @ wu.T).reshape(n * nu)
-        bh = mats["w"] * x0[:n, self.h] - values["heading_target"]
-        bt = mats["lp"] @ x0[n] - values["terminal_target"]
-        b = np.concatenate([bx, bu, bh, bt])
-        ns = self.ns
-        gvec = np.concatenate([self.g_slack, 2.0 * (r.T @ b)])
-        # constraints: the slacks' simple bounds s >= 0 first, then the rows
+        return x0, -(x0[:n] @ k.T).reshape(n * nu)
+
+    def _bounds(self, values, acl, x0, u0):
+        """``(lba, uba)``: the slacks' simple bounds ``s >= 0`` first, then the rows' (:meth:`_matrices`)."""
+        n, nu, ns = self.n, self.nu, self.ns
+        c = values["c"]
         lo, hi = [np.zeros(ns)], [np.full(ns, np.inf)]
         lo.append(values["u_lo"].T.reshape(n * nu) - u0)
         hi.append(values["u_hi"].T.reshape(n * nu) - u0)
@@ -267,7 +304,38 @@ class CondensedQp:
             hi.append(hi_b - off)
             lo.append(lo_b - off)
             hi.append(np.full(m_rows, np.inf))
-        return mats["hmat"], gvec, mats["a"], np.concatenate(lo), np.concatenate(hi)
+        return np.concatenate(lo), np.concatenate(hi)
+
+    def _ldp_data(self, values):
+        """``(M, f, lba, uba, mats)``: the step's QP in the LDP form (:mod:`~spherectl.control.mpc.structured`),
+        the bounds of the slacks' simple bounds scaled as ``y = L' z`` scales them."""
+        key = values.get("model_key")
+        mats = self.matrix_cache.get(("ldp", key)) if key is not None else None
+        if mats is None:
+            if values["Acl"].ndim == 2:  # one model: the structured matrices, no G, R or A
+                mats = ldp_model(self, values)
+            else:  # a per-stage model (the NMPC's): the dense matrices, then M = A L^-T
+                mats = self._matrices(values)
+                mats["chol"], mats["m"] = self._ldp(mats["hmat"][self.ns:, self.ns:], mats["mu"],
+                                                    mats["g"], mats["gt"])
+            if key is not None:
+                if len(self.matrix_cache) >= _CACHE_SIZE:
+                    self.matrix_cache.pop(next(iter(self.matrix_cache)))
+                self.matrix_cache[("ldp", key)] = mats
+        x0, u0 = self._free_response(values, mats)
+        self.last_prediction = (mats.get("g"), x0)
+        self._last_model = mats
+        if "g" in mats:
+            _, gvec, _, lo, hi = self._vectors(values, mats)
+            grad = gvec[self.ns:]
+        else:
+            grad = ldp_gradient(self, mats, x0, u0, values)
+            lo, hi = self._bounds(values, mats["acl"], x0, u0)
+        ns, sq = self.ns, self.sqrt_h_slack
+        lo[:ns] *= sq
+        hi[:ns] *= sq
+        f = np.concatenate([self.g_slack / sq, solve_lower(mats["chol"], grad)])
+        return mats["m"], f, lo, hi, mats
 
     def _tail_free(self, acl, x0_n, c_last):
         """The free response ``X0 (tail, nx)`` along the constraint tail (:meth:`_tail`)."""
@@ -296,11 +364,20 @@ class CondensedQp:
     def solve_qp(self, values):
         """Solve the QP of *values*: ``(z, status, iterations, solver_seconds)`` with ``z = [s, V]``
         (None unless solved); :attr:`last_prediction` holds that step's ``(G, X0)``."""
-        hmat, gvec, a, lo, hi = self.data(values)
         big = 1e30  # DAQP's infinity
-        lo, hi = np.maximum(lo, -big), np.minimum(hi, big)
         kw = dict(self.settings) if self.lam is None else {"dual_start": self.lam, **self.settings}
-        z, _, flag, info = daqp.solve(hmat, gvec, a, hi, lo, np.zeros(len(hi), dtype=np.int32), **kw)
+        if self.structured:  # the LDP form: y = L' z (structured.py)
+            m, f, lo, hi, mats = self._ldp_data(values)
+            lo, hi = np.maximum(lo, -big), np.minimum(hi, big)
+            y, _, flag, info = daqp.solve(self._identity, f, m, hi, lo, np.zeros(len(hi), dtype=np.int32), **kw)
+            if flag == 1:
+                ns, y = self.ns, np.asarray(y, dtype=float)
+                z = np.concatenate([y[:ns] / self.sqrt_h_slack, solve_lower(
+                    mats["chol"], y[ns:], transpose=True)])
+        else:
+            hmat, gvec, a, lo, hi = self.data(values)
+            lo, hi = np.maximum(lo, -big), np.minimum(hi, big)
+            z, _, flag, info = daqp.solve(hmat, gvec, a, hi, lo, np.zeros(len(hi), dtype=np.int32), **kw)
         iters, seconds = int(info.get("iterations", 0)), float(info.get("solve_time", math.nan))
         if flag != 1:
             self.lam = None
@@ -315,6 +392,14 @@ class CondensedQp:
         (``U = V - K X``, *k* the prestabilising gain)."""
         g, x0 = self.last_prediction
         v = z[self.ns:]
+        if g is None:  # the structured route keeps no G: X = X0 + the prediction of V from rest
+            acl, bd = self._last_model["acl"], self._last_model["bd"]
+            x = x0.copy()
+            xv = np.zeros(self.nx)
+            for j in range(self.n):
+                xv = acl @ xv + bd @ v[j * self.nu:(j + 1) * self.nu]
+                x[j + 1] += xv
+            return x, v.reshape(self.n, self.nu) - x[:self.n] @ k.T
         x = g @ v + x0
         return x, v.reshape(self.n, self.nu) - x[:self.n] @ k.T
 
