@@ -3,8 +3,9 @@
     python benchmarks/bench_step.py [--out benchmarks/results/step.json] [--repeat 5] [--duration 1]
                                     [--only lqr|mpc|structured]
 
-1. ``ScheduledLqr.__call__`` (3 m/s, 5 deg lean, heading held): the scalar step against the array
-   route it replaced (kept below as :class:`ArrayRouteLqr`: numpy rotations, ``ScheduleTable.gain`` /
+1. ``ScheduledLqr.__call__`` (3 m/s, 5 deg lean, heading held): the compiled step (``new``,
+   spherectl/control/lqr_step.py), the Python-float step before it (``scalar``, ``compiled=False``)
+   and the array route that one replaced (kept below as :class:`ArrayRouteLqr`: numpy rotations, ``ScheduleTable.gain`` /
    ``trim``, ``np.clip``), ``2000`` calls a repeat, the median of the repeats.
 2. The linear MPC (``controllers/mpc_cruise.toml``, its 30-stage constraint tail, condensed route,
    DAQP), horizons 30 and 60, on the cruise case with a 90 degree heading step halfway (the tilt
@@ -92,8 +93,11 @@ def lqr_calls(repeat: int) -> dict:
     model = sc.build_model(sc.ModelSpec(chart="simulation"))
     x0 = sc.InitialCondition(speed=3.0, lean_deg=5.0).state(model, params)
     ref = sc.Reference(3.0, None)
-    cases = {"new": sc.ScheduledLqr(schedule.table(), model), "before": ArrayRouteLqr(schedule.table(), model)}
-    np.testing.assert_allclose(cases["new"](0.0, x0, ref), cases["before"](0.0, x0, ref), rtol=0, atol=1e-12)
+    cases = {"new": sc.ScheduledLqr(schedule.table(), model),
+             "scalar": sc.ScheduledLqr(schedule.table(), model, compiled=False),
+             "before": ArrayRouteLqr(schedule.table(), model)}
+    for name in ("scalar", "before"):
+        np.testing.assert_allclose(cases["new"](0.0, x0, ref), cases[name](0.0, x0, ref), rtol=0, atol=1e-12)
     load = [os.getloadavg()[0]]
     seconds = {k: [] for k in cases}
     calls = 2000
@@ -106,7 +110,7 @@ def lqr_calls(repeat: int) -> dict:
     load.append(os.getloadavg()[0])
     med = {k: statistics.median(v) for k, v in seconds.items()}
     return {"median_call_us": {k: 1e6 * v for k, v in med.items()}, "ratio_before_to_new": med["before"] / med["new"],
-            "load_average_1min": load}
+            "ratio_scalar_to_new": med["scalar"] / med["new"], "load_average_1min": load}
 
 
 def _staged(original):

@@ -43,6 +43,7 @@ from ..model.params import RobotParams
 from ..model.sphere import SphereModel
 from ..simulation.controller import Controller
 from .lqr import DESIGN_STATES, STATE_INDEX
+from .lqr_step import CompiledLqrLaw
 from .schedule import ScheduleTable
 
 __all__ = ["Reference", "ScheduledLqr", "measure", "state_indices", "measure_state", "wrap_angle"]
@@ -97,6 +98,10 @@ class ScheduledLqr(Controller):
     discrete : bool
         Use the discrete gains (designed for this sample time); False uses the continuous
         gains, for comparison.
+    compiled : bool
+        True (default): the law evaluated as one CasADi expression on bound numpy buffers
+        (:mod:`spherectl.control.lqr_step`); False: the same law in Python floats (the route before,
+        kept to test against).
 
     Examples
     --------
@@ -110,7 +115,7 @@ class ScheduledLqr(Controller):
     True
     """
 
-    def __init__(self, table: ScheduleTable, model: SphereModel, *, discrete: bool = True):
+    def __init__(self, table: ScheduleTable, model: SphereModel, *, discrete: bool = True, compiled: bool = True):
         if model.spec.chart != "simulation" or model.spec.drive != "torque" or model.spec.tilt != "torque":
             raise ParameterError(f"ScheduledLqr needs the simulation chart with torque drive and tilt; got chart="
                                  f"{model.spec.chart!r}, drive={model.spec.drive!r}, tilt={model.spec.tilt!r}")
@@ -119,6 +124,7 @@ class ScheduledLqr(Controller):
         self.discrete = bool(discrete)
         self._idx = state_indices(model)
         self._fast = _FastTable(table, self.discrete, self._idx)
+        self._law = CompiledLqrLaw(self._fast, model.nx) if compiled else None
         self.reset()
 
     def reset(self) -> None:
@@ -138,9 +144,10 @@ class ScheduledLqr(Controller):
     def __call__(self, t: float, x: np.ndarray, reference) -> np.ndarray:
         """Torques ``(drive_torque, tilt_torque)`` [N m] for state *x* and *reference*.
 
-        The law of the module docstring in scalar arithmetic on the table's numbers, held as Python
-        floats (:class:`_FastTable`): a step is about fifty multiplications, which numpy's per-call
-        overhead on 3x3 and 2x10 arrays made ~10x slower. :func:`measure_state`,
+        The law of the module docstring as one CasADi expression on bound buffers
+        (:mod:`spherectl.control.lqr_step`), or with ``compiled=False`` in scalar arithmetic on the
+        table's numbers, held as Python floats (:class:`_FastTable`): a step is about fifty
+        multiplications, which numpy's per-call overhead on 3x3 and 2x10 arrays made ~10x slower. :func:`measure_state`,
         :meth:`ScheduleTable.gain` and :meth:`ScheduleTable.trim` state the same law on arrays
         (``tests/test_scheduled_lqr_fast.py`` holds the two to 1e-12 N m)."""
         ref = reference if type(reference) is Reference else Reference.parse(reference)
@@ -149,6 +156,36 @@ class ScheduledLqr(Controller):
         if not (f.v_lo - 1e-9 <= v_ref <= f.v_hi + 1e-9):
             raise ParameterError(f"reference speed {v_ref!r} m/s is outside the schedule's grid "
                                  f"[{f.v_lo:g}, {f.v_hi:g}] m/s")
+        law = self._law
+        if law is None:
+            return self._scalar_step(x, ref)
+        key = (v_ref, ref.yaw_rate)
+        if key != self._trim_key:
+            self._trim_key, self._trim = key, f.trim(v_ref, ref.yaw_rate)
+            law.set_trim(*self._trim)
+        if ref.heading is None:
+            if self._held_heading is None:
+                self._held_heading = law(x, 0.0, self.integral)[5]  # the heading measured now
+            heading_ref = self._held_heading
+        else:
+            heading_ref = ref.heading
+        u_0, u_1, raw0, raw1, speed, _, push0, push1 = law(x, heading_ref, self.integral)
+        sat0, sat1 = u_0 != raw0, u_1 != raw1
+        step = self.sample_time * (speed - v_ref)
+        if sat0 or sat1:
+            self.saturated_samples += 1
+            if f.clamp:  # change of each raw torque this step would cause: -k[:, integral] step
+                p0, p1 = push0 * step, push1 * step
+                if (sat0 and ((p0 > 0.0 and raw0 > 0.0) or (p0 < 0.0 and raw0 < 0.0))) or \
+                        (sat1 and ((p1 > 0.0 and raw1 > 0.0) or (p1 < 0.0 and raw1 < 0.0))):
+                    step = 0.0
+        self.integral += step
+        return np.array((u_0, u_1))
+
+    def _scalar_step(self, x, ref: Reference) -> np.ndarray:
+        """:meth:`__call__` in Python floats (``compiled=False``)."""
+        f = self._fast
+        v_ref = ref.speed
         xs = x.tolist() if type(x) is np.ndarray and x.dtype == np.float64 else np.asarray(x, dtype=float).tolist()
         (heading, lean, spin, pitch, tilt, lean_rate, axle_rate, normal_rate, pitch_rate, tilt_rate,
          speed) = _measure_scalars(xs, f.idx, f.radius)
