@@ -2,6 +2,11 @@
 the sympy.physics.mechanics route with finite differences, in one process.
 
 Run:  python benchmarks/bench_sweep.py [--out benchmarks/results/sweep.json] [--baseline-speeds 1000]
+      python benchmarks/bench_sweep.py --bound-only     # the sweep against its compiled lower bound
+
+The compiled lower bound (issue 19, :func:`compiled_bound`): one evaluation of the mapped compiled
+state derivative and Jacobian at the 1000 steady motions into bound buffers, plus one batched
+eigen-decomposition, timed alternately with ``speed_sweep`` in this process.
 
 Per speed, both routes do the same work: steady straight rolling (the closed-form guess, then
 Newton's method), the linearisation and the eigenvalues of the reduced system, with the tilt
@@ -82,12 +87,56 @@ def sympy_route_sweep(route, params, speeds):
     return np.array(out)
 
 
+def compiled_bound(params, speeds, repeat=7) -> dict:
+    """The sweep against its compiled lower bound (issue 19), alternating in this process, best of
+    *repeat*: the bound is one evaluation of the mapped compiled state derivative and one of its
+    Jacobian at every speed (already at the steady motion, the inputs in bound buffers: no Newton
+    iterations, no conversion) and one batched eigen-decomposition of the reduced matrices."""
+    from spherectl.stability.batched import batch_model
+    from spherectl.stability.linearisation import reduced_indices
+
+    bm = batch_model("passive")
+    pv = np.broadcast_to(params.to_vector(), (speeds.size, params.to_vector().size))
+    x, u, c, _ = _straight_batch(pv, speeds, "passive", None, None)
+    red = reduced_indices(bm.model.state_names)
+    a_red = _reduced_jacobians(x, u, c, pv, "passive")
+    dyn = bm._bound("dynamics", speeds.size)[0]
+    jac = bm._bound("jacobian", speeds.size)[0]
+    bm._evaluate("dynamics", x, u, pv, c, 0, speeds.size)
+    bm._evaluate("jacobian", x, u, pv, c, 0, speeds.size)
+
+    def bound():
+        dyn()
+        jac()
+        np.linalg.eig(a_red)
+
+    times = {"bound": [], "speed_sweep": []}
+    for _ in range(repeat):
+        for name, fn in (("bound", bound), ("speed_sweep", lambda: sc.speed_sweep(params, speeds, "passive"))):
+            start = time.perf_counter()
+            fn()
+            times[name].append(time.perf_counter() - start)
+    best = {k: min(v) for k, v in times.items()}
+    return {"seconds": best, "ratio_sweep_over_bound": best["speed_sweep"] / best["bound"],
+            "reduced_states": len(red), "goal_within_1.5x": best["speed_sweep"] / best["bound"] <= 1.5}
+
+
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/sweep.json"))
     parser.add_argument("--baseline-speeds", type=int, default=1000,
                         help="speeds the baseline runs (its time is scaled to 1000 if fewer)")
+    parser.add_argument("--bound-only", action="store_true",
+                        help="only the sweep against its compiled lower bound (compiled_bound), printed")
     args = parser.parse_args(argv)
+    if args.bound_only:
+        import os
+
+        load = [os.getloadavg()[0]]
+        result = compiled_bound(sc.preset(), np.linspace(0.0, 10.0, 1000))
+        result["load_average_1min"] = load + [os.getloadavg()[0]]
+        print(json.dumps(result, indent=2))
+        return result
     params = sc.preset()
     speeds = np.linspace(0.0, 10.0, 1000)
 
@@ -118,7 +167,9 @@ def main(argv=None) -> dict:
     result = sc.parameter_sweep(params, axes, map_speeds, "passive")
     map_seconds = time.perf_counter() - start
 
+    bound = compiled_bound(params, speeds)
     report = {
+        "compiled_bound": bound,
         "machine": {"python": platform.python_version(), "processor": platform.processor() or platform.machine(),
                     "casadi": ca.__version__, "numpy": np.__version__},
         "seconds": {

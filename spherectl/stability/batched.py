@@ -5,12 +5,18 @@ Steady motions, linearisations and eigenvalue sweeps evaluate the same two Funct
 From Python a single call costs microseconds of argument conversion; a ``casadi.Function.map``
 over ``N`` columns pays that once for all of them. :class:`BatchModel` maps the compiled C code
 of :func:`spherectl.model.codegen.compile_model` (or CasADi's virtual machine when asked, or when no C
-compiler is found) and converts between row-stacked numpy arrays and CasADi's column layout.
+compiler is found) and evaluates it in place on numpy buffers bound to the mapped Function's
+arguments and results (``Function.buffer``, as :class:`~spherectl.model.codegen.Evaluator` does for one
+point): row-stacked ``(N, n)`` arrays in C order are CasADi's ``(n, N)`` column-major matrices
+byte for byte, so no conversion to or from CasADi's ``DM`` is made (it was half the time of a
+batched Jacobian, issue 19); a mapped ``nx x nx`` result is the ``N`` blocks side by side, i.e.
+``(N, nx, nx)`` in C order holding each block transposed.
 """
 
 from __future__ import annotations
 
 import functools
+import threading
 
 import casadi as ca
 import numpy as np
@@ -48,11 +54,51 @@ class BatchModel:
         self.nx = model.nx
         self.nu = len(model.inputs)
         self.nc = len(model.constants)
+        self._local = threading.local()
 
     @functools.lru_cache(maxsize=32)
     def _mapped(self, which: str, n: int) -> ca.Function:
         fn = self._dyn if which == "dynamics" else self._jac
         return fn if n == 1 else fn.map(n, "serial")
+
+    def _bound(self, which: str, n: int):
+        """``(evaluate, inputs, results, buffer)``: the mapped Function of *n* columns with numpy
+        buffers bound to its arguments ``x, u, p, c`` (``(n, width)`` each) and results (``xdot``
+        ``(n, nx)``; or the transposed blocks ``A'`` ``(n, nx, nx)`` and ``B'`` ``(n, nu, nx)``), one set
+        per thread (a threaded backend's workers must not share them)."""
+        cache = getattr(self._local, "bound", None)
+        if cache is None:
+            cache = self._local.bound = {}
+        key = (which, n)
+        if key not in cache:
+            if len(cache) >= 16:
+                cache.pop(next(iter(cache)))
+            cache[key] = self._bind(which, n)
+        return cache[key]
+
+    def _bind(self, which: str, n: int):
+        fn = self._mapped(which, n)
+        inputs = [np.zeros((n, w)) for w in (self.nx, self.nu, len(PARAM_NAMES), self.nc)]
+        if which == "dynamics":
+            results = [np.zeros((n, self.nx))]
+        else:
+            results = [np.zeros((n, self.nx, self.nx)), np.zeros((n, self.nu, self.nx))]
+        buf, evaluate = fn.buffer()
+        for i, arr in enumerate(inputs):
+            if arr.size:  # an empty argument (no joint constants) stays unset
+                buf.set_arg(i, memoryview(arr.reshape(-1)))
+        for i, arr in enumerate(results):
+            if arr.size:
+                buf.set_res(i, memoryview(arr.reshape(-1)))
+        return evaluate, inputs, results, buf  # buf: kept alive with the memory it points at
+
+    def _evaluate(self, which: str, x, u, p, c, lo: int, hi: int):
+        evaluate, inputs, results, _ = self._bound(which, hi - lo)
+        for arr, value in zip(inputs, (x, u, p, c)):
+            if arr.shape[1]:
+                arr[:] = value[lo:hi]
+        evaluate()
+        return results
 
     def _columns(self, x, u, p, c):
         x = np.atleast_2d(np.asarray(x, dtype=float))
@@ -73,9 +119,17 @@ class BatchModel:
         result = np.empty((n, self.nx))
         for lo in range(0, n, _CHUNK):
             hi = min(n, lo + _CHUNK)
-            f = self._mapped("dynamics", hi - lo)
-            result[lo:hi] = np.asarray(f(x[lo:hi].T, u[lo:hi].T, p[lo:hi].T, c[lo:hi].T)).T
+            result[lo:hi] = self._evaluate("dynamics", x, u, p, c, lo, hi)[0]
         return result
+
+    def jacobian_views(self, x, u=None, p=None, c=None) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`jacobian` as views ``A`` (N, nx, nx) and ``B`` (N, nx, nu) of the bound result buffers,
+        without a copy: valid until the next evaluation of the same size (at most one chunk of points)."""
+        n, (x, u, p, c) = self._columns(x, u, p, c)
+        if n > _CHUNK:
+            return self.jacobian(x, u, p, c)
+        out_a, out_b = self._evaluate("jacobian", x, u, p, c, 0, n)
+        return out_a.transpose(0, 2, 1), out_b.transpose(0, 2, 1)
 
     def jacobian(self, x, u=None, p=None, c=None) -> tuple[np.ndarray, np.ndarray]:
         """``A`` (N, nx, nx) and ``B`` (N, nx, nu) at every point (exact, algorithmic)."""
@@ -84,12 +138,10 @@ class BatchModel:
         b = np.empty((n, self.nx, self.nu))
         for lo in range(0, n, _CHUNK):
             hi = min(n, lo + _CHUNK)
-            f = self._mapped("jacobian", hi - lo)
-            out_a, out_b = f(x[lo:hi].T, u[lo:hi].T, p[lo:hi].T, c[lo:hi].T)
-            # a mapped (nx x nx) output is (nx, nx * N), the N blocks side by side
-            a[lo:hi] = np.asarray(out_a).reshape(self.nx, hi - lo, self.nx).transpose(1, 0, 2)
+            out_a, out_b = self._evaluate("jacobian", x, u, p, c, lo, hi)
+            a[lo:hi] = out_a.transpose(0, 2, 1)  # each block was stored transposed (column-major)
             if self.nu:
-                b[lo:hi] = np.asarray(out_b).reshape(self.nx, hi - lo, self.nu).transpose(1, 0, 2)
+                b[lo:hi] = out_b.transpose(0, 2, 1)
         return a, b
 
 

@@ -55,7 +55,104 @@ def largest_growth(values: np.ndarray) -> np.ndarray:
 
 def track_modes(values: np.ndarray, vectors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Reorder eigenvalues ``(n_speeds, n)`` and eigenvector columns ``(n_speeds, n, n)`` along the
-    sweep by continuity (module docstring)."""
+    sweep by continuity (module docstring).
+
+    Step ``k``'s assignment minimises ``|pred - lambda_k| / (1 + |pred|) + (1 - |v_(k-1)^H v_k|) / 2``
+    over the permutations, ``pred`` extrapolated from the tracks at ``k - 1`` and ``k - 2``. Where each
+    track's cheapest eigenvalue is a different one, that is the assignment; so all steps are first
+    assigned at once (vectorised) from a guess of the tracks, the guess replaced by the result until
+    it repeats -- then every step's assignment is the one the step-by-step recursion
+    (:func:`_track_sequential`, with ``linear_sum_assignment``) makes, by induction over the steps.
+    A sweep where some step has no such assignment, or no repetition within a few rounds, takes the
+    recursion."""
+    if values.shape[0] >= 3:
+        tracked = _track_vectorised(values, vectors)
+        if tracked is not None:
+            return tracked
+    return _track_sequential(values, vectors)
+
+
+def _track_vectorised(values, vectors, rounds: int = 8):
+    """:func:`track_modes` by the fixed point of the vectorised assignment, or None (its docstring).
+
+    Worked in the eigen-solver's own order at each step: ``mu[k - 1, r]`` is the eigenvalue of step
+    ``k`` that continues eigenvalue ``r`` of step ``k - 1``. Step ``k``'s cost needs only the
+    predecessors at ``k - 2`` (``mu[k - 2]`` inverted), so a change of one step's assignment moves
+    only the next step's cost: the rounds end after as many as there are changes in a row. The
+    tracks are then the composition of the ``mu`` from the first step's sorted order. A step whose
+    cheapest choices collide (a real pair meeting as a complex pair: both reals equally far from the
+    two conjugates) is assigned as the recursion assigns it: its cost formed in the tracks' order and
+    ``linear_sum_assignment`` (:func:`_step_cost`), so that ties break the same way."""
+    n_sp, n = values.shape
+    overlap = 0.5 * (1.0 - np.clip(np.abs(np.matmul(vectors[:-1].conj().transpose(0, 2, 1), vectors[1:])), 0, 1))
+    rows = np.arange(n)
+    pred = np.empty((n_sp - 1, n), dtype=values.dtype)
+    pred[0] = values[0]
+    pred[1:] = values[1:-1]  # first guess: no extrapolation
+    perm = np.empty((n_sp, n), dtype=np.intp)
+    perm[0] = np.lexsort((values[0].imag, values[0].real))
+    mu = None
+    collide = ()
+    for _ in range(rounds):
+        scale = 1.0 + np.abs(pred)
+        cost = np.abs(pred[:, :, None] - values[1:, None, :]) / scale[:, :, None] + overlap
+        new = np.argmin(cost, axis=2)
+        collide = np.nonzero(~np.all(np.sort(new, axis=1) == rows, axis=1))[0]
+        if len(collide) > max(8, n_sp // 20):
+            return None  # many: the recursion is as quick
+        if len(collide):
+            perm = _compose(new, perm[0], values, vectors, set((collide + 1).tolist()))
+        if mu is not None and np.array_equal(new, mu):
+            break
+        mu = new
+        inv = np.empty_like(mu)
+        np.put_along_axis(inv, mu, np.broadcast_to(rows, mu.shape), axis=1)  # predecessor at k - 1
+        pred[1:] = 2 * values[1:-1] - np.take_along_axis(values[:-2], inv[:-1], axis=1)
+    else:
+        return None
+    if not len(collide):
+        perm = _compose(mu, perm[0], values, vectors, set())
+    return np.take_along_axis(values, perm, axis=1), np.take_along_axis(vectors, perm[:, None, :], axis=2)
+
+
+def _compose(mu, first, values, vectors, collide: set) -> np.ndarray:
+    """The tracks ``perm[k] = mu[k - 1][perm[k - 1]]`` from ``perm[0] = first`` (a prefix scan of the
+    permutations by doubling); at the steps in *collide*, in order, ``mu[k - 1]`` is first made the
+    recursion's assignment (in place, :func:`_step_cost`) and the scan made again from there."""
+    perm = _scan(mu, first)
+    for k in sorted(collide):
+        _, cols = linear_sum_assignment(_step_cost(values, vectors, perm[max(0, k - 2):k], k, shifted=k >= 2))
+        mu[k - 1, perm[k - 1]] = cols
+        perm[k:] = _scan(mu[k - 1:], perm[k - 1])[1:]
+    return perm
+
+
+def _scan(mu, first) -> np.ndarray:
+    """``perm[0] = first``, ``perm[k] = mu[k - 1][perm[k - 1]]``: the compositions ``mu[k-1] o ... o
+    mu[0]`` by doubling (Hillis and Steele), applied to *first*."""
+    n = mu.shape[1]
+    s = np.concatenate([np.arange(n)[None, :], mu])  # s[k]: raw order of step k-1 -> step k (s[0] = id)
+    d = 1
+    while d < len(s):
+        s[d:] = np.take_along_axis(s[d:], s[:-d], axis=1)  # s[k] o s[k - d]
+        d *= 2
+    return s[:, first]
+
+
+def _step_cost(values, vectors, last, k, *, shifted):
+    """The assignment cost of step *k* as :func:`_track_sequential` forms it, the tracks of steps
+    ``k - 2, k - 1`` given as the rows of *last* (only ``k - 1`` when not *shifted*)."""
+    now = last[-1]
+    prev = values[k - 1, now]
+    pred = 2 * prev - values[k - 2, last[0]] if shifted else prev
+    scale = 1.0 + np.abs(pred)
+    cost = np.abs(pred[:, None] - values[k][None, :]) / scale[:, None]
+    overlap = np.abs(vectors[k - 1][:, now].conj().T @ vectors[k])
+    return cost + 0.5 * (1.0 - np.clip(overlap, 0, 1))
+
+
+def _track_sequential(values: np.ndarray, vectors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`track_modes` step by step, each step's assignment by ``linear_sum_assignment``."""
     n_sp, n = values.shape
     vals = np.empty_like(values)
     vecs = np.empty_like(vectors)

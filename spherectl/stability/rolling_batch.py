@@ -69,17 +69,20 @@ def straight_rolling_batch(p_rows, speeds, tilt_mode, kp, kd, *, tol=1e-12, max_
         c = np.zeros(0)
     red = reduced_indices(model.state_names)
     eq = [i_axle, i_pitch_rate]
+    converged = None
     for _ in range(max_iter):
         xdot = bm.xdot(x, u, p_rows, c)
         f = xdot[:, eq]
         if np.max(np.abs(f)) < tol:
+            converged = xdot  # the state derivative at the final point: the residual's
             break
-        a, b = bm.jacobian(x, u, p_rows, c)
+        a, b = bm.jacobian_views(x, u, p_rows, c)
         jac = np.stack([a[:, eq, i_pitch], b[:, eq, 0]], axis=2)
         step = np.linalg.solve(jac, -f[:, :, None])[:, :, 0]
         x[:, i_pitch] += step[:, 0]
         u[:, 0] += step[:, 1]
-    residual = np.max(np.abs(bm.xdot(x, u, p_rows, c)[:, red]), axis=1)
+    xdot = bm.xdot(x, u, p_rows, c) if converged is None else converged
+    residual = np.max(np.abs(xdot[:, red]), axis=1)
     if np.max(residual) > 1e-10:
         k = int(np.argmax(residual))
         raise SteadyMotionError(f"straight rolling at {speeds[k]:g} m/s: Newton's method stopped at a residual "
@@ -90,9 +93,16 @@ def straight_rolling_batch(p_rows, speeds, tilt_mode, kp, kd, *, tol=1e-12, max_
 def reduced_jacobians(x, u, c, p_rows, tilt_mode) -> np.ndarray:
     """The reduced-state matrices ``A`` ``(n, m, m)`` at the rows ``(x, u, c, p_rows)``."""
     bm = batch_model(tilt_mode)
-    a, _ = bm.jacobian(x, u, p_rows, c)
-    red = reduced_indices(bm.model.state_names)
-    return a[:, red][:, :, red]
+    a, _ = bm.jacobian_views(x, u, p_rows, c)
+    red = _reduced(bm)
+    return np.ascontiguousarray(a[:, red][:, :, red])
+
+
+def _reduced(bm) -> list[int]:
+    red = getattr(bm, "_reduced_indices", None)
+    if red is None:
+        red = bm._reduced_indices = reduced_indices(bm.model.state_names)
+    return red
 
 
 def reduced_state_names(tilt_mode: str) -> list[str]:
