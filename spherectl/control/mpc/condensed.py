@@ -22,6 +22,13 @@ solver written for MPC, through its own Python binding (numpy arrays in place: C
 plugin needs ~1 ms only to convert the dense matrices), warm-started from the previous step's
 multipliers: one to a few active-set changes a step; the condensing is a few BLAS calls.
 
+**Structured solve** (default, :mod:`~spherectl.control.mpc.structured`; ``structured=False`` keeps
+the route before it, to test against). For one prediction model the Hessian comes from a backward
+recursion on the powers ``Acl^m Bd`` instead of ``2 R' R``, and DAQP is handed the QP in its LDP
+form (``M = A L^-T`` from LAPACK's Cholesky factor and one triangular solve on the distinct rows)
+instead of factoring ``H`` and forming ``M`` in its own loops -- 2.6 ms of a 2.9 ms DAQP solve at
+horizon 60. The QP is the same; the torques agree with the route before to about 1e-12 N m.
+
 **Constraint tail.** The terminal cost ``x' P x`` is the LQR's cost-to-go *without* limits: a short
 horizon may steer into states from which the LQR, after the horizon, would need more tilt than the
 stop allows -- invisible to the prediction. With ``tail = T`` the softened state limits are also
@@ -174,16 +181,21 @@ class CondensedQp:
         return self._vectors(values, self._model_matrices(values))
 
     def _model_matrices(self, values):
-        """The model's matrices of :meth:`data`, from :attr:`matrix_cache` where ``model_key`` names them."""
+        """The model's matrices of :meth:`data`, from :attr:`matrix_cache` where ``model_key`` names them
+        (an entry the structured route made holds no dense matrices: they are made, not kept)."""
         key = values.get("model_key")
         mats = self.matrix_cache.get(key) if key is not None else None
-        if mats is None:
+        if mats is None or "a" not in mats:
+            kept = mats is not None
             mats = self._matrices(values)
-            if key is not None:
-                if len(self.matrix_cache) >= _CACHE_SIZE:
-                    self.matrix_cache.pop(next(iter(self.matrix_cache)))
-                self.matrix_cache[key] = mats
+            if key is not None and not kept:
+                self._keep(key, mats)
         return mats
+
+    def _keep(self, key, mats) -> None:
+        if len(self.matrix_cache) >= _CACHE_SIZE:
+            self.matrix_cache.pop(next(iter(self.matrix_cache)))
+        self.matrix_cache[key] = mats
 
     def _matrices(self, values):
         """The parts of the dense QP that depend on the prediction model alone (:meth:`data`)."""
@@ -310,8 +322,8 @@ class CondensedQp:
         """``(M, f, lba, uba, mats)``: the step's QP in the LDP form (:mod:`~spherectl.control.mpc.structured`),
         the bounds of the slacks' simple bounds scaled as ``y = L' z`` scales them."""
         key = values.get("model_key")
-        mats = self.matrix_cache.get(("ldp", key)) if key is not None else None
-        if mats is None:
+        mats = self.matrix_cache.get(key) if key is not None else None
+        if mats is None or "m" not in mats:
             if values["Acl"].ndim == 2:  # one model: the structured matrices, no G, R or A
                 mats = ldp_model(self, values)
             else:  # a per-stage model (the NMPC's): the dense matrices, then M = A L^-T
@@ -319,9 +331,7 @@ class CondensedQp:
                 mats["chol"], mats["m"] = self._ldp(mats["hmat"][self.ns:, self.ns:], mats["mu"],
                                                     mats["g"], mats["gt"])
             if key is not None:
-                if len(self.matrix_cache) >= _CACHE_SIZE:
-                    self.matrix_cache.pop(next(iter(self.matrix_cache)))
-                self.matrix_cache[("ldp", key)] = mats
+                self._keep(key, mats)
         x0, u0 = self._free_response(values, mats)
         self.last_prediction = (mats.get("g"), x0)
         self._last_model = mats
