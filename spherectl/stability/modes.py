@@ -105,8 +105,7 @@ def _track_vectorised(values, vectors, rounds: int = 8):
         if mu is not None and np.array_equal(new, mu):
             break
         mu = new
-        inv = np.empty_like(mu)
-        np.put_along_axis(inv, mu, np.broadcast_to(rows, mu.shape), axis=1)  # predecessor at k - 1
+        inv = np.argsort(mu, axis=1)  # the predecessor at k - 1 of each eigenvalue of step k
         pred[1:] = 2 * values[1:-1] - np.take_along_axis(values[:-2], inv[:-1], axis=1)
     else:
         return None
@@ -119,11 +118,16 @@ def _compose(mu, first, values, vectors, collide: set) -> np.ndarray:
     """The tracks ``perm[k] = mu[k - 1][perm[k - 1]]`` from ``perm[0] = first`` (a prefix scan of the
     permutations by doubling); at the steps in *collide*, in order, ``mu[k - 1]`` is first made the
     recursion's assignment (in place, :func:`_step_cost`) and the scan made again from there."""
+    for k in collide:  # a placeholder permutation: the scan then composes permutations only
+        mu[k - 1] = np.arange(mu.shape[1])
     perm = _scan(mu, first)
     for k in sorted(collide):
         _, cols = linear_sum_assignment(_step_cost(values, vectors, perm[max(0, k - 2):k], k, shifted=k >= 2))
         mu[k - 1, perm[k - 1]] = cols
-        perm[k:] = _scan(mu[k - 1:], perm[k - 1])[1:]
+        # the later steps' raw orders continue the same eigenvalues: only which track holds which
+        # changes, by the permutation sigma with perm[k][sigma] = cols
+        sigma = np.argsort(perm[k])[cols]
+        perm[k:] = perm[k:, sigma]
     return perm
 
 

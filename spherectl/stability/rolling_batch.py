@@ -95,13 +95,14 @@ def reduced_jacobians(x, u, c, p_rows, tilt_mode) -> np.ndarray:
     bm = batch_model(tilt_mode)
     a, _ = bm.jacobian_views(x, u, p_rows, c)
     red = _reduced(bm)
-    return np.ascontiguousarray(a[:, red][:, :, red])
+    at = a.transpose(0, 2, 1)  # the buffer's own C order (each block transposed): take rows, columns there
+    return at.take(red, axis=1).take(red, axis=2).transpose(0, 2, 1)
 
 
-def _reduced(bm) -> list[int]:
+def _reduced(bm) -> np.ndarray:
     red = getattr(bm, "_reduced_indices", None)
     if red is None:
-        red = bm._reduced_indices = reduced_indices(bm.model.state_names)
+        red = bm._reduced_indices = np.array(reduced_indices(bm.model.state_names))
     return red
 
 
