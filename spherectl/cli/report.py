@@ -1,7 +1,7 @@
 """The ``spherectl report`` command: the whole analysis of one robot design in one page.
 
 ``spherectl report [--preset NAME] [--params FILE.toml] [--set FIELD=VALUE ...] --out DIR
-[--fresh] [--force] [--quick] [--compare DIR_A DIR_B] [--lqr-design FILE.toml] [--sweep-speeds START:STOP:N] [--quiet] [--workers N]`` runs the
+[--fresh] [--force] [--quick] [--compare DIR_A DIR_B] [--lqr-design FILE.toml] [--sweep-speeds START:STOP:N] [--quiet] [--workers N] [--scenario-workers N]`` runs the
 stages of :mod:`spherectl.report` with a progress bar each (in turn, here; ``--workers N`` > 1
 computes the uncached stages at once on N worker processes, opt-in) and writes ``DIR/index.html`` (one
 self-contained page), ``DIR/report.json`` (every figure of the page), ``DIR/figures/`` and
@@ -47,6 +47,9 @@ def register(subparsers) -> None:
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="stages computed at once, each in a worker process (default 1: here, in turn, with each "
                         "stage's steps shown; N > 1 is opt-in, measured slower under load)")
+    p.add_argument("--scenario-workers", type=int, default=None, metavar="N",
+                   help="worker processes for the verification scenarios inside the LQR and MPC stages (default 1: "
+                        "in turn; same results; applies to stages computed here, i.e. without --workers)")
     p.add_argument("--strict", action="store_true",
                    help="exit status 1 when any criterion fails (default: only when a stage fails)")
     p.set_defaults(func=run)
@@ -73,8 +76,12 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError(f"--workers = {args.workers} is not allowed: an integer >= 1")
     if args.workers is not None:
         check_bound("workers", args.workers, "--workers")
+    if args.scenario_workers is not None and args.scenario_workers < 1:
+        raise ParameterError(f"--scenario-workers = {args.scenario_workers} is not allowed: an integer >= 1")
+    if args.scenario_workers is not None:
+        check_bound("workers", args.scenario_workers, "--scenario-workers")
     result = report.run_report(params, args.out, settings, fresh=args.fresh, progress=not args.quiet,
-                               workers=args.workers, force=args.force)
+                               workers=args.workers, force=args.force, scenario_workers=args.scenario_workers)
     for r in result.records:
         state = ("PASS" if r.passed else "FAIL") if r.status == "completed" else "FAILED"
         origin = "reused" if r.cached else f"{r.seconds:.1f} s"

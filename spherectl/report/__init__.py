@@ -16,6 +16,6 @@ __getattr__, __dir__, __all__ = _lazy.attach(
         'records': ['Image', 'StageOutput', 'Stage', 'StageRecord', 'ReportDisplay'],
         'runner': ['DEFAULT_LQR_DESIGN', 'DEFAULT_MPC_DESIGN', 'STAGES', 'Image', 'StageOutput', 'Stage', 'StageRecord', 'ReportSettings', 'Report', 'stage_key', 'source_fingerprint', 'run_report', 'check_same_robot', 'summarise'],
         'settings': ['DEFAULT_LQR_DESIGN', 'DEFAULT_MPC_DESIGN', 'ReportSettings'],
-        'stages': ['PARAM_UNITS', 'THESIS_QUOTED', 'NOT_APPLICABLE', 'is_thesis_robot', 'model_stage', 'mobility_stage', 'checks_stage', 'scenarios_stage', 'sweep_stage', 'lqr_stage', 'mpc_stage', 'controller_figures', 'stable_intervals'],
+        'stages': ['PARAM_UNITS', 'THESIS_QUOTED', 'NOT_APPLICABLE', 'is_thesis_robot', 'model_stage', 'mobility_stage', 'checks_stage', 'scenarios_stage', 'sweep_stage', 'lqr_stage', 'mpc_stage', 'controller_figures', 'stable_intervals', 'run_scenarios'],
     },
 )

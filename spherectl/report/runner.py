@@ -160,7 +160,8 @@ class Report(ReportDisplay):
 
 
 def run_report(params: RobotParams, out: str | Path, settings: ReportSettings | None = None, *, fresh: bool = False,
-               progress: bool = True, stages=None, workers: int | None = None, force: bool = False) -> Report:
+               progress: bool = True, stages=None, workers: int | None = None, force: bool = False,
+               scenario_workers: int | None = None) -> Report:
     """Run the report's stages for *params* and write ``report.json`` and ``index.html`` into *out*.
 
     Parameters
@@ -212,6 +213,10 @@ def run_report(params: RobotParams, out: str | Path, settings: ReportSettings | 
         workers = 1
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ParameterError(f"workers = {workers!r} is not allowed: an integer >= 1 (1, the default: in turn, here)")
+    scenario_workers = 1 if scenario_workers is None else scenario_workers
+    if isinstance(scenario_workers, bool) or not isinstance(scenario_workers, int) or scenario_workers < 1:
+        raise ParameterError(f"scenario_workers = {scenario_workers!r} is not allowed: an integer >= 1 (1, the "
+                             "default: the verification scenarios in turn)")
     records: list = [None] * len(stages)
     bars, jobs = {}, []
     for i, stage in enumerate(stages):
@@ -228,7 +233,7 @@ def run_report(params: RobotParams, out: str | Path, settings: ReportSettings | 
             continue
         job = _StageJob(i, stage, params, settings, key)
         if workers == 1:  # computed here, now, its steps on its bar
-            record = _run_stage_job(job, _Progress(bar))
+            record = _run_stage_job(job, _Progress(bar, scenario_workers))
             bar.set_postfix_str("FAILED" if record.status == "failed" else
                                 "done" if record.passed else "criteria failed")
             bar.close()
@@ -301,8 +306,9 @@ class _Progress:
     """The handle a stage reports its progress through (a stage in a worker process reports nothing:
     the parent's bar shows each stage as it finishes)."""
 
-    def __init__(self, bar):
+    def __init__(self, bar, scenario_workers: int = 1):
         self._bar = bar
+        self.scenario_workers = scenario_workers  # read by spherectl.report.stages.run_scenarios
 
     def total(self, n: int) -> None:
         if self._bar is not None:

@@ -7,6 +7,14 @@ progress handle with ``total(n)`` and ``step(text)`` -- and returns a
 call the same public functions as the individual commands (``spherectl check``, ``spherectl
 sweep``, ``spherectl design lqr``, ``spherectl mobility``), so the report's figures are theirs.
 Plots are the library's own, written to a scratch folder and read back as PNG bytes.
+
+**Verification scenarios in parallel.** The LQR and MPC stages run their verification scenarios
+through :func:`run_scenarios`: one after the other here, or -- when the progress handle carries
+``scenario_workers`` > 1 (``run_report(scenario_workers=N)``, ``spherectl report --scenario-workers
+N``) -- at once on the project's process pool (:class:`~spherectl.backends.ProcessPoolBackend`),
+each scenario with its own copy of the controller, as it is when run in turn: every scenario starts
+from the controller's reset, so the outcomes are the same either way (``report.json`` equal,
+``tools/compare_reports.py``). The progress handle counts each scenario as it finishes.
 """
 
 from __future__ import annotations
@@ -23,7 +31,8 @@ from ..control.mpc.design import LIMIT_SCENARIOS, compare_on_limits, design_mpc,
 from ..control.mpc.plots import plot_limit_comparison
 from ..control.schedule import design_schedule
 from ..control.scheduled_lqr import ScheduledLqr
-from ..control.verification import VerificationReport, loop_margins, plot_outcome, run_scenario_named, verify
+from ..control.verification import VerificationReport, loop_margins, plot_outcome, run_scenario_named
+from ..backends import make_backend
 from ..figures import figure_bytes, new_figure
 from ..mobility.limits import mobility_limits, plot_limit_geometry, plot_mobility_limits
 from ..model.params import RobotParams, preset
@@ -55,6 +64,7 @@ __all__ = [
     "mpc_stage",
     "controller_figures",
     "stable_intervals",
+    "run_scenarios",
 ]
 
 THESIS_QUOTED: dict[str, tuple[str, ...]] = {
@@ -240,12 +250,43 @@ def sweep_stage(params: RobotParams, settings, progress) -> StageOutput:
 
 
 # ---------------------------------------------------------------------- controllers
+def _scenario_job(item):
+    """One verification scenario (in a worker or here): ``(outcome, solver statistics, solve-time
+    histogram)``, the last two None for a controller without a solve log."""
+    name, controller, params = item
+    outcome = run_scenario_named(name, controller, params)
+    log = getattr(controller, "log", None)
+    return outcome, (None if log is None else log.statistics()), (None if log is None else solve_time_histogram(log))
+
+
+def run_scenarios(controller, params: RobotParams, names, progress) -> list:
+    """``[(outcome, statistics, histogram)]`` of the scenarios *names* in their order (module docstring):
+    in turn here, or on ``progress.scenario_workers`` worker processes when that is > 1."""
+    names = list(names)
+    workers = min(int(getattr(progress, "scenario_workers", 1) or 1), len(names))
+    if workers <= 1:
+        out = []
+        for name in names:
+            out.append(_scenario_job((name, controller, params)))
+            progress.step(name)
+        return out
+    results: dict = {}
+    with make_backend("processes", workers=workers, window=len(names)) as backend:
+        for (name, _, _), result, error in backend.map_unordered(_scenario_job, [(n, controller, params) for n in names]):
+            if error is not None:  # the machinery failed (a worker died): the stage fails with it
+                raise RuntimeError(f"verification scenario {name!r}: {type(error).__name__}: {error}") from error
+            results[name] = result
+            progress.step(name)
+    return [results[name] for name in names]
+
+
 def lqr_stage(params: RobotParams, settings, progress) -> StageOutput:
     """The gain-scheduled LQR of ``settings.lqr_design``: design, frozen-speed stability at the
     grid speeds and midpoints, the frozen-speed scan for the speed range it stabilises, loop
     margins, closed-loop verification and the animation of the nutation case."""
     config = settings.lqr_design
-    progress.total(4 + bool(settings.margins) + (settings.animation_seconds > 0) + bool(settings.replays))
+    progress.total(3 + len(settings.scenarios) + bool(settings.margins) + (settings.animation_seconds > 0)
+                   + bool(settings.replays))
     schedule = design_schedule(params, config)
     progress.step("design")
     checks = schedule.stability()
@@ -260,9 +301,9 @@ def lqr_stage(params: RobotParams, settings, progress) -> StageOutput:
         progress.step("margins")
     model = simulation_model()
     controller = ScheduledLqr(schedule.table(), model)
-    report = verify(controller, params, scenarios=settings.scenarios, description=f"ScheduledLqr {config.name}",
-                    margins=margins)
-    progress.step("verification")
+    report = VerificationReport(f"ScheduledLqr {config.name}",
+                                [o for o, _, _ in run_scenarios(controller, params, settings.scenarios, progress)],
+                                list(margins or []))
     for o in report.outcomes:
         images.append(Image(f"verification_{o.name}", f"LQR, {o.name}: {o.description}", _page_png(plot_outcome(o))))
     if settings.replays:
@@ -312,12 +353,10 @@ def mpc_stage(params: RobotParams, settings, progress) -> StageOutput:
     progress.step("stability")
     limits = config.limits
     outcomes, solver, histograms = [], {}, {}
-    for name in settings.scenarios:
-        outcome = run_scenario_named(name, mpc, params)
+    for name, (outcome, stats, histogram) in zip(settings.scenarios,
+                                                 run_scenarios(mpc, params, settings.scenarios, progress)):
         outcomes.append(outcome)
-        solver[name] = mpc.log.statistics()
-        histograms[name] = solve_time_histogram(mpc.log)
-        progress.step(name)
+        solver[name], histograms[name] = stats, histogram
     report = VerificationReport(f"{type(mpc).__name__} {config.name}: horizon {config.horizon} at "
                                 f"{config.sample_rate:g} Hz", outcomes)
     for o in report.outcomes:

@@ -1,0 +1,93 @@
+"""The verification scenarios of the report's LQR and MPC stages on the process pool (issue 19, item 1):
+the same outcomes, in the same order, as run in turn; opt-in; bad worker counts refused."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import spherectl as sc
+from spherectl.cli import main
+from spherectl.control.mpc.design import design_mpc, load_mpc_config
+from spherectl.control.schedule import design_schedule
+from spherectl.control.scheduled_lqr import ScheduledLqr
+from spherectl.model.sphere import simulation_model
+from spherectl.report import ReportSettings, run_report, stages
+from spherectl.report.settings import DEFAULT_MPC_DESIGN
+
+
+class _Steps:
+    """A progress handle that records its steps."""
+
+    def __init__(self, scenario_workers: int):
+        self.scenario_workers, self.steps = scenario_workers, []
+
+    def total(self, n):
+        pass
+
+    def step(self, text=""):
+        self.steps.append(text)
+
+
+def _same_outcomes(a, b):
+    assert [o.name for o in a] == [o.name for o in b]
+    for oa, ob in zip(a, b):
+        assert oa.passed == ob.passed and oa.criterion == ob.criterion
+        assert oa.trajectories.keys() == ob.trajectories.keys()
+        for label, ta in oa.trajectories.items():
+            tb = ob.trajectories[label]
+            assert np.array_equal(ta.t, tb.t)
+            assert ta.signals.keys() == tb.signals.keys()
+            for key in ta.signals:
+                assert np.array_equal(ta.signals[key], tb.signals[key], equal_nan=True), (oa.name, label, key)
+
+
+def test_lqr_scenarios_on_the_pool_equal_the_scenarios_in_turn(monkeypatch):
+    """Two workers give every trajectory bit for bit as the run in turn (each scenario starts from
+    the controller's reset, whatever ran before it on the same object), in the order asked for, with
+    one progress step per scenario; one worker starts no pool."""
+    params = sc.preset()
+    controller = ScheduledLqr(design_schedule(params, ReportSettings().lqr_design).table(), simulation_model())
+    names = ["heading_step", "cruise_lean", "push"]  # not the order they finish in on a pool
+    pooled = _Steps(2)
+    on_pool = stages.run_scenarios(controller, params, names, pooled)
+
+    def no_pool(*args, **kwargs):
+        raise AssertionError(f"a backend was started: {args} {kwargs}")
+
+    monkeypatch.setattr(stages, "make_backend", no_pool)
+    serial = _Steps(1)
+    in_turn = stages.run_scenarios(controller, params, names, serial)
+    assert serial.steps == names and sorted(pooled.steps) == sorted(names)
+    _same_outcomes([o for o, _, _ in in_turn], [o for o, _, _ in on_pool])
+    assert all(stats is None and hist is None for _, stats, hist in on_pool)  # the LQR keeps no solve log
+    # and a fresh controller in turn agrees too: the shared object carries nothing from one scenario to the next
+    fresh = ScheduledLqr(design_schedule(params, ReportSettings().lqr_design).table(), simulation_model())
+    _same_outcomes([o for o, _, _ in in_turn[1:2]],
+                   [o for o, _, _ in stages.run_scenarios(fresh, params, ["cruise_lean"], _Steps(1))])
+
+
+def test_mpc_scenarios_on_the_pool_return_their_solve_logs():
+    """The MPC's scenarios on two workers: the same trajectories and the same solver step counts and
+    fallbacks (the solve times differ: wall clock) as in turn, each scenario's own log."""
+    params = sc.preset()
+    _, mpc = design_mpc(params, load_mpc_config(DEFAULT_MPC_DESIGN))
+    names = ["push", "cruise_lean"]
+    on_pool = stages.run_scenarios(mpc, params, names, _Steps(2))
+    in_turn = stages.run_scenarios(mpc, params, names, _Steps(1))
+    _same_outcomes([o for o, _, _ in in_turn], [o for o, _, _ in on_pool])
+    for (oa, sa, ha), (_, sb, hb) in zip(in_turn, on_pool):
+        steps = sum(len(t.t) for t in oa.trajectories.values())
+        assert sa["steps"] == sb["steps"] > 0 and sa["fallbacks"] == sb["fallbacks"]
+        assert sa["steps"] <= steps  # one solve per controller sample, fewer than the output samples
+        assert sum(ha["counts"]) == sum(hb["counts"]) == sa["steps"]
+    assert in_turn[0][1]["steps"] != in_turn[1][1]["steps"]  # each scenario's own log, not a shared one
+
+
+def test_scenario_workers_refused_when_not_a_positive_integer(tmp_path, capsys):
+    with pytest.raises(sc.ParameterError, match=r"scenario_workers = 0 is not allowed: an integer >= 1"):
+        run_report(sc.preset(), tmp_path / "bad", ReportSettings.quick(), progress=False, scenario_workers=0)
+    with pytest.raises(sc.ParameterError, match=r"scenario_workers = True is not allowed"):
+        run_report(sc.preset(), tmp_path / "bad", ReportSettings.quick(), progress=False, scenario_workers=True)
+    assert main(["report", "--quick", "--out", str(tmp_path / "cli"), "--scenario-workers", "0"]) == 2
+    assert "--scenario-workers = 0 is not allowed: an integer >= 1" in capsys.readouterr().err
