@@ -1,5 +1,5 @@
 """Benchmark: a 1000-speed eigenvalue sweep and a 50 x 50 onset map, beside the same sweep through
-the sympy.physics.mechanics route with finite differences, in one process.
+the sympy.physics.mechanics route (symbolic Jacobian, and finite differences), in one process.
 
 Run:  python benchmarks/bench_sweep.py [--out benchmarks/results/sweep.json] [--baseline-speeds 1000]
 
@@ -8,7 +8,12 @@ Newton's method), the linearisation and the eigenvalues of the reduced system, w
 joint passive (the tilt mode the sympy route has without adding a constraint). spherectl uses
 the compiled model's exact Jacobians mapped over all speeds at once; the baseline uses the
 lambdified sympy equations, central finite differences for every Jacobian (Newton's and the
-linearisation's) and numpy's eigvals per speed. The compiled code is cached on disk; the
+linearisation's) and numpy's eigvals per speed. The fair peer (issue 19) is the route a sympy
+user picks: the lambdified symbolic Jacobian (``Matrix.jacobian`` + ``lambdify``,
+:meth:`~spherectl.model.crosscheck.SympyRoute.jacobian`) for the linearisation and for Newton's
+pitch column, the torque column as one difference of the accelerations (exact: they are affine in
+the motor torque). The ratios against both baselines are reported; the load average is recorded
+before and after. The compiled code is cached on disk; the
 one-time compilation is reported apart. Goals (issue 4): 1000 speeds in under 0.2 s and at
 least 50 times faster than the baseline.
 """
@@ -17,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import time
 from pathlib import Path
@@ -25,6 +31,7 @@ import casadi as ca
 import numpy as np
 
 import spherectl as sc
+from spherectl.fileio import atomic_write_json
 from spherectl.model.crosscheck import (
     build_sympy_route,
     finite_difference_jacobian,
@@ -48,7 +55,7 @@ def _best(fn, repeat=5):
 
 def spherectl_core(params, speeds):
     """Steady motion + linearisation + eigenvalues at every speed (the baseline's work)."""
-    pv = np.broadcast_to(params.to_vector(), (speeds.size, 15))
+    pv = np.broadcast_to(params.to_vector(), (speeds.size, params.to_vector().size))
     x, u, c, _ = _straight_batch(pv, speeds, "passive", None, None)
     return np.linalg.eigvals(_reduced_jacobians(x, u, c, pv, "passive"))
 
@@ -82,6 +89,29 @@ def sympy_route_sweep(route, params, speeds):
     return np.array(out)
 
 
+def sympy_symbolic_route_sweep(route, params, speeds):
+    """The same sweep through the sympy route with its lambdified symbolic Jacobian (module docstring)."""
+    pv = params.to_vector()
+    out = []
+    for v in speeds:
+        pitch, torque = straight_guess(params, v)
+        w2 = v / params.shell_radius
+        state = route_state_from_analysis([0, 0, 0, 0, 0, pitch, 0, 0, w2, 0, 0, 0])
+        z = np.array([state[5], torque])  # alpha and the drive torque
+        for _ in range(8):
+            state[5] = z[0]
+            f = route.rhs(state, pv, [z[1], 0.0])[[9, 10]]  # theta and alpha accelerations
+            if np.max(np.abs(f)) < 1e-12:
+                break
+            d_alpha = route.jacobian(state, pv, [z[1], 0.0])[[9, 10], 5]
+            d_torque = route.rhs(state, pv, [z[1] + 1.0, 0.0])[[9, 10]] - f  # affine in the torque: exact
+            z = z - np.linalg.solve(np.column_stack([d_alpha, d_torque]), f)
+        state[5] = z[0]
+        block, _ = route_reduced_jacobian(route.jacobian(state, pv, [z[1], 0.0]))
+        out.append(np.linalg.eigvals(block))
+    return np.array(out)
+
+
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/sweep.json"))
@@ -90,6 +120,7 @@ def main(argv=None) -> dict:
     args = parser.parse_args(argv)
     params = sc.preset()
     speeds = np.linspace(0.0, 10.0, 1000)
+    load_before = list(os.getloadavg())
 
     start = time.perf_counter()
     from spherectl.stability.batched import batch_model
@@ -103,6 +134,8 @@ def main(argv=None) -> dict:
     sweep = sc.speed_sweep(params, speeds, "passive")
 
     route = build_sympy_route()
+    if route.jacobian_method != "symbolic":  # the fair peer needs it (built within its time budget)
+        raise SystemExit(f"the sympy route's Jacobian is {route.jacobian_method!r}, not symbolic: no fair peer")
     n_base = max(2, min(1000, args.baseline_speeds))
     base_speeds = np.linspace(0.0, 10.0, n_base)
     start = time.perf_counter()
@@ -111,6 +144,10 @@ def main(argv=None) -> dict:
     ours_ev = spherectl_core(params, base_speeds)
     agreement = float(max(np.max(np.abs(np.sort_complex(a) - np.sort_complex(b))) for a, b in zip(base_ev, ours_ev)))
     growth_gap = float(np.max(np.abs(_growth(base_ev) - _growth(ours_ev))))
+    start = time.perf_counter()
+    sym_ev = sympy_symbolic_route_sweep(route, params, base_speeds)
+    symbolic = (time.perf_counter() - start) * 1000 / n_base
+    sym_agreement = float(max(np.max(np.abs(np.sort_complex(a) - np.sort_complex(b))) for a, b in zip(sym_ev, ours_ev)))
 
     axes = {"pendulum_offset": np.linspace(0.025, 0.2, 50), "mass_ratio": np.linspace(2.0, 30.0, 50)}
     map_speeds = np.linspace(0.0, 10.0, 40)
@@ -126,22 +163,27 @@ def main(argv=None) -> dict:
             "spherectl_1000_speeds_steady_linearise_eig": core,
             "spherectl_1000_speeds_full_speed_sweep": full,
             "sympy_fd_route_1000_speeds": baseline,
+            "sympy_symbolic_jacobian_route_1000_speeds": symbolic,
             "spherectl_map_50x50_onset_speeds": map_seconds,
         },
         "baseline_speeds_run": n_base,
-        "ratios": {"sympy_fd_over_spherectl_same_work": baseline / core,
+        "ratios": {"sympy_symbolic_over_spherectl_same_work": symbolic / core,
+                   "sympy_symbolic_over_spherectl_full_sweep": symbolic / full,
+                   "sympy_fd_over_spherectl_same_work": baseline / core,
                    "sympy_fd_over_spherectl_full_sweep": baseline / full},
-        "agreement": {"max_eigenvalue_difference_1_s": agreement, "max_growth_rate_difference_1_s": growth_gap},
+        "agreement": {"max_eigenvalue_difference_1_s": agreement,
+                      "max_eigenvalue_difference_symbolic_route_1_s": sym_agreement, "max_growth_rate_difference_1_s": growth_gap},
         "results": {"onset_speeds_m_s": sweep.onset_speeds,
                     "map_points_with_onset": int(np.isfinite(result.onset_speed).sum())},
         "goals": {"1000_speeds_under_0.2_s": full < 0.2,
                   "at_least_50x_faster_same_work": baseline / core >= 50,
-                  "at_least_50x_faster_full_sweep": baseline / full >= 50},
+                  "at_least_50x_faster_full_sweep": baseline / full >= 50,
+                  "at_least_50x_faster_than_symbolic_route_full_sweep": symbolic / full >= 50},
     }
+    report["machine"]["load_average_before"] = load_before
+    report["machine"]["load_average_after"] = list(os.getloadavg())
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.out.with_name(args.out.name + ".tmp")
-    tmp.write_text(json.dumps(report, indent=2))
-    tmp.replace(args.out)
+    atomic_write_json(args.out, report, indent=2)
     print(json.dumps(report, indent=2))
     return report
 
