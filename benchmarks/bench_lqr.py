@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import statistics
 import time
@@ -30,6 +31,7 @@ import numpy as np
 import scipy
 
 import spherectl as sc
+from spherectl.fileio import atomic_write_json
 
 DURATION = 10.0
 
@@ -48,6 +50,7 @@ def main(argv=None) -> dict:
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/lqr.json"))
     parser.add_argument("--repeat", type=int, default=5)
     args = parser.parse_args(argv)
+    load_before = list(os.getloadavg())
     params = sc.preset("thesis")
     config = sc.load_lqr_config(Path(__file__).resolve().parents[1] / "controllers" / "lqr_cruise.toml")
     model = sc.build_model(sc.ModelSpec(chart="simulation"))
@@ -80,9 +83,8 @@ def main(argv=None) -> dict:
                     for k, t in outcome.items()},
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.out.with_name(args.out.name + ".tmp")
-    tmp.write_text(json.dumps(result, indent=2))
-    tmp.replace(args.out)
+    result["load_average"] = {"before": load_before, "after": list(os.getloadavg())}
+    atomic_write_json(args.out, result, indent=2)
     print(json.dumps(result, indent=2))
     return result
 

@@ -13,7 +13,8 @@ The fair peer a user would pick, do-mpc 5.1.2 (``pip install -e '.[bench]'``; sk
 when absent), on the same problems (``benchmarks/dompc_peer.py``: same model, weights, horizon,
 limits, references and closed loop): the nonlinear MPC (horizon 20) and the linear MPC's sparse QP
 (horizon 30), both IPOPT through do-mpc. Before the closed loops, the first inputs from the
-initial state are compared between the routes (``first_input_agreement``, N m).
+initial state are compared between the routes (``first_input_agreement``, N m). The do-mpc NMPC
+runs between two runs of the RTI, and its ratio is against the slower of the two.
 Every case runs in this process, one after the other, so the ratios compare like with like; the
 load average is recorded before and after.
 Goals: linear median < 2 ms and p95 < 5 ms, nonlinear median < 20 ms. Writes
@@ -123,18 +124,21 @@ def main() -> None:
         results["linear"]["do-mpc/ipopt"] = r = run(peers["linear"], params, model, min(args.duration, 1.0))
         print(f"linear do-mpc/ipopt: median {1e3 * r['median_s']:.2f} ms, p95 {1e3 * r['p95_s']:.2f} ms", flush=True)
     if not args.skip_nonlinear:
-        for solver in ("rti", "sqp", "ipopt"):
-            nm = sc.NonlinearMpc(schedule, model, cfg.limits, horizon=20, solver=solver,
-                                 compiled=solver == "rti")  # rti: the model's cached library, no NLP jit
-            duration = args.duration if solver == "rti" else min(args.duration, 2.0)
+        # do-mpc between two runs of the RTI (the load may change during the run): its ratio is taken
+        # against the slower of the two RTI medians
+        order = ["rti"] + (["do-mpc", "rti/again"] if dompc else []) + ["sqp", "ipopt"]
+        for solver in order:
+            if solver == "do-mpc":
+                nm, duration = peers["nonlinear"], min(args.duration, 2.0)
+            else:
+                name = solver.split("/")[0]
+                nm = sc.NonlinearMpc(schedule, model, cfg.limits, horizon=20, solver=name,
+                                     compiled=name == "rti")  # rti: the model's cached library, no NLP jit
+                duration = args.duration if name == "rti" else min(args.duration, 2.0)
             results["nonlinear"][solver] = r = run(nm, params, model, duration)
             print(f"nonlinear {solver}: median {1e3 * r['median_s']:.1f} ms, p95 {1e3 * r['p95_s']:.1f} ms, "
                   f"max {1e3 * r['max_s']:.1f} ms, median iterations {r['median_iterations']}, fallbacks "
-                  f"{r['fallbacks']}", flush=True)
-        if dompc:
-            results["nonlinear"]["do-mpc"] = r = run(peers["nonlinear"], params, model, min(args.duration, 2.0))
-            print(f"nonlinear do-mpc: median {1e3 * r['median_s']:.1f} ms, p95 {1e3 * r['p95_s']:.1f} ms, "
-                  f"median iterations {r['median_iterations']}, fallbacks {r['fallbacks']}", flush=True)
+                  f"{r['fallbacks']} (load {os.getloadavg()[0]:.2f})", flush=True)
     lin, nl = results["linear"], results["nonlinear"]
     base = lin["cvxpy_rebuild/osqp"]["median_s"]
     results["ratios"] = {"linear_median_speedup_vs_rebuild": {k: base / v["median_s"] for k, v in lin.items()},
@@ -150,7 +154,8 @@ def main() -> None:
         results["ratios"]["dompc_linear_over_condensed_h30_median"] = {
             k: lin["do-mpc/ipopt"]["median_s"] / lin[k]["median_s"] for k in ("condensed/daqp", "condensed/daqp/cached0.01")}
     if "do-mpc" in nl:
-        results["ratios"]["dompc_nonlinear_over_rti_median"] = nl["do-mpc"]["median_s"] / nl["rti"]["median_s"]
+        results["ratios"]["dompc_nonlinear_over_rti_median"] = nl["do-mpc"]["median_s"] / max(
+            nl["rti"]["median_s"], nl["rti/again"]["median_s"])
         results["goals"] = {"rti_at_least_100x_dompc": results["ratios"]["dompc_nonlinear_over_rti_median"] >= 100}
     if nl:
         results["ratios"]["nonlinear_median_speedup_vs_ipopt"] = {k: nl["ipopt"]["median_s"] / v["median_s"]

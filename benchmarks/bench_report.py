@@ -2,10 +2,15 @@
 this tree against a baseline commit, side by side in the same run, and their ``report.json`` compared
 number for number.
 
-Run:  python benchmarks/bench_report.py [--baseline-ref 9dfb88c] [--repeat 1] [--workers 2] [--out benchmarks/results/report.json]
+Run:  python benchmarks/bench_report.py [--baseline-ref 9dfb88c] [--no-baseline] [--repeat 1]
+          [--modes serial,scenarios2,workers2] [--quick] [--out benchmarks/results/report.json]
 
-This tree runs with ``--workers N`` (default 2, the opt-in pool; the report's own default is serial,
-``--workers 1``, since the pool measured 0.84x under load); ``--workers 1`` measures the serial path.
+This tree runs in each of ``--modes`` (issue 19): ``serial`` (the report's default: stages and
+their verification scenarios in turn), ``scenariosN`` (``--scenario-workers N``: the LQR and MPC
+stages' verification scenarios on N worker processes) and ``workersN`` (``--workers N``: the
+uncached stages at once on N worker processes). ``--quick`` runs every report with ``--quick``
+(the short settings; the baseline must know the option). The old ``--workers N`` option of this
+benchmark is ``--modes workersN``.
 
 The baseline is the commit *--baseline-ref* (default: the last commit before issue 19, stages and
 scenarios one after the other, the MPC condensed afresh every step), exported with ``git archive``
@@ -14,14 +19,15 @@ source tree (``sys.path[0]``), alternately, so that load affects both alike; eac
 fresh folder. The compiled CasADi libraries (``~/.cache/spherectl``) are shared, as a user's are.
 Recorded: wall seconds of each whole process, their ratio, the load average before and after each
 run, the core count, and ``tools/compare_reports.py``'s verdict on the two ``report.json`` files
-(timings and keys aside, every number must be equal).
+(timings and keys aside, every number must be equal): the baseline's and every mode's against
+the ``serial`` mode's (or the first mode's). Written atomically.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import os
+import re
 import statistics
 import subprocess
 import sys
@@ -31,6 +37,9 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))  # this tree's spherectl for the atomic writer
+from spherectl.fileio import atomic_write_json  # noqa: E402
+
 BASELINE_REF = "9dfb88c"
 CODE = ("import sys; from spherectl.cli import main; "
         "raise SystemExit(main(['report', '--out', sys.argv[1], '--quiet', '--fresh'] + sys.argv[2:]))")
@@ -48,42 +57,71 @@ def run_once(tree: Path, out: Path, extra: tuple[str, ...] = ()) -> dict:
     return {"wall_s": wall, "load_before": list(before), "load_after": list(os.getloadavg())}
 
 
+def mode_options(mode: str) -> tuple[str, ...]:
+    """The command-line options of one ``--modes`` entry (module docstring)."""
+    if mode == "serial":
+        return ()
+    m = re.fullmatch(r"(scenarios|workers)([1-9][0-9]*)", mode)
+    if m is None:
+        raise SystemExit(f"bench_report: mode {mode!r} is not one of serial, scenariosN, workersN (N >= 1)")
+    return ("--scenario-workers" if m.group(1) == "scenarios" else "--workers", m.group(2))
+
+
+def compare(a: Path, b: Path) -> dict:
+    cmp = subprocess.run([sys.executable, str(ROOT / "tools" / "compare_reports.py"), str(a / "report.json"),
+                          str(b / "report.json")], capture_output=True, text=True)
+    return {"verdict": (cmp.stdout.strip().splitlines() or [cmp.stderr.strip()])[-1], "equal": cmp.returncode == 0}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--baseline-ref", default=BASELINE_REF)
+    ap.add_argument("--no-baseline", action="store_true", help="this tree's modes only")
     ap.add_argument("--repeat", type=int, default=1)
-    ap.add_argument("--workers", type=int, default=2, help="this tree's --workers (the baseline has no such option)")
+    ap.add_argument("--modes", default="serial,scenarios2,workers2", help="this tree's runs (module docstring)")
+    ap.add_argument("--quick", action="store_true", help="every report with --quick")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "report.json")
     args = ap.parse_args()
+    modes = [m.strip() for m in args.modes.split(",") if m.strip()]
+    cases = [(m, ROOT, mode_options(m)) for m in modes]
+    quick = ("--quick",) if args.quick else ()
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        base = tmp / "baseline"
-        base.mkdir()
-        archive = subprocess.run(["git", "-C", str(ROOT), "archive", args.baseline_ref], check=True, capture_output=True)
-        (tmp / "b.tar").write_bytes(archive.stdout)
-        with tarfile.open(tmp / "b.tar") as tar:
-            tar.extractall(base, filter="tar")
-        runs = {"baseline": [], "this": []}
+        if not args.no_baseline:
+            base = tmp / "baseline"
+            base.mkdir()
+            archive = subprocess.run(["git", "-C", str(ROOT), "archive", args.baseline_ref], check=True,
+                                     capture_output=True)
+            (tmp / "b.tar").write_bytes(archive.stdout)
+            with tarfile.open(tmp / "b.tar") as tar:
+                tar.extractall(base, filter="tar")
+            cases.insert(0, ("baseline", base, ()))
+        runs: dict[str, list] = {name: [] for name, _, _ in cases}
         for i in range(args.repeat):
-            for name, tree, extra in (("baseline", base, ()), ("this", ROOT, ("--workers", str(args.workers)))):
-                r = run_once(tree, tmp / f"{name}_{i}", extra)
+            for name, tree, extra in cases:  # alternately, so that load affects every case alike
+                r = run_once(tree, tmp / f"{name}_{i}", (*quick, *extra))
                 runs[name].append(r)
                 print(f"{name} run {i}: {r['wall_s']:.1f} s (load {r['load_before'][0]:.2f} -> {r['load_after'][0]:.2f})",
                       flush=True)
-        cmp = subprocess.run([sys.executable, str(ROOT / "tools" / "compare_reports.py"),
-                              str(tmp / "baseline_0" / "report.json"), str(tmp / "this_0" / "report.json")],
-                             capture_output=True, text=True)
+        ref = "serial" if "serial" in modes else modes[0]
+        comparisons = {name: compare(tmp / f"{ref}_0", tmp / f"{name}_0") for name, _, _ in cases if name != ref}
     med = {k: statistics.median(r["wall_s"] for r in v) for k, v in runs.items()}
-    result = {"cpus": os.cpu_count(), "baseline_ref": args.baseline_ref, "workers": args.workers, "runs": runs,
-              "median_wall_s": med,
-              "speedup": med["baseline"] / med["this"], "compare_reports": cmp.stdout.strip().splitlines()[-1],
-              "reports_equal": cmp.returncode == 0}
-    print(f"report --fresh: baseline {med['baseline']:.1f} s, this tree {med['this']:.1f} s: {result['speedup']:.2f}x "
-          f"on {os.cpu_count()} cores (--workers {args.workers}); report.json: {result['compare_reports']}")
+    result = {"cpus": os.cpu_count(), "baseline_ref": None if args.no_baseline else args.baseline_ref,
+              "modes": modes, "quick": args.quick, "runs": runs, "median_wall_s": med,
+              "speedup_over_baseline": ({m: med["baseline"] / med[m] for m in modes} if "baseline" in med else {}),
+              "speedup_over_serial": ({m: med["serial"] / med[m] for m in modes if m != "serial"}
+                                      if "serial" in med else {}),
+              "compare_reports_against": ref, "compare_reports": comparisons,
+              "reports_equal": all(c["equal"] for c in comparisons.values())}
+    print(f"report --fresh{' --quick' if args.quick else ''} on {os.cpu_count()} cores, median wall: "
+          + ", ".join(f"{k} {v:.1f} s" for k, v in med.items()))
+    for key in ("speedup_over_baseline", "speedup_over_serial"):
+        if result[key]:
+            print(f"{key}: " + ", ".join(f"{k} {v:.2f}x" for k, v in result[key].items()))
+    for name, c in comparisons.items():
+        print(f"report.json {name} against {ref}: {c['verdict']}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp_out = args.out.with_name(f".{args.out.name}.tmp")
-    tmp_out.write_text(json.dumps(result, indent=1))
-    os.replace(tmp_out, args.out)
+    atomic_write_json(args.out, result, indent=1)
 
 
 if __name__ == "__main__":

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import math
 import platform
 import statistics
@@ -31,6 +32,7 @@ import scipy
 from scipy.integrate import solve_ivp
 
 import spherectl as sc
+from spherectl.fileio import atomic_write_json
 from spherectl.model.crosscheck import build_sympy_route
 
 DURATION = 10.0
@@ -51,6 +53,7 @@ def main(argv=None) -> dict:
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/simulate.json"))
     parser.add_argument("--repeat", type=int, default=7)
     args = parser.parse_args(argv)
+    load_before = list(os.getloadavg())
     params = sc.preset("thesis")
     options = sc.SimulationOptions(method="adams", rtol=TOL, atol=TOL, output_step=0.01)
     start_ic = sc.InitialCondition(lean_deg=1.0)
@@ -114,9 +117,8 @@ def main(argv=None) -> dict:
     results["goals"] = {"open_loop_10s_under_50ms": seconds["nutation"] < 0.05,
                         "at_least_10x_faster_than_baseline": results["ratios"]["baseline_over_same_physics"] >= 10}
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.out.with_name(args.out.name + ".tmp")
-    tmp.write_text(json.dumps(results, indent=2))
-    tmp.replace(args.out)
+    results["load_average"] = {"before": load_before, "after": list(os.getloadavg())}
+    atomic_write_json(args.out, results, indent=2)
     print(json.dumps({k: results[k] for k in ("seconds", "real_time_factor", "ratios", "baseline", "outcome",
                                                "final_state_difference_same_physics", "goals")}, indent=2))
     print(f"wrote {args.out}")

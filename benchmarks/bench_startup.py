@@ -82,8 +82,10 @@ def main(argv=None) -> int:
     load_end = os.getloadavg()
     print(f"load average {load_start[0]:.2f} at the start, {load_end[0]:.2f} at the end")
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps({"baseline_ref": args.baseline_ref, "repeat": args.repeat, "cases": results,
-                                    "load_average": [load_start[0], load_end[0]], "python": sys.version}, indent=1))
+    tmp = args.out.with_name(f".{args.out.name}.tmp")  # atomically: a reader never sees half a file
+    tmp.write_text(json.dumps({"baseline_ref": args.baseline_ref, "repeat": args.repeat, "cases": results,
+                               "load_average": [load_start[0], load_end[0]], "python": sys.version}, indent=1))
+    os.replace(tmp, args.out)
     return 0
 
 

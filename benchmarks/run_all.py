@@ -38,7 +38,7 @@ ROOT = HERE.parent
 # {out} is OUT; benchmarks that take a file get OUT/<name>.json.
 BENCHMARKS: dict[str, tuple[list[str], list[str], str | None, float]] = {
     "startup": (["--repeat", "5", "--out", "{out}/startup.json"], ["--out", "{out}/startup.json"], "startup.json", 120),
-    "model": (["--processes", "2", "--out", "{out}/model.json"], ["--out", "{out}/model.json"], "model.json", 240),
+    "model": (["--processes", "1", "--out", "{out}/model.json"], ["--out", "{out}/model.json"], "model.json", 240),
     "sweep": (["--baseline-speeds", "100", "--out", "{out}/sweep.json"], ["--out", "{out}/sweep.json"], "sweep.json",
               180),
     "simulate": (["--repeat", "3", "--out", "{out}/simulate.json"], ["--out", "{out}/simulate.json"], "simulate.json",
@@ -55,7 +55,8 @@ BENCHMARKS: dict[str, tuple[list[str], list[str], str | None, float]] = {
     "study": (["--light", "100", "--heavy", "16", "--out", "{out}/study.json"], ["--out", "{out}/study.json"],
               "study.json", 240),
     "report_page": ([], [], None, 240),
-    "report": (["--repeat", "1", "--out", "{out}/report.json"], ["--out", "{out}/report.json"], "report.json", 600),
+    "report": (["--quick", "--modes", "serial,scenarios2", "--out", "{out}/report.json"], ["--out", "{out}/report.json"],
+               "report.json", 480),
 }
 
 
