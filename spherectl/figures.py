@@ -140,6 +140,7 @@ class PlotSpec:
     series: list = field(default_factory=list)
     guides: list = field(default_factory=list)
     ylog: bool = False
+    xlog: bool = False
     height_per_panel: float = 2.6
 
     def to_matplotlib(self, ax=None):
@@ -172,6 +173,8 @@ class PlotSpec:
             a.grid(True, alpha=0.3)
             if self.ylog:
                 a.set_yscale("log")
+            if self.xlog:
+                a.set_xscale("log")
             if a.get_legend_handles_labels()[0]:
                 a.legend(fontsize=7, ncol=2)
         axes[-1].set_xlabel(self.xlabel)
@@ -191,7 +194,8 @@ class PlotSpec:
             key = "yaxis" if i == 0 else f"yaxis{i + 1}"
             layout[key] = {"title": {"text": label}, "domain": [max(0.0, top - height), top],
                            **({"type": "log"} if self.ylog else {}), "anchor": "x"}
-        layout["xaxis"] = {"title": {"text": self.xlabel}, "anchor": "y" if n == 1 else f"y{n}"}
+        layout["xaxis"] = {"title": {"text": self.xlabel}, "anchor": "y" if n == 1 else f"y{n}",
+                           **({"type": "log"} if self.xlog else {})}
         data = []
         for s in self.series:
             axis = "y" if s.panel == 0 else f"y{s.panel + 1}"

@@ -19,7 +19,7 @@ import math
 from .._version import __version__
 from ..fileio import flatten
 from ..simulation.replay import REPLAY_MIME, plotly_js, replay_html
-from .plots import solve_time_spec, verification_spec
+from .plots import mpc_solve_time_spec, verification_spec
 
 __all__ = ["render_html", "format_value"]
 
@@ -269,8 +269,19 @@ def _answers(records) -> str:
     if mob:
         row("steepest incline / tallest step from rest", f"{mob['max_incline_deg']:.3g} deg / "
             f"{100 * mob['max_step']:.3g} cm", _verdict(None), "mobility")
+    nl = by.get("mpc", {}).get("nonlinear")
+    if nl:
+        scen = nl["verification"]["scenarios"]
+        stats = list(nl["solver"].values())
+        steps, fallbacks = sum(x["steps"] for x in stats), sum(x["fallbacks"] for x in stats)
+        row("nonlinear MPC", f"{sum(x['passed'] for x in scen)} of {len(scen)} verification scenarios pass "
+            f"({html.escape(', '.join(x['name'] for x in scen))}); solve median up to "
+            f"{1e3 * max(x['median_s'] for x in stats):.3g} ms, p95 up to {1e3 * max(x['p95_s'] for x in stats):.3g} ms "
+            f"(sample period {1e3 / nl['design']['sample_rate_hz']:g} ms), fallbacks {fallbacks} of {steps}",
+            _verdict(all(x["passed"] for x in scen) and fallbacks == 0), "mpc")
     for question, command in (("CMG climbs, prototype preset", "spherectl mobility --preset prototype --out DIR"),
-                              ("nonlinear MPC", "spherectl design mpc controllers/nmpc_track.toml --out DIR"),
+                              *([] if nl else [("nonlinear MPC",
+                                                "spherectl design mpc controllers/nmpc_track.toml --out DIR")]),
                               ("LQR and MPC under +-20 % parameter samples",
                                "python analyses/robustness.py --out DIR")):
         row(question, f"<span class='neutral'>not computed by the report: <code>{html.escape(command)}</code></span>",
@@ -341,12 +352,7 @@ def _controller(data: dict) -> str:
         out.append("<h3>Loop margins (least over the grid speeds, each loop broken at the plant input)</h3>")
         out.append(_table(["input", "least phase margin [deg]", "least disk margin"], rows))
     if data.get("solver"):
-        out.append("<h3>Solver statistics per scenario (its last run)</h3>")
-        out.append(_table(["scenario", "steps", "fallbacks", "median solve [ms]", "95th percentile [ms]", "max [ms]",
-                           "fallback reasons"],
-                          [(k, v["steps"], v["fallbacks"], 1e3 * v["median_s"], 1e3 * v["p95_s"], 1e3 * v["max_s"],
-                            "; ".join(f"{r} ({c})" for r, c in v["fallback_reasons"].items()) or "none")
-                           for k, v in data["solver"].items()]))
+        out.append(_solver_table(data["solver"]))
     if data.get("limit_scenarios"):
         lim = d.get("limits", {}) if d else {}
         out.append("<h3>Limit scenarios: the MPC beside the saturated LQR (the figures show the limits dotted)</h3>")
@@ -361,14 +367,35 @@ def _controller(data: dict) -> str:
         out.append(_table(["scenario", "controller", "peak tilt [deg]", "peak pendulum pitch [deg]",
                            "peak drive torque rate [N m/s]", "peak tilt torque rate [N m/s]", "hard limits honoured"],
                           rows))
-    ver = data.get("verification")
-    if ver:
-        out.append(f"<h3>Closed-loop verification on the nonlinear model: {html.escape(ver['controller'])}</h3>")
-        for s in ver["scenarios"]:
-            out.append(f"<h4>{html.escape(s['name'])} {_verdict(s['passed'])}</h4><p>{html.escape(s['description'])}."
-                       f" Criterion: {html.escape(s['criterion'])}</p>")
-            out.append(_mismatch_grid(s["metrics"]) if s["name"] == "mismatch" else
-                       _table(["metric", "value"], list(flatten(s["metrics"]))))
+    out.append(_verification(data.get("verification")))
+    nl = data.get("nonlinear")
+    if nl:
+        out.append(f"<h3>Nonlinear MPC ({html.escape(nl['design']['design_file'])}), a short run: "
+                   f"{nl['seconds']:.1f} s of this stage</h3>")
+        out.append(_table(["design", "value"], list(nl["design"].items())))
+        out.append(_solver_table(nl["solver"]))
+        out.append(_verification(nl["verification"]))
+    return "\n".join(out)
+
+
+def _solver_table(solver: dict) -> str:
+    return "<h3>Solver statistics per scenario (its last run)</h3>" + _table(
+        ["scenario", "steps", "fallbacks", "median solve [ms]", "95th percentile [ms]", "max [ms]",
+         "steps over the sample period", "fallback reasons"],
+        [(k, v["steps"], v["fallbacks"], 1e3 * v["median_s"], 1e3 * v["p95_s"], 1e3 * v["max_s"],
+          f"{100 * v['share_over_sample_period']:.3g} %" if v["steps"] else "-",
+          "; ".join(f"{r} ({c})" for r, c in v["fallback_reasons"].items()) or "none") for k, v in solver.items()])
+
+
+def _verification(ver) -> str:
+    if not ver:
+        return ""
+    out = [f"<h3>Closed-loop verification on the nonlinear model: {html.escape(ver['controller'])}</h3>"]
+    for s in ver["scenarios"]:
+        out.append(f"<h4>{html.escape(s['name'])} {_verdict(s['passed'])}</h4><p>{html.escape(s['description'])}."
+                   f" Criterion: {html.escape(s['criterion'])}</p>")
+        out.append(_mismatch_grid(s["metrics"]) if s["name"] == "mismatch" else
+                   _table(["metric", "value"], list(flatten(s["metrics"]))))
     return "\n".join(out)
 
 
@@ -421,6 +448,8 @@ def _controllers_overlaid(records) -> str:
     shaded) and the MPC's solve-time histograms: interactive, under the MPC stage."""
     by = {r.name: r.output.data for r in records if r.status == "completed" and r.output}
     runs = {label: by[name].get("series", {}) for name, label in (("lqr", "LQR"), ("mpc", "MPC")) if name in by}
+    if by.get("mpc", {}).get("nonlinear"):
+        runs["NMPC"] = by["mpc"]["nonlinear"]["series"]
     if not runs:
         return ""
     limits = by.get("mpc", {}).get("design", {}).get("limits", {})
@@ -431,10 +460,9 @@ def _controllers_overlaid(records) -> str:
         these = {label: r[name] for label, r in runs.items() if name in r}
         out.append(_interactive_figure(verification_spec(name, these, limits), f"overlay_{name}",
                                        f"{name}: {', '.join(these)}"))
-    hist = by.get("mpc", {}).get("solve_time_histograms")
-    if hist:
-        out.append(_interactive_figure(solve_time_spec(hist, by["mpc"]["sample_time_ms"]), "solve_times",
-                                       "MPC solve time per step, per scenario"))
+    if by.get("mpc", {}).get("solve_time_histograms"):
+        out.append(_interactive_figure(mpc_solve_time_spec(by["mpc"]), "solve_times",
+                                       "solve time per step of the linear and the nonlinear MPC, per scenario"))
     return "\n".join(out)
 
 

@@ -13,7 +13,8 @@ import numpy as np
 
 from ..figures import Guide, PlotSpec, Series
 
-__all__ = ["sweep_spec", "run_series", "verification_spec", "solve_time_histogram", "solve_time_spec"]
+__all__ = ["sweep_spec", "run_series", "verification_spec", "solve_time_histogram", "solve_time_spec",
+           "mpc_solve_time_spec"]
 
 _TRACK_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:gray", "black")
 _MAX_POINTS = 400
@@ -70,7 +71,7 @@ def verification_spec(name: str, runs: dict, limits: dict) -> PlotSpec:
     ``drive_torque``) dotted and the scenario's criterion band shaded."""
     panels = ["forward speed [m/s]", "heading [deg]", "lean [deg]", "tilt / pendulum pitch [deg]", "torque [N m]"]
     series, guides = [], []
-    colours = {"LQR": "tab:blue", "MPC": "tab:orange"}
+    colours = {"LQR": "tab:blue", "MPC": "tab:orange", "NMPC": "tab:green"}
     for label, s in runs.items():
         c = colours.get(label)
         for panel, key, dash, text in ((0, "forward_speed_m_s", None, "speed"), (1, "heading_deg", None, "heading"),
@@ -104,8 +105,10 @@ def solve_time_histogram(log, bins: int = 30) -> dict:
 
 
 def solve_time_spec(histograms: dict, sample_time_ms: float) -> PlotSpec:
-    """The solve-time histograms of every scenario, with the sample period dotted."""
+    """The solve-time histograms of every scenario (*histograms*: ``{label:``
+    :func:`solve_time_histogram` ``}``), the sample period *sample_time_ms* [ms] marked."""
     series = []
+    peak = max((max(h["counts"]) for h in histograms.values() if h["counts"]), default=1)
     for j, (name, h) in enumerate(histograms.items()):
         e = np.asarray(h["edges_ms"])
         if e.size < 2:
@@ -113,5 +116,15 @@ def solve_time_spec(histograms: dict, sample_time_ms: float) -> PlotSpec:
         centres = np.sqrt(e[:-1] * e[1:])
         hover = [f"{name}<br>{a:.3g} to {b:.3g} ms: {n} steps" for a, b, n in zip(e[:-1], e[1:], h["counts"])]
         series.append(Series(centres, h["counts"], name, kind="line", color=_TRACK_COLOURS[j % 8], hover=hover))
-    return PlotSpec(f"MPC solve time per step (histograms; the sample period is {sample_time_ms:g} ms)",
-                    "solve time [ms] (log-spaced bins, centres)", ["steps per bin"], series, [])
+    series.append(Series([sample_time_ms, sample_time_ms], [0, peak], f"sample period {sample_time_ms:g} ms",
+                         dash="dot", color="black"))
+    return PlotSpec(f"MPC solve time per step (histograms; dotted: the sample period, {sample_time_ms:g} ms)",
+                    "solve time [ms] (log-spaced bins, centres)", ["steps per bin"], series, [], xlog=True)
+
+
+def mpc_solve_time_spec(mpc: dict) -> PlotSpec:
+    """The solve-time histograms of the ``mpc`` stage's data *mpc*: the linear MPC per scenario and,
+    when it ran, the nonlinear MPC per scenario, in one figure (the page's and the PNG's)."""
+    hist = {f"linear MPC, {k}": v for k, v in mpc.get("solve_time_histograms", {}).items()}
+    hist.update({f"nonlinear MPC, {k}": v for k, v in mpc.get("nonlinear", {}).get("solve_time_histograms", {}).items()})
+    return solve_time_spec(hist, mpc["sample_time_ms"])

@@ -13,7 +13,7 @@ from ..control.verification import SCENARIOS
 from ..data import builtin_path
 from ..exceptions import ParameterError
 
-__all__ = ["DEFAULT_LQR_DESIGN", "DEFAULT_MPC_DESIGN", "ReportSettings"]
+__all__ = ["DEFAULT_LQR_DESIGN", "DEFAULT_MPC_DESIGN", "DEFAULT_NMPC_DESIGN", "ReportSettings"]
 
 DEFAULT_LQR_DESIGN = builtin_path("controllers", "lqr_cruise")
 """The LQR design file the report uses unless told otherwise."""
@@ -21,6 +21,10 @@ DEFAULT_LQR_DESIGN = builtin_path("controllers", "lqr_cruise")
 DEFAULT_MPC_DESIGN = builtin_path("controllers", "mpc_cruise")
 """The MPC design file of the report's ``mpc`` stage (its contents and its LQR file's are part of
 the stage's cache key)."""
+
+DEFAULT_NMPC_DESIGN = builtin_path("controllers", "nmpc_track")
+"""The nonlinear MPC design file run in the report's ``mpc`` stage (``nmpc_scenarios``; its contents
+are part of the stage's cache key)."""
 
 
 @dataclass(frozen=True)
@@ -56,6 +60,10 @@ class ReportSettings:
         Run the MPC beside the saturated LQR in the scenarios where the hard limits bind
         (:data:`~spherectl.control.mpc.design.LIMIT_SCENARIOS`: tilt, torque and pendulum-pitch
         limits; 28 s of simulated time per controller).
+    nmpc_scenarios : tuple of str
+        Verification scenarios run with the nonlinear MPC of :data:`DEFAULT_NMPC_DESIGN` in the
+        ``mpc`` stage, overlaid on the LQR's and the linear MPC's runs, with its solve times (default
+        ``cruise_lean``, the nutation case: a short run; ``()``: no nonlinear MPC).
     replays : bool
         Interactive 3D replays in the page (:mod:`spherectl.simulation.replay`): the nutation flip
         (with the thesis scenarios), the closed-loop cruise and a verification scenario (LQR).
@@ -73,6 +81,7 @@ class ReportSettings:
     animation_seconds: float = 4.0
     animation_fps: float = 8.0
     limit_scenarios: bool = True
+    nmpc_scenarios: tuple = ("cruise_lean",)
     replays: bool = True
 
     def __post_init__(self) -> None:
@@ -86,11 +95,16 @@ class ReportSettings:
                                      + (" (> 0 for animation_fps)" if name == "animation_fps" else ""))
         if self.checks not in ("full", "quick"):
             raise ParameterError(f"checks = {self.checks!r} is not one of 'full', 'quick'")
-        unknown = [s for s in self.scenarios if s not in SCENARIOS]
-        if unknown:
-            raise ParameterError(f"scenarios {unknown!r} are not verification scenarios; they are "
-                                 f"{', '.join(SCENARIOS)}")
-        object.__setattr__(self, "scenarios", tuple(self.scenarios))
+        for name in ("scenarios", "nmpc_scenarios"):
+            value = getattr(self, name)
+            if isinstance(value, str) or not isinstance(value, (list, tuple)):
+                raise ParameterError(f"{name} = {value!r} is not allowed: give a list of verification scenarios "
+                                     f"({', '.join(SCENARIOS)})")
+            unknown = [s for s in value if s not in SCENARIOS]
+            if unknown:
+                raise ParameterError(f"{name} {unknown!r} are not verification scenarios; they are "
+                                     f"{', '.join(SCENARIOS)}")
+            object.__setattr__(self, name, tuple(value))
         design = self.lqr_design
         if design is None:
             design = load_lqr_config(DEFAULT_LQR_DESIGN)
@@ -104,10 +118,10 @@ class ReportSettings:
     def quick(cls, **changes) -> "ReportSettings":
         """A reduced configuration for tests and a first look (tens of seconds): 61-speed
         sweeps, quick checks, no thesis scenarios, verification ``cruise_lean`` and
-        ``heading_step`` only, a 21-speed stability scan, no margins, a 2 s animation at 4 fps, no MPC limit scenarios."""
+        ``heading_step`` only, a 21-speed stability scan, no margins, a 2 s animation at 4 fps, no MPC limit scenarios, no nonlinear MPC."""
         base = dict(sweep_speeds=(0.0, 10.0, 61), checks="quick", thesis_scenarios=False,
                     scenarios=("cruise_lean", "heading_step"), stability_speeds=(0.0, 30.0, 21), margins=False,
-                    animation_seconds=2.0, animation_fps=4.0, limit_scenarios=False)
+                    animation_seconds=2.0, animation_fps=4.0, limit_scenarios=False, nmpc_scenarios=())
         base.update(changes)
         return cls(**base)
 
@@ -115,7 +129,7 @@ class ReportSettings:
         """Plain dict (the LQR design as its TOML tables)."""
         out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
         out["lqr_design"] = self.lqr_design.to_mapping()
-        for k in ("sweep_speeds", "stability_speeds", "scenarios"):
+        for k in ("sweep_speeds", "stability_speeds", "scenarios", "nmpc_scenarios"):
             out[k] = list(out[k])
         return out
 
@@ -126,11 +140,11 @@ class ReportSettings:
                 "sweep": ("sweep_speeds", "servo_kp", "servo_kd"),
                 "lqr": ("lqr_design", "scenarios", "stability_speeds", "margins", "animation_seconds",
                         "animation_fps", "replays"),
-                "mpc": ("scenarios", "stability_speeds", "limit_scenarios"), "estimation": ("scenarios",)}[stage]
+                "mpc": ("scenarios", "stability_speeds", "limit_scenarios", "nmpc_scenarios"), "estimation": ("scenarios",)}[stage]
         out = {k: d[k] for k in used}
         if stage == "mpc":
             out["design_files"] = {p.name: (hashlib.sha256(p.read_bytes()).hexdigest() if p.exists() else "missing")
-                                   for p in (DEFAULT_MPC_DESIGN, DEFAULT_LQR_DESIGN)}
+                                   for p in (DEFAULT_MPC_DESIGN, DEFAULT_LQR_DESIGN, DEFAULT_NMPC_DESIGN)}
         if stage == "estimation":
             path = builtin_path("controllers", "lqr_cruise_imu")
             out["design_files"] = {path.name: hashlib.sha256(path.read_bytes()).hexdigest() if path.exists() else "missing"}

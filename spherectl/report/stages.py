@@ -37,7 +37,8 @@ from ..stability.steady import max_straight_speed
 from ..stability.modes import NEUTRAL_TOL
 from ..stability.sweep import speed_sweep
 from ..testing.assertions import frozen_speed_eigenvalues
-from .plots import run_series, solve_time_histogram, sweep_spec
+from .nmpc import nonlinear_mpc_run
+from .plots import mpc_solve_time_spec, run_series, solve_time_histogram, sweep_spec
 from .records import Image, StageOutput
 from .settings import DEFAULT_MPC_DESIGN
 
@@ -299,9 +300,12 @@ def mpc_stage(params: RobotParams, settings, progress) -> StageOutput:
     ``design_mpc`` builds it (its LQR file's schedule at the MPC's sample rate is the terminal
     cost and the fallback). Its frozen-speed scan is that of this terminal LQR: with no limit
     active the MPC's first input is the LQR's (the theorem of the :mod:`spherectl.control.mpc.base`
-    docstring). Each scenario also reports the solver statistics of its (last) run.
+    docstring). Each scenario also reports the solver statistics of its (last) run. The nonlinear
+    MPC runs ``settings.nmpc_scenarios`` (:mod:`spherectl.report.nmpc`); the solve-time histograms
+    of both are one figure.
     """
-    progress.total(3 + len(settings.scenarios) + bool(settings.limit_scenarios))
+    nmpc = settings.nmpc_scenarios
+    progress.total(3 + len(settings.scenarios) + bool(settings.limit_scenarios) + (1 + len(nmpc) if nmpc else 0))
     config = load_mpc_config(DEFAULT_MPC_DESIGN)
     schedule, mpc = design_mpc(params, config)
     progress.step("design")
@@ -352,6 +356,11 @@ def mpc_stage(params: RobotParams, settings, progress) -> StageOutput:
                  "passed": fallbacks == 0}]
     criteria += [{"name": f"MPC {o.name}", "criterion": o.criterion, "passed": bool(o.passed)} for o in outcomes]
     criteria += limit_criteria
+    nonlinear = None
+    if nmpc:
+        nonlinear, nmpc_criteria, nmpc_images = nonlinear_mpc_run(params, nmpc, config, schedule, progress)
+        criteria += nmpc_criteria
+        images += nmpc_images
     figures = controller_figures("MPC", report, scan, (limits.drive_torque, limits.tilt_torque))
     figures["tracking"]["solver_max_median_solve_ms"] = 1e3 * max(s["median_s"] for s in solver.values())
     figures["tracking"]["solver_max_p95_solve_ms"] = 1e3 * max(s["p95_s"] for s in solver.values())
@@ -362,6 +371,11 @@ def mpc_stage(params: RobotParams, settings, progress) -> StageOutput:
             "stability_scan": scan, "solver": solver, "verification": report.to_dict(), "controller": figures,
             "limit_scenarios": limit_runs, "series": {o.name: run_series(o) for o in outcomes},
             "solve_time_histograms": histograms, "sample_time_ms": 1e3 / config.sample_rate}
+    if nonlinear is not None:
+        data["nonlinear"] = nonlinear
+    images.append(Image("solve_times", "solve time per step of the linear" + (" and the nonlinear" if nonlinear else "")
+                        + " MPC, per scenario (histograms, log-spaced bins)",
+                        _page_png(mpc_solve_time_spec(data).to_matplotlib())))
     return StageOutput(data, images, criteria)
 
 
