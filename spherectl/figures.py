@@ -117,7 +117,24 @@ class Series:
 
 @dataclass
 class Guide:
-    """A horizontal line (a limit: dotted) or band (a criterion: shaded from *y* to *y1*) on a panel."""
+    """A horizontal line (a limit: dotted) or band (a criterion: shaded from *y* to *y1*) on a panel,
+    labelled once.
+
+    Attributes
+    ----------
+    y : float
+    label : str
+        One legend entry / annotation for the guide, however many lines it draws.
+    y1 : float, optional
+        The band's other edge (None: a line).
+    panel : int
+    dash : {"dot", "dash"}
+    color : str
+    mirror : bool
+        A line also drawn at ``-y`` (a symmetric limit ``|q| <= y``), under the same one label.
+    x0, x1 : float, optional
+        Where a band starts and ends on the x axis (None: the panel's edge), e.g. after a step.
+    """
 
     y: float
     label: str = ""
@@ -125,6 +142,9 @@ class Guide:
     panel: int = 0
     dash: str = "dot"
     color: str = "black"
+    mirror: bool = False
+    x0: float | None = None
+    x1: float | None = None
 
 
 @dataclass
@@ -165,9 +185,15 @@ class PlotSpec:
         for g in self.guides:
             a = axes[g.panel]
             if g.y1 is None:
-                a.axhline(g.y, color=g.color, lw=0.9, ls=":" if g.dash == "dot" else "--", label=g.label or None)
-            else:
+                for k, y in enumerate((g.y, -g.y) if g.mirror else (g.y,)):
+                    a.axhline(y, color=g.color, lw=0.9, ls=":" if g.dash == "dot" else "--",
+                              label=(g.label or None) if k == 0 else None)
+            elif g.x0 is None and g.x1 is None:
                 a.axhspan(g.y, g.y1, color="tab:green", alpha=0.15, label=g.label or None)
+            else:
+                lo, hi = a.get_xlim() if (g.x0 is None or g.x1 is None) else (g.x0, g.x1)
+                a.fill_between([lo if g.x0 is None else g.x0, hi if g.x1 is None else g.x1], g.y, g.y1,
+                               color="tab:green", alpha=0.15, lw=0, label=g.label or None)
         for a, label in zip(axes, self.ylabels):
             a.set_ylabel(label)
             a.grid(True, alpha=0.3)
@@ -219,16 +245,25 @@ class PlotSpec:
         for g in self.guides:
             yref = "y" if g.panel == 0 else f"y{g.panel + 1}"
             if g.y1 is None:
-                layout["shapes"].append({"type": "line", "xref": "paper", "x0": 0, "x1": 1, "yref": yref, "y0": g.y,
-                                         "y1": g.y, "line": {"dash": g.dash, "width": 1, "color": _css(g.color)}})
+                for y in (g.y, -g.y) if g.mirror else (g.y,):
+                    layout["shapes"].append({"type": "line", "xref": "paper", "x0": 0, "x1": 1, "yref": yref, "y0": y,
+                                             "y1": y, "line": {"dash": g.dash, "width": 1, "color": _css(g.color)}})
             else:
-                layout["shapes"].append({"type": "rect", "xref": "paper", "x0": 0, "x1": 1, "yref": yref, "y0": g.y,
-                                         "y1": g.y1, "fillcolor": "rgba(44,160,44,0.15)", "line": {"width": 0}})
+                span = {"xref": "paper", "x0": 0, "x1": 1} if g.x0 is None and g.x1 is None else {
+                    "xref": "x", "x0": g.x0 if g.x0 is not None else self._x_edge(min),
+                    "x1": g.x1 if g.x1 is not None else self._x_edge(max)}
+                layout["shapes"].append({"type": "rect", **span, "yref": yref, "y0": g.y, "y1": g.y1,
+                                         "fillcolor": "rgba(44,160,44,0.15)", "line": {"width": 0}})
             if g.label:
                 layout.setdefault("annotations", []).append(
                     {"xref": "paper", "x": 1.0, "xanchor": "right", "yref": yref, "y": g.y if g.y1 is None else g.y1,
                      "text": g.label, "showarrow": False, "font": {"size": 10, "color": "#555"}})
         return {"data": data, "layout": layout}
+
+    def _x_edge(self, pick) -> float:
+        """The smallest (*pick* = min) or largest x of all series (a band's open edge in plotly)."""
+        values = [float(v) for s in self.series for v in s.x if math.isfinite(float(v))]
+        return pick(values) if values else 0.0
 
 
 def _plain(values) -> list:

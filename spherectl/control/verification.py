@@ -103,6 +103,10 @@ class ScenarioOutcome:
         Named numbers (units in the names: ``_s``, ``_deg``, ``_m_s``, ``_pct``, ``_nm``).
     trajectories : dict of str to Trajectory
         The runs (not saved in JSON; plotted).
+    bands : list of dict
+        The criterion's bands, for plots: ``{"signal", "low", "high", "t0", "label"}`` (``signal``
+        a name of :func:`~spherectl.report.plots.run_series`, e.g. ``lean_deg``; ``t0`` [s] where the
+        band starts to apply, None from the start), from the same numbers as :attr:`criterion`.
     """
 
     name: str
@@ -111,6 +115,7 @@ class ScenarioOutcome:
     passed: bool
     metrics: dict
     trajectories: dict = field(default_factory=dict, repr=False)
+    bands: list = field(default_factory=list, repr=False)
 
     def __repr__(self) -> str:
         return one_line("ScenarioOutcome", name=self.name, passed=bool(self.passed), runs=len(self.trajectories))
@@ -123,7 +128,7 @@ class ScenarioOutcome:
     def to_dict(self) -> dict:
         """Plain dict without the trajectories (their status and reason are kept)."""
         return {"name": self.name, "description": self.description, "criterion": self.criterion,
-                "passed": bool(self.passed), "metrics": to_jsonable(self.metrics),
+                "passed": bool(self.passed), "metrics": to_jsonable(self.metrics), "bands": to_jsonable(self.bands),
                 "runs": {k: {"status": t.status, "reason": t.reason, "t_end": float(t.t[-1])}
                          for k, t in self.trajectories.items()}}
 
@@ -194,6 +199,10 @@ def settling_time(t, error, band: float) -> float:
     return float(t[outside[-1] + 1])
 
 
+SETTLING_BAND = 0.02
+"""The settling band of :func:`step_metrics`, a fraction of the step (2 %)."""
+
+
 def step_metrics(t, y, y0: float, y1: float, t_step: float) -> dict:
     """Rise time (10 to 90 %) [s], overshoot [% of the step], settling time (2 %) [s] after
     *t_step* of a step of *y* from *y0* to *y1*, and the steady-state error (mean over the last
@@ -206,7 +215,7 @@ def step_metrics(t, y, y0: float, y1: float, t_step: float) -> dict:
         return float(tt[idx[0]]) if len(idx) else math.inf
     tail = tt >= tt[-1] - 1.0
     return {"rise_time_s": first(0.9) - first(0.1), "overshoot_pct": float(max(0.0, 100.0 * (np.max(yy) - 1.0))),
-            "settling_time_s": settling_time(tt, yy - 1.0, 0.02),
+            "settling_time_s": settling_time(tt, yy - 1.0, SETTLING_BAND),
             "steady_state_error": float(np.mean(y[sel][tail]) - y1)}
 
 
@@ -320,8 +329,10 @@ def _cruise_lean(controller, params, *, duration=10.0, speed=3.0, lean_deg=5.0, 
                "final_speed_error_m_s": float(s["forward_speed"][-1] - speed), **_torque_metrics(traj)}
     criterion = (f"lean settles within {band:g} deg ({100 * band / lean_deg:g} % of the {lean_deg:g} deg start) "
                  f"before t = {duration:g} s at {speed:g} m/s, run completed")
+    bands = [{"signal": "lean_deg", "low": -band, "high": band, "t0": None,
+              "label": f"criterion: |lean| within {band:g} deg"}]
     return ScenarioOutcome(name, f"cruise at {speed:g} m/s from a {lean_deg:g} deg lean (open-loop nutation case)",
-                           criterion, traj.status == "completed" and ts < duration, metrics, {"cruise": traj})
+                           criterion, traj.status == "completed" and ts < duration, metrics, {"cruise": traj}, bands)
 
 
 def _speed_steps(controller, params, *, steps=(1.0, 3.0, 5.0), step_time=8.0, overshoot_pct=20.0,
@@ -372,10 +383,14 @@ def _heading_step(controller, params, *, speed=2.0, step_deg=90.0, duration=12.0
                "peak_lean_deg": float(np.max(np.abs(np.degrees(s["lean"])))),
                "rms_speed_error_m_s": _rms(s["forward_speed"] - speed), **_torque_metrics(traj)}
     ok = traj.status == "completed" and m["settling_time_s"] <= settle_s and m["overshoot_pct"] <= overshoot_pct
-    criterion = (f"heading within 2 % of the {step_deg:g} deg step within {settle_s:g} s, overshoot <= "
-                 f"{overshoot_pct:g} %; run completed")
+    criterion = (f"heading within {100 * SETTLING_BAND:g} % of the {step_deg:g} deg step within {settle_s:g} s, "
+                 f"overshoot <= {overshoot_pct:g} %; run completed")
+    half = SETTLING_BAND * abs(step_deg)
+    bands = [{"signal": "heading_deg", "low": step_deg - half, "high": step_deg + half, "t0": t_step + settle_s,
+              "label": f"criterion: heading within {100 * SETTLING_BAND:g} % of {step_deg:g} deg from "
+                       f"{settle_s:g} s after the step"}]
     return ScenarioOutcome("heading_step", f"{step_deg:g} deg heading step at {speed:g} m/s", criterion, ok, metrics,
-                           {"heading_step": traj})
+                           {"heading_step": traj}, bands)
 
 
 def _figure_eight(controller, params, *, speed=2.0, loop_time=24.0, rms_deg=5.0, peak_deg=15.0):
@@ -436,8 +451,10 @@ def _push(controller, params, *, speed=2.0, impulse=4.0, times=(2.0, 8.0), durat
     metrics.update(_torque_metrics(traj))
     criterion = (f"after each {impulse:g} N s sideways push the lean is back within {band_deg:g} deg for good within "
                  f"{recover_s:g} s; run completed")
+    bands = [{"signal": "lean_deg", "low": -band_deg, "high": band_deg, "t0": None,
+              "label": f"criterion: |lean| back within {band_deg:g} deg within {recover_s:g} s of each push"}]
     return ScenarioOutcome("push", f"sideways pushes (left, right) at the shell centre while cruising at {speed:g} m/s",
-                           criterion, ok, metrics, {"push": traj})
+                           criterion, ok, metrics, {"push": traj}, bands)
 
 
 def mismatch_corners(params: RobotParams, fraction: float = 0.2) -> list[tuple[str, RobotParams]]:
@@ -461,9 +478,10 @@ def _mismatch(controller, params, *, fraction=0.2, duration=10.0, speed=3.0, cor
     cases = mismatch_corners(params, fraction)
     if corners is not None:
         cases = [c for c in cases if c[0] in corners]
-    metrics, trajs, stable = {}, {}, []
+    metrics, trajs, stable, bands = {}, {}, [], []
     for label, p in cases:
         o = _cruise_lean(controller, p, duration=duration, speed=speed, name=label)
+        bands = o.bands
         traj = o.trajectories["cruise"]
         ok = o.passed and abs(o.metrics["final_speed_error_m_s"]) < 0.05
         metrics[label] = {"stable": ok, **{k: o.metrics[k] for k in ("lean_settling_time_s", "peak_lean_deg",
@@ -473,10 +491,11 @@ def _mismatch(controller, params, *, fraction=0.2, duration=10.0, speed=3.0, cor
         stable.append(ok)
     metrics["stable_corners"] = int(sum(stable))
     metrics["corners"] = len(stable)
+    lean = f"within {bands[0]['high']:g} deg" if bands else "settled"
     criterion = (f"every corner of masses, inertias and dampers x (1 +- {fraction:g}) stays stable on cruise_lean at "
-                 f"{speed:g} m/s: lean settled within 0.25 deg and |speed error| < 0.05 m/s by t = {duration:g} s")
+                 f"{speed:g} m/s: lean settled {lean} and |speed error| < 0.05 m/s by t = {duration:g} s")
     return ScenarioOutcome("mismatch", "parameter mismatch: controller designed for nominal, plant at the corners",
-                           criterion, all(stable), metrics, trajs)
+                           criterion, all(stable), metrics, trajs, bands)
 
 
 _RUNNERS = {"cruise_lean": _cruise_lean, "speed_steps": _speed_steps, "heading_step": _heading_step,
@@ -546,15 +565,34 @@ def _finite(value):
 
 
 
-def plot_outcome(outcome: ScenarioOutcome, path: Path | None = None):
-    """Time histories of one verification scenario; written to *path* (returned) when given, else the Figure."""
-    fig, axes = new_figure(4, 1, figsize=(9, 9), sharex=True)
+def plot_outcome(outcome: ScenarioOutcome, path: Path | None = None, *, ax=None):
+    """Time histories of one verification scenario (speed, heading, lean, torques), its criterion
+    bands shaded; written to *path* (returned) when given, else the Figure. *ax*: four matplotlib
+    ``Axes`` to draw on (their figure returned) instead of a new figure."""
+    if ax is None:
+        fig, axes = new_figure(4, 1, figsize=(9, 9), sharex=True)
+    else:
+        axes = list(ax)
+        if len(axes) != 4:
+            raise ParameterError(f"ax has {len(axes)} axes; plot_outcome draws on 4 (speed, heading, lean, torque)")
+        fig = axes[0].figure
     for label, traj in outcome.trajectories.items():
         s = traj.signals
         axes[0].plot(traj.t, s["forward_speed"], label=label)
         axes[1].plot(traj.t, np.degrees(s["heading"]))
         axes[2].plot(traj.t, np.degrees(s["lean"]))
         axes[3].plot(traj.t, traj.u[:, 0], "-", traj.t, traj.u[:, 1], "--")
+    panel = {"forward_speed_m_s": 0, "heading_deg": 1, "lean_deg": 2}
+    for b in outcome.bands:
+        if b["signal"] in panel:
+            a = axes[panel[b["signal"]]]
+            t0 = b.get("t0")
+            if t0 is None:
+                a.axhspan(b["low"], b["high"], color="tab:green", alpha=0.15, label=b["label"])
+            else:
+                a.fill_between([t0, max(float(t.t[-1]) for t in outcome.trajectories.values())], b["low"], b["high"],
+                               color="tab:green", alpha=0.15, lw=0, label=b["label"])
+            a.legend(fontsize=7)
     axes[0].set_ylabel("forward speed [m/s]")
     axes[1].set_ylabel("heading [deg]")
     axes[2].set_ylabel("lean [deg]")

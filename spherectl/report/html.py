@@ -454,7 +454,8 @@ def _controllers_overlaid(records) -> str:
         return ""
     limits = by.get("mpc", {}).get("design", {}).get("limits", {})
     if not limits and "lqr" in by:
-        limits = {"drive_torque": by["lqr"]["design"]["torque_limits_nm"][0]}
+        drive, tilt = by["lqr"]["design"]["torque_limits_nm"]
+        limits = {"drive_torque": drive, "tilt_torque": tilt}  # the LQR file's; the state limits are the MPC file's
     out = [f"<h3>Verification runs, {' and '.join(runs)} overlaid (interactive: zoom, hover, click the legend)</h3>"]
     for name in dict.fromkeys(n for r in runs.values() for n in r):
         these = {label: r[name] for label, r in runs.items() if name in r}

@@ -13,7 +13,7 @@ import numpy as np
 
 from ..figures import Guide, PlotSpec, Series
 
-__all__ = ["sweep_spec", "run_series", "verification_spec", "solve_time_histogram", "solve_time_spec",
+__all__ = ["PANEL_OF_SIGNAL", "sweep_spec", "run_series", "verification_spec", "solve_time_histogram", "solve_time_spec",
            "mpc_solve_time_spec"]
 
 _TRACK_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:gray", "black")
@@ -45,7 +45,8 @@ def sweep_spec(sweep, mode: str) -> PlotSpec:
 def run_series(outcome) -> dict:
     """The first run of a verification outcome, decimated to at most 400 samples, for the page:
     ``{"t", "forward_speed_m_s", "heading_deg", "lean_deg", "tilt_deg", "pendulum_pitch_deg",
-    "drive_torque_nm", "tilt_torque_nm"}``."""
+    "drive_torque_nm", "tilt_torque_nm", "bands"}`` (``bands``: the scenario's criterion bands,
+    :attr:`~spherectl.control.verification.ScenarioOutcome.bands`)."""
     traj = next(iter(outcome.trajectories.values()))
     keep = np.unique(np.linspace(0, len(traj.t) - 1, min(_MAX_POINTS, len(traj.t))).astype(int))
     s = traj.signals
@@ -56,19 +57,22 @@ def run_series(outcome) -> dict:
     return {"t": r(traj.t, 3), "forward_speed_m_s": r(s["forward_speed"]), "heading_deg": r(np.degrees(s["heading"])),
             "lean_deg": r(np.degrees(s["lean"])), "tilt_deg": r(np.degrees(s["tilt"])),
             "pendulum_pitch_deg": r(np.degrees(np.angle(np.exp(1j * s["pendulum_pitch"])))),
-            "drive_torque_nm": r(traj.u[:, 0]), "tilt_torque_nm": r(traj.u[:, 1])}
+            "drive_torque_nm": r(traj.u[:, 0]), "tilt_torque_nm": r(traj.u[:, 1]),
+            "bands": [dict(b) for b in getattr(outcome, "bands", [])]}
 
 
-_BANDS = {"cruise_lean": (2, -0.25, 0.25, "criterion: |lean| within 0.25 deg"),
-          "heading_step": (1, 88.2, 91.8, "criterion: heading within 2 % of 90 deg")}
-"""Criterion bands drawn on a verification scenario (panel, low, high, label): the criteria of
-:mod:`spherectl.control.verification` for those scenarios."""
+PANEL_OF_SIGNAL = {"forward_speed_m_s": 0, "heading_deg": 1, "lean_deg": 2, "tilt_deg": 3, "pendulum_pitch_deg": 3,
+                   "drive_torque_nm": 4, "tilt_torque_nm": 4}
+"""The panel of :func:`verification_spec` that shows each signal of :func:`run_series`."""
 
 
 def verification_spec(name: str, runs: dict, limits: dict) -> PlotSpec:
     """One verification scenario with each controller's run overlaid (*runs*: ``{label:
-    run_series(...)}``); the hard limits (*limits*: ``tilt_deg``, ``pendulum_pitch_deg``,
-    ``drive_torque``) dotted and the scenario's criterion band shaded."""
+    run_series(...)}``); the hard limits of the design (*limits*: ``tilt_deg``,
+    ``pendulum_pitch_deg``, ``drive_torque``, ``tilt_torque``, as an MPC design file's
+    ``[limits]``; a missing or infinite one is not drawn) dotted at +- the limit with one label
+    each, and the scenario's criterion bands (the ``bands`` of the runs, from the scenario's
+    criterion) shaded."""
     panels = ["forward speed [m/s]", "heading [deg]", "lean [deg]", "tilt / pendulum pitch [deg]", "torque [N m]"]
     series, guides = [], []
     colours = {"LQR": "tab:blue", "MPC": "tab:orange", "NMPC": "tab:green"}
@@ -80,16 +84,33 @@ def verification_spec(name: str, runs: dict, limits: dict) -> PlotSpec:
                                        (4, "drive_torque_nm", None, "drive torque"),
                                        (4, "tilt_torque_nm", "dash", "tilt torque")):
             series.append(Series(s["t"], s[key], f"{label} {text}", dash=dash, color=c, panel=panel, group=label))
-    for key, panel, text in (("tilt_deg", 3, "tilt limit"), ("pendulum_pitch_deg", 3, "pendulum pitch limit"),
-                             ("drive_torque", 4, "torque limit")):
-        lim = limits.get(key)
-        if lim is not None and math.isfinite(lim):
-            guides += [Guide(lim, f"{text} {lim:g}", panel=panel), Guide(-lim, "", panel=panel)]
-    if name in _BANDS:
-        panel, lo, hi, text = _BANDS[name]
-        guides.append(Guide(lo, text, y1=hi, panel=panel))
+    guides += _limit_guides(limits)
+    bands = next((r["bands"] for r in runs.values() if r.get("bands")), [])
+    for b in bands:
+        if b["signal"] in PANEL_OF_SIGNAL:
+            guides.append(Guide(b["low"], b["label"], y1=b["high"], panel=PANEL_OF_SIGNAL[b["signal"]], x0=b.get("t0")))
     return PlotSpec(f"{name}: {' and '.join(runs)} overlaid (dotted: hard limits; shaded: criterion)", "time [s]",
                     panels, series, guides, height_per_panel=1.9)
+
+
+def _limit_guides(limits: dict) -> list:
+    """One dotted guide (drawn at +- the limit) per finite limit, each labelled once; the drive and
+    tilt torque limits share one guide when they are equal."""
+    def finite(key):
+        v = limits.get(key)
+        return float(v) if v is not None and math.isfinite(float(v)) else None
+
+    out = [Guide(v, f"|{text}| limit {v:g} {unit}", panel=3, mirror=True, color=colour)
+           for key, text, unit, colour in (("tilt_deg", "tilt", "deg", "black"),
+                                           ("pendulum_pitch_deg", "pendulum pitch", "deg", "tab:gray"))
+           if (v := finite(key)) is not None]
+    drive, tilt = finite("drive_torque"), finite("tilt_torque")
+    if drive is not None and drive == tilt:
+        out.append(Guide(drive, f"|drive and tilt torque| limit {drive:g} N m", panel=4, mirror=True))
+    else:
+        out += [Guide(v, f"|{text} torque| limit {v:g} N m", panel=4, mirror=True, color=colour)
+                for v, text, colour in ((drive, "drive", "black"), (tilt, "tilt", "tab:gray")) if v is not None]
+    return out
 
 
 def solve_time_histogram(log, bins: int = 30) -> dict:

@@ -1,0 +1,90 @@
+"""The report's PlotSpec plots take their criterion bands from the scenario's criterion and their
+limits from the design's limits, each limit labelled once (spherectl.report.plots, spherectl.figures)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import spherectl as sc
+from spherectl.control.verification import plot_outcome, run_scenario_named
+from spherectl.figures import new_figure
+from spherectl.report.plots import run_series, verification_spec
+from spherectl.simulation.controller import Controller
+
+
+class _NoTorque(Controller):
+    """Both torques zero: a run cheap enough for a plot test (the criterion's numbers do not depend on it)."""
+
+    sample_time = 0.02
+
+    def __call__(self, t, x, reference):
+        return np.zeros(2)
+
+
+@pytest.fixture(scope="module")
+def outcomes():
+    p = sc.preset("thesis")
+    return {"cruise_lean": run_scenario_named("cruise_lean", _NoTorque(), p, duration=0.4, lean_deg=8.0),
+            "heading_step": run_scenario_named("heading_step", _NoTorque(), p, duration=1.6, step_deg=45.0,
+                                               settle_s=0.5)}
+
+
+LIMITS = {"tilt_deg": 11.0, "pendulum_pitch_deg": 27.0, "drive_torque": 9.0, "tilt_torque": 7.0}
+
+
+def _rects(fig: dict) -> list:
+    return [s for s in fig["layout"]["shapes"] if s["type"] == "rect"]
+
+
+def test_bands_come_from_the_scenarios_criterion(outcomes):
+    # cruise_lean: 5 % of the starting lean (8 deg here, not the default 5): |lean| <= 0.4 deg
+    lean = outcomes["cruise_lean"].bands
+    assert lean == [{"signal": "lean_deg", "low": -0.4, "high": 0.4, "t0": None,
+                     "label": "criterion: |lean| within 0.4 deg"}]
+    fig = verification_spec("cruise_lean", {"LQR": run_series(outcomes["cruise_lean"])}, LIMITS).to_plotly()
+    (rect,) = _rects(fig)
+    assert rect["yref"] == "y3" and (rect["y0"], rect["y1"]) == pytest.approx((-0.4, 0.4))  # the lean panel
+    # heading_step: 2 % of the 45 deg step, from settle_s (0.5 s) after the step at 1 s on
+    fig = verification_spec("heading_step", {"MPC": run_series(outcomes["heading_step"])}, LIMITS).to_plotly()
+    (rect,) = _rects(fig)
+    assert rect["yref"] == "y2" and (rect["y0"], rect["y1"]) == pytest.approx((44.1, 45.9))
+    assert rect["xref"] == "x" and rect["x0"] == pytest.approx(1.5) and rect["x1"] == pytest.approx(1.6, abs=0.02)
+
+
+def test_limits_come_from_the_design_and_each_is_labelled_once(outcomes):
+    spec = verification_spec("cruise_lean", {"LQR": run_series(outcomes["cruise_lean"])}, LIMITS)
+    fig = spec.to_plotly()
+    lines = sorted((s["yref"], s["y0"]) for s in fig["layout"]["shapes"] if s["type"] == "line")
+    assert lines == sorted([("y4", 11.0), ("y4", -11.0), ("y4", 27.0), ("y4", -27.0), ("y5", 9.0), ("y5", -9.0),
+                            ("y5", 7.0), ("y5", -7.0)])
+    texts = [a["text"] for a in fig["layout"]["annotations"]]
+    assert sorted(t for t in texts if "limit" in t) == sorted(
+        ["|tilt| limit 11 deg", "|pendulum pitch| limit 27 deg", "|drive torque| limit 9 N m",
+         "|tilt torque| limit 7 N m"])
+    mpl = spec.to_matplotlib()
+    labels = [lab for a in mpl.axes for lab in a.get_legend_handles_labels()[1]]
+    assert labels.count("|tilt| limit 11 deg") == 1 and labels.count("|drive torque| limit 9 N m") == 1
+    # both limit lines drawn on the tilt panel (a horizontal line at each of +-11 and +-27)
+    ys = sorted(round(float(line.get_ydata()[0]), 6) for line in mpl.axes[3].get_lines()
+                if len(set(line.get_ydata())) == 1 and line.get_linestyle() == ":")
+    assert ys == [-27.0, -11.0, 11.0, 27.0]
+    # equal torque limits: one guide for both, still drawn at + and -
+    same = verification_spec("cruise_lean", {"LQR": run_series(outcomes["cruise_lean"])},
+                             {"drive_torque": 10.0, "tilt_torque": 10.0}).to_plotly()
+    assert [a["text"] for a in same["layout"]["annotations"] if "limit" in a["text"]] == \
+        ["|drive and tilt torque| limit 10 N m"]
+    assert sorted(s["y0"] for s in same["layout"]["shapes"] if s["type"] == "line") == [-10.0, 10.0]
+    # no limit given, none drawn (none invented in the plot code)
+    bare = verification_spec("cruise_lean", {"LQR": run_series(outcomes["cruise_lean"])}, {}).to_plotly()
+    assert not [s for s in bare["layout"]["shapes"] if s["type"] == "line"]
+
+
+def test_plot_outcome_shades_the_band_on_given_axes(outcomes):
+    fig, axes = new_figure(4, 1)
+    out = plot_outcome(outcomes["heading_step"], ax=axes)
+    assert out is fig
+    assert "criterion: heading within 2 % of 45 deg from 0.5 s after the step" in axes[1].get_legend_handles_labels()[1]
+    assert len(axes[1].collections) == 1 and len(axes[0].lines) == 1
+    with pytest.raises(ValueError, match="ax has 1 axes; plot_outcome draws on 4"):
+        plot_outcome(outcomes["heading_step"], ax=[axes[0]])
