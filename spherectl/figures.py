@@ -6,8 +6,10 @@ the same in a script, on a headless server and in a notebook (a notebook shows a
 ``Figure`` itself). :func:`save_figure` writes it atomically (:func:`spherectl.fileio.atomic_path`),
 :func:`figure_bytes` encodes it for a page that embeds its images.
 
-The plot functions of spherectl follow one convention: ``plot_x(..., path=None)`` returns the
-``Figure``, or, given a path, writes it there and returns the path.
+The plot functions of spherectl follow one convention: ``plot_x(..., path=None, ax=None)`` returns
+the ``Figure``, or, given a path, writes it there and returns the path; given *ax* (an ``Axes``, a
+sequence of them, or a ``Figure``, as :func:`axes_for` takes them) it draws there, so a notebook
+can place a plot in its own figure.
 
 :class:`PlotSpec` is the one plotting layer of the report's interactive plots: a plot described
 once (series, limits dotted, criterion bands, panels with units, hover text) and rendered both to
@@ -22,9 +24,12 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
+from .exceptions import ParameterError
 from .fileio import atomic_path
 
-__all__ = ["new_figure", "save_figure", "figure_bytes", "figure_or_file", "Series", "Guide", "PlotSpec"]
+__all__ = ["new_figure", "axes_for", "save_figure", "figure_bytes", "figure_or_file", "Series", "Guide", "PlotSpec"]
 
 
 def new_figure(nrows: int = 1, ncols: int = 1, *, figsize=(8, 5), **subplot_kw):
@@ -46,6 +51,62 @@ def new_figure(nrows: int = 1, ncols: int = 1, *, figsize=(8, 5), **subplot_kw):
     fig = Figure(figsize=figsize, dpi=subplot_kw.pop("dpi", None))
     axes = fig.subplots(nrows, ncols, **subplot_kw) if nrows and ncols else None
     return fig, axes
+
+
+def axes_for(ax, nrows: int = 1, ncols: int = 1, *, figsize=(8, 5), what: str = "this plot", **subplot_kw):
+    """The ``(Figure, axes)`` a plot function draws on: :func:`new_figure` when *ax* is None, else
+    from *ax*, shaped as :func:`new_figure` would return them.
+
+    Parameters
+    ----------
+    ax : None, Axes, sequence of Axes or Figure
+        One ``Axes`` (a 1 x 1 plot); ``nrows * ncols`` ``Axes`` (flattened in row order); or a
+        ``Figure``: its own axes when it has exactly ``nrows * ncols``, new subplots on it when it has none.
+    nrows, ncols : int
+    figsize : tuple of float
+        [inch], for a new figure only.
+    what : str
+        The plot's name, for the error message.
+    **subplot_kw
+        As :func:`new_figure` (``sharex``, ``squeeze``, ...).
+
+    Raises
+    ------
+    ParameterError
+        *ax* holds another number of axes, or is not an ``Axes`` or ``Figure``.
+    """
+    if ax is None:
+        return new_figure(nrows, ncols, figsize=figsize, **subplot_kw)
+    n = nrows * ncols
+    squeeze = subplot_kw.get("squeeze", True)
+    if hasattr(ax, "add_subplot"):  # a Figure (or SubFigure)
+        fig = ax
+        if not fig.axes:
+            kw = {k: v for k, v in subplot_kw.items() if k != "dpi"}
+            return fig, fig.subplots(nrows, ncols, **kw)
+        flat = list(fig.axes)
+    elif hasattr(ax, "plot") and hasattr(ax, "figure"):
+        flat = [ax]
+        fig = ax.figure
+    else:
+        try:
+            flat = list(np.asarray(ax, dtype=object).ravel())
+        except TypeError:
+            flat = []
+        if not flat or not all(hasattr(a, "plot") and hasattr(a, "figure") for a in flat):
+            raise ParameterError(f"ax = {type(ax).__name__}: give a matplotlib Axes, {n} of them or a Figure "
+                                 f"for {what}, or None")
+        fig = flat[0].figure
+    if len(flat) != n:
+        raise ParameterError(f"ax has {len(flat)} axes; {what} draws on {n} ({nrows} x {ncols}): give {n} Axes, "
+                             "a Figure without axes, or None")
+    if n == 1 and squeeze:
+        return fig, flat[0]
+    grid = np.empty(n, dtype=object)
+    grid[:] = flat
+    if squeeze and (nrows == 1 or ncols == 1):
+        return fig, grid
+    return fig, grid.reshape(nrows, ncols)
 
 
 def save_figure(fig, path: str | Path, *, dpi: int = 100, tight: bool = True) -> Path:

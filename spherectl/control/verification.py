@@ -56,7 +56,7 @@ import numpy as np
 
 from ..display import html_table, one_line
 from ..exceptions import ParameterError, did_you_mean
-from ..figures import new_figure, save_figure
+from ..figures import axes_for, save_figure
 from ..fileio import atomic_write_json, to_jsonable
 from ..model.params import PARAM_NAMES, RobotParams
 from ..model.sphere import ModelSpec, SphereModel, build_model, simulation_model
@@ -568,14 +568,8 @@ def _finite(value):
 def plot_outcome(outcome: ScenarioOutcome, path: Path | None = None, *, ax=None):
     """Time histories of one verification scenario (speed, heading, lean, torques), its criterion
     bands shaded; written to *path* (returned) when given, else the Figure. *ax*: four matplotlib
-    ``Axes`` to draw on (their figure returned) instead of a new figure."""
-    if ax is None:
-        fig, axes = new_figure(4, 1, figsize=(9, 9), sharex=True)
-    else:
-        axes = list(ax)
-        if len(axes) != 4:
-            raise ParameterError(f"ax has {len(axes)} axes; plot_outcome draws on 4 (speed, heading, lean, torque)")
-        fig = axes[0].figure
+    ``Axes`` or a ``Figure`` to draw on instead of a new figure."""
+    fig, axes = axes_for(ax, 4, 1, figsize=(9, 9), what="plot_outcome", sharex=True)
     for label, traj in outcome.trajectories.items():
         s = traj.signals
         axes[0].plot(traj.t, s["forward_speed"], label=label)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..figures import new_figure, save_figure
+from ..figures import axes_for, figure_or_file
 from ..fileio import atomic_write_json
 from ..model.params import save_params
 from .problem import Problem
@@ -16,10 +16,12 @@ from .solve import Identification, assemble_result, identify
 __all__ = ["write_identification", "plot_fit", "validate"]
 
 
-def plot_fit(problem: Problem, result: Identification, path: str | Path, title: str = "") -> Path:
-    """Measured and simulated signals of every segment (top) and the residuals (bottom)."""
+def plot_fit(problem: Problem, result: Identification, path: str | Path | None = None, title: str = "", *, ax=None):
+    """Measured and simulated signals of every segment (top) and the residuals (bottom): written to
+    *path* (returned) when given, else the Figure; drawn on *ax* (``2 x segments`` ``Axes`` in row
+    order, or a ``Figure``) when given."""
     n = len(problem.segments)
-    fig, axes = new_figure(2, n, figsize=(4.5 * n, 6), squeeze=False, sharex="col")
+    fig, axes = axes_for(ax, 2, n, figsize=(4.5 * n, 6), what="plot_fit", squeeze=False, sharex="col")
     for j, (seg, sim, fit) in enumerate(zip(problem.segments, result.simulated, result.fits)):
         top, bottom = axes[0, j], axes[1, j]
         for k, s in enumerate(problem.signals):
@@ -35,7 +37,7 @@ def plot_fit(problem: Problem, result: Identification, path: str | Path, title: 
         bottom.axhline(0.0, color="0.6", lw=0.8)
     if title:
         fig.suptitle(title)
-    return save_figure(fig, path)
+    return figure_or_file(fig, path)
 
 
 def write_identification(problem: Problem, result: Identification, out: str | Path, *, kind: str = "identification",

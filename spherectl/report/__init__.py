@@ -13,7 +13,7 @@ __getattr__, __dir__, __all__ = _lazy.attach(
         'html': ['render_html', 'format_value'],
         'nmpc': ['nonlinear_mpc_run', 'same_schedule'],
         'notebook': ['show', 'show_replay', 'Replay'],
-        'plots': ['PANEL_OF_SIGNAL', 'sweep_spec', 'run_series', 'verification_spec', 'solve_time_histogram', 'solve_time_spec', 'mpc_solve_time_spec'],
+        'plots': ['PANEL_OF_SIGNAL', 'sweep_spec', 'run_series', 'verification_spec', 'solve_time_histogram', 'solve_time_spec', 'mpc_solve_time_spec', 'plot_stability_scan', 'plot_mode_shape'],
         'records': ['Image', 'StageOutput', 'Stage', 'StageRecord', 'ReportDisplay'],
         'runner': ['DEFAULT_LQR_DESIGN', 'DEFAULT_MPC_DESIGN', 'STAGES', 'Image', 'StageOutput', 'Stage', 'StageRecord', 'ReportSettings', 'Report', 'stage_key', 'source_fingerprint', 'run_report', 'check_same_robot', 'summarise'],
         'settings': ['DEFAULT_LQR_DESIGN', 'DEFAULT_MPC_DESIGN', 'DEFAULT_NMPC_DESIGN', 'ReportSettings'],

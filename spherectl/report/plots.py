@@ -11,10 +11,10 @@ import math
 
 import numpy as np
 
-from ..figures import Guide, PlotSpec, Series
+from ..figures import Guide, PlotSpec, Series, axes_for
 
 __all__ = ["PANEL_OF_SIGNAL", "sweep_spec", "run_series", "verification_spec", "solve_time_histogram", "solve_time_spec",
-           "mpc_solve_time_spec"]
+           "mpc_solve_time_spec", "plot_stability_scan", "plot_mode_shape"]
 
 _TRACK_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:gray", "black")
 _MAX_POINTS = 400
@@ -149,3 +149,42 @@ def mpc_solve_time_spec(mpc: dict) -> PlotSpec:
     hist = {f"linear MPC, {k}": v for k, v in mpc.get("solve_time_histograms", {}).items()}
     hist.update({f"nonlinear MPC, {k}": v for k, v in mpc.get("nonlinear", {}).get("solve_time_histograms", {}).items()})
     return solve_time_spec(hist, mpc["sample_time_ms"])
+
+
+def plot_stability_scan(scan: dict, label: str, top_speed: float, *, ax=None):
+    """The largest real part of the frozen-speed closed loop (*label*, e.g. ``"LQR"``) beside the
+    open loop's against speed, the speeds where the closed loop is not stable marked (*scan*: the
+    report's ``stability_scan`` data), the top of the design grid *top_speed* [m/s] dotted; the
+    Figure (drawn on *ax*, an ``Axes`` or a ``Figure``, when given)."""
+    fig, ax = axes_for(ax, figsize=(7, 3.5), what="plot_stability_scan")
+    ax.plot(scan["speeds"], scan["max_real_open_loop"], "x-", color="tab:red", ms=3, label="open loop")
+    ax.plot(scan["speeds"], scan["max_real_continuous"], "o-", color="tab:blue", ms=3, label=f"closed loop ({label})")
+    unstable = [v for v, s in zip(scan["speeds"], scan["stable"]) if not s]
+    if unstable:
+        ax.plot(unstable, [0.0] * len(unstable), "|", color="k", ms=12, label="closed loop not stable (incl. discrete)")
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.axvline(top_speed, color="0.5", ls=":", label="top of the design grid")
+    ax.set(xlabel="forward speed [m/s]", ylabel="largest real part [1/s]",
+           title="frozen-speed closed loop: largest real part")
+    ax.legend(fontsize=8)
+    ax.grid(True, alpha=0.3)
+    return fig
+
+
+def plot_mode_shape(onset, mode: str, *, ax=None):
+    """The shape of the mode of an *onset* (:class:`~spherectl.stability.onset.Onset`) as bars of
+    the component moduli (largest 1), each labelled with its phase [deg]; the Figure (drawn on *ax*,
+    an ``Axes`` or a ``Figure``, when given)."""
+    names = list(onset.shape)
+    mods = [onset.shape[k][0] for k in names]
+    phases = [onset.shape[k][1] for k in names]
+    fig, ax = axes_for(ax, figsize=(7, 3.2), what="plot_mode_shape")
+    bars = ax.bar(names, mods, color="tab:purple")
+    for b, ph, mo in zip(bars, phases, mods):
+        if mo > 0.01:
+            ax.annotate(f"{ph:.0f} deg", (b.get_x() + b.get_width() / 2, mo), ha="center", va="bottom", fontsize=8)
+    ax.set(ylabel="|component| (largest = 1)", title=f"tilt {mode}: {onset.label} mode at {onset.speed:.4g} m/s, "
+           f"{abs(onset.eigenvalue.imag):.3g} rad/s (phase labelled)")
+    ax.tick_params(axis="x", rotation=30, labelsize=8)
+    ax.grid(True, axis="y", alpha=0.3)
+    return fig

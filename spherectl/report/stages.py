@@ -24,7 +24,7 @@ from ..control.mpc.plots import plot_limit_comparison
 from ..control.schedule import design_schedule
 from ..control.scheduled_lqr import ScheduledLqr
 from ..control.verification import VerificationReport, loop_margins, plot_outcome, run_scenario_named, verify
-from ..figures import figure_bytes, new_figure
+from ..figures import figure_bytes
 from ..mobility.limits import mobility_limits, plot_limit_geometry, plot_mobility_limits
 from ..model.params import RobotParams, preset
 from ..model.sphere import simulation_model
@@ -38,7 +38,7 @@ from ..stability.modes import NEUTRAL_TOL
 from ..stability.sweep import speed_sweep
 from ..testing.assertions import frozen_speed_eigenvalues
 from .nmpc import nonlinear_mpc_run
-from .plots import mpc_solve_time_spec, run_series, solve_time_histogram, sweep_spec
+from .plots import mpc_solve_time_spec, plot_mode_shape, plot_stability_scan, run_series, solve_time_histogram, sweep_spec
 from .records import Image, StageOutput
 from .settings import DEFAULT_MPC_DESIGN
 
@@ -507,35 +507,11 @@ def _png(fig) -> bytes:
 
 
 def _shape_png(onset, mode: str) -> bytes:
-    names = list(onset.shape)
-    mods = [onset.shape[k][0] for k in names]
-    phases = [onset.shape[k][1] for k in names]
-    fig, ax = new_figure(figsize=(7, 3.2))
-    bars = ax.bar(names, mods, color="tab:purple")
-    for b, ph, mo in zip(bars, phases, mods):
-        if mo > 0.01:
-            ax.annotate(f"{ph:.0f} deg", (b.get_x() + b.get_width() / 2, mo), ha="center", va="bottom", fontsize=8)
-    ax.set(ylabel="|component| (largest = 1)", title=f"tilt {mode}: {onset.label} mode at {onset.speed:.4g} m/s, "
-           f"{abs(onset.eigenvalue.imag):.3g} rad/s (phase labelled)")
-    ax.tick_params(axis="x", rotation=30, labelsize=8)
-    ax.grid(True, axis="y", alpha=0.3)
-    return _png(fig)
+    return _png(plot_mode_shape(onset, mode))
 
 
 def _scan_png(scan: dict, label: str, top_speed: float) -> bytes:
-    fig, ax = new_figure(figsize=(7, 3.5))
-    ax.plot(scan["speeds"], scan["max_real_open_loop"], "x-", color="tab:red", ms=3, label="open loop")
-    ax.plot(scan["speeds"], scan["max_real_continuous"], "o-", color="tab:blue", ms=3, label=f"closed loop ({label})")
-    unstable = [v for v, s in zip(scan["speeds"], scan["stable"]) if not s]
-    if unstable:
-        ax.plot(unstable, [0.0] * len(unstable), "|", color="k", ms=12, label="closed loop not stable (incl. discrete)")
-    ax.axhline(0.0, color="k", lw=0.8)
-    ax.axvline(top_speed, color="0.5", ls=":", label="top of the design grid")
-    ax.set(xlabel="forward speed [m/s]", ylabel="largest real part [1/s]",
-           title="frozen-speed closed loop: largest real part")
-    ax.legend(fontsize=8)
-    ax.grid(True, alpha=0.3)
-    return _png(fig)
+    return _png(plot_stability_scan(scan, label, top_speed))
 
 
 def _num(value) -> str:

@@ -17,7 +17,7 @@ import numpy as np
 from scipy.special import ellipk
 
 from .._version import __version__
-from ..figures import figure_or_file, new_figure
+from ..figures import axes_for, figure_or_file
 from ..fileio import atomic_write_json
 from ..model.charts import PhysicalState
 from ..model.integrator import integrate
@@ -304,11 +304,11 @@ def write_checks(results: list[CheckResult], params: RobotParams, out_dir: str |
     return out / "checks.json"
 
 
-def plot_pendulum_period(result: CheckResult, path: str | Path | None = None):
+def plot_pendulum_period(result: CheckResult, path: str | Path | None = None, *, ax=None):
     """The pendulum angle of the period test (thesis figure 5-2), from :func:`pendulum_period`: the
-    Figure, or written to *path* and the path returned."""
+    Figure, or written to *path* and the path returned; drawn on *ax* (``Axes`` or ``Figure``) when given."""
     s = result.series
-    fig, ax = new_figure(figsize=(7, 3.5))
+    fig, ax = axes_for(ax, figsize=(7, 3.5), what="plot_pendulum_period")
     ax.plot(s["t"], s["pendulum_angle_deg"])
     ax.set(xlabel="time [s]", ylabel="pendulum angle [deg]",
            title=f"Pendulum period test (thesis fig. 5-2): T = {result.figures['measured_period_s']:.4f} s")
@@ -316,11 +316,12 @@ def plot_pendulum_period(result: CheckResult, path: str | Path | None = None):
     return figure_or_file(fig, path, dpi=110)
 
 
-def plot_energy(result: CheckResult, path: str | Path | None = None):
+def plot_energy(result: CheckResult, path: str | Path | None = None, *, ax=None):
     """The relative energy change of the undamped complex motion (thesis figure 5-4), from
-    :func:`energy_conservation`: the Figure, or written to *path* and the path returned."""
+    :func:`energy_conservation`: the Figure, or written to *path* and the path returned; drawn on
+    *ax* (``Axes`` or ``Figure``) when given."""
     s = result.series
-    fig, ax = new_figure(figsize=(7, 3.5))
+    fig, ax = axes_for(ax, figsize=(7, 3.5), what="plot_energy")
     ax.plot(s["t"], (s["energy_J"] - s["energy_J"][0]) / s["energy_J"][0])
     ax.set(xlabel="time [s]", ylabel="relative energy change [-]", title="Undamped complex motion (thesis fig. 5-4)")
     ax.grid(True)

@@ -26,7 +26,7 @@ import numpy as np
 from ..display import html_table, one_line
 from .._version import __version__
 from ..exceptions import SimulationError, did_you_mean
-from ..figures import figure_or_file, new_figure
+from ..figures import axes_for, figure_or_file
 from ..fileio import JSON_CONVENTIONS, atomic_write_bytes, to_json, to_jsonable
 from ..model.params import PARAM_NAMES, RobotParams
 from ..model.sphere import ModelSpec, build_model
@@ -195,11 +195,12 @@ class Trajectory:
         return atomic_write_bytes(path, buf.getvalue())
 
     # ------------------------------------------------------------------ plots
-    def plot_time_histories(self, path=None):
+    def plot_time_histories(self, path=None, *, ax=None):
         """Lean, heading, pendulum pitch and tilt, speed and yaw rate, torques: the Figure, or
-        written to *path* (PNG, atomic) and the path returned."""
+        written to *path* (PNG, atomic) and the path returned; drawn on *ax* (six ``Axes``, 3 x 2
+        in row order, or a ``Figure``) when given."""
         s, t = self.signals, self.t
-        fig, axes = new_figure(3, 2, figsize=(10, 7.5), sharex=True)
+        fig, axes = axes_for(ax, 3, 2, figsize=(10, 7.5), what="plot_time_histories", sharex=True)
         panels = [
             ("attitude [deg]", [("lean", "lean"), ("heading", "heading")]),
             ("pendulum [deg]", [("pendulum_pitch", "pendulum pitch"), ("tilt", "tilt")]),
@@ -221,9 +222,10 @@ class Trajectory:
         fig.suptitle(f"{self.metadata.get('scenario', 'simulation')}: {self.status} ({self.reason})", fontsize=9)
         return figure_or_file(fig, path)
 
-    def plot_path(self, path=None):
-        """The centre's path on the ground, seen from above: the Figure, or written to *path*."""
-        fig, ax = new_figure(figsize=(6, 6))
+    def plot_path(self, path=None, *, ax=None):
+        """The centre's path on the ground, seen from above: the Figure, or written to *path*;
+        drawn on *ax* (``Axes`` or ``Figure``) when given."""
+        fig, ax = axes_for(ax, figsize=(6, 6), what="plot_path")
         s = self.signals
         ax.plot(s["x"], s["y"], lw=1.2)
         ax.plot(s["x"][:1], s["y"][:1], "go", label="start")
@@ -234,10 +236,11 @@ class Trajectory:
         ax.legend()
         return figure_or_file(fig, path)
 
-    def plot_energy(self, path=None):
-        """Energy and the power-balance residual: the Figure, or written to *path*."""
+    def plot_energy(self, path=None, *, ax=None):
+        """Energy and the power-balance residual: the Figure, or written to *path*; drawn on *ax*
+        (two ``Axes`` or a ``Figure``) when given."""
         s = self.signals
-        fig, (a1, a2) = new_figure(2, 1, figsize=(7, 5), sharex=True)
+        fig, (a1, a2) = axes_for(ax, 2, 1, figsize=(7, 5), what="Trajectory.plot_energy", sharex=True)
         a1.plot(self.t, s["energy"])
         a1.set(ylabel="energy [J]", title="total mechanical energy")
         a2.plot(self.t, s["power_balance_residual"])

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from ..exceptions import ParameterError, SteadyMotionError
-from ..figures import figure_or_file, new_figure
+from ..figures import axes_for, figure_or_file
 from ..fileio import atomic_write_json, atomic_write_text
 from ..model.params import RobotParams
 from ..progress import progress_iter
@@ -96,10 +96,11 @@ class ParameterSweep:
         """Write ``<name>.png`` (:meth:`plot_map`) into *out_dir*; return its path."""
         return self.plot_map(Path(out_dir) / f"{name}.png")
 
-    def plot_map(self, path: str | Path | None = None):
+    def plot_map(self, path: str | Path | None = None, *, ax=None):
         """The onset speed against the parameter (1-D) or as a contour map over the two parameters
-        (2-D; crossed where no onset lies in the speed range): the Figure, or written to *path*."""
-        fig, ax = new_figure(figsize=(7, 5))
+        (2-D; crossed where no onset lies in the speed range): the Figure, or written to *path*;
+        drawn on *ax* (an ``Axes`` or a ``Figure``) when given."""
+        fig, ax = axes_for(ax, figsize=(7, 5), what="plot_map")
         title = f"Onset speed of straight rolling, tilt {self.tilt_mode}"
         if len(self.axes) == 1:
             ax.plot(self.values[0], self.onset_speed, "o-", ms=3)

@@ -27,7 +27,7 @@ from scipy.optimize import brentq
 
 from .._version import __version__
 from ..display import html_table, one_line
-from ..figures import figure_or_file, new_figure
+from ..figures import axes_for, figure_or_file
 from ..fileio import atomic_write_json, atomic_write_text
 from ..model.params import PARAM_NAMES, RobotParams
 from .modes import (
@@ -176,12 +176,13 @@ class SpeedSweep:
         return {"eigenvalues": self.plot_eigenvalues(out / f"{prefix}eigenvalues_vs_speed.png"),
                 "loci": self.plot_loci(out / f"{prefix}eigenvalue_loci.png")}
 
-    def plot_eigenvalues(self, path: str | Path | None = None):
+    def plot_eigenvalues(self, path: str | Path | None = None, *, ax=None):
         """Real parts (solid) and imaginary parts (dashed) against speed, the onsets marked (the
-        Whipple-bicycle benchmark style): the Figure, or written to *path* and the path returned."""
+        Whipple-bicycle benchmark style): the Figure, or written to *path* and the path returned;
+        drawn on *ax* (an ``Axes`` or a ``Figure``) when given."""
         labels = self.mode_labels
         colours = {}
-        fig, ax = new_figure(figsize=(8, 5))
+        fig, ax = axes_for(ax, figsize=(8, 5), what="plot_eigenvalues")
         for j, label in enumerate(labels):
             colour = colours.setdefault(label, f"C{len(colours)}")
             ax.plot(self.speeds, self.eigenvalues[:, j].real, "-", color=colour,
@@ -201,9 +202,10 @@ class SpeedSweep:
         ax.legend(fontsize=7, ncol=2)
         return figure_or_file(fig, path, dpi=110)
 
-    def plot_loci(self, path: str | Path | None = None):
-        """The eigenvalues in the complex plane, coloured by speed: the Figure, or written to *path*."""
-        fig, ax = new_figure(figsize=(6.5, 5.5))
+    def plot_loci(self, path: str | Path | None = None, *, ax=None):
+        """The eigenvalues in the complex plane, coloured by speed: the Figure, or written to *path*;
+        drawn on *ax* (an ``Axes`` or a ``Figure``) when given."""
+        fig, ax = axes_for(ax, figsize=(6.5, 5.5), what="plot_loci")
         speeds = np.repeat(self.speeds[:, None], self.eigenvalues.shape[1], axis=1)
         sc_ = ax.scatter(self.eigenvalues.real.ravel(), self.eigenvalues.imag.ravel(), c=speeds.ravel(),
                          s=4, cmap="viridis")

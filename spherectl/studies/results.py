@@ -1,4 +1,4 @@
-"""A batch study's results on disk: the append-only record file, the summary and the plots.
+"""A batch study's results on disk: the append-only record file and the summary.
 
 Records
 -------
@@ -21,8 +21,9 @@ Summary and plots
 mean, deviation, quantiles; booleans: the probability that it holds, among the evaluated
 samples and among all, with a 95 % Wilson interval; text: counts), the parameter ranges, the
 commonest errors and the worst samples. :func:`write_summary` writes it atomically.
-:func:`plot_study` draws histograms of the figures, a scatter matrix of the figures against the
-parameters and the failure region (parameter pairs coloured by outcome).
+:func:`spherectl.studies.plots.plot_study` draws histograms of the figures, a scatter matrix of
+the figures against the parameters and the failure region (parameter pairs coloured by outcome),
+as PNGs and as an interactive page.
 """
 
 from __future__ import annotations
@@ -38,7 +39,6 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from ..figures import new_figure, save_figure
 from ..fileio import atomic_write_json
 from .study import Study, StudyError
 
@@ -47,7 +47,6 @@ __all__ = [
     "RECORD_STATUSES",
     "summarise",
     "write_summary",
-    "plot_study",
     "read_records",
     "records_csv",
 ]
@@ -212,96 +211,6 @@ def records_csv(study: Study, records: Iterable[dict]) -> str:
     return buf.getvalue()
 
 
-# ====================================================================== plots
-def plot_study(study: Study, records: Iterable[dict], out_dir: str | Path, *, criterion: str | None = None,
-               max_panels: int = 6) -> dict[str, Path]:
-    """Histograms, a scatter matrix of figures against parameters, and the failure region.
-
-    Parameters
-    ----------
-    study : Study
-    records : iterable of dict
-    out_dir : str or Path
-    criterion : str, optional
-        A boolean figure: the failure region marks the samples where it does not hold (besides
-        those that failed or were invalid).
-    max_panels : int
-        At most this many figures and parameters are drawn.
-
-    Returns
-    -------
-    dict
-        ``"histograms"``, ``"scatter_matrix"``, ``"failure_region"`` -> the PNG files written
-        (a plot with nothing to show is left out).
-    """
-    out = Path(out_dir)
-    records = sorted(records, key=lambda r: r["index"])
-    ok = [r for r in records if r["status"] == "ok"]
-    numeric = []
-    for r in ok:
-        for k, v in r["figures"].items():
-            if _is_number(v) and k not in numeric:
-                numeric.append(k)
-    numeric = numeric[:max_panels]
-    axes = study.axes[:max_panels]
-    paths: dict[str, Path] = {}
-    if numeric:
-        cols = min(3, len(numeric))
-        rows = math.ceil(len(numeric) / cols)
-        fig, grid = new_figure(rows, cols, figsize=(4 * cols, 3 * rows), squeeze=False)
-        for ax, name in zip(grid.flat, numeric):
-            vals = [r["figures"][name] for r in ok if _is_number(r["figures"].get(name))]
-            ax.hist(vals, bins=min(40, max(5, int(math.sqrt(len(vals))))), color="tab:blue", alpha=0.8)
-            ax.set_xlabel(_label(study, name))
-            ax.set_ylabel("samples")
-        for ax in list(grid.flat)[len(numeric):]:
-            ax.axis("off")
-        fig.suptitle(f"{study.name}: {len(ok)} of {len(records)} samples evaluated")
-        paths["histograms"] = save_figure(fig, out / "histograms.png")
-
-        fig, grid = new_figure(len(numeric), len(axes), figsize=(3 * len(axes), 2.6 * len(numeric)), squeeze=False)
-        for i, name in enumerate(numeric):
-            for j, axis in enumerate(axes):
-                pts = [(r["parameters"][axis], r["figures"][name]) for r in ok if _is_number(r["figures"].get(name))]
-                ax = grid[i, j]
-                if pts:
-                    x, y = zip(*pts)
-                    ax.plot(x, y, ".", ms=3, alpha=0.6)
-                if i == len(numeric) - 1:
-                    ax.set_xlabel(axis)
-                if j == 0:
-                    ax.set_ylabel(_label(study, name))
-        fig.suptitle(f"{study.name}: figures against parameters")
-        paths["scatter_matrix"] = save_figure(fig, out / "scatter_matrix.png")
-
-    if axes:
-        outcome = [_outcome(r, criterion) for r in records]
-        pairs = [(a, b) for i, a in enumerate(axes) for b in axes[i + 1:]] or [(axes[0], None)]
-        pairs = pairs[:9]
-        cols = min(3, len(pairs))
-        rows = math.ceil(len(pairs) / cols)
-        fig, grid = new_figure(rows, cols, figsize=(4 * cols, 3.4 * rows), squeeze=False)
-        styles = {"evaluated": ("tab:green", "o"), "holds": ("tab:green", "o"), "does not hold": ("tab:orange", "s"), "failed": ("tab:red", "x"),
-                  "invalid": ("0.5", "+")}
-        for ax, (a, b) in zip(grid.flat, pairs):
-            for label, (color, marker) in styles.items():
-                sel = [r for r, o in zip(records, outcome) if o == label]
-                if not sel:
-                    continue
-                x = [r["parameters"][a] for r in sel]
-                y = [r["parameters"][b] for r in sel] if b else [0.0] * len(sel)
-                ax.scatter(x, y, s=10, c=color, marker=marker, label=f"{label} ({len(sel)})", alpha=0.7)
-            ax.set_xlabel(a)
-            ax.set_ylabel(b or "")
-        for ax in list(grid.flat)[len(pairs):]:
-            ax.axis("off")
-        grid.flat[0].legend(fontsize=7)
-        what = f" ({criterion})" if criterion else ""
-        fig.suptitle(f"{study.name}: failure region{what}")
-        paths["failure_region"] = save_figure(fig, out / "failure_region.png")
-    return paths
-
-
 # ====================================================================== helpers
 def _check_record(record: Any) -> None:
     if not isinstance(record, dict):
@@ -346,17 +255,3 @@ def _wilson(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]
     centre = (p + z * z / (2 * n)) / denom
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
     return (max(0.0, centre - half), min(1.0, centre + half))
-
-
-def _outcome(record: dict, criterion: str | None) -> str:
-    if record["status"] != "ok":
-        return record["status"]
-    if criterion is None:
-        return "evaluated"
-    return "holds" if record["figures"].get(criterion) is True else "does not hold"
-
-
-def _label(study: Study, name: str) -> str:
-    meaning = study.figure_units.get(name, "")
-    unit = meaning.split(":", 1)[0] if ":" in meaning else ""
-    return f"{name} [{unit}]" if unit and unit not in ("-", "bool") else name

@@ -36,7 +36,8 @@ from ..fileio import DirLock, atomic_write_json, atomic_write_text
 from ..model.params import RobotParams
 from ..progress import progress_bar
 from .backends import Backend, make_backend
-from .results import RecordFile, plot_study, records_csv, summarise, write_summary
+from .plots import plot_study
+from .results import RecordFile, records_csv, summarise, write_summary
 from .study import Sample, Study, StudyError, sample_params
 from .tasks import task_kind
 

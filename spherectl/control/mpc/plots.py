@@ -6,16 +6,17 @@ import math
 
 import numpy as np
 
-from ...figures import new_figure
+from ...figures import axes_for
 from .limits import MpcLimits
 
 __all__ = ["plot_limit_comparison", "plot_solve_times"]
 
 
-def plot_limit_comparison(name: str, result: dict, limits: MpcLimits):
+def plot_limit_comparison(name: str, result: dict, limits: MpcLimits, *, ax=None):
     """The MPC beside the saturated LQR in one limit scenario (*result*: an entry of
-    :func:`~spherectl.control.mpc.design.compare_on_limits`); returns the Figure."""
-    fig, axes = new_figure(4, 1, figsize=(9, 9), sharex=True)
+    :func:`~spherectl.control.mpc.design.compare_on_limits`); returns the Figure (drawn on *ax*, four
+    ``Axes`` or a ``Figure``, when given)."""
+    fig, axes = axes_for(ax, 4, 1, figsize=(9, 9), what="plot_limit_comparison", sharex=True)
     for label, traj in result["trajectories"].items():
         s = traj.signals
         axes[0].plot(traj.t, s["forward_speed"], label=label)
@@ -40,9 +41,10 @@ def plot_limit_comparison(name: str, result: dict, limits: MpcLimits):
     return fig
 
 
-def plot_solve_times(comparison: dict, sample_time: float):
-    """Median, p95 and largest solve time per limit scenario against the sample period; returns the Figure."""
-    fig, ax = new_figure(figsize=(8, 4))
+def plot_solve_times(comparison: dict, sample_time: float, *, ax=None):
+    """Median, p95 and largest solve time per limit scenario against the sample period; returns the
+    Figure (drawn on *ax*, an ``Axes`` or a ``Figure``, when given)."""
+    fig, ax = axes_for(ax, figsize=(8, 4), what="plot_solve_times")
     for name, v in comparison.items():
         st = v["mpc"].get("solve_time", {})
         ax.bar(name, 1e3 * st.get("median_s", math.nan), alpha=0.6, label=f"{name} median")
