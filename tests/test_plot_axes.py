@@ -113,6 +113,8 @@ def test_stability_plots_draw_on_given_axes(sweep):
 def test_simulation_plots_draw_on_given_axes(trajectory):
     fig, axes = new_figure(3, 2)
     _check(fig, axes, trajectory.plot_time_histories(ax=axes))
+    fig, axes = new_figure(3, 2)
+    _check(fig, axes, sc.show(trajectory, ax=axes))  # the notebook helper passes ax on
     fig, ax = new_figure()
     _check(fig, ax, trajectory.plot_path(ax=ax))
     fig, axes = new_figure(2, 1)
@@ -132,6 +134,8 @@ def test_control_plots_draw_on_given_axes(trajectory):
     outcome = run_scenario_named("heading_step", _NoTorque(), sc.preset(), duration=1.2, settle_s=0.1)
     fig, axes = new_figure(4, 1)
     _check(fig, axes, plot_outcome(outcome, ax=axes))
+    fig, axes = new_figure(4, 1)
+    _check(fig, axes, sc.show(outcome, ax=axes))
     limits = load_mpc_config(builtin_path("controllers", "mpc_cruise")).limits
     fig, axes = new_figure(4, 1)
     _check(fig, axes, plot_limit_comparison("tilt_limit_turn", {"trajectories": {"mpc": trajectory, "lqr": trajectory}},

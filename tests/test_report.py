@@ -195,6 +195,14 @@ def test_report_settings_errors():
         ReportSettings(sweep_speeds=(5, 1, 3))
     with pytest.raises(sc.ParameterError, match=r"scenarios \['loop'\] are not verification scenarios"):
         ReportSettings(scenarios=("loop",))
+    with pytest.raises(sc.ParameterError, match=r"nmpc_scenarios \['cruise'\] are not verification scenarios"):
+        ReportSettings(nmpc_scenarios=["cruise"])
+    with pytest.raises(sc.ParameterError, match=r"nmpc_scenarios = 'cruise_lean' is not allowed: give a list"):
+        ReportSettings(nmpc_scenarios="cruise_lean")
+    # the nonlinear MPC's scenarios and design file are part of the mpc stage's cache key, and only of it
+    plain, other = ReportSettings(), ReportSettings(nmpc_scenarios=("heading_step",))
+    assert plain.for_stage("mpc") != other.for_stage("mpc") and plain.for_stage("lqr") == other.for_stage("lqr")
+    assert "nmpc_track.toml" in plain.for_stage("mpc")["design_files"]
     with pytest.raises(sc.ParameterError, match=r"checks = 'all' is not one of"):
         ReportSettings(checks="all")
     with pytest.raises(sc.ParameterError, match="does not exist"):

@@ -32,17 +32,18 @@ def show(obj, ax=None, **options):
         (:func:`~spherectl.report.plots.sweep_spec`); a verification outcome: its time histories;
         a :class:`~spherectl.figures.PlotSpec`: itself; a report: the LQR's frozen-speed scan
         (open loop against closed loop) from its ``lqr`` stage.
-    ax : matplotlib Axes, optional
-        Draw there (for a sweep, a PlotSpec or a report) instead of on a new figure.
+    ax : matplotlib Axes, sequence of Axes or Figure, optional
+        Draw there instead of on a new figure (a trajectory: six Axes, 3 x 2; an outcome: four;
+        a sweep or a report: one; a PlotSpec: one per panel).
     """
     if isinstance(obj, PlotSpec):
         return obj.to_matplotlib(ax)
     if isinstance(obj, SpeedSweep):
         return sweep_spec(obj, obj.tilt_mode).to_matplotlib(ax)
     if isinstance(obj, Trajectory):
-        return obj.plot_time_histories()
+        return obj.plot_time_histories(ax=ax)
     if isinstance(obj, ScenarioOutcome):
-        return plot_outcome(obj)
+        return plot_outcome(obj, ax=ax)
     if isinstance(obj, ReportDisplay):
         return _scan_spec(obj).to_matplotlib(ax)
     raise ParameterError(f"show({type(obj).__name__}) is not supported: give a Trajectory, SpeedSweep, "
