@@ -225,6 +225,10 @@ def _torque_metrics(traj: Trajectory) -> dict:
             "peak_tilt_torque_nm": float(np.max(np.abs(u[:, 1]))), "rms_tilt_torque_nm": _rms(u[:, 1])}
 
 
+def _band(signal: str, low: float, high: float, label: str, t0: float | None = None) -> dict:
+    return {"signal": signal, "low": float(low), "high": float(high), "t0": t0, "label": label}
+
+
 def _rms(values) -> float:
     v = np.asarray(values, dtype=float)
     return float(np.sqrt(np.mean(v * v))) if v.size else math.nan
@@ -329,8 +333,7 @@ def _cruise_lean(controller, params, *, duration=10.0, speed=3.0, lean_deg=5.0, 
                "final_speed_error_m_s": float(s["forward_speed"][-1] - speed), **_torque_metrics(traj)}
     criterion = (f"lean settles within {band:g} deg ({100 * band / lean_deg:g} % of the {lean_deg:g} deg start) "
                  f"before t = {duration:g} s at {speed:g} m/s, run completed")
-    bands = [{"signal": "lean_deg", "low": -band, "high": band, "t0": None,
-              "label": f"criterion: |lean| within {band:g} deg"}]
+    bands = [_band("lean_deg", -band, band, f"criterion: |lean| within {band:g} deg")]
     return ScenarioOutcome(name, f"cruise at {speed:g} m/s from a {lean_deg:g} deg lean (open-loop nutation case)",
                            criterion, traj.status == "completed" and ts < duration, metrics, {"cruise": traj}, bands)
 
@@ -386,9 +389,8 @@ def _heading_step(controller, params, *, speed=2.0, step_deg=90.0, duration=12.0
     criterion = (f"heading within {100 * SETTLING_BAND:g} % of the {step_deg:g} deg step within {settle_s:g} s, "
                  f"overshoot <= {overshoot_pct:g} %; run completed")
     half = SETTLING_BAND * abs(step_deg)
-    bands = [{"signal": "heading_deg", "low": step_deg - half, "high": step_deg + half, "t0": t_step + settle_s,
-              "label": f"criterion: heading within {100 * SETTLING_BAND:g} % of {step_deg:g} deg from "
-                       f"{settle_s:g} s after the step"}]
+    bands = [_band("heading_deg", step_deg - half, step_deg + half, f"criterion: heading within {100 * SETTLING_BAND:g} "
+                   f"% of {step_deg:g} deg from {settle_s:g} s after the step", t_step + settle_s)]
     return ScenarioOutcome("heading_step", f"{step_deg:g} deg heading step at {speed:g} m/s", criterion, ok, metrics,
                            {"heading_step": traj}, bands)
 
@@ -451,8 +453,8 @@ def _push(controller, params, *, speed=2.0, impulse=4.0, times=(2.0, 8.0), durat
     metrics.update(_torque_metrics(traj))
     criterion = (f"after each {impulse:g} N s sideways push the lean is back within {band_deg:g} deg for good within "
                  f"{recover_s:g} s; run completed")
-    bands = [{"signal": "lean_deg", "low": -band_deg, "high": band_deg, "t0": None,
-              "label": f"criterion: |lean| back within {band_deg:g} deg within {recover_s:g} s of each push"}]
+    bands = [_band("lean_deg", -band_deg, band_deg,
+                   f"criterion: |lean| back within {band_deg:g} deg within {recover_s:g} s of each push")]
     return ScenarioOutcome("push", f"sideways pushes (left, right) at the shell centre while cruising at {speed:g} m/s",
                            criterion, ok, metrics, {"push": traj}, bands)
 
@@ -564,7 +566,6 @@ def _finite(value):
 
 
 
-
 def plot_outcome(outcome: ScenarioOutcome, path: Path | None = None, *, ax=None):
     """Time histories of one verification scenario (speed, heading, lean, torques), its criterion
     bands shaded; written to *path* (returned) when given, else the Figure. *ax*: four matplotlib
@@ -576,17 +577,13 @@ def plot_outcome(outcome: ScenarioOutcome, path: Path | None = None, *, ax=None)
         axes[1].plot(traj.t, np.degrees(s["heading"]))
         axes[2].plot(traj.t, np.degrees(s["lean"]))
         axes[3].plot(traj.t, traj.u[:, 0], "-", traj.t, traj.u[:, 1], "--")
-    panel = {"forward_speed_m_s": 0, "heading_deg": 1, "lean_deg": 2}
-    for b in outcome.bands:
-        if b["signal"] in panel:
-            a = axes[panel[b["signal"]]]
-            t0 = b.get("t0")
-            if t0 is None:
-                a.axhspan(b["low"], b["high"], color="tab:green", alpha=0.15, label=b["label"])
-            else:
-                a.fill_between([t0, max(float(t.t[-1]) for t in outcome.trajectories.values())], b["low"], b["high"],
-                               color="tab:green", alpha=0.15, lw=0, label=b["label"])
-            a.legend(fontsize=7)
+    panel, runs = {"forward_speed_m_s": 0, "heading_deg": 1, "lean_deg": 2}, list(outcome.trajectories.values())
+    for b in (b for b in outcome.bands if b["signal"] in panel and runs):
+        t0 = min(float(t.t[0]) for t in runs) if b.get("t0") is None else b["t0"]
+        a = axes[panel[b["signal"]]]
+        a.fill_between([t0, max(float(t.t[-1]) for t in runs)], b["low"], b["high"], color="tab:green", alpha=0.15,
+                       lw=0, label=b["label"])
+        a.legend(fontsize=7)
     axes[0].set_ylabel("forward speed [m/s]")
     axes[1].set_ylabel("heading [deg]")
     axes[2].set_ylabel("lean [deg]")
