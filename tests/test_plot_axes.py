@@ -26,8 +26,9 @@ from spherectl.report.estimation import plot_estimation_error
 from spherectl.report.plots import plot_mode_shape, plot_stability_scan
 from spherectl.simulation import thesis_checks
 from spherectl.simulation.controller import Controller
-from spherectl.simulation.replay import plotly_js
+from spherectl.simulation.replay import plotly_script
 from spherectl.stability.onset_map import parameter_sweep
+from .browser_helpers import Browser, chromium, open_page
 from spherectl.studies.plots import (plot_failure_region, plot_study, plot_study_histograms, plot_study_scatter,
                                      study_specs)
 
@@ -203,6 +204,25 @@ def test_study_results_are_interactive_with_values_and_units(study_records, tmp_
     files = plot_study(study, records, tmp_path, criterion="stable_over_range")
     assert set(files) == {"histograms", "scatter_matrix", "failure_region", "page"}
     page = files["page"].read_text()
-    # self-contained: plotly.js embedded from the installed package, nothing loaded from elsewhere
-    assert page.count('class="plotly-graph-div"') == 4 and "<script src=" not in page and plotly_js() in page
+    # self-contained: plotly.js embedded (packed) from the installed package, nothing loaded from elsewhere
+    assert page.count('class="plotly-graph-div"') == 4 and "<script src=" not in page and plotly_script() in page
     assert json.loads(json.dumps(vs_mass)) == vs_mass and not math.isnan(sum(trace["y"]))
+
+
+@pytest.mark.skipif(chromium() is None, reason="chromium is not installed (apt-get install chromium; .ci/run does)")
+def test_study_page_draws_offline_in_headless_chromium(study_records, tmp_path):
+    study, records = study_records
+    files = plot_study(study, records, tmp_path, criterion="stable_over_range")
+    browser = Browser(chromium())
+    try:
+        session = open_page(browser, files["page"])
+        state = browser.evaluate(session, """({plots: document.querySelectorAll('.plotly-graph-div').length,
+            drawn: Array.from(document.querySelectorAll('.plotly-graph-div')).filter(d => d.dataset.ready === '1'
+                && d.querySelector('.main-svg')).length,
+            hover: document.getElementById('plot_figures_vs_pendulum_mass').data[0].text[1]})""")
+    finally:
+        browser.close()
+    assert state["plots"] == state["drawn"] == 4
+    assert state["hover"].endswith("onset_speed = 0.06 m/s")
+    assert not browser.errors(), browser.errors()
+    assert not [u for u in browser.requests() if not u.startswith(("file:", "data:", "blob:"))]

@@ -5,8 +5,10 @@ headless Chromium."""
 from __future__ import annotations
 
 import base64
+import gzip
 import json
 import os
+import re
 import shutil
 import subprocess
 import time
@@ -55,8 +57,10 @@ def test_report_writes_a_page_and_json_with_every_stage(quick_report):
     from plotly.offline import get_plotlyjs
 
     js = get_plotlyjs()
-    assert page.count(js) == 1
-    own = page.replace(js, "")
+    # packed once (gzip + base64, unpacked by the browser): the installed package's text, byte for byte
+    (packed,) = re.findall(r'<script type="application/octet-stream" id="plotlyjs_gz">([^<]+)</script>', page)
+    assert gzip.decompress(base64.b64decode(packed)).decode("utf-8") == js and js not in page
+    own = page.replace(packed, "")
     assert own.startswith("<!DOCTYPE html>") and "http://" not in own and "https://" not in own
     assert "<script src=" not in own
     # every image of report.json is embedded in the page and written as a file; each replay as its figure

@@ -18,7 +18,7 @@ import math
 
 from .._version import __version__
 from ..fileio import flatten
-from ..simulation.replay import REPLAY_MIME, plotly_js, replay_html
+from ..simulation.replay import REPLAY_MIME, plotly_script, replay_html
 from .plots import mpc_solve_time_spec, verification_spec
 
 __all__ = ["render_html", "format_value"]
@@ -485,7 +485,7 @@ def render_html(report, summary: dict) -> str:
         '<meta name="viewport" content="width=device-width, initial-scale=1">',
         "<title>spherectl report</title>",
         f"<style>{_CSS}</style>",
-        *([f"<script>{plotly_js()}</script>"] if _interactive(report) else []),
+        *([plotly_script()] if _interactive(report) else []),
         "</head><body>",
         f"<h1>spherectl report {verdict}</h1>",
         f"<p class='meta'>spherectl {html.escape(__version__)}, written {when}; robot: total mass "

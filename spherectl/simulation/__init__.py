@@ -12,7 +12,7 @@ __getattr__, __dir__, __all__ = _lazy.attach(
         'controller': ['Controller', 'SpeedHoldPD'],
         'initial': ['InitialCondition', 'MAX_INITIAL_LEAN_DEG', 'INITIAL_LIMITS'],
         'outputs': ['write_result'],
-        'replay': ['REPLAY_MIME', 'replay_figure', 'replay_html', 'plotly_js', 'write_replay', 'figure_json'],
+        'replay': ['REPLAY_MIME', 'replay_figure', 'replay_html', 'plotly_js', 'plotly_script', 'write_replay', 'figure_json'],
         'scenarios': ['Scenario', 'FPS_RANGE', 'SCENARIO_LIMITS', 'check_fps', 'ScenarioError', 'ScenarioResult', 'Figure', 'BUILTIN', 'MEASURES', 'SCENARIO_DIR', 'load_scenario', 'run_scenario', 'fixed_pendulum_rocking_frequency', 'fixed_pendulum_damping_ratio'],
         'scene': ['Scene', 'frame_states', 'scene_frames', 'shell_curves'],
         'simulator': ['SimulationOptions', 'Simulator', 'METHODS', 'COMPILE_FLAGS'],

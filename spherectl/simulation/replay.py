@@ -11,7 +11,8 @@ plays and the user's camera stays put; the slider shows the time.
 :func:`replay_figure` builds the figure as a plain plotly dict (JSON-ready, numbers rounded to
 1 mm; the frames carry only the coordinates); :func:`replay_html` renders it to an HTML fragment (``plotly.io.to_html``), and
 :func:`write_replay` writes a self-contained ``replay.html`` with plotly.js embedded from the
-installed ``plotly`` package (:func:`plotly_js`), so the page needs no network. When a figure is
+installed ``plotly`` package (:func:`plotly_js`; gzip-packed by :func:`plotly_script`, unpacked in
+the browser), so the page needs no network. When a figure is
 drawn its ``div`` gets ``data-ready="1"`` (what a test waits for).
 """
 
@@ -30,7 +31,7 @@ from ..fileio import atomic_write_bytes
 from .scene import scene_frames, shell_curves
 from .trajectory import Trajectory
 
-__all__ = ["REPLAY_MIME", "replay_figure", "replay_html", "plotly_js", "write_replay", "figure_json"]
+__all__ = ["REPLAY_MIME", "replay_figure", "replay_html", "plotly_js", "plotly_script", "write_replay", "figure_json"]
 
 _CONFIG = {"displaylogo": False, "responsive": True}
 
@@ -170,9 +171,23 @@ def plotly_js() -> str:
     return get_plotlyjs()
 
 
+def plotly_script() -> str:
+    """plotly.js for a page's head, gzip-compressed and base64-encoded (1.9 MB instead of 4.8 MB),
+    unpacked in the browser by ``DecompressionStream`` and run as an inline script (no network, no
+    library); ``window.plotlyReady`` is the promise of it, which :func:`replay_html`'s figures await."""
+    packed = base64.b64encode(gzip.compress(plotly_js().encode("utf-8"), compresslevel=9, mtime=0)).decode("ascii")
+    return (f'<script type="application/octet-stream" id="plotlyjs_gz">{packed}</script>'
+            "<script>window.plotlyReady = (async () => {"
+            "const raw = Uint8Array.from(atob(document.getElementById('plotlyjs_gz').textContent), c => c.charCodeAt(0));"
+            "const code = await new Response(new Blob([raw]).stream().pipeThrough(new DecompressionStream('gzip'))).text();"
+            "const s = document.createElement('script'); s.textContent = code; document.head.appendChild(s);"
+            "return window.Plotly;})();</script>")
+
+
 def replay_html(figure: dict | bytes, div_id: str, *, height: int = 600) -> str:
     """An HTML fragment (a ``div`` and its scripts) drawing *figure* (from :func:`replay_figure`, or any
-    plotly figure dict, or its JSON bytes); the page must load plotly.js before it (:func:`plotly_js`).
+    plotly figure dict, or its JSON bytes); the page must load plotly.js before it (:func:`plotly_js`,
+    or :func:`plotly_script`, whose promise ``window.plotlyReady`` it awaits).
 
     The figure travels gzip-compressed and base64-encoded (a replay's coordinates shrink about
     fourfold) and is unpacked in the browser by its own ``DecompressionStream`` (no network, no
@@ -188,6 +203,7 @@ def replay_html(figure: dict | bytes, div_id: str, *, height: int = 600) -> str:
             "const raw = Uint8Array.from(atob(document.getElementById(id + '_data').textContent), c => c.charCodeAt(0));"
             "const text = await new Response(new Blob([raw]).stream().pipeThrough(new DecompressionStream('gzip'))).text();"
             "const fig = JSON.parse(text);"
+            "await window.plotlyReady;"
             f"await Plotly.newPlot(id, fig.data, fig.layout, {json.dumps(_CONFIG)});"
             "if (fig.frames) { await Plotly.addFrames(id, fig.frames); }"
             "document.getElementById(id).dataset.ready = '1';"
@@ -199,7 +215,7 @@ def write_replay(trajectory: Trajectory, path, *, title: str = "", **options) ->
     with no network); *options* go to :func:`replay_figure`. Returns the path."""
     figure = replay_figure(trajectory, title=title, **options)
     page = ("<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>spherectl replay</title>"
-            f"<script>{plotly_js()}</script></head><body style='margin:0;font-family:sans-serif'>"
+            f"{plotly_script()}</head><body style='margin:0;font-family:sans-serif'>"
             f"{replay_html(figure, 'replay')}</body></html>")
     path = Path(path)
     atomic_write_bytes(path, page.encode("utf-8"))

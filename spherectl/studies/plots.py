@@ -31,7 +31,7 @@ import numpy as np
 from ..figures import PlotSpec, Series, axes_for, save_figure
 from ..fileio import atomic_write_text
 from ..model.params import PARAM_UNITS
-from ..simulation.replay import plotly_js, replay_html
+from ..simulation.replay import plotly_script, replay_html
 from ..stability.axes import axis_meaning
 from .study import Study
 
@@ -236,7 +236,7 @@ def write_study_page(study: Study, records: Iterable[dict], path: str | Path, *,
             f"{html.escape(study.name)}: study results</title>"
             "<style>body{font-family:system-ui,sans-serif;max-width:1100px;margin:0 auto;padding:1em 2em}"
             "figure{margin:1em 0}figcaption{font-size:.85em;color:#555}</style>"
-            f"<script>{plotly_js()}</script></head><body><h1>{html.escape(study.name)}</h1>"
+            f"{plotly_script()}</head><body><h1>{html.escape(study.name)}</h1>"
             f"<p>{ok} of {len(records)} samples evaluated; parameters {html.escape(', '.join(study.axes))}. "
             "Interactive: zoom, hover a point for the sample and its values with units, click the legend.</p>"
             + "\n".join(body) + "</body></html>")
