@@ -6,8 +6,10 @@ the same in a script, on a headless server and in a notebook (a notebook shows a
 ``Figure`` itself). :func:`save_figure` writes it atomically (:func:`spherectl.fileio.atomic_path`),
 :func:`figure_bytes` encodes it for a page that embeds its images.
 
-The plot functions of spherectl follow one convention: ``plot_x(..., path=None)`` returns the
-``Figure``, or, given a path, writes it there and returns the path.
+The plot functions of spherectl follow one convention: ``plot_x(..., path=None, ax=None)`` returns
+the ``Figure``, or, given a path, writes it there and returns the path; given *ax* (an ``Axes``, a
+sequence of them, or a ``Figure``, as :func:`axes_for` takes them) it draws there, so a notebook
+can place a plot in its own figure.
 
 :class:`PlotSpec` is the one plotting layer of the report's interactive plots: a plot described
 once (series, limits dotted, criterion bands, panels with units, hover text) and rendered both to
@@ -22,9 +24,12 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
+from .exceptions import ParameterError
 from .fileio import atomic_path
 
-__all__ = ["new_figure", "save_figure", "figure_bytes", "figure_or_file", "Series", "Guide", "PlotSpec"]
+__all__ = ["new_figure", "axes_for", "save_figure", "figure_bytes", "figure_or_file", "Series", "Guide", "PlotSpec"]
 
 
 def new_figure(nrows: int = 1, ncols: int = 1, *, figsize=(8, 5), **subplot_kw):
@@ -46,6 +51,62 @@ def new_figure(nrows: int = 1, ncols: int = 1, *, figsize=(8, 5), **subplot_kw):
     fig = Figure(figsize=figsize, dpi=subplot_kw.pop("dpi", None))
     axes = fig.subplots(nrows, ncols, **subplot_kw) if nrows and ncols else None
     return fig, axes
+
+
+def axes_for(ax, nrows: int = 1, ncols: int = 1, *, figsize=(8, 5), what: str = "this plot", **subplot_kw):
+    """The ``(Figure, axes)`` a plot function draws on: :func:`new_figure` when *ax* is None, else
+    from *ax*, shaped as :func:`new_figure` would return them.
+
+    Parameters
+    ----------
+    ax : None, Axes, sequence of Axes or Figure
+        One ``Axes`` (a 1 x 1 plot); ``nrows * ncols`` ``Axes`` (flattened in row order); or a
+        ``Figure``: its own axes when it has exactly ``nrows * ncols``, new subplots on it when it has none.
+    nrows, ncols : int
+    figsize : tuple of float
+        [inch], for a new figure only.
+    what : str
+        The plot's name, for the error message.
+    **subplot_kw
+        As :func:`new_figure` (``sharex``, ``squeeze``, ...).
+
+    Raises
+    ------
+    ParameterError
+        *ax* holds another number of axes, or is not an ``Axes`` or ``Figure``.
+    """
+    if ax is None:
+        return new_figure(nrows, ncols, figsize=figsize, **subplot_kw)
+    n = nrows * ncols
+    squeeze = subplot_kw.get("squeeze", True)
+    if hasattr(ax, "add_subplot"):  # a Figure (or SubFigure)
+        fig = ax
+        if not fig.axes:
+            kw = {k: v for k, v in subplot_kw.items() if k != "dpi"}
+            return fig, fig.subplots(nrows, ncols, **kw)
+        flat = list(fig.axes)
+    elif hasattr(ax, "plot") and hasattr(ax, "figure"):
+        flat = [ax]
+        fig = ax.figure
+    else:
+        try:
+            flat = list(np.asarray(ax, dtype=object).ravel())
+        except TypeError:
+            flat = []
+        if not flat or not all(hasattr(a, "plot") and hasattr(a, "figure") for a in flat):
+            raise ParameterError(f"ax = {type(ax).__name__}: give a matplotlib Axes, {n} of them or a Figure "
+                                 f"for {what}, or None")
+        fig = flat[0].figure
+    if len(flat) != n:
+        raise ParameterError(f"ax has {len(flat)} axes; {what} draws on {n} ({nrows} x {ncols}): give {n} Axes, "
+                             "a Figure without axes, or None")
+    if n == 1 and squeeze:
+        return fig, flat[0]
+    grid = np.empty(n, dtype=object)
+    grid[:] = flat
+    if squeeze and (nrows == 1 or ncols == 1):
+        return fig, grid
+    return fig, grid.reshape(nrows, ncols)
 
 
 def save_figure(fig, path: str | Path, *, dpi: int = 100, tight: bool = True) -> Path:
@@ -117,7 +178,24 @@ class Series:
 
 @dataclass
 class Guide:
-    """A horizontal line (a limit: dotted) or band (a criterion: shaded from *y* to *y1*) on a panel."""
+    """A horizontal line (a limit: dotted) or band (a criterion: shaded from *y* to *y1*) on a panel,
+    labelled once.
+
+    Attributes
+    ----------
+    y : float
+    label : str
+        One legend entry / annotation for the guide, however many lines it draws.
+    y1 : float, optional
+        The band's other edge (None: a line).
+    panel : int
+    dash : {"dot", "dash"}
+    color : str
+    mirror : bool
+        A line also drawn at ``-y`` (a symmetric limit ``|q| <= y``), under the same one label.
+    x0, x1 : float, optional
+        Where a band starts and ends on the x axis (None: the panel's edge), e.g. after a step.
+    """
 
     y: float
     label: str = ""
@@ -125,6 +203,9 @@ class Guide:
     panel: int = 0
     dash: str = "dot"
     color: str = "black"
+    mirror: bool = False
+    x0: float | None = None
+    x1: float | None = None
 
 
 @dataclass
@@ -140,6 +221,7 @@ class PlotSpec:
     series: list = field(default_factory=list)
     guides: list = field(default_factory=list)
     ylog: bool = False
+    xlog: bool = False
     height_per_panel: float = 2.6
 
     def to_matplotlib(self, ax=None):
@@ -164,14 +246,22 @@ class PlotSpec:
         for g in self.guides:
             a = axes[g.panel]
             if g.y1 is None:
-                a.axhline(g.y, color=g.color, lw=0.9, ls=":" if g.dash == "dot" else "--", label=g.label or None)
-            else:
+                for k, y in enumerate((g.y, -g.y) if g.mirror else (g.y,)):
+                    a.axhline(y, color=g.color, lw=0.9, ls=":" if g.dash == "dot" else "--",
+                              label=(g.label or None) if k == 0 else None)
+            elif g.x0 is None and g.x1 is None:
                 a.axhspan(g.y, g.y1, color="tab:green", alpha=0.15, label=g.label or None)
+            else:
+                lo, hi = a.get_xlim() if (g.x0 is None or g.x1 is None) else (g.x0, g.x1)
+                a.fill_between([lo if g.x0 is None else g.x0, hi if g.x1 is None else g.x1], g.y, g.y1,
+                               color="tab:green", alpha=0.15, lw=0, label=g.label or None)
         for a, label in zip(axes, self.ylabels):
             a.set_ylabel(label)
             a.grid(True, alpha=0.3)
             if self.ylog:
                 a.set_yscale("log")
+            if self.xlog:
+                a.set_xscale("log")
             if a.get_legend_handles_labels()[0]:
                 a.legend(fontsize=7, ncol=2)
         axes[-1].set_xlabel(self.xlabel)
@@ -191,7 +281,8 @@ class PlotSpec:
             key = "yaxis" if i == 0 else f"yaxis{i + 1}"
             layout[key] = {"title": {"text": label}, "domain": [max(0.0, top - height), top],
                            **({"type": "log"} if self.ylog else {}), "anchor": "x"}
-        layout["xaxis"] = {"title": {"text": self.xlabel}, "anchor": "y" if n == 1 else f"y{n}"}
+        layout["xaxis"] = {"title": {"text": self.xlabel}, "anchor": "y" if n == 1 else f"y{n}",
+                           **({"type": "log"} if self.xlog else {})}
         data = []
         for s in self.series:
             axis = "y" if s.panel == 0 else f"y{s.panel + 1}"
@@ -215,16 +306,25 @@ class PlotSpec:
         for g in self.guides:
             yref = "y" if g.panel == 0 else f"y{g.panel + 1}"
             if g.y1 is None:
-                layout["shapes"].append({"type": "line", "xref": "paper", "x0": 0, "x1": 1, "yref": yref, "y0": g.y,
-                                         "y1": g.y, "line": {"dash": g.dash, "width": 1, "color": _css(g.color)}})
+                for y in (g.y, -g.y) if g.mirror else (g.y,):
+                    layout["shapes"].append({"type": "line", "xref": "paper", "x0": 0, "x1": 1, "yref": yref, "y0": y,
+                                             "y1": y, "line": {"dash": g.dash, "width": 1, "color": _css(g.color)}})
             else:
-                layout["shapes"].append({"type": "rect", "xref": "paper", "x0": 0, "x1": 1, "yref": yref, "y0": g.y,
-                                         "y1": g.y1, "fillcolor": "rgba(44,160,44,0.15)", "line": {"width": 0}})
+                span = {"xref": "paper", "x0": 0, "x1": 1} if g.x0 is None and g.x1 is None else {
+                    "xref": "x", "x0": g.x0 if g.x0 is not None else self._x_edge(min),
+                    "x1": g.x1 if g.x1 is not None else self._x_edge(max)}
+                layout["shapes"].append({"type": "rect", **span, "yref": yref, "y0": g.y, "y1": g.y1,
+                                         "fillcolor": "rgba(44,160,44,0.15)", "line": {"width": 0}})
             if g.label:
                 layout.setdefault("annotations", []).append(
                     {"xref": "paper", "x": 1.0, "xanchor": "right", "yref": yref, "y": g.y if g.y1 is None else g.y1,
                      "text": g.label, "showarrow": False, "font": {"size": 10, "color": "#555"}})
         return {"data": data, "layout": layout}
+
+    def _x_edge(self, pick) -> float:
+        """The smallest (*pick* = min) or largest x of all series (a band's open edge in plotly)."""
+        values = [float(v) for s in self.series for v in s.x if math.isfinite(float(v))]
+        return pick(values) if values else 0.0
 
 
 def _plain(values) -> list:

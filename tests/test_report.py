@@ -5,8 +5,10 @@ headless Chromium."""
 from __future__ import annotations
 
 import base64
+import gzip
 import json
 import os
+import re
 import shutil
 import subprocess
 import time
@@ -55,8 +57,10 @@ def test_report_writes_a_page_and_json_with_every_stage(quick_report):
     from plotly.offline import get_plotlyjs
 
     js = get_plotlyjs()
-    assert page.count(js) == 1
-    own = page.replace(js, "")
+    # packed once (gzip + base64, unpacked by the browser): the installed package's text, byte for byte
+    (packed,) = re.findall(r'<script type="application/octet-stream" id="plotlyjs_gz">([^<]+)</script>', page)
+    assert gzip.decompress(base64.b64decode(packed)).decode("utf-8") == js and js not in page
+    own = page.replace(packed, "")
     assert own.startswith("<!DOCTYPE html>") and "http://" not in own and "https://" not in own
     assert "<script src=" not in own
     # every image of report.json is embedded in the page and written as a file; each replay as its figure
@@ -195,6 +199,14 @@ def test_report_settings_errors():
         ReportSettings(sweep_speeds=(5, 1, 3))
     with pytest.raises(sc.ParameterError, match=r"scenarios \['loop'\] are not verification scenarios"):
         ReportSettings(scenarios=("loop",))
+    with pytest.raises(sc.ParameterError, match=r"nmpc_scenarios \['cruise'\] are not verification scenarios"):
+        ReportSettings(nmpc_scenarios=["cruise"])
+    with pytest.raises(sc.ParameterError, match=r"nmpc_scenarios = 'cruise_lean' is not allowed: give a list"):
+        ReportSettings(nmpc_scenarios="cruise_lean")
+    # the nonlinear MPC's scenarios and design file are part of the mpc stage's cache key, and only of it
+    plain, other = ReportSettings(), ReportSettings(nmpc_scenarios=("heading_step",))
+    assert plain.for_stage("mpc") != other.for_stage("mpc") and plain.for_stage("lqr") == other.for_stage("lqr")
+    assert "nmpc_track.toml" in plain.for_stage("mpc")["design_files"]
     with pytest.raises(sc.ParameterError, match=r"checks = 'all' is not one of"):
         ReportSettings(checks="all")
     with pytest.raises(sc.ParameterError, match="does not exist"):

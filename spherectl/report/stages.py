@@ -33,7 +33,7 @@ from ..control.schedule import design_schedule
 from ..control.scheduled_lqr import ScheduledLqr
 from ..control.verification import VerificationReport, loop_margins, plot_outcome, run_scenario_named
 from ..backends import make_backend
-from ..figures import figure_bytes, new_figure
+from ..figures import figure_bytes
 from ..mobility.limits import mobility_limits, plot_limit_geometry, plot_mobility_limits
 from ..model.params import RobotParams, preset
 from ..model.sphere import simulation_model
@@ -46,7 +46,8 @@ from ..stability.steady import max_straight_speed
 from ..stability.modes import NEUTRAL_TOL
 from ..stability.sweep import speed_sweep
 from ..testing.assertions import frozen_speed_eigenvalues
-from .plots import run_series, solve_time_histogram, sweep_spec
+from .nmpc import nonlinear_mpc_run
+from .plots import mpc_solve_time_spec, plot_mode_shape, plot_stability_scan, run_series, solve_time_histogram, sweep_spec
 from .records import Image, StageOutput
 from .settings import DEFAULT_MPC_DESIGN
 
@@ -340,9 +341,12 @@ def mpc_stage(params: RobotParams, settings, progress) -> StageOutput:
     ``design_mpc`` builds it (its LQR file's schedule at the MPC's sample rate is the terminal
     cost and the fallback). Its frozen-speed scan is that of this terminal LQR: with no limit
     active the MPC's first input is the LQR's (the theorem of the :mod:`spherectl.control.mpc.base`
-    docstring). Each scenario also reports the solver statistics of its (last) run.
+    docstring). Each scenario also reports the solver statistics of its (last) run. The nonlinear
+    MPC runs ``settings.nmpc_scenarios`` (:mod:`spherectl.report.nmpc`); the solve-time histograms
+    of both are one figure.
     """
-    progress.total(3 + len(settings.scenarios) + bool(settings.limit_scenarios))
+    nmpc = settings.nmpc_scenarios
+    progress.total(3 + len(settings.scenarios) + bool(settings.limit_scenarios) + (1 + len(nmpc) if nmpc else 0))
     config = load_mpc_config(DEFAULT_MPC_DESIGN)
     schedule, mpc = design_mpc(params, config)
     progress.step("design")
@@ -391,6 +395,11 @@ def mpc_stage(params: RobotParams, settings, progress) -> StageOutput:
                  "passed": fallbacks == 0}]
     criteria += [{"name": f"MPC {o.name}", "criterion": o.criterion, "passed": bool(o.passed)} for o in outcomes]
     criteria += limit_criteria
+    nonlinear = None
+    if nmpc:
+        nonlinear, nmpc_criteria, nmpc_images = nonlinear_mpc_run(params, nmpc, config, schedule, progress)
+        criteria += nmpc_criteria
+        images += nmpc_images
     figures = controller_figures("MPC", report, scan, (limits.drive_torque, limits.tilt_torque))
     figures["tracking"]["solver_max_median_solve_ms"] = 1e3 * max(s["median_s"] for s in solver.values())
     figures["tracking"]["solver_max_p95_solve_ms"] = 1e3 * max(s["p95_s"] for s in solver.values())
@@ -401,6 +410,11 @@ def mpc_stage(params: RobotParams, settings, progress) -> StageOutput:
             "stability_scan": scan, "solver": solver, "verification": report.to_dict(), "controller": figures,
             "limit_scenarios": limit_runs, "series": {o.name: run_series(o) for o in outcomes},
             "solve_time_histograms": histograms, "sample_time_ms": 1e3 / config.sample_rate}
+    if nonlinear is not None:
+        data["nonlinear"] = nonlinear
+    images.append(Image("solve_times", "solve time per step of the linear" + (" and the nonlinear" if nonlinear else "")
+                        + " MPC, per scenario (histograms, log-spaced bins)",
+                        _page_png(mpc_solve_time_spec(data).to_matplotlib())))
     return StageOutput(data, images, criteria)
 
 
@@ -532,35 +546,11 @@ def _png(fig) -> bytes:
 
 
 def _shape_png(onset, mode: str) -> bytes:
-    names = list(onset.shape)
-    mods = [onset.shape[k][0] for k in names]
-    phases = [onset.shape[k][1] for k in names]
-    fig, ax = new_figure(figsize=(7, 3.2))
-    bars = ax.bar(names, mods, color="tab:purple")
-    for b, ph, mo in zip(bars, phases, mods):
-        if mo > 0.01:
-            ax.annotate(f"{ph:.0f} deg", (b.get_x() + b.get_width() / 2, mo), ha="center", va="bottom", fontsize=8)
-    ax.set(ylabel="|component| (largest = 1)", title=f"tilt {mode}: {onset.label} mode at {onset.speed:.4g} m/s, "
-           f"{abs(onset.eigenvalue.imag):.3g} rad/s (phase labelled)")
-    ax.tick_params(axis="x", rotation=30, labelsize=8)
-    ax.grid(True, axis="y", alpha=0.3)
-    return _png(fig)
+    return _png(plot_mode_shape(onset, mode))
 
 
 def _scan_png(scan: dict, label: str, top_speed: float) -> bytes:
-    fig, ax = new_figure(figsize=(7, 3.5))
-    ax.plot(scan["speeds"], scan["max_real_open_loop"], "x-", color="tab:red", ms=3, label="open loop")
-    ax.plot(scan["speeds"], scan["max_real_continuous"], "o-", color="tab:blue", ms=3, label=f"closed loop ({label})")
-    unstable = [v for v, s in zip(scan["speeds"], scan["stable"]) if not s]
-    if unstable:
-        ax.plot(unstable, [0.0] * len(unstable), "|", color="k", ms=12, label="closed loop not stable (incl. discrete)")
-    ax.axhline(0.0, color="k", lw=0.8)
-    ax.axvline(top_speed, color="0.5", ls=":", label="top of the design grid")
-    ax.set(xlabel="forward speed [m/s]", ylabel="largest real part [1/s]",
-           title="frozen-speed closed loop: largest real part")
-    ax.legend(fontsize=8)
-    ax.grid(True, alpha=0.3)
-    return _png(fig)
+    return _png(plot_stability_scan(scan, label, top_speed))
 
 
 def _num(value) -> str:
