@@ -6,9 +6,10 @@ import lazy_loader as _lazy
 
 __getattr__, __dir__, __all__ = _lazy.attach(
     __name__,
-    submodules=['charts', 'codegen', 'crosscheck', 'flywheels', 'incline', 'integrator', 'mechanics', 'params', 'physics', 'rotations', 'sphere', 'urdf'],
+    submodules=['charts', 'closed_forms', 'codegen', 'crosscheck', 'flywheels', 'incline', 'integrator', 'mechanics', 'params', 'physics', 'rotations', 'sphere', 'urdf'],
     submod_attrs={
         'charts': ['Variable', 'PhysicalState', 'ChartSymbols', 'CHARTS', 'QUATERNION_NORM_GAIN'],
+        'closed_forms': ['check_axial_shell_com', 'stand_drive_inertia', 'stand_drive_frequency', 'stand_tilt_frequency', 'pitch_wobble_frequencies', 'pitch_wobble_frequency', 'rocking_frequency', 'fixed_pendulum_frequency', 'fixed_pendulum_inertia', 'gravity_moment'],
         'codegen': ['CompilerNotFoundError', 'CompiledFunctions', 'compile_functions', 'compile_model', 'Evaluator', 'DEFAULT_FLAGS'],
         'crosscheck': ['SympyRoute', 'build_sympy_route', 'STATE_NAMES', 'N_STATE', 'N_PARAMS', 'route_state_from_analysis', 'route_reduced_jacobian', 'ROUTE_REDUCED_NAMES'],
         'flywheels': ['RotorPair', 'rotor_pair'],

@@ -26,6 +26,8 @@ from ..control.scheduled_lqr import ScheduledLqr
 from ..control.verification import VerificationReport, loop_margins, plot_outcome, run_scenario_named, verify
 from ..figures import figure_bytes, new_figure
 from ..mobility.limits import mobility_limits, plot_limit_geometry, plot_mobility_limits
+from ..exceptions import ParameterError
+from ..model import closed_forms
 from ..model.params import RobotParams, preset
 from ..model.sphere import simulation_model
 from ..simulation import thesis_checks as checks
@@ -86,22 +88,33 @@ def model_stage(params: RobotParams, settings, progress) -> StageOutput:
     frequencies, the largest speed of straight rolling)."""
     progress.total(1)
     p = params
-    iyy = p.pendulum_inertia[1] + p.pendulum_mass * p.pendulum_offset ** 2
-    weight = p.pendulum_mass * p.gravity * p.pendulum_offset
+    weight = closed_forms.gravity_moment(p)  # hub + bob
     derived = {
         "total_mass_kg": p.total_mass,
         "com_displacement_m": p.com_displacement,
         "com_displacement_over_radius": p.com_displacement / p.shell_radius,
         "pendulum_weight_moment_nm": weight,
-        "pendulum_period_shell_held_s": 2 * math.pi * math.sqrt(iyy / weight) if weight > 0 else None,
-        "pitch_wobble_frequency_rad_s": pitch_wobble_frequency(p) if weight > 0 else None,
-        "rocking_frequency_tilt_locked_rad_s": rocking_frequency(p) if weight > 0 else None,
-        "rocking_frequency_pendulum_fixed_rad_s": fixed_pendulum_rocking_frequency(p) if weight > 0 else None,
+        "pendulum_period_shell_held_s": 2 * math.pi / closed_forms.stand_drive_frequency(p) if weight > 0 else None,
+        "tilt_period_shell_held_s": 2 * math.pi / closed_forms.stand_tilt_frequency(p) if weight > 0 else None,
+        "pitch_wobble_frequency_rad_s": _closed_form(pitch_wobble_frequency, p, weight),
+        "rocking_frequency_tilt_locked_rad_s": _closed_form(rocking_frequency, p, weight),
+        "rocking_frequency_pendulum_fixed_rad_s": _closed_form(fixed_pendulum_rocking_frequency, p, weight),
         "max_straight_speed_m_s": max_straight_speed(p),
         "axisymmetric_shell": bool(p.shell_inertia[0] == p.shell_inertia[2]),
     }
     progress.step()
     return StageOutput({"parameters": p.to_dict(), "units": PARAM_UNITS, "derived": derived})
+
+
+def _closed_form(fn, params: RobotParams, weight: float):
+    """*fn* (a closed form of :mod:`spherectl.model.closed_forms`) of the robot, or None where it does
+    not apply (no hanging weight; a shell centre of mass off its axis)."""
+    if weight <= 0:
+        return None
+    try:
+        return fn(params)
+    except (ParameterError, ValueError):
+        return None
 
 
 def mobility_stage(params: RobotParams, settings, progress) -> StageOutput:
@@ -150,7 +163,8 @@ def checks_stage(params: RobotParams, settings, progress) -> StageOutput:
             closed = bool(f["relative_error_vs_amplitude_corrected"] < 5e-3)
             quoted = bool(f["relative_error_vs_2.40"] < 5e-3) if thesis else None
             criteria.append({"name": "check pendulum_period (closed form)", "passed": closed,
-                             "criterion": "period within 0.5 % of the amplitude-corrected physical-pendulum period "
+                             "criterion": "period within 0.5 % of the amplitude-corrected compound-pendulum "
+                                          "period of hub + bob "
                                           f"(measured {f['measured_period_s']:.4g} s, closed form "
                                           f"{f['amplitude_corrected_formula_s']:.4g} s)"})
             criteria.append({"name": "check pendulum_period (thesis 2.40 s)", "passed": quoted,
@@ -160,6 +174,10 @@ def checks_stage(params: RobotParams, settings, progress) -> StageOutput:
             d["passed"] = closed and quoted is not False
             if not thesis:
                 d["description"] += f"; the 2.40 s part is {NOT_APPLICABLE}"
+        elif "not_applicable" in r.figures:  # a closed form that does not hold for this robot (reason given)
+            criteria.append({"name": f"check {r.name}", "passed": None, "not_applicable": r.figures["not_applicable"],
+                             "criterion": f"{r.description} ({NOT_APPLICABLE}: {r.figures['not_applicable']})"})
+            d["passed"] = None
         else:
             criteria.append({"name": f"check {r.name}", "criterion": r.description, "passed": bool(r.passed)})
         dicts.append(d)

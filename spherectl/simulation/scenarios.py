@@ -40,6 +40,7 @@ from ..schema import boolean, check_table, integer, number, string
 from ..data import builtin_path
 from ..exceptions import ParameterError, ScenarioError, SimulationError, did_you_mean
 from ..fileio import read_toml
+from ..model import closed_forms
 from ..model.params import RobotParams, robot_from_sources
 from ..model.sphere import JOINT_MODES, ModelSpec, build_model
 from .initial import InitialCondition
@@ -107,31 +108,30 @@ OPTIONS_SCHEMA = {
 def fixed_pendulum_rocking_frequency(params: RobotParams) -> float:
     """Small-oscillation frequency [rad/s] of the rocking with the pendulum fixed in the shell.
 
-    Thesis 5.3.3 (figure 5-5): drive and tilt locked at zero, the robot is one rigid body whose
-    centre of mass lies ``Mp d / (Ms + Mp)`` below the shell centre. Rolling by the angle
-    ``theta`` about the axle moves the centre by ``r theta``; the pendulum's centre of mass then
-    moves ``(r - d) theta`` horizontally (to first order) and rises ``d theta^2 / 2``. So
+    Thesis 5.3.3 (figure 5-5): drive and tilt locked at zero, the robot is one rigid body. Rolling
+    by the angle ``theta`` about the axle moves the centre by ``r theta``; the pendulum's centre of
+    mass then moves ``(r - d) theta`` horizontally (to first order) and rises ``d theta^2 / 2``. So
+    (no hub, shell centre of mass at its centre)
 
     ``T = 1/2 (Iyy_s + Ms r^2 + Iyy_p + Mp (r - d)^2) theta'^2``, ``V = 1/2 Mp g d theta^2``,
 
     ``omega^2 = Mp g d / (Iyy_s + Iyy_p + Ms r^2 + Mp (r - d)^2)``: a compound pendulum about
-    the contact point. (The sideways rocking of :func:`spherectl.simulation.thesis_checks.rocking_frequency` is
-    the same with the x inertias.)
+    the contact point. With a hub and an axial shell centre-of-mass offset ``cz`` the general form
+    :func:`spherectl.model.closed_forms.fixed_pendulum_frequency` (which this returns) adds
+    ``Mh (r - dh)^2 + Iyy_h`` to the inertia, ``Ms (r + cz)^2`` replaces ``Ms r^2``, and the moment
+    is ``g (Mp d + Mh dh - Ms cz)``.
     """
-    p = params
-    inertia = (p.shell_inertia[1] + p.pendulum_inertia[1] + p.shell_mass * p.shell_radius**2
-               + p.pendulum_mass * (p.shell_radius - p.pendulum_offset) ** 2)
-    return math.sqrt(p.pendulum_mass * p.gravity * p.pendulum_offset / inertia)
+    return closed_forms.fixed_pendulum_frequency(params)
 
 
 def fixed_pendulum_damping_ratio(params: RobotParams) -> float:
     """Damping ratio of that rocking: the rolling damping ``f3`` acts on the centre velocity
     ``r theta'``, a torque ``f3 r^2 theta'`` about the contact (drive and tilt damping do no
     work with the joints locked; spin damping none in planar rocking):
-    ``zeta = f3 r^2 / (2 sqrt(Mp g d I))`` with ``I`` the inertia above."""
+    ``zeta = f3 r^2 / (2 sqrt(K I))`` with ``I`` the inertia and ``K`` the moment above."""
     p = params
-    k = p.pendulum_mass * p.gravity * p.pendulum_offset
-    inertia = k / fixed_pendulum_rocking_frequency(p) ** 2
+    inertia = closed_forms.fixed_pendulum_inertia(p)
+    k = inertia * closed_forms.fixed_pendulum_frequency(p) ** 2
     return p.rolling_damping * p.shell_radius**2 / (2.0 * math.sqrt(k * inertia))
 
 
@@ -404,7 +404,8 @@ def _measure_pendulum_period(traj: Trajectory, scenario: Scenario, params: Robot
                "closed form, spherectl.simulation.thesis_checks.pendulum_period", 1e-4,
                _within(period, check["amplitude_corrected_formula_s"], 1e-4)),
         Figure("small_amplitude_period", check["small_amplitude_formula_s"], "s",
-               "2 pi sqrt((Iyy_p + Mp d^2) / (Mp g d))"),
+               "2 pi sqrt(I_d / K_d), hub + bob about the axle: I_d = Iyy_p + Mp d^2 + Iyy_h + Mh dh^2, "
+               "K_d = g (Mp d + Mh dh)"),
         Figure("amplitude", amplitude, "deg", "initial swing of the pendulum in front"),
     ]
 
@@ -442,7 +443,8 @@ def _measure_wobble(traj: Trajectory, scenario: Scenario, params: RobotParams) -
         zeta = float(delta / math.sqrt(4 * math.pi**2 + delta**2))
     return [
         Figure("rocking_frequency", omega, "rad/s", "rocking frequency from the zero crossings of the shell "
-               "pitch", expected, "closed form: omega^2 = Mp g d / (Iyy_s + Iyy_p + Ms r^2 + Mp (r - d)^2) "
+               "pitch", expected, "closed form: omega^2 = g (Mp d + Mh dh - Ms cz) / (Iyy_s + Iyy_p + Iyy_h "
+               "+ Ms (r + cz)^2 + Mp (r - d)^2 + Mh (r - dh)^2) "
                "(thesis figure 5-5 shows the rocking, no number)", 2e-3, _within(omega, expected, 2e-3)),
         Figure("rocking_period", 2 * math.pi / omega if omega else None, "s", "2 pi / rocking_frequency",
                2 * math.pi / expected, "closed form", 2e-3, _within(2 * math.pi / omega if omega else None,

@@ -17,8 +17,10 @@ import numpy as np
 from scipy.special import ellipk
 
 from .._version import __version__
+from ..exceptions import ParameterError
 from ..figures import figure_or_file, new_figure
 from ..fileio import atomic_write_json
+from ..model import closed_forms
 from ..model.charts import PhysicalState
 from ..model.integrator import integrate
 from ..model.params import RobotParams
@@ -69,29 +71,24 @@ def undamped(params: RobotParams) -> RobotParams:
 def pitch_wobble_frequency(params: RobotParams) -> float:
     """Small-oscillation frequency [rad/s] of the planar pitch wobble at rest, pendulum free.
 
-    Planar rolling ``x = r theta`` with the pendulum's absolute pitch ``gamma``:
-    ``T = 1/2 [(Ms + Mp) r^2 + Iyy_s] theta'^2 - Mp r d theta' gamma' + 1/2 (Iyy_p + Mp d^2)
-    gamma'^2`` and ``V = 1/2 Mp g d gamma^2``; with ``M11, M12, M22`` the inertia entries,
-    ``omega^2 = Mp g d M11 / (M11 M22 - M12^2)`` (the other root is the free rolling, 0).
+    The general robot's closed form (:func:`spherectl.model.closed_forms.pitch_wobble_frequency`,
+    derived there with hub and shell centre-of-mass offset). Without them: planar rolling ``x = r
+    theta`` with the pendulum's absolute pitch ``gamma``, ``T = 1/2 [(Ms + Mp) r^2 + Iyy_s] theta'^2
+    - Mp r d theta' gamma' + 1/2 (Iyy_p + Mp d^2) gamma'^2`` and ``V = 1/2 Mp g d gamma^2``; with
+    ``M11, M12, M22`` the inertia entries, ``omega^2 = Mp g d M11 / (M11 M22 - M12^2)``.
     """
-    m11 = params.total_mass * params.shell_radius**2 + params.shell_inertia[1]
-    m22 = params.pendulum_mass * params.pendulum_offset**2 + params.pendulum_inertia[1]
-    m12 = -params.pendulum_mass * params.shell_radius * params.pendulum_offset
-    k = params.pendulum_mass * params.gravity * params.pendulum_offset
-    return math.sqrt(k * m11 / (m11 * m22 - m12**2))
+    return closed_forms.pitch_wobble_frequency(params)
 
 
 def rocking_frequency(params: RobotParams) -> float:
     """Small-oscillation frequency [rad/s] of the sideways rocking at rest with the tilt locked.
 
-    The shell rolls sideways by the lean ``phi`` (centre moves ``r phi``) carrying the pendulum,
-    whose centre of mass then moves ``(r - d) phi``: ``omega^2 = Mp g d / (Ms r^2 + Ixx_s +
-    Mp (r - d)^2 + Ixx_p)``.
+    The general closed form (:func:`spherectl.model.closed_forms.rocking_frequency`). Without hub
+    and offset: the shell rolls sideways by the lean ``phi`` (centre moves ``r phi``) carrying the
+    pendulum, whose centre of mass then moves ``(r - d) phi``: ``omega^2 = Mp g d / (Ms r^2 + Ixx_s
+    + Mp (r - d)^2 + Ixx_p)``.
     """
-    p = params
-    inertia = (p.shell_mass * p.shell_radius**2 + p.shell_inertia[0]
-               + p.pendulum_mass * (p.shell_radius - p.pendulum_offset) ** 2 + p.pendulum_inertia[0])
-    return math.sqrt(p.pendulum_mass * p.gravity * p.pendulum_offset / inertia)
+    return closed_forms.rocking_frequency(params)
 
 
 def linearise_at_rest(params: RobotParams, spec: ModelSpec) -> np.ndarray:
@@ -110,6 +107,13 @@ def linearise_at_rest(params: RobotParams, spec: ModelSpec) -> np.ndarray:
 def small_oscillations(params: RobotParams) -> CheckResult:
     """Linearised eigenfrequencies at rest against the two closed forms above."""
     ref = undamped(params)
+    description = ("Small-oscillation frequencies at rest (damping off, pendulum free, tilt locked) from the "
+                   "linearised analysis chart against the closed forms of spherectl.model.closed_forms (hub and "
+                   "axial shell centre-of-mass offset included); tolerance 1e-9 relative")
+    try:
+        closed_forms.check_axial_shell_com(ref)
+    except ParameterError as exc:
+        return CheckResult("small_oscillations", description, False, {"not_applicable": str(exc)})
     eig = linearise_at_rest(ref, ModelSpec(chart="analysis", drive="passive", tilt="locked"))
     freqs = np.sort(np.abs(eig.imag[eig.imag > 1e-9]))
     expected = {"pitch_wobble": pitch_wobble_frequency(ref), "sideways_rocking": rocking_frequency(ref)}
@@ -120,21 +124,24 @@ def small_oscillations(params: RobotParams) -> CheckResult:
         passed &= err < 1e-9
         figures[name] = {"closed_form_rad_s": value, "linearised_rad_s": nearest, "relative_error": err,
                          "period_s": 2 * math.pi / value}
-    return CheckResult("small_oscillations", "Small-oscillation frequencies at rest (damping off, "
-                       "pendulum free, tilt locked) from the linearised analysis chart against "
-                       "closed forms; tolerance 1e-9 relative", bool(passed), figures)
+    return CheckResult("small_oscillations", description, bool(passed), figures)
 
 
 # ---------------------------------------------------------------------- thesis 5.3.1
 def pendulum_period(params: RobotParams, *, amplitude_deg: float = 10.0,
                     held_shell_mass: float = 1.0e6, periods: int = 3) -> CheckResult:
     """Thesis 5.3.1: the shell held by a very large mass, pendulum released ``amplitude_deg`` up
-    in front, no damping or torque. Measured period from the zero crossings of its angle."""
-    p = undamped(params).replace(shell_mass=held_shell_mass)
+    in front, no damping or torque. Measured period from the zero crossings of its angle, against
+    the compound pendulum of hub and bob about the axle, amplitude-corrected
+    (:func:`spherectl.model.closed_forms.stand_drive_frequency`: ``I_d alpha'' = -K_d sin alpha``)."""
+    # the held shell's own centre of mass plays no part (an off-centre one would only roll the
+    # million-kilogram shell into another rest pose), so it is put at the centre
+    p = undamped(params).replace(shell_mass=held_shell_mass, shell_com_offset=(0.0, 0.0, 0.0))
     model = simulation_model(drive="passive", tilt="locked")
     amp = math.radians(amplitude_deg)
-    inertia = p.pendulum_inertia[1] + p.pendulum_mass * p.pendulum_offset**2
-    t0 = 2 * math.pi * math.sqrt(inertia / (p.pendulum_mass * p.gravity * p.pendulum_offset))
+    # hub and bob swing together about the axle: a compound pendulum (closed_forms, item 1)
+    inertia = closed_forms.stand_drive_inertia(p)
+    t0 = 2 * math.pi / closed_forms.stand_drive_frequency(p)
     t_amp = t0 * 2.0 / math.pi * float(ellipk(math.sin(amp / 2) ** 2))
     state = PhysicalState(np.zeros(2), np.eye(3), np.zeros(3), -amp, 0.0, 0.0, 0.0)
     times = np.linspace(0.0, (periods + 0.5) * t_amp, 400 * periods + 1)
@@ -157,7 +164,7 @@ def pendulum_period(params: RobotParams, *, amplitude_deg: float = 10.0,
         "inertia_about_axle_kg_m2": inertia,
     }
     return CheckResult("pendulum_period", "Thesis 5.3.1 (figure 5-2): period within 0.5 % of 2.40 s "
-                       "and of the amplitude-corrected physical-pendulum period",
+                       "and of the amplitude-corrected compound-pendulum period (hub + bob)",
                        bool(err0 < 5e-3 and err_amp < 5e-3), figures,
                        {"t": times, "pendulum_angle_deg": np.degrees(angle)})
 
