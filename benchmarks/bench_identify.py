@@ -5,15 +5,21 @@ in the same run (issue 15).
 
     python benchmarks/bench_identify.py [--segment 0] [--repeat 3] [--ipopt]
 
-The C build of the residual+Jacobian Function is made (or loaded from the cache) once before the
-timed runs; its one-off build time is printed separately.
+The C build of the compiled route's Function is made (or loaded from the cache) once before the
+timed runs; its one-off build time is printed separately. The compiled route
+(:mod:`spherectl.identification.sensitivity`): residual and exact Jacobian by forward sensitivities
+in one C loop, called through bound numpy buffers, a bounded Levenberg-Marquardt in numpy; its time
+includes the covariance, fits and result (``identify``), the baselines' only ``least_squares``.
 
 The problem is ``spherectl/data/roboball/stand_study.toml`` (RoboBall's stand log, one free swing:
 steer viscous and Coulomb friction, the bob's roll inertia, the sensor offset and the swing's initial
 state). The baseline minimises the same residual (the same RK4 model, evaluated numerically through
 the CasADi single-shooting Function, no derivatives) from the same starting point with
-``scipy.optimize.least_squares(method="trf", jac="2-point")`` and the same bounds. It prints both
-times, their ratio, the costs and the parameters (same optimum?), and the load average.
+``scipy.optimize.least_squares(method="trf", jac="2-point")`` and the same bounds, twice: with the
+compiled route's stopping rule (relative step 1e-8, cost change 1e-15, gradient 1e-10: the same
+optimum, the primary ratio) and with the study's tolerances of 1e-10 (which stop on the cost change
+while the correlated friction pair is still about 1e-6 from its optimum). It prints the times, their
+ratios, the costs and the parameters (same optimum?), and the load average.
 """
 
 from __future__ import annotations
@@ -55,7 +61,7 @@ def main() -> None:
     start = time.perf_counter()
     residual_function(problem, compiled=True)
     print(f"C build of the residual+Jacobian (or cache load): {time.perf_counter() - start:.1f} s (one-off)")
-    t_ipopt, t_gn, t_c, t_scipy = [], [], [], []
+    t_ipopt, t_gn, t_c, t_scipy, t_loose = [], [], [], [], []
     ours = None
     for _ in range(args.repeat):
         if args.ipopt:
@@ -70,23 +76,33 @@ def main() -> None:
         t_gn.append(time.perf_counter() - start)
         start = time.perf_counter()
         base = least_squares(lambda z: np.asarray(residual(z)).ravel(), z0, bounds=(lower, upper), method="trf",
-                             jac="2-point", x_scale="jac", xtol=1e-10, ftol=1e-10, gtol=1e-10, max_nfev=2000)
+                             jac="2-point", x_scale="jac", xtol=1e-8, ftol=1e-15, gtol=1e-10, max_nfev=2000)
         t_scipy.append(time.perf_counter() - start)
+        start = time.perf_counter()
+        loose = least_squares(lambda z: np.asarray(residual(z)).ravel(), z0, bounds=(lower, upper), method="trf",
+                              jac="2-point", x_scale="jac", xtol=1e-10, ftol=1e-10, gtol=1e-10, max_nfev=2000)
+        t_loose.append(time.perf_counter() - start)
     names = [f.name for f in problem.free] + [f"offset.{s}" for s in problem.offsets]
     runs = [("SS GN C exact J", comp, t_c, comp.iterations), ("SS GN VM exact J", gn, t_gn, gn.iterations)]
     if ours is not None:
         runs.append(("MS IPOPT exact", ours, t_ipopt, ours.iterations))
-    print(f"{'':<22s} " + " ".join(f"{n:>17s}" for n, *_ in runs) + f" {'SS scipy FD':>17s}")
+    baselines = [("SS scipy FD", base, t_scipy), ("scipy FD tol 1e-10", loose, t_loose)]
+    print(f"{'':<22s} " + " ".join(f"{n:>17s}" for n, *_ in runs) + "".join(f" {n:>18s}" for n, *_ in baselines))
     print(f"{'time [s] (best)':<22s} " + " ".join(f"{min(t):>17.3f}" for _, _, t, _ in runs)
-          + f" {min(t_scipy):>17.3f}")
-    print(f"{'cost 0.5|r|^2':<22s} " + " ".join(f"{r.cost:>17.8f}" for _, r, _, _ in runs) + f" {base.cost:>17.8f}")
-    print(f"{'iterations / nfev':<22s} " + " ".join(f"{k:>17d}" for *_, k in runs) + f" {base.nfev:>17d}")
+          + "".join(f" {min(t):>18.3f}" for *_, t in baselines))
+    print(f"{'cost 0.5|r|^2':<22s} " + " ".join(f"{r.cost:>17.8f}" for _, r, _, _ in runs)
+          + "".join(f" {b.cost:>18.8f}" for _, b, _ in baselines))
+    print(f"{'iterations / nfev':<22s} " + " ".join(f"{k:>17d}" for *_, k in runs)
+          + "".join(f" {b.nfev:>18d}" for _, b, _ in baselines))
     zs = [np.concatenate([r.values, list(r.offsets.values())]) for _, r, _, _ in runs]
     for j, n in enumerate(names):
-        print(f"{n:<22s} " + " ".join(f"{z[j]:>17.8g}" for z in zs) + f" {base.x[j]:>17.8g}")
-    rel = np.max(np.abs(zs[0] - base.x[:len(names)]) / np.maximum(np.abs(base.x[:len(names)]), 1e-12))
-    print(f"largest relative parameter difference, C GN vs scipy FD: {rel:.2e}")
-    print(f"ratio scipy FD / C GN: {min(t_scipy) / min(t_c):.2f}x; scipy FD / VM GN: {min(t_scipy) / min(t_gn):.2f}x"
+        print(f"{n:<22s} " + " ".join(f"{z[j]:>17.8g}" for z in zs)
+              + "".join(f" {b.x[j]:>18.8g}" for _, b, _ in baselines))
+    for label, b, t in baselines:
+        rel = np.max(np.abs(zs[0] - b.x[:len(names)]) / np.maximum(np.abs(b.x[:len(names)]), 1e-12))
+        print(f"{label}: largest relative parameter difference from C GN {rel:.2e}; "
+              f"ratio {label} / C GN: {min(t) / min(t_c):.2f}x")
+    print(f"ratio scipy FD / VM GN: {min(t_scipy) / min(t_gn):.2f}x"
           + (f"; scipy FD / IPOPT: {min(t_scipy) / min(t_ipopt):.2f}x" if t_ipopt else "")
           + f" (best of {args.repeat}); load average after: {os.getloadavg()}")
 

@@ -14,6 +14,7 @@ import pytest
 import spherectl as sc
 from spherectl.identification.output import validate, write_identification
 from spherectl.identification.problem import FreeParameter, Problem, SegmentData
+from spherectl.identification.sensitivity import sensitivity_residual
 from spherectl.identification.solve import fit_percent, identify, residual_function
 from spherectl.identification.study import build_problem, load_study
 from spherectl.model.integrator import integrate
@@ -133,8 +134,16 @@ def test_compiled_gauss_newton_reaches_the_same_optimum_as_the_virtual_machine(t
     assert j_vm.shape == (seg.y.shape[1], 5) and np.all(np.abs(j_vm[:, 0]).sum() > 0)
     vm, comp = identify(problem), identify(problem, compiled=True)
     assert comp.status == "Solve_Succeeded"
-    np.testing.assert_allclose(comp.values, vm.values, rtol=1e-7)
+    # the compiled route (Levenberg-Marquardt to a relative step of 1e-8) and scipy's trf (stopping on a
+    # cost change of 1e-10) meet within 1e-5; the compiled optimum is stationary to 1e-7 of |J| |r|
+    np.testing.assert_allclose(comp.values, vm.values, rtol=1e-5)
     assert comp.cost == pytest.approx(vm.cost, rel=1e-9)
+    def stationarity(point):
+        r, jac = (np.asarray(a) for a in residual_function(problem)(point))
+        return np.max(np.abs(jac.T @ r.ravel()) / (np.linalg.norm(jac, axis=0) * np.linalg.norm(r)))
+
+    assert stationarity(np.concatenate([comp.values, list(comp.offsets.values()), comp.x0s[0]])) < 1e-7
+    assert stationarity(z) > 1e-3  # the measure tells a start from an optimum
     with pytest.raises(sc.ParameterError, match="compiled = true is not allowed with method = 'ipopt'"):
         identify(problem, method="ipopt", compiled=True)
 
@@ -161,5 +170,30 @@ def test_cli_identify_compiled_gives_the_same_fit(tmp_path):
     assert [r.returncode for r in runs] == [0, 0], runs[1].stderr
     values = [[line.split("=")[1].split("+-")[0].strip() for line in r.stdout.splitlines() if "+-" in line]
               for r in runs]
-    assert len(values[0]) == 3 and values[0] == values[1]
-    assert (tmp_path / "cache").is_dir() and any((tmp_path / "cache").glob("identify_residual_*.so"))
+    assert len(values[0]) == 3
+    np.testing.assert_allclose([float(v) for v in values[1]], [float(v) for v in values[0]], rtol=1e-5)
+    assert (tmp_path / "cache").is_dir() and any((tmp_path / "cache").glob("identify_sensitivity_*.so"))
+
+
+def test_compiled_route_respects_an_active_bound_as_scipy_does(tmp_path, monkeypatch):
+    """An upper bound below the optimum of the viscous friction: the compiled Levenberg-Marquardt
+    (spherectl.identification.sensitivity) holds it at the bound and finds the rest of the optimum
+    that scipy's trf (same residual, exact Jacobian) finds there; and its residual and Jacobian equal
+    the single-shooting Function's (algorithmic differentiation of the same RK4 chain) to rounding."""
+    monkeypatch.setenv("SPHERECTL_CACHE", str(tmp_path))
+    t, y = _synthetic(2, duration=1.5)
+    model = sc.build_model(MODEL_SPEC)
+    seg = SegmentData.from_log("short", t, {"tilt": y}, ("tilt",), 0.02, 5, model, np.zeros(2))
+    free = [FreeParameter("tilt_damping", 0.2, 0.0, 0.4, prior=(0.5, 0.5)),
+            FreeParameter("tilt_coulomb", 0.6, 0.0, 20.0)]
+    problem = Problem(model, TRUE, free, ["tilt"], [seg], {"tilt": SIGMA}, 0.02, 5, 2, np.array([0.0]))
+    z = np.array([0.3, 0.2, 0.01, -1.0, 0.1])
+    r_s, j_s = (np.asarray(a) for a in sensitivity_residual(problem)(z))
+    r_v, j_v = (np.asarray(a) for a in problem.single_shooting()(z))
+    assert r_s.shape == r_v.shape == (seg.y.shape[1] + 1, 1)  # the prior's row too
+    assert np.max(np.abs(r_s - r_v)) < 1e-12 * np.max(np.abs(r_v))
+    assert np.max(np.abs(j_s - j_v)) < 1e-10 * np.max(np.abs(j_v))
+    vm, comp = identify(problem), identify(problem, compiled=True)
+    assert comp.values[0] == 0.4 and vm.values[0] == pytest.approx(0.4, abs=1e-9)  # true value 0.6: held
+    assert comp.values[1] == pytest.approx(vm.values[1], rel=1e-5)
+    assert comp.cost == pytest.approx(vm.cost, rel=1e-9)

@@ -8,13 +8,16 @@
 
 Then the Gauss-Newton covariance from the exact single-shooting Jacobian.
 
-``compiled=True`` (Gauss-Newton only) evaluates the residual and its Jacobian through one C build of
-the single-shooting Function (``r`` and ``J`` together, :func:`spherectl.model.codegen.compile_functions`,
-cached by the hash of its source): the same numbers as CasADi's virtual machine (to rounding), about
-20x faster per call on the stand problem, but the first build of a problem takes minutes of C
-compilation (the RK4 chain's Jacobian is megabytes of C). Profile of the uncompiled route (issue 15,
-stand release 0): each residual+Jacobian call spent about 0.05-0.1 s in the virtual machine, the
-rest (numpy conversion, scipy's trust region) was negligible; no Function is rebuilt per iteration.
+``compiled=True`` (Gauss-Newton only): where the model's dynamics are SX (the stand), the residual
+and its exact Jacobian come from one C Function of *forward sensitivities* run as a C loop
+(:mod:`spherectl.identification.sensitivity`: kilobytes of C, built in seconds, cached by the hash of
+its source), called through buffers bound to numpy arrays, and solved by a bounded
+Levenberg-Marquardt iteration in numpy; elsewhere (the ground's MX analysis chart) through a C build
+of the single-shooting Function and scipy's ``trf``. Both give the same ``r`` and ``J`` as the virtual
+machine to rounding. Profile (issue 15, stand release 0, 261 samples, 6 unknowns): the C build of the
+single-shooting ``jacobian`` cost 4.8 ms per call, the sensitivity loop 1.3 ms; scipy's ``trf`` spent
+about as much again per iteration in its SVD and scaling, the numpy iteration a few microseconds; no
+Function is rebuilt per iteration.
 
 Standard errors: with the residual ``r(z)`` of all unknowns ``z`` (free parameters, sensor
 offsets, initial states) and its exact Jacobian ``J`` at the optimum, ``cov = s^2 (J^T J)^-1`` with
@@ -36,6 +39,7 @@ from ..exceptions import ParameterError
 from ..model.codegen import compile_functions
 from ..model.params import RobotParams
 from .problem import Problem
+from .sensitivity import BoundResidual, levenberg_marquardt, sensitivity_residual, supports_sensitivities
 
 __all__ = ["Identification", "identify", "fit_percent", "covariance", "assemble_result", "residual_function"]
 
@@ -85,23 +89,38 @@ class Identification:
 
 
 def residual_function(problem: Problem, compiled: bool = False) -> ca.Function:
-    """``z -> (r, J)``: the problem's single-shooting Function, or its compiled C build (cached)."""
-    fn = problem.single_shooting()
+    """``z -> (r, J)``: the problem's single-shooting Function, or a compiled C build (cached): of the
+    forward-sensitivity Function (:mod:`spherectl.identification.sensitivity`) where the model allows it,
+    else of the single-shooting Function."""
     if not compiled:
-        return fn
+        return problem.single_shooting()
     if getattr(problem, "_compiled_single", None) is None:
-        loaded, _, _ = compile_functions([fn], name="identify_residual")
-        problem._compiled_single = loaded[fn.name()]
+        if supports_sensitivities(problem):
+            problem._bound_residual = BoundResidual(sensitivity_residual(problem), compiled=True)
+            problem._compiled_single = problem._bound_residual.function
+        else:
+            fn = problem.single_shooting()
+            loaded, _, _ = compile_functions([fn], name="identify_residual")
+            problem._compiled_single = loaded[fn.name()]
     return problem._compiled_single
+
+
+def _evaluate(problem: Problem, z: np.ndarray, compiled: bool) -> tuple[np.ndarray, np.ndarray]:
+    """``(r, J)`` at *z* as numpy arrays (copies), through the bound buffers where there are some."""
+    fn = residual_function(problem, compiled)
+    bound = getattr(problem, "_bound_residual", None) if compiled else None
+    if bound is not None:
+        r, jac = bound(z)
+        return r.copy(), jac.copy()
+    r, jac = fn(z)
+    return np.asarray(r).ravel(), np.asarray(jac)
 
 
 def covariance(problem: Problem, theta, offsets, x0s, compiled: bool = False):
     """``(cov of [theta, offsets], s, r)`` from the exact single-shooting Jacobian at the point."""
-    fn = residual_function(problem, compiled)
     z = np.concatenate([np.asarray(theta, float), np.asarray(offsets, float)]
                        + [np.asarray(x0, float)[problem.estimated_states] for x0 in x0s])
-    r, jac = fn(z)
-    r, jac = np.asarray(r).ravel(), np.asarray(jac)
+    r, jac = _evaluate(problem, z, compiled)
     dof = max(1, r.size - z.size)
     s2 = float(r @ r) / dof
     jtj = jac.T @ jac
@@ -126,6 +145,12 @@ def identify(problem: Problem, *, method: str = "gauss-newton", max_iter: int = 
         nfree = len(problem.free)
         lower = np.concatenate([[f.lower for f in problem.free], np.full(z0.size - nfree, -np.inf)])
         upper = np.concatenate([[f.upper for f in problem.free], np.full(z0.size - nfree, np.inf)])
+        if compiled and supports_sensitivities(problem):
+            residual_function(problem, compiled=True)
+            z, cost, nfev, converged = levenberg_marquardt(problem._bound_residual, z0, lower, upper,
+                                                           max_iter=max_iter)
+            return _gauss_newton_result(problem, z, nfev, start, cost,
+                                        "Solve_Succeeded" if converged else f"no convergence in {nfev} evaluations")
         cache = {}
 
         def both(z):
@@ -139,15 +164,8 @@ def identify(problem: Problem, *, method: str = "gauss-newton", max_iter: int = 
         sol = least_squares(lambda z: both(z)[0], np.clip(z0, lower, upper), jac=lambda z: both(z)[1],
                             bounds=(lower, upper), method="trf", x_scale="jac", xtol=tol, ftol=tol, gtol=tol,
                             max_nfev=max_iter)
-        k = nfree + len(problem.offsets)
-        theta, off = sol.x[:nfree], sol.x[nfree:k]
-        x0s, n = [], len(problem.estimated_states)
-        for j, seg in enumerate(problem.segments):
-            x0s.append(problem.full_x0(seg, sol.x[k + j * n:k + (j + 1) * n]))
         status = "Solve_Succeeded" if sol.status > 0 else f"least_squares status {sol.status}: {sol.message}"
-        return assemble_result(problem, theta, off, x0s, iterations=int(sol.nfev),
-                               seconds=time.perf_counter() - start, status=status, cost=float(sol.cost),
-                               compiled=compiled)
+        return _gauss_newton_result(problem, sol.x, int(sol.nfev), start, float(sol.cost), status, compiled)
     if method != "ipopt":
         raise ParameterError(f"method = {method!r} is not allowed: gauss-newton or ipopt")
     nlp, w0, lbw, ubw, lbg, ubg = problem.multiple_shooting()
@@ -161,6 +179,16 @@ def identify(problem: Problem, *, method: str = "gauss-newton", max_iter: int = 
     seconds = time.perf_counter() - start
     return assemble_result(problem, theta, off, x0s, iterations=int(stats.get("iter_count", -1)), seconds=seconds,
                    status=str(stats.get("return_status", "")), cost=float(sol["f"]))
+
+
+def _gauss_newton_result(problem: Problem, z, nfev, start, cost, status, compiled=True) -> Identification:
+    nfree = len(problem.free)
+    k = nfree + len(problem.offsets)
+    x0s, n = [], len(problem.estimated_states)
+    for j, seg in enumerate(problem.segments):
+        x0s.append(problem.full_x0(seg, z[k + j * n:k + (j + 1) * n]))
+    return assemble_result(problem, z[:nfree], z[nfree:k], x0s, iterations=int(nfev),
+                           seconds=time.perf_counter() - start, status=status, cost=float(cost), compiled=compiled)
 
 
 def assemble_result(problem: Problem, theta, off, x0s, *, iterations, seconds, status, cost,
