@@ -36,6 +36,7 @@ Every error names the field, the value and what is allowed.
 
 from __future__ import annotations
 
+import csv
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -187,7 +188,25 @@ def load_log_mapping(path: str | Path) -> LogMapping:
                       experiment, signals, segments, release)
 
 
-def _columns(mapping: LogMapping) -> dict[str, np.ndarray]:
+def _header(path: Path) -> tuple[list[str], str]:
+    """The column names of a CSV's first row (a byte-order mark, quotes and surrounding blanks
+    removed) and its delimiter: the most frequent of comma, semicolon and tab in that row (blanks when
+    there is none of them)."""
+    with open(path, encoding="utf-8-sig", newline="") as f:
+        first = f.readline()
+    counts = {d: first.count(d) for d in (",", ";", "\t")}
+    delimiter = max(counts, key=counts.get) if max(counts.values()) > 0 else " "
+    if delimiter == " ":
+        return first.split(), delimiter
+    row = next(csv.reader([first], delimiter=delimiter, skipinitialspace=True))
+    return [name.strip() for name in row], delimiter
+
+
+def _columns(mapping: LogMapping, needed: list[str]) -> dict[str, np.ndarray]:
+    """The log's columns by name: every one of an NPZ; of a CSV the names of its header row (written
+    as they are: any characters, any order) with the *needed* ones read as numbers (a field that is
+    not a number, or empty, reads as NaN and its row is dropped later; other columns, text or not,
+    are not read)."""
     where = f"log mapping {mapping.path}: [log] file = {mapping.file.name!r}"
     if not mapping.file.is_file():
         raise ParameterError(f"{where}: no such file ({mapping.file})")
@@ -195,11 +214,42 @@ def _columns(mapping: LogMapping) -> dict[str, np.ndarray]:
         with np.load(mapping.file) as z:
             return {k: np.asarray(z[k], dtype=float).ravel() for k in z.files}
     try:
-        table = np.genfromtxt(mapping.file, delimiter=",", names=True, deletechars="", dtype=float,
-                              encoding="utf-8")
-    except ValueError as exc:
-        raise ParameterError(f"{where}: not a CSV with a header row of column names ({exc})") from None
-    return {name: np.asarray(table[name], dtype=float) for name in table.dtype.names}
+        names, delimiter = _header(mapping.file)
+    except (UnicodeDecodeError, StopIteration, csv.Error) as exc:
+        raise ParameterError(f"{where}: not a text CSV with a header row of column names ({exc})") from None
+    if not names:
+        raise ParameterError(f"{where}: the first row holds no column names")
+    index = {name: i for i, name in reversed(list(enumerate(names)))}  # a repeated name: its first column
+    wanted = [n for n in dict.fromkeys(needed) if n in index]
+    cols = {name: np.zeros(0) for name in names}
+    if wanted:
+        try:
+            table = np.genfromtxt(mapping.file, delimiter=None if delimiter == " " else delimiter, skip_header=1,
+                                  usecols=[index[n] for n in wanted], dtype=float, encoding="utf-8",
+                                  invalid_raise=False, ndmin=2, autostrip=True)
+        except ValueError as exc:
+            raise ParameterError(f"{where}: its rows do not read as numbers ({exc})") from None
+        if table.size and not np.isfinite(table).any():  # quoted numbers ("1.5"): the csv module reads them
+            table = _csv_numbers(mapping.file, delimiter, [index[n] for n in wanted])
+        for j, name in enumerate(wanted):
+            cols[name] = np.asarray(table[:, j], dtype=float)
+    return cols
+
+
+def _csv_numbers(path: Path, delimiter: str, usecols: list[int]) -> np.ndarray:
+    def number(text):
+        try:
+            return float(text)
+        except ValueError:
+            return math.nan
+
+    rows = []
+    with open(path, encoding="utf-8-sig", newline="") as f:
+        reader = csv.reader(f, delimiter=delimiter, skipinitialspace=True)
+        next(reader, None)
+        for row in reader:
+            rows.append([number(row[i]) if i < len(row) else math.nan for i in usecols])
+    return np.array(rows, dtype=float).reshape(-1, len(usecols))
 
 
 def read_log(mapping: LogMapping | str | Path) -> Log:
@@ -207,7 +257,7 @@ def read_log(mapping: LogMapping | str | Path) -> Log:
     by the release detector. Rows with a non-finite time or signal are dropped."""
     if not isinstance(mapping, LogMapping):
         mapping = load_log_mapping(mapping)
-    cols = _columns(mapping)
+    cols = _columns(mapping, [mapping.time] + [s.column for s in mapping.signals.values()])
     where = f"log mapping {mapping.path}"
     for label, column in [("[log] time", mapping.time)] + [(f"[signals.{n}] column", s.column)
                                                             for n, s in mapping.signals.items()]:
@@ -217,6 +267,10 @@ def read_log(mapping: LogMapping | str | Path) -> Log:
     t = cols[mapping.time] * TIME_UNITS[mapping.time_unit]
     raw = {n: cols[s.column] for n, s in mapping.signals.items()}
     ok = np.isfinite(t) & np.all([np.isfinite(v) for v in raw.values()], axis=0)
+    if np.count_nonzero(ok) < 2:
+        raise ParameterError(f"{where}: [log] file = {mapping.file.name!r} has {np.count_nonzero(ok)} rows where the "
+                             f"time column {mapping.time!r} and every mapped column are numbers; at least 2 are "
+                             f"needed (the time in {mapping.time_unit}, the signals as numbers)")
     order = np.argsort(t[ok], kind="stable")
     t = t[ok][order]
     unique = np.concatenate([[True], np.diff(t) > 0])  # repeated time stamps: the first sample is kept
@@ -282,8 +336,14 @@ def detect_releases(t: np.ndarray, y: np.ndarray, det: ReleaseDetector) -> list[
             continue
         start = onset
         if det.start == "first_extremum":
-            dy = np.diff(_moving_mean(y[window], 3))
-            turn = np.where(np.sign(dy[1:]) != np.sign(dy[:-1]))[0]
+            # turning points of the signal smoothed over 0.03 s (at least 3 samples, whatever the rate), where
+            # its slope changes sign; flat stretches (a quantised slow lift) take the sign before them
+            n_smooth = max(3, int(round(0.03 / float(np.median(np.diff(t))))))
+            slope = np.sign(np.diff(_moving_mean(y[window], n_smooth)))
+            for k in range(1, slope.size):
+                if slope[k] == 0:
+                    slope[k] = slope[k - 1]
+            turn = np.where(slope[1:] * slope[:-1] < 0)[0]
             big = [k + 1 for k in turn if abs(y[onset + k + 1] - rest) > 0.5 * det.min_amplitude]
             if big:
                 start = onset + big[0]
@@ -299,7 +359,11 @@ def detect_releases(t: np.ndarray, y: np.ndarray, det: ReleaseDetector) -> list[
 
 
 def _moving_mean(y: np.ndarray, n: int) -> np.ndarray:
-    return np.convolve(y, np.ones(n) / n, mode="same") if len(y) > n else y
+    """Centred moving mean over *n* samples; near the ends over the samples there are (no zero padding)."""
+    if len(y) <= n:
+        return y
+    kernel = np.ones(n)
+    return np.convolve(y, kernel, mode="same") / np.convolve(np.ones(len(y)), kernel, mode="same")
 
 
 def resample(t: np.ndarray, values: dict[str, np.ndarray], dt: float, start: float | None = None,
