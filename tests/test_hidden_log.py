@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 import spherectl as sc
-from spherectl.identification.logs import read_log
+from spherectl.identification.logs import ReleaseDetector, detect_releases, read_log
 
 DATA = files("spherectl.data") / "roboball"
 STAND_FIT = {"tilt_damping": 0.51467, "tilt_coulomb": 0.38732, "pendulum_inertia": (0.53225, 0.49888, 0.32633),
@@ -95,3 +95,16 @@ def test_hidden_log_errors_name_what_is_wrong(tmp_path):
     with pytest.raises(sc.ParameterError, match=r"0 rows where the time column 'Time \[ms\]' and every mapped column "
                                                  r"are numbers"):
         read_log(mapping)
+
+
+def test_release_detector_on_the_ground_log():
+    """On the ground log (steer held at its stop, then let go) the detector's onset is the shipped
+    mapping's hand-set start (32.80 s); every segment it gives, at any setting, starts before it ends
+    (a motion whose turning point lay in its still end once gave start > end)."""
+    ground = read_log(DATA / "ground.toml")
+    for start in ("onset", "first_extremum"):
+        for signal in ("tilt", "lean"):
+            segments = detect_releases(ground.t, ground.signals[signal], ReleaseDetector(signal, start=start))
+            assert segments and all(s.start < s.end for s in segments)
+    onset = detect_releases(ground.t, ground.signals["tilt"], ReleaseDetector("tilt", start="onset"))
+    assert [s for s in onset if abs(s.start - 32.80) < 0.02]

@@ -353,7 +353,8 @@ def detect_releases(t: np.ndarray, y: np.ndarray, det: ReleaseDetector) -> list[
                     abs(y[start + 1] - y[onset + big[0] if big else start]) < hold:
                 start += 1
         end_time = quiet if quiet is not None and t[end_index] - quiet >= det.still_time else t[end_index]
-        segments.append(Segment(float(t[start]), float(end_time)))
+        if t[start] < end_time:  # (a motion whose only turning point lies in its still end is no free swing)
+            segments.append(Segment(float(t[start]), float(end_time)))
         i = end_index + 1
     return segments
 
