@@ -49,9 +49,12 @@ def _hidden_copy(tmp_path, delimiter=","):
     return mapping, grid[0]
 
 
-@pytest.mark.parametrize("delimiter", [",", ";"])
+@pytest.mark.parametrize("delimiter", [",", ";", "\t"])
 def test_hidden_log_reads_and_finds_the_same_releases(tmp_path, delimiter):
     mapping, origin = _hidden_copy(tmp_path, delimiter)
+    if delimiter == "\t":  # a tab-separated file named .tsv reads without a format key
+        (tmp_path / "hidden.csv").rename(tmp_path / "hidden.tsv")
+        mapping.write_text(mapping.read_text().replace('"hidden.csv"', '"hidden.tsv"'))
     hidden = read_log(mapping)
     shipped = read_log(DATA / "stand.toml")
     assert np.median(np.diff(hidden.t)) == pytest.approx(0.004, rel=1e-6)

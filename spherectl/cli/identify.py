@@ -21,8 +21,9 @@ def register(subparsers) -> None:
     p.add_argument("study", type=Path, metavar="STUDY.toml", help="the study: free parameters, logs, experiment")
     p.add_argument("--out", type=path_argument, required=True, metavar="DIR", help="output folder")
     p.add_argument("--compiled", action="store_true",
-                   help="evaluate the residual and its exact Jacobian through a C build (cached; the first build "
-                        "of a study takes minutes, later fits about ten times less per iteration)")
+                   help="evaluate the residual and its exact Jacobian through a C build (cached): on the stand "
+                        "forward sensitivities in a C loop (built in seconds) and a Levenberg-Marquardt iteration; "
+                        "on the ground a C build of the single-shooting chain (minutes)")
     p.set_defaults(func=run_identify)
     v = subparsers.add_parser("validate", help="the fit of a parameter set on logs, without fitting it")
     add_robot_arguments(v)

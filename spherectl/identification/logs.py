@@ -154,6 +154,8 @@ def load_log_mapping(path: str | Path) -> LogMapping:
     experiment = log["experiment"]
     file = (path.parent / log["file"]).resolve()
     fmt = log.get("format") or file.suffix.lstrip(".").lower()
+    if "format" not in log and fmt in ("tsv", "txt", "dat"):  # delimited text by another name (the header tells)
+        fmt = "csv"
     if fmt not in ("csv", "npz"):
         raise ParameterError(f"{where}: [log] format = {fmt!r} (from the file name) is not allowed: csv or npz")
     signals_table = require_table(data.get("signals"), "signals", where)
