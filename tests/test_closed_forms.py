@@ -16,7 +16,7 @@ from spherectl.model import closed_forms as cf
 from spherectl.model.params import preset
 from spherectl.model.sphere import ModelSpec, build_model
 from spherectl.simulation import thesis_checks
-from spherectl.simulation.scenarios import fixed_pendulum_damping_ratio, fixed_pendulum_rocking_frequency
+from spherectl.simulation.scenarios import fixed_pendulum_damping_ratio, fixed_pendulum_rocking_frequency, run_scenario
 
 MADE_UP = preset("thesis").replace(
     hub_mass=3.1, hub_offset=0.07, hub_inertia=(0.031, 0.042, 0.017), shell_com_offset=(0.0, 0.0, -0.04),
@@ -130,3 +130,17 @@ def test_pendulum_period_check_passes_for_roboball_with_its_hub():
     assert abs(f["small_amplitude_formula_s"] / bob_alone - 1) > 0.01
     small = thesis_checks.small_oscillations(p)
     assert small.passed, small.figures
+
+
+def test_wobble_scenario_on_roboball_meets_its_closed_forms():
+    """The thesis 5.3.3 rocking scenario on RoboBall (hub, no rolling damping): the rocking frequency is
+    the fixed-pendulum closed form with the hub (2e-3), and the damping ratio the closed form's 0 (an
+    absolute 1e-4: a relative tolerance of a zero reference failed the report's criterion)."""
+    p = preset("roboball")
+    figures = {f.name: f for f in run_scenario("wobble", p).figures}
+    assert figures["rocking_frequency"].reference == pytest.approx(cf.fixed_pendulum_frequency(p), rel=1e-12)
+    assert figures["rocking_frequency"].passed
+    assert figures["damping_ratio"].reference == 0.0 and figures["damping_ratio"].passed
+    damped = p.replace(rolling_damping=3.0)
+    figures = {f.name: f for f in run_scenario("wobble", damped).figures}
+    assert figures["damping_ratio"].reference > 0.01 and figures["damping_ratio"].passed

@@ -449,8 +449,11 @@ def _measure_wobble(traj: Trajectory, scenario: Scenario, params: RobotParams) -
         Figure("rocking_period", 2 * math.pi / omega if omega else None, "s", "2 pi / rocking_frequency",
                2 * math.pi / expected, "closed form", 2e-3, _within(2 * math.pi / omega if omega else None,
                                                                      2 * math.pi / expected, 2e-3)),
+        # an undamped robot (f3 = 0, RoboBall's URDF) has zeta = 0, which no relative tolerance can hold: there
+        # the measured ratio must be below 1e-4 (the peaks decaying by less than 0.07 % per period)
         Figure("damping_ratio", zeta, "1", "from the decay of the rocking peaks (log decrement)", zeta_cf,
-               "closed form: zeta = f3 r^2 / (2 sqrt(Mp g d I))", 0.05, _within(zeta, zeta_cf, 0.05)),
+               "closed form: zeta = f3 r^2 / (2 sqrt(K I)), K = g (Mp d + Mh dh - Ms cz) (within 1e-4 when it is 0)",
+               0.05, _within(zeta, zeta_cf, 0.05) if zeta_cf > 0 else (zeta is not None and abs(zeta) < 1e-4)),
         Figure("amplitude", float(np.degrees(np.max(np.abs(angle)))), "deg", "largest rocking angle"),
     ]
 
