@@ -111,3 +111,32 @@ def test_release_detector_on_the_ground_log():
             assert segments and all(s.start < s.end for s in segments)
     onset = detect_releases(ground.t, ground.signals["tilt"], ReleaseDetector("tilt", start="onset"))
     assert [s for s in onset if abs(s.start - 32.80) < 0.02]
+
+
+def test_hidden_ground_log_with_other_columns_reads_the_same_signals(tmp_path):
+    """A ground log with other column names and order, seconds from another origin, every second row
+    (half the rate) and one column left out reads, with a mapping of its names alone, into the same
+    model signals as the shipped ground log on the same window (the heading unwrapped)."""
+    raw = np.genfromtxt(DATA / "data2-conv.csv", delimiter=",", names=True, deletechars="")
+    keep = np.arange(0, raw.size, 2)
+    t_s = raw["timestamp"][keep] * 1e-9 - raw["timestamp"][0] * 1e-9 + 1000.0
+    cols = {"yaw [rad]": raw["ball_yaw.position"], "t (s)": None, "roll rate": raw["ball_roll.velocity"],
+            "roll": raw["ball_roll.position"], "steer": raw["roll_joint.position"],
+            "steer rate": raw["roll_joint.velocity"], "drive enc": raw["drive_shaft.position"]}
+    names = list(cols)
+    rows = [",".join(names)]
+    for j, i in enumerate(keep):
+        rows.append(",".join(f"{t_s[j]:.9f}" if n == "t (s)" else f"{cols[n][i]:.17g}" for n in names))
+    (tmp_path / "g.csv").write_text("\n".join(rows) + "\n")
+    mapping = tmp_path / "g.toml"
+    mapping.write_text('[log]\nfile = "g.csv"\ntime = "t (s)"\ntime_origin = "first"\nexperiment = "ground"\n'
+                       '[signals.lean]\ncolumn = "roll"\n[signals.lean_rate]\ncolumn = "roll rate"\n'
+                       '[signals.tilt]\ncolumn = "steer"\n[signals.tilt_rate]\ncolumn = "steer rate"\n'
+                       '[signals.heading]\ncolumn = "yaw [rad]"\nunwrap = true\n'
+                       '[[segments]]\nstart = 32.8\nend = 35.8\n')
+    hidden, shipped = read_log(mapping), read_log(DATA / "ground.toml")
+    t_h, v_h = hidden.window(hidden.segments[0])
+    t_s2, v_s = shipped.window(shipped.segments[0])
+    assert 0.4 * t_s2.size < t_h.size < 0.6 * t_s2.size
+    for name in ("lean", "lean_rate", "tilt", "tilt_rate", "heading"):
+        np.testing.assert_allclose(v_h[name], np.interp(t_h, t_s2, v_s[name]), rtol=0, atol=1e-9)
