@@ -3,7 +3,13 @@ README's issue-15 block)
 
 Usage::
 
-    python analyses/roboball_stand_extensions.py [none|spring|load ...]
+    python analyses/roboball_stand_extensions.py [none|spring|load|releases ...]
+
+``releases`` (spherectl's own identification, seconds): ``stand_study.toml`` fitted on each release
+in turn and validated on the other two, and with each swing started 0.05, 0.1 and 0.2 s after the
+detected release (the hand's last touch left out); ``releases-stiction`` and ``releases-regularisation``
+the same (no delay) with the stiction and its Stribeck velocity, or the Coulomb regularisation
+velocity, free too.
 
 An offline check, *not* spherectl's model: the stand's steer swing as one rigid pendulum about the
 tilt axis (the stand chart with the drive locked reduces to this; ``variant none`` reproduces
@@ -22,6 +28,7 @@ states and one offset estimated). Prints fit % own / held out. Slow (pure Python
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 from importlib.resources import files
@@ -29,7 +36,11 @@ from importlib.resources import files
 import numpy as np
 from scipy.optimize import least_squares
 
-from spherectl.identification.logs import read_log, resample
+from spherectl.identification.logs import Segment, read_log, resample
+from spherectl.identification.output import validate
+from spherectl.identification.problem import FreeParameter
+from spherectl.identification.solve import identify
+from spherectl.identification.study import build_problem, load_study
 
 MASS, G, D, V_EPS = 22.03, 9.81, 0.095, 0.05  # the URDF's bob, gravity, the stand study's regularisation
 
@@ -66,6 +77,32 @@ def fit_percent(y, s) -> float:
     return 100.0 * (1.0 - np.linalg.norm(y - s) / np.linalg.norm(y - y.mean()))
 
 
+EXTRA_FREE = {"releases": [], "releases-stiction": [FreeParameter("tilt_stiction", 0.1, 0.0, 5.0),
+                                                      FreeParameter("stribeck_velocity", 0.1, 0.01, 2.0)],
+              "releases-regularisation": [FreeParameter("friction_velocity", 0.05, 0.001, 2.0)]}
+
+
+def releases(mode: str = "releases") -> None:
+    """Fit on each release, validate on the others; and with delayed starts (module docstring)."""
+    study = load_study(files("spherectl.data") / "roboball" / "stand_study.toml")
+    study = dataclasses.replace(study, free=study.free + EXTRA_FREE[mode])
+    for delay in ((0.0, 0.05, 0.1, 0.2) if mode == "releases" else (0.0,)):
+        log = read_log(files("spherectl.data") / "roboball" / "stand.toml")
+        log.segments = [Segment(s.start + delay, s.end) for s in log.segments]
+        parts = []
+        for fit_on in range(3):
+            s = dataclasses.replace(study, logs=[(log, [fit_on])])
+            res = identify(build_problem(s), compiled=True)
+            others = [k for k in range(3) if k != fit_on]
+            val = validate(build_problem(dataclasses.replace(s, free=[], base=res.params, logs=[(log, others)])))
+            values = ", ".join(f"{n} {v:.3g}" for n, v in zip(res.names, res.values) if n in
+                               ("tilt_stiction", "stribeck_velocity", "friction_velocity"))
+            parts.append(f"fitted on release {fit_on + 1}: own {res.fits[0]['tilt']['fit_percent']:.1f} %, held out "
+                         + " / ".join(f"{f['tilt']['fit_percent']:.1f}" for f in val.fits) + " %"
+                         + (f" ({values})" if values else ""))
+        print(f"{mode}, start + {delay:g} s: " + "; ".join(parts), flush=True)
+
+
 def main(variants) -> None:
     log = read_log(files("spherectl.data") / "roboball" / "stand.toml")
     segs = []
@@ -81,6 +118,9 @@ def main(variants) -> None:
                                - z[k] for j, i in enumerate(idx)])
 
     for variant in variants:
+        if variant in EXTRA_FREE:
+            releases(variant)
+            continue
         extra0, extra_hi = {"none": (0.0, 1e-9), "spring": (1.0, 100.0), "load": (1e-3, 1.0)}[variant]
         for fit_on in (0, 2):
             y0 = segs[fit_on]
