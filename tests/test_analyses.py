@@ -70,3 +70,23 @@ def test_design_map(tmp_path):
     # the onset rises with the offset and with the mass ratio over the map (README: heavier, lower pendulum)
     onset = np.array(data["onset_speed"])
     assert np.all(np.diff(onset, axis=0) > 0) and np.all(np.diff(onset, axis=1) > 0)
+
+
+def test_roboball_stand_extensions_pendulum_is_the_stand_model():
+    """The offline pendulum of analyses/roboball_stand_extensions.py (variant ``none``) is spherectl's
+    stand chart with the drive locked (CVODES, the stand-fitted robot), so its spring / load-friction
+    variants extend the same model; and the spring variant moves the swing (it is not a no-op)."""
+    from spherectl.model.integrator import integrate
+    ext = _load("roboball_stand_extensions")
+    theta = (0.53225, 0.51467, 0.38732, 0.0)
+    robot = sc.preset("roboball").replace(tilt_damping=theta[1], tilt_coulomb=theta[2], friction_velocity=0.05,
+                                          pendulum_inertia=(theta[0], 0.49888, 0.32633))
+    model = sc.build_model(sc.ModelSpec(chart="stand", drive="locked", tilt="passive"))
+    t = np.arange(150) * 0.02
+    reference = integrate(model, [-1.2, 0.3], t, robot, c=[0.0], rtol=1e-10, atol=1e-10).signal("tilt")
+    # 16 RK4 steps per sample: the same to 1e-8 (at the analysis's 4, 1.2e-5 rad: RK4's own error near the
+    # Coulomb term's steep turn, the same in spherectl's identification)
+    np.testing.assert_allclose(ext.simulate(theta, (-1.2, 0.3), t.size, "none", sub=16), reference, atol=1e-8)
+    offline = ext.simulate(theta, (-1.2, 0.3), t.size, "none")
+    assert np.max(np.abs(offline - reference)) < 3e-5
+    assert np.max(np.abs(ext.simulate(theta[:3] + (5.0,), (-1.2, 0.3), t.size, "spring") - offline)) > 0.05
