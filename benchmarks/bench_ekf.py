@@ -64,19 +64,14 @@ def _time(fn, n: int) -> np.ndarray:
     return times / 1e3  # us
 
 
-def main(argv=None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default="benchmarks/results")
-    parser.add_argument("--steps", type=int, default=300)
-    args = parser.parse_args(argv)
-    params = sc.preset()
-    config = sc.load_lqr_config("controllers/lqr_cruise_imu.toml")
-    model = estimator_model(config.estimator.sensors, config.sample_time)
+def _measure(config, params, jacobian: str, steps: int) -> dict:
+    """Both filters on the estimator model whose transition Jacobian is *jacobian*; the timings."""
+    model = estimator_model(config.estimator.sensors, config.sample_time, jacobian=jacobian)
     fns = ekf_functions(model.step, model.step_jacobian, model.measure, model.measure_jacobian)
     t0 = time.perf_counter()
-    compiled = compile_filter({"ekf_step": fns["ekf_step"]}, name="bench_ekf")
+    compiled = compile_filter({"ekf_step": fns["ekf_step"]}, name=f"bench_ekf_{jacobian}")
     parts, _, _ = compile_functions([model.step, model.step_jacobian, model.measure, model.measure_jacobian],
-                                    name="bench_ekf_model", flags=("-O2",))
+                                    name=f"bench_ekf_model_{jacobian}", flags=("-O2",))
     compile_s = time.perf_counter() - t0
     pv = params.to_vector()
     Q, R = model.process_covariance(config.estimator.process_noise), model.measurement_covariance()
@@ -85,7 +80,7 @@ def main(argv=None) -> dict:
     P0 = model.initial_covariance(config.estimator)
     rng = np.random.default_rng(0)
     y_true = np.asarray(model.measure(z0, u, pv)).ravel()
-    ys = y_true + np.sqrt(np.diag(R)) * rng.standard_normal((args.steps, y_true.size))
+    ys = y_true + np.sqrt(np.diag(R)) * rng.standard_normal((steps, y_true.size))
 
     # --- the same step by both routes
     ours = [np.asarray(m) for m in compiled["ekf_step"](z0, P0, ys[0], u, u, pv, Q, R)[:2]]
@@ -139,22 +134,39 @@ def main(argv=None) -> dict:
         buffered.z[:], buffered.P[:] = z0, P0
         fp.x, fp.P = z0.reshape(-1, 1).copy(), P0.copy()
         fn(0)
-        t = _time(fn, args.steps)
+        t = _time(fn, steps)
         results[name] = {"median_us": float(np.median(t)), "p90_us": float(np.percentile(t, 90)),
                          "min_us": float(t.min())}
     ratio = results["filterpy"]["median_us"] / results["spherectl_compiled"]["median_us"]
-    out = {"benchmark": "ekf_step", "states": model.nz, "measurements": model.ny, "steps": args.steps,
-           "routes": results, "ratio_filterpy_over_compiled": ratio,
-           "goals": {"ratio_at_least": 20.0, "compiled_median_under_us": 50.0,
-                     "ratio_met": ratio >= 20.0, "time_met": results["spherectl_compiled"]["median_us"] < 50.0},
-           "one_step_agreement": {"state": agree_z, "covariance": agree_P}, "compile_seconds": compile_s,
-           "load_average": {"before": list(load_before), "after": list(os.getloadavg())},
+    return {"transition_jacobian": jacobian, "routes": results, "ratio_filterpy_over_compiled": ratio,
+            "goals": {"ratio_at_least": 20.0, "compiled_median_under_us": 50.0,
+                      "ratio_met": ratio >= 20.0, "time_met": results["spherectl_compiled"]["median_us"] < 50.0},
+            "one_step_agreement": {"state": agree_z, "covariance": agree_P}, "compile_seconds": compile_s,
+            "states": model.nz, "measurements": model.ny,
+            "load_average": {"before": list(load_before), "after": list(os.getloadavg())}}
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default="benchmarks/results")
+    parser.add_argument("--steps", type=int, default=300)
+    parser.add_argument("--jacobian", choices=("exact", "linearised", "both"), default="both",
+                        help="the estimator model's transition Jacobian (spherectl.estimation.model)")
+    args = parser.parse_args(argv)
+    params = sc.preset()
+    config = sc.load_lqr_config("controllers/lqr_cruise_imu.toml")
+    kinds = ("exact", "linearised") if args.jacobian == "both" else (args.jacobian,)
+    cases = {kind: _measure(config, params, kind, args.steps) for kind in kinds}
+    out = {"benchmark": "ekf_step", "steps": args.steps, "cases": cases,
            "cpus": os.cpu_count(), "machine": platform.processor() or platform.machine()}
     path = atomic_write_json(Path(args.out) / "ekf.json", out, indent=1)
-    for name, r in results.items():
-        print(f"{name:<22s} median {r['median_us']:9.1f} us  p90 {r['p90_us']:9.1f} us  min {r['min_us']:9.1f} us")
-    print(f"filterpy / compiled: {ratio:.2f}x (goal 20x); load average {out['load_average']['before']} -> "
-          f"{out['load_average']['after']}; wrote {path}")
+    for kind, case in cases.items():
+        print(f"transition Jacobian {kind!r}:")
+        for name, r in case["routes"].items():
+            print(f"  {name:<30s} median {r['median_us']:9.1f} us  p90 {r['p90_us']:9.1f} us  min {r['min_us']:9.1f} us")
+        print(f"  filterpy / compiled: {case['ratio_filterpy_over_compiled']:.2f}x (goal 20x); load average "
+              f"{case['load_average']['before']} -> {case['load_average']['after']}")
+    print(f"wrote {path}")
     return out
 
 

@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import shutil
 import struct
 import subprocess
@@ -113,15 +114,23 @@ def _sizes(objs, tool) -> dict:
 
 
 def ekf_row(params, tmp: Path, *, repetitions: int = 20, duration: float = 5.0, compiled: bool = True,
-            kind: str = "ekf") -> dict:
+            kind: str = "ekf", jacobian: str | None = None) -> dict:
     """The EKF's figures (module docstring) as a dict; *kind* ``"steady"``: the constant-gain filter
-    (the design file with ``kind = "steady"``)."""
+    (the design file with ``kind = "steady"``); *jacobian*: the design's ``[estimator]
+    transition_jacobian`` replaced by it (``None``: the file's own)."""
     design = builtin_path("controllers", DESIGN)
-    if kind != "ekf":
-        design = tmp / f"{DESIGN}_{kind}.toml"
-        design.write_text(builtin_path("controllers", DESIGN).read_text().replace('kind = "ekf"', f'kind = "{kind}"'))
-        compiled = False
-    export = export_c(design, params, tmp / f"{DESIGN}_{kind}")
+    if kind != "ekf" or jacobian is not None:
+        text = builtin_path("controllers", DESIGN).read_text()
+        if kind != "ekf":
+            text = text.replace('kind = "ekf"', f'kind = "{kind}"')
+            compiled = False
+        if jacobian is not None:
+            text = re.sub(r'(?m)^transition_jacobian = "[a-z]+"', f'transition_jacobian = "{jacobian}"', text)
+            if f'transition_jacobian = "{jacobian}"' not in text:
+                text = text.replace("[estimator]\n", f'[estimator]\ntransition_jacobian = "{jacobian}"\n', 1)
+        design = tmp / f"{DESIGN}_{kind}_{jacobian}.toml"
+        design.write_text(text)
+    export = export_c(design, params, tmp / f"{DESIGN}_{kind}_{jacobian}")
     folder, prefix, em = export.folder, export.prefix, export.estimator_model
     config = sc.load_lqr_config(design)
     loop = output_feedback(export.controller, params, config.estimator, speeds=config.speeds, seed=3)
@@ -144,7 +153,7 @@ def ekf_row(params, tmp: Path, *, repetitions: int = 20, duration: float = 5.0, 
     data = np.fromfile(out, dtype="<f8")
     times = data[:n * repetitions].reshape(repetitions, n) * 1e-9
     est = data[n * repetitions:n * repetitions + n * nz].reshape(n, nz)
-    row = {"design": DESIGN, "kind": kind, "scenario": "cruise_lean", "duration_s": duration, "steps": n, "repetitions": repetitions,
+    row = {"design": DESIGN, "kind": kind, "transition_jacobian": config.estimator.transition_jacobian, "scenario": "cruise_lean", "duration_s": duration, "steps": n, "repetitions": repetitions,
            "c": {**_stats(times.ravel()), "per_step_minimum": _stats(times.min(axis=0)),
                  "build": "make (gcc -O2), double", "api": f"{prefix}_ekf_step (update + predict)",
                  "max_estimate_difference_to_python": float(np.max(np.abs(est - np.array([s[3] for s in steps]))))}}
@@ -177,7 +186,7 @@ def ekf_row(params, tmp: Path, *, repetitions: int = 20, duration: float = 5.0, 
 def summary(row: dict) -> str:
     """One printed line per figure group of :func:`ekf_row`."""
     us = lambda st: f"median {1e6 * st['median_s']:.2f} us, p99 {1e6 * st['p99_s']:.2f} us"  # noqa: E731
-    lines = [f"{row['kind']} {row['design']}: {row['steps']} steps | C {us(row['c'])} (per-step min {us(row['c']['per_step_minimum'])})"
+    lines = [f"{row['kind']} ({row.get('transition_jacobian')} F) {row['design']}: {row['steps']} steps | C {us(row['c'])} (per-step min {us(row['c']['per_step_minimum'])})"
              f" | max |z_C - z_Python| {row['c']['max_estimate_difference_to_python']:.1e}"]
     for key in ("python_vm", "python_compiled"):
         if key in row:
@@ -195,14 +204,17 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=5.0, help="[s] of the logged cruise_lean run")
     ap.add_argument("--kind", choices=("ekf", "steady"), default="ekf", help="the EKF or the constant-gain filter")
     ap.add_argument("--no-compiled", action="store_true", help="skip the compiled Python route (a long C compile)")
+    ap.add_argument("--jacobian", choices=("exact", "linearised"), default=None,
+                    help="the EKF's transition Jacobian (default: the design file's own)")
     args = ap.parse_args()
     load_start = list(os.getloadavg())
     with tempfile.TemporaryDirectory(prefix="bench_export_ekf_") as tmp:
         row = ekf_row(sc.preset(), Path(tmp), repetitions=args.repetitions, duration=args.duration,
-                      compiled=not args.no_compiled, kind=args.kind)
+                      compiled=not args.no_compiled, kind=args.kind, jacobian=args.jacobian)
     row["machine"] = {"cpus": os.cpu_count(), "load_average_start": load_start, "load_average_end": list(os.getloadavg())}
     print(summary(row))
-    path = atomic_write_json(args.out / f"export_{args.kind}.json", row, indent=1)
+    suffix = "" if args.jacobian is None else f"_{args.jacobian}"
+    path = atomic_write_json(args.out / f"export_{args.kind}{suffix}.json", row, indent=1)
     print("goal:", json.dumps(row["goal_step_under_20us"]))
     print(f"wrote {path}")
 

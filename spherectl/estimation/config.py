@@ -29,6 +29,9 @@ encoders, figures and sources in docs/guide/estimation.md)::
     inflation_quantile = 0.999       # EKF: inflate the covariance on an innovation beyond this chi-square quantile
     initial_angle_sigma_deg = 2.0    # one sigma of the initial angle errors
     initial_rate_sigma_deg_s = 5.0   # one sigma of the initial rate errors
+    transition_jacobian = "exact"    # "exact" or "linearised": F of the EKF's covariance prediction
+                                     # (spherectl.estimation.model: "linearised" is a quarter of the cost,
+                                     # equal at steady motions, 0.1-0.2 % of F - I off them)
 
 The noise figures become the discrete covariances by the convention of the IEEE 952 / Kalibr
 IMU model: a white noise of density ``N`` sampled at ``fs`` has the standard deviation ``N
@@ -45,10 +48,12 @@ from typing import Any, Mapping
 from ..exceptions import ParameterError
 from ..schema import boolean, check_table, integer, number, number_list, string
 
-__all__ = ["SensorConfig", "EstimatorConfig", "SENSOR_SCHEMA", "ESTIMATOR_SCHEMA", "ESTIMATOR_KINDS", "IMU_BODIES"]
+__all__ = ["SensorConfig", "EstimatorConfig", "SENSOR_SCHEMA", "ESTIMATOR_SCHEMA", "ESTIMATOR_KINDS", "IMU_BODIES",
+           "TRANSITION_JACOBIAN_KINDS"]
 
 IMU_BODIES: tuple[str, ...] = ("shell", "pendulum")
 ESTIMATOR_KINDS: tuple[str, ...] = ("ekf", "steady")
+TRANSITION_JACOBIAN_KINDS: tuple[str, ...] = ("exact", "linearised")
 
 SENSOR_SCHEMA = {
     "imu_body": string(IMU_BODIES),
@@ -76,6 +81,7 @@ ESTIMATOR_SCHEMA = {
     "initial_angle_sigma_deg": number("deg", 0.0, 90.0, low_open=True),
     "initial_rate_sigma_deg_s": number("deg/s", 0.0, 1e3, low_open=True),
     "inflation_quantile": number("", 0.5, 1.0, low_open=True, high_open=True),
+    "transition_jacobian": string(TRANSITION_JACOBIAN_KINDS),
 }
 """The ``[estimator]`` table (:mod:`spherectl.schema`)."""
 
@@ -180,11 +186,15 @@ class EstimatorConfig:
     initial_angle_sigma_deg: float = 2.0
     initial_rate_sigma_deg_s: float = 5.0
     inflation_quantile: float | None = 0.999
+    transition_jacobian: str = "exact"
     sensors: SensorConfig = field(default_factory=SensorConfig)
 
     def __post_init__(self) -> None:
         if self.kind not in ESTIMATOR_KINDS:
             raise ParameterError(f"[estimator] kind = {self.kind!r} is not one of {', '.join(ESTIMATOR_KINDS)}")
+        if self.transition_jacobian not in TRANSITION_JACOBIAN_KINDS:
+            raise ParameterError(f"[estimator] transition_jacobian = {self.transition_jacobian!r} is not one of "
+                                 f"{', '.join(TRANSITION_JACOBIAN_KINDS)}")
         for name in ("process_noise", "initial_angle_sigma_deg", "initial_rate_sigma_deg_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
@@ -196,7 +206,7 @@ class EstimatorConfig:
     def to_dict(self) -> dict:
         """Plain dict: the ``[estimator]`` table with the ``sensors`` table inside."""
         d = {k: getattr(self, k) for k in ("kind", "process_noise", "initial_angle_sigma_deg",
-                                           "initial_rate_sigma_deg_s")}
+                                           "initial_rate_sigma_deg_s", "transition_jacobian")}
         if self.inflation_quantile is not None:
             d["inflation_quantile"] = self.inflation_quantile
         d["sensors"] = self.sensors.to_dict()

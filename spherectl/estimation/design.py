@@ -60,7 +60,7 @@ def build_filter(params: RobotParams, config: EstimatorConfig, sample_time: floa
     grid of the constant-gain table. With *compiled* the EKF's update and predict run as generated C
     (:func:`~spherectl.estimation.filters.compile_filter`, cached; the same Functions, about ten times
     faster than CasADi's virtual machine), falling back to the virtual machine without a C compiler."""
-    model = estimator_model(config.sensors, float(sample_time))
+    model = estimator_model(config.sensors, float(sample_time), jacobian=config.transition_jacobian)
     if config.kind == "ekf":
         fns = ekf_functions(model.step, model.step_jacobian, model.measure, model.measure_jacobian)
         if compiled:

@@ -9,8 +9,21 @@ table, :mod:`spherectl.estimation.observability`).
 
 **Discrete model** at the sample time ``Ts`` with the torques held (zero-order hold):
 ``z[k+1] = f(z[k], u[k])``, one classical Runge-Kutta step of order 4 of the model's ``dynamics``
-per ``substeps`` (biases constant). ``F = df/dz`` and ``G = df/du`` are exact (algorithmic
-differentiation of the Runge-Kutta step, not the ZOH of a linearisation).
+per ``substeps`` (biases constant). ``F = df/dz`` and ``G = df/du`` (``step_jacobian``) come in two
+kinds, :data:`TRANSITION_JACOBIANS`:
+
+* ``"exact"`` (default): the derivative of the Runge-Kutta step itself (algorithmic differentiation
+  through its four stages, one model Jacobian ``(A, B)`` at each stage: four per substep);
+* ``"linearised"``: the same Runge-Kutta step applied to the model linearised at the substep's start,
+  ``x' = f(x0) + A (x - x0) + B (u - u0)``, whose step is exactly linear with
+  ``F = I + hA + (hA)^2/2 + (hA)^3/6 + (hA)^4/24`` and ``G = h (I + hA/2 + (hA)^2/6 + (hA)^3/24) B``
+  -- the fourth-order Taylor polynomial of the zero-order-hold ``exp(A h)``. One model Jacobian a
+  substep instead of four, a quarter of the cost (the filter's hot path: 2-3x faster a step). It
+  differs from the exact one by ``O(h^2 |dA/dx| |f|)``: not at all at a relative equilibrium (straight
+  rolling or steady turning, where the model's Jacobian is the same at every stage: 1e-15 measured at
+  0.5, 2 and 5 m/s), and by 0.13-0.22 % of ``F - I`` (0.1 % of the propagated covariance) at 0.1
+  rad / rad/s off it at 200 Hz (``tests/test_estimation_jacobian.py``). Only the covariance and the
+  gains use ``F``; the state is always propagated by the nonlinear step.
 
 **Measurement** ``y[k] = h(z[k], u[k-1])``: :func:`~spherectl.estimation.sensors.sensor_function`
 on the analysis chart plus the bias states on the gyro (and accelerometer) rows. The torques are
@@ -33,14 +46,17 @@ import numpy as np
 
 from ..model.params import PARAM_NAMES
 from ..model.sphere import ModelSpec, SphereModel, build_model
-from .config import EstimatorConfig, SensorConfig
+from .config import TRANSITION_JACOBIAN_KINDS, EstimatorConfig, SensorConfig
 from .sensors import measurement_names, sensor_function
 
-__all__ = ["EstimatorModel", "estimator_model", "PLANT_STATES", "ANGLE_STATES", "RATE_STATES"]
+__all__ = ["EstimatorModel", "estimator_model", "PLANT_STATES", "ANGLE_STATES", "RATE_STATES",
+           "TRANSITION_JACOBIANS"]
 
 ANGLE_STATES: tuple[str, ...] = ("heading", "lean", "spin", "pendulum_pitch", "tilt")
 RATE_STATES: tuple[str, ...] = ("lean_rate", "axle_rate", "normal_rate", "pendulum_pitch_rate", "tilt_rate")
 PLANT_STATES: tuple[str, ...] = ANGLE_STATES + RATE_STATES
+TRANSITION_JACOBIANS: tuple[str, ...] = TRANSITION_JACOBIAN_KINDS
+"""The kinds of ``F = df/dz`` (module docstring)."""
 
 
 @dataclass(eq=False)
@@ -58,6 +74,7 @@ class EstimatorModel:
     measure_jacobian: ca.Function  # (z, u, p) -> H
     position: bool = False
     accel_bias: bool = False
+    jacobian: str = "exact"
 
     @property
     def nz(self) -> int:
@@ -123,13 +140,16 @@ class EstimatorModel:
 
 @functools.lru_cache(maxsize=16)
 def estimator_model(sensors: SensorConfig, sample_time: float, *, substeps: int = 1, position: bool = False,
-                    accel_bias: bool = False) -> EstimatorModel:
-    """Build the :class:`EstimatorModel` (module docstring) for a torque drive and tilt (cached).
+                    accel_bias: bool = False, jacobian: str = "exact") -> EstimatorModel:
+    """Build the :class:`EstimatorModel` (module docstring) for a torque drive and tilt (cached);
+    *jacobian* is the kind of ``step_jacobian``, one of :data:`TRANSITION_JACOBIANS`.
 
     The robot parameters stay a symbolic input ``p`` of every Function
     (:meth:`~spherectl.model.params.RobotParams.to_vector`)."""
     if not (np.isfinite(sample_time) and sample_time > 0):
         raise ValueError(f"sample_time = {sample_time!r} s must be a finite number > 0")
+    if jacobian not in TRANSITION_JACOBIANS:
+        raise ValueError(f"jacobian = {jacobian!r} is not one of {', '.join(TRANSITION_JACOBIANS)}")
     analysis = build_model(ModelSpec(chart="analysis", drive="torque", tilt="torque"))
     n_plant = 12 if position else 10
     names = (["x", "y"] if position else []) + list(PLANT_STATES)
@@ -161,11 +181,12 @@ def estimator_model(sensors: SensorConfig, sample_time: float, *, substeps: int 
     return EstimatorModel(
         analysis=analysis, sensors=sensors, sample_time=float(sample_time), state_names=names,
         measurement_names=measurement_names(sensors), step=step,
-        step_jacobian=_rk4_jacobian(analysis, len(names), n_plant, n_bias, h, substeps, position),
+        step_jacobian=(_rk4_jacobian if jacobian == "exact" else _linearised_jacobian)(
+            analysis, len(names), n_plant, n_bias, h, substeps, position),
         measure=ca.Function("estimator_measure", [z, u, p], [y], names_in, ["y"]),
         measure_jacobian=ca.Function("estimator_measure_jacobian", [z, u, p],
                                      [ca.cse(ca.densify(ca.jacobian(y, z)))], names_in, ["H"]),
-        position=position, accel_bias=accel_bias,
+        position=position, accel_bias=accel_bias, jacobian=jacobian,
     )
 
 
@@ -203,6 +224,36 @@ def _rk4_jacobian(analysis: SphereModel, nz: int, n_plant: int, n_bias: int, h: 
         step_u = h / 6 * (i1 + 2 * i2 + 2 * i3 + i4)
         jx, ju = step_x @ jx, step_x @ ju + step_u
         x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    rows = slice(0, 12) if position else slice(2, 12)
+    F = ca.diagcat(jx[rows, :], ca.MX.eye(n_bias))
+    G = ca.vertcat(ju[rows, :], ca.MX.zeros(n_bias, 2))
+    return ca.Function("estimator_step_jacobian", [z, u, p], [F, G], ["z", "u", "p"], ["F", "G"])
+
+
+def _linearised_jacobian(analysis: SphereModel, nz: int, n_plant: int, n_bias: int, h: float, substeps: int,
+                         position: bool) -> ca.Function:
+    """``(F, G)`` of the Runge-Kutta step of the model linearised at each substep's start (module
+    docstring, ``"linearised"``): one model Jacobian a substep."""
+    z, u, p = ca.MX.sym("z", nz), ca.MX.sym("u", 2), ca.MX.sym("p", len(PARAM_NAMES))
+    c = ca.MX(0, 1)
+    x = z[:12] if position else ca.vertcat(0, 0, z[:10])
+    eye = ca.MX.eye(12)
+    jx = ca.MX.eye(12) if position else ca.vertcat(ca.MX.zeros(2, 10), ca.MX.eye(10))
+    ju = ca.MX.zeros(12, 2)
+    for k in range(substeps):
+        a, b = analysis.dynamics_jacobian(x, u, p, c)
+        ha = h * a
+        ha2 = ha @ ha
+        ha3 = ha2 @ ha
+        step_x = eye + ha + ha2 / 2 + ha3 / 6 + ha3 @ ha / 24
+        step_u = h * ((eye + ha / 2 + ha2 / 6 + ha3 / 24) @ b)
+        jx, ju = step_x @ jx, step_x @ ju + step_u
+        if k + 1 < substeps:  # the next substep's start: the nonlinear Runge-Kutta step
+            k1 = analysis.dynamics(x, u, p, c)
+            k2 = analysis.dynamics(x + h / 2 * k1, u, p, c)
+            k3 = analysis.dynamics(x + h / 2 * k2, u, p, c)
+            k4 = analysis.dynamics(x + h * k3, u, p, c)
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     rows = slice(0, 12) if position else slice(2, 12)
     F = ca.diagcat(jx[rows, :], ca.MX.eye(n_bias))
     G = ca.vertcat(ju[rows, :], ca.MX.zeros(n_bias, 2))
