@@ -25,7 +25,7 @@
    same inputs) and weighted with cycle costs per operation taken from the Cortex-M4 Technical
    Reference Manual's FPU timings (ARM DDI 0439B, table 7-1: VADD/VSUB/VMUL 1 cycle, VMLA 3,
    VDIV/VSQRT 14, VLDR 2) for each operation *with its operand loads and loop overhead*, as the
-   compiled inner loops show them (:data:`M4F_CYCLES`). Double precision has no FPU on the M4F
+   compiled inner loops show them (``benchmarks/m4f.py``). Double precision has no FPU on the M4F
    (software floating point): its estimate uses the cycle costs of libgcc's soft-float routines,
    rougher still.
 
@@ -65,6 +65,7 @@ from spherectl.fileio import atomic_write_json, to_jsonable
 from spherectl.model.sphere import simulation_model
 
 from bench_export_ekf import ekf_row, summary  # noqa: E402 -- benchmarks/ is the script's folder
+from m4f import M4F_CLOCK_HZ, M4F_CYCLES  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 SCENARIOS = ("cruise_lean", "speed_steps", "heading_step", "figure_eight", "push")
@@ -72,17 +73,6 @@ LIMIT_SCENARIOS = ("tilt_limit_turn", "torque_limit_acceleration", "pendulum_swi
 MEASURED = ("quat_w", "quat_x", "quat_y", "quat_z", "omega_x", "omega_y", "omega_z", "drive_angle", "tilt",
             "drive_rate", "tilt_rate")
 
-M4F_CYCLES = {
-    # single precision on the FPU: an operation with its operand loads, stores and loop overhead, as in
-    # the compiled inner loops (a multiply-add of a dot product: 2 VLDR 4 cycles + VMLA 3 + pointer
-    # increments and branch ~3 = ~10 cycles, counted as one mul and one add: 5 each)
-    "single": {"add": 5.0, "mul": 5.0, "div": 18.0, "sqrt": 18.0, "cmp": 4.0, "libm": 150.0},
-    # double precision, software floating point (libgcc's __aeabi_dadd/dmul/ddiv, newlib's sqrt and
-    # trigonometry): call, unpack, operate, round, pack
-    "double": {"add": 60.0, "mul": 55.0, "div": 130.0, "sqrt": 400.0, "cmp": 25.0, "libm": 2500.0},
-}
-"""Cycles per counted operation on a Cortex-M4F (see the module docstring; an estimate)."""
-M4F_CLOCK_HZ = 168e6
 
 
 # ---------------------------------------------------------------------- recording
@@ -370,7 +360,7 @@ def main() -> None:
                                       "median_cycles": float(np.median(cycles))}
                 entry["cortex_m4f_estimate"] = {
                     "ESTIMATE": True, "clock_hz": M4F_CLOCK_HZ, "method": "exact operation counts x cycles per operation "
-                    "(benchmarks/bench_export.py M4F_CYCLES)", "cycles_per_operation": M4F_CYCLES,
+                    "(benchmarks/m4f.py M4F_CYCLES)", "cycles_per_operation": M4F_CYCLES,
                     "operations_median": {k: float(np.median(counts[:, i])) for i, k in enumerate(names)},
                     "operations_max": {k: float(np.max(counts[:, i])) for i, k in enumerate(names)},
                     "counting_build_max_torque_difference_nm": float(np.max(np.abs(torques_count - torques))),

@@ -12,6 +12,9 @@
    through the Python filter (``update`` + ``predict``, timed) on the VM Functions and on the
    compiled Functions (``compile_filter``: CasADi's C of the same Functions, called from Python).
 4. ``size`` of the EKF's objects, host and (with ``arm-none-eabi-gcc``) Cortex-M4F, single and double.
+5. The Cortex-M4F step time at 168 MHz, an ESTIMATE (``benchmarks/m4f.py``): the operations of
+   ``ekf_update`` and ``ekf_predict`` counted on the same Functions built as SX graphs, times the
+   cycles per operation of the M4's FPU (single) and of soft float (double).
 
 ``--kind steady`` does the same for the constant-gain filter (the design file with ``kind = "steady"``;
 no compiled Python route). Goal: EKF step under 20 us (host). Writes
@@ -32,6 +35,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 
 import spherectl as sc
@@ -41,6 +45,7 @@ from spherectl.estimation.design import build_filter, output_feedback
 from spherectl.estimation.filters import compile_filter, ekf_functions
 from spherectl.export import CORTEX_M4F_FLAGS, build_library, export_c, object_sizes
 from spherectl.fileio import atomic_write_json
+from m4f import M4F_CLOCK_HZ, M4F_CYCLES, OPERATION_CLASSES, cycles, sx_operation_counts  # noqa: E402 -- benchmarks/ is the script's folder
 
 HERE = Path(__file__).resolve().parent
 DESIGN = "lqr_cruise_imu"
@@ -178,9 +183,29 @@ def ekf_row(params, tmp: Path, *, repetitions: int = 20, duration: float = 5.0, 
         row["size"]["cortex_m4f"] = {p: _sizes(_objects(folder, prefix, arm, CORTEX_M4F_FLAGS, p, tmp),
                                                "arm-none-eabi-size") for p in ("double", "single")}
         row["size"]["cortex_m4f_flags"] = " ".join(CORTEX_M4F_FLAGS)
+    if kind == "ekf":
+        row["cortex_m4f_estimate"] = m4f_estimate(em)
     row["goal_step_under_20us"] = {"goal_s": 20e-6, "median_s": row["c"]["median_s"], "p99_s": row["c"]["p99_s"],
                                    "met_median": row["c"]["median_s"] < 20e-6, "met_p99": row["c"]["p99_s"] < 20e-6}
     return row
+
+
+def m4f_estimate(em) -> dict:
+    """The Cortex-M4F ESTIMATE of one EKF step (update + predict) of the estimator model *em*
+    (module docstring, item 5)."""
+    step_jacobian = em.step_jacobian.expand()  # MX calls of SX Functions: expands
+    fns = ekf_functions(em.step, step_jacobian, em.measure, em.measure_jacobian, symbolic=ca.SX)
+    parts = {name: sx_operation_counts(fns[name]) for name in ("ekf_update", "ekf_predict")}
+    total = {k: sum(p[k] for p in parts.values()) for k in OPERATION_CLASSES}
+    est = {"ESTIMATE": True, "clock_hz": M4F_CLOCK_HZ, "transition_jacobian": em.jacobian,
+           "method": "static operation counts of ekf_update + ekf_predict as SX graphs x cycles per operation "
+                     "(benchmarks/m4f.py)", "operations": parts, "operations_total": total,
+           "cycles_per_operation": M4F_CYCLES}
+    for precision in ("single", "double"):
+        c = cycles(total, precision)
+        est[precision] = {"cycles": c, "step_s": c / M4F_CLOCK_HZ,
+                          "share_of_sample_period": c / M4F_CLOCK_HZ / em.sample_time}
+    return est
 
 
 def summary(row: dict) -> str:
@@ -194,6 +219,12 @@ def summary(row: dict) -> str:
     for where, by in row["size"].items():
         if isinstance(by, dict):
             lines.append(f"  size {where}: " + ", ".join(f"{p} {v['total_bytes']} B" for p, v in by.items()))
+    est = row.get("cortex_m4f_estimate")
+    if est:
+        lines.append(f"  Cortex-M4F at 168 MHz (ESTIMATE from operation counts, {sum(est['operations_total'].values())} "
+                     f"operations): single {1e6 * est['single']['step_s']:.0f} us "
+                     f"({100 * est['single']['share_of_sample_period']:.0f} % of the sample period), double (soft float) "
+                     f"{1e6 * est['double']['step_s']:.0f} us")
     return "\n".join(lines)
 
 

@@ -16,8 +16,9 @@ from spherectl.control.verification import run_scenario_named
 from spherectl.data import builtin_path
 from spherectl.estimation.design import output_feedback
 from spherectl.estimation.loop import OutputFeedback
-from spherectl.export import (ExportedEkf, ExportedLqr, ExportedOutputFeedback, RecordingController, build_library,
-                              export_c)
+from spherectl.control.mpc.design import load_mpc_config
+from spherectl.export import (ExportedEkf, ExportedLqr, ExportedMpc, ExportedOutputFeedback, RecordingController,
+                              build_library, export_c)
 from spherectl.model.sphere import simulation_model
 
 from .export_helpers import needs_toolchain
@@ -254,9 +255,76 @@ def test_single_precision_builds_warning_free(exported):
     assert lib.is_file()
 
 
-def test_an_mpc_design_with_an_estimator_exports_the_filter_too(tmp_path):
-    result = export_c(builtin_path("controllers", "mpc_cruise_imu.toml"), P, tmp_path / "mpc_imu")
-    header = (result.folder / "include" / "mpc_cruise_imu_ekf.h").read_text()
-    assert "mpc_cruise_imu_ekf_update" in header and "of_step" not in header  # no output-feedback call for the MPC
+def test_mpc_of_step_in_c_returns_the_python_output_feedback_torques(tmp_path):
+    # controllers/mpc_cruise_imu.toml: the exported MPC on the exported EKF's estimate (<prefix>_of_step: update,
+    # the condensed QP on the estimate, predict -- all in C) fed the measurements of a Python output-feedback
+    # run of the MPC: the torques of every step to the QP's tolerance, 1e-6 N m
+    design = builtin_path("controllers", "mpc_cruise_imu.toml")
+    result = export_c(design, P, tmp_path / "mpc_imu")
     assert result.manifest["modules"] == ["mpc", "estimator", "ekf"]
-    assert build_library(result.folder).is_file()  # -std=c99 -Wall -Wextra -Werror
+    header = (result.folder / "include" / "mpc_cruise_imu_ekf.h").read_text()
+    assert "mpc_cruise_imu_of_step" in header and "const mpc_cruise_imu_reference *preview" in header
+    lib = build_library(result.folder, shared=True, build="build-double")  # -std=c99 -Wall -Wextra -Werror
+    config = load_mpc_config(design)
+    rec = RecordingController(result.controller)
+    loop = output_feedback(rec, P, config.estimator, speeds=tuple(result.schedule.speeds), seed=5)
+    loop.filter = RecordingFilter(loop.filter)
+    run_scenario_named("cruise_lean", loop, P, duration=1.5)
+    calls = loop.filter.calls
+    updates = [c for c in calls if c[0] == "update"]
+    assert calls[0][0] == "reset" and len(rec.records) == len(updates) >= 70  # 50 Hz
+    mpc = ExportedMpc(lib, result.prefix, simulation_model(), result.manifest["sample_time"],
+                      horizon=result.manifest["horizon"])
+    of = ExportedOutputFeedback(_c_filter(result, lib), mpc)
+    of.reset(*calls[0][1])
+    u_c = np.array([of.step(r.t, upd[1][0], r.reference) for r, upd in zip(rec.records, updates)])
+    u_py = np.array([r.torque for r in rec.records])
+    assert np.max(np.abs(u_c - u_py)) < 1e-6, np.max(np.abs(u_c - u_py))
+    assert np.max(np.abs(u_py[:, 1])) > 0.5  # the 5 deg lean made the tilt torque work
+    assert np.max(np.abs(of.ekf.z - loop.filter.inner.z)) < 1e-6  # the filter ended where Python's did
+    assert set(of.codes) <= {0, 1}  # every step solved its QP or fell back to the LQR law, none refused
+    # the estimate, not a measurement, drives the C MPC: the same calls with a biased estimate differ
+    z_off = np.array(calls[0][1][0])
+    z_off[1] += 0.02  # the lean estimate 1.1 deg off at the start
+    of.reset(z_off, calls[0][1][1])
+    u_off = np.array([of.step(r.t, upd[1][0], r.reference) for r, upd in zip(rec.records[:20], updates[:20])])
+    assert np.max(np.abs(u_off - u_py[:20])) > 1e-3
+
+
+def test_of_step_compensates_latency_and_slower_sensors_as_the_python_loop(tmp_path):
+    # a 30 ms latency (6 controller samples) and a 100 Hz IMU on the 200 Hz LQR: of_step gets y only when a
+    # measurement arrives (NULL otherwise), fuses it at its own time and predicts the estimate to now with
+    # the torques sent since (ekf->pending), as OutputFeedback does: the torques of every step to 1e-9 N m
+    text = DESIGN.read_text().replace("latency = 0.0 ", "latency = 0.03").replace(
+        "sample_rate = 200.0               # [Hz] a divisor", "sample_rate = 100.0               # [Hz] a divisor")
+    assert "latency = 0.03" in text and "sample_rate = 100.0               # [Hz] a divisor" in text
+    path = tmp_path / "lqr_latency.toml"
+    path.write_text(text)
+    result = export_c(path, P, tmp_path / "out")
+    header = (result.folder / "include" / f"{result.prefix}_ekf.h").read_text()
+    assert "#define LQR_CRUISE_IMU_EKF_DELAY 6" in header
+    lib = build_library(result.folder, shared=True, build="build-double")
+    config = sc.load_lqr_config(path)
+    rec = RecordingController(result.controller)
+    loop = output_feedback(rec, P, config.estimator, speeds=config.speeds, seed=7)
+    assert (loop.stream.delay, loop.stream.decimation) == (6, 2)
+    loop.filter = RecordingFilter(loop.filter)
+    arrivals = []
+    sample = loop.stream.sample
+
+    def recording_sample(k, x, u_prev):
+        out = sample(k, x, u_prev)
+        arrivals.append(None if out is None else np.array(out[1]))
+        return out
+
+    loop.stream.sample = recording_sample
+    run_scenario_named("cruise_lean", loop, P, duration=1.5)
+    assert len(arrivals) == len(rec.records) >= 300
+    assert arrivals[:6] == [None] * 6 and arrivals[6] is not None and arrivals[7] is None  # delay 6, every 2nd
+    of = ExportedOutputFeedback(_c_filter(result, lib),
+                                ExportedLqr(lib, result.prefix, simulation_model(), result.controller.sample_time))
+    of.reset(*loop.filter.calls[0][1])
+    u_c = np.array([of.step(r.t, y, r.reference) for r, y in zip(rec.records, arrivals)])
+    u_py = np.array([r.torque for r in rec.records])
+    assert np.max(np.abs(u_c - u_py)) < 1e-9, np.max(np.abs(u_c - u_py))
+    assert np.max(np.abs(u_py[:, 1])) > 0.5

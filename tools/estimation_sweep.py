@@ -1,6 +1,7 @@
 """Latency and sample-rate sweep of the output-feedback designs (issue 16): where each stops meeting its criteria.
 
     python tools/estimation_sweep.py --out results/estimation_sweep [--quick] [--latencies 0.2 0.4]
+                                     [--scenarios push mismatch]
 
 Runs :func:`spherectl.control.output_feedback.latency_sweep` for the LQR of
 ``controllers/lqr_cruise_imu.toml`` (sensor rates 200 and 50 Hz) and the MPC of
@@ -17,6 +18,7 @@ from pathlib import Path
 import spherectl as sc
 from spherectl.control.mpc.design import design_mpc, load_mpc_config
 from spherectl.control.output_feedback import latency_sweep
+from spherectl.control.verification import SCENARIOS
 from spherectl.fileio import atomic_write_json
 from spherectl.model.sphere import simulation_model
 
@@ -26,9 +28,12 @@ def main(argv=None) -> dict:
     parser.add_argument("--out", default="results/estimation_sweep")
     parser.add_argument("--quick", action="store_true", help="cruise_lean only, fewer latencies")
     parser.add_argument("--latencies", type=float, nargs="+", help="[s] the latencies (default per mode)")
+    parser.add_argument("--scenarios", nargs="+", choices=SCENARIOS,
+                        help="verification scenarios (default cruise_lean and heading_step; --quick: cruise_lean)")
     args = parser.parse_args(argv)
     params = sc.preset()
-    scenarios = ("cruise_lean",) if args.quick else ("cruise_lean", "heading_step")
+    scenarios = tuple(args.scenarios) if args.scenarios else (
+        ("cruise_lean",) if args.quick else ("cruise_lean", "heading_step"))
     latencies = tuple(args.latencies) if args.latencies else ((0.0, 0.05, 0.1) if args.quick
                                                               else (0.0, 0.02, 0.05, 0.1, 0.2))
     lqr_config = sc.load_lqr_config("controllers/lqr_cruise_imu.toml")

@@ -48,27 +48,32 @@ __all__ = ["ekf_functions", "ExtendedKalmanFilter", "SteadyStateFilter", "kalman
 
 
 def ekf_functions(step: ca.Function, step_jacobian: ca.Function, measure: ca.Function,
-                  measure_jacobian: ca.Function) -> dict[str, ca.Function]:
+                  measure_jacobian: ca.Function, *, symbolic=ca.MX) -> dict[str, ca.Function]:
     """The Functions ``ekf_update(z, P, y, u, p, R) -> (z, P, nu, S)``, ``ekf_predict(z, P, u, p,
     Q) -> (z, P)`` and ``ekf_step(z, P, y, u_prev, u, p, Q, R) -> (z, P, z_post, P_post, nu, S)``
     of the model Functions (module docstring). (CasADi compares I/O names without case, so the
-    covariance ``P`` is named ``covariance`` beside the parameters ``p``.)"""
+    covariance ``P`` is named ``covariance`` beside the parameters ``p``.)
+
+    *symbolic* ``casadi.SX`` builds them as scalar expression graphs instead (the gain by CasADi's
+    symbolic solve of ``S K' = H P``): the same arithmetic, every operation visible, which is how
+    ``benchmarks/bench_export_ekf.py`` counts the operations of one step."""
     nz = step.size1_in(0)
     nu_ = step.size1_in(1)
     ny = measure.size1_out(0)
     npar = step.size1_in(2)
-    z, y = ca.MX.sym("z", nz), ca.MX.sym("y", ny)
-    P = ca.MX.sym("P", nz, nz)
-    u, u_prev, p = ca.MX.sym("u", nu_), ca.MX.sym("u_prev", nu_), ca.MX.sym("p", npar)
-    Q, R = ca.MX.sym("Q", nz, nz), ca.MX.sym("R", ny, ny)
+    z, y = symbolic.sym("z", nz), symbolic.sym("y", ny)
+    P = symbolic.sym("P", nz, nz)
+    u, u_prev, p = symbolic.sym("u", nu_), symbolic.sym("u_prev", nu_), symbolic.sym("p", npar)
+    Q, R = symbolic.sym("Q", nz, nz), symbolic.sym("R", ny, ny)
 
     def update(z, P, y, u):
         H = measure_jacobian(z, u, p)
         innovation = y - measure(z, u, p)
         S = H @ P @ H.T + R
         S = (S + S.T) / 2
-        K = ca.solve(S, H @ P, "qr").T  # "qr": CasADi's sparse QR, which generates C
-        IKH = ca.MX.eye(nz) - K @ H
+        # "qr": CasADi's sparse QR, which generates C
+        K = (ca.solve(S, H @ P, "qr") if symbolic is ca.MX else ca.solve(S, H @ P)).T
+        IKH = symbolic.eye(nz) - K @ H
         P_post = IKH @ P @ IKH.T + K @ R @ K.T
         return z + K @ innovation, (P_post + P_post.T) / 2, innovation, S
 

@@ -37,6 +37,7 @@ from ..estimation.config import EstimatorConfig
 from ..estimation.design import build_filter
 from ..estimation.filters import ekf_functions
 from ..estimation.model import RATE_STATES
+from ..estimation.noise import sample_schedule
 from ..control import Reference
 from ..model.params import RobotParams
 from .ccode import CModule, c_array, c_identifier, c_number, casadi_module, render_template
@@ -85,53 +86,97 @@ STEADY_WHAT = """ * WHAT IT COMPUTES: exactly spherectl.estimation.filters.Stead
  *   No covariance: P keeps P0, nis is 0.
  *
 """
-OF_DECL = """/* The output-feedback law (the LQR on the estimate), one call per sample: fuse y (taken with the
- * torques of the previous call held, ekf->u_last), @PREFIX@_step_estimate on the estimate ekf->z,
- * then predict with the torques returned. As spherectl.estimation.loop.OutputFeedback around the
- * Python LQR without latency. Returns @UPREFIX@_OK, the controller's negative code (torques 0, filter
- * updated but not predicted) or the filter's @UPREFIX@_EKF_ERROR_* (torques 0). */
-int @PREFIX@_of_step(@PREFIX@_ekf_state *ekf, @PREFIX@_state *ctrl, @PREFIX@_real t, const @PREFIX@_real y[@NY@],
-                     const @PREFIX@_reference *ref, @PREFIX@_real torque[2]);
+OF_DECL = """/* The output-feedback law (the @CONTROLLER@ on the estimate), one call per controller sample, as
+ * spherectl.estimation.loop.OutputFeedback around the Python @CONTROLLER@: fuse y (NULL when no measurement
+ * arrived at this sample: a sensor slower than the controller, or the first @UPREFIX@_EKF_DELAY samples) taken
+ * @UPREFIX@_EKF_DELAY samples ago with the torques held then (ekf->u_last); predict the estimate to now
+ * with the torques sent since (ekf->pending: the latency compensation); @PREFIX@_step_estimate on it;
+ * then predict the filter one sample with the torques of its own time.@PREVIEW_DOC@ Returns the controller's
+ * code (@UPREFIX@_OK@FALLBACK_DOC@), its negative code (torques 0, filter updated but not predicted) or the
+ * filter's @UPREFIX@_EKF_ERROR_* (torques 0). */
+int @PREFIX@_of_step(@PREFIX@_ekf_state *ekf, @PREFIX@_state *ctrl, @PREFIX@_real t, const @PREFIX@_real *y,
+                     const @PREFIX@_reference *ref,@PREVIEW_PARAM@ @PREFIX@_real torque[2]);
 
 """
-OF_USE = """ *   or the whole output-feedback law (LQR on the estimate) in one call:
- *       @PREFIX@_of_step(&ekf, &ctrl, t, y, &ref, torque);
+OF_USE = """ *   or the whole output-feedback law (@CONTROLLER@ on the estimate) in one call:
+ *       @PREFIX@_of_step(&ekf, &ctrl, t, y, &ref,@PREVIEW_USE@ torque);
 """
 OF_DEF = """
-int @PREFIX@_of_step(@PREFIX@_ekf_state *ekf, @PREFIX@_state *ctrl, @PREFIX@_real t, const @PREFIX@_real y[NY],
-                     const @PREFIX@_reference *ref, @PREFIX@_real torque[2])
+#if @UPREFIX@_EKF_DELAY > 0
+/* z_next = f(z, u): the estimate alone predicted one sample (the latency compensation needs no covariance) */
+static int predict_state(const @PREFIX@_real *z, const @PREFIX@_real *u, @PREFIX@_real *z_next)
 {
-    @PREFIX@_real u_prev[2];
-    int code;
+    work_arg[0] = z; work_arg[1] = u; work_arg[2] = @PREFIX@_ekf_params;
+    work_res[0] = z_next;
+    if (@PREFIX@_cs_f(work_arg, work_res, work_iw, work_w, 0)) return 1;
+    return !finite_all(z_next, NZ);
+}
+#endif
+
+int @PREFIX@_of_step(@PREFIX@_ekf_state *ekf, @PREFIX@_state *ctrl, @PREFIX@_real t, const @PREFIX@_real *y,
+                     const @PREFIX@_reference *ref,@PREVIEW_PARAM@ @PREFIX@_real torque[2])
+{
+    @PREFIX@_real u_prev[2], z_now[NZ];
+    int code, predicted;
+    unsigned int j;
     torque[0] = torque[1] = 0;
-    u_prev[0] = ekf->u_last[0];
-    u_prev[1] = ekf->u_last[1];
-    code = @PREFIX@_ekf_update(ekf, y, u_prev);
-    if (code != @UPREFIX@_EKF_OK) return code;
-    code = @PREFIX@_step_estimate(ctrl, t, ekf->z, ref, torque);
+    if (y != NULL) {  /* the measurement taken @UPREFIX@_EKF_DELAY samples ago, with the torques held then */
+        u_prev[0] = ekf->u_last[0];
+        u_prev[1] = ekf->u_last[1];
+        code = @PREFIX@_ekf_update(ekf, y, u_prev);
+        if (code != @UPREFIX@_EKF_OK) return code;
+    }
+    memcpy(z_now, ekf->z, sizeof z_now);
+#if @UPREFIX@_EKF_DELAY > 0
+    for (j = 0; j < ekf->n_pending; ++j) {  /* to now, with the torques sent since */
+        @PREFIX@_real z_next[NZ];
+        if (predict_state(z_now, ekf->pending[j], z_next)) return @UPREFIX@_EKF_ERROR_NUMERIC;
+        memcpy(z_now, z_next, sizeof z_now);
+    }
+#endif
+    code = @PREFIX@_step_estimate(ctrl, t, z_now, ref,@PREVIEW_ARG@ torque);
     if (code < 0) return code;
-    code = @PREFIX@_ekf_predict(ekf, torque);
-    if (code != @UPREFIX@_EKF_OK) torque[0] = torque[1] = 0;
+    ekf->pending[ekf->n_pending][0] = torque[0];
+    ekf->pending[ekf->n_pending][1] = torque[1];
+    ekf->n_pending += 1;
+    if (ekf->n_pending > @UPREFIX@_EKF_DELAY) {  /* the filter one sample on, with the torques of its time */
+        predicted = @PREFIX@_ekf_predict(ekf, ekf->pending[0]);
+        if (predicted != @UPREFIX@_EKF_OK) {
+            ekf->n_pending -= 1;
+            torque[0] = torque[1] = 0;
+            return predicted;
+        }
+        for (j = 1; j < ekf->n_pending; ++j) {
+            ekf->pending[j - 1][0] = ekf->pending[j][0];
+            ekf->pending[j - 1][1] = ekf->pending[j][1];
+        }
+        ekf->n_pending -= 1;
+    }
     return code;
 }
 """
 
 
 def estimator_modules(config: EstimatorConfig, params: RobotParams, sample_time: float, *, prefix: str,
-                      design: str, source: str = "", output_feedback: bool = False,
+                      design: str, source: str = "", output_feedback: str | None = None,
                       speeds=(0.0, 1.0, 2.0, 3.0)) -> tuple[list[CModule], object, object]:
     """``(modules, filter, estimator_model)``: the C modules of the filter of *config* (module
-    docstring) and the Python filter they compute; with *output_feedback* (an LQR export) also
-    ``<prefix>_of_step``, the LQR on the estimate. *speeds* [m/s]: the grid of the constant-gain
+    docstring) and the Python filter they compute; with *output_feedback* (``"lqr"`` or ``"mpc"``, the
+    exported controller's kind) also ``<prefix>_of_step``, the controller on the estimate (the MPC's
+    takes its preview of the reference too). *speeds* [m/s]: the grid of the constant-gain
     filter's table (``kind = "steady"``; the design's speeds, as the output-feedback runs use)."""
     prefix = c_identifier(prefix)
     steady = config.kind == "steady"
     flt, model = build_filter(params, config, sample_time, speeds=speeds)
+    _, delay = sample_schedule(config.sensors, sample_time)
     if steady:
         cs = [_renamed(model.measure, f"{prefix}_cs_measure"), _renamed(model.step, f"{prefix}_cs_f")]
     else:
         functions = ekf_functions(model.step, model.step_jacobian, model.measure, model.measure_jacobian)
         cs = [_renamed(functions[name], f"{prefix}_cs_{name[4:]}") for name in EKF_FUNCTIONS]
+        if delay and output_feedback:  # the latency compensation predicts the estimate alone
+            cs.append(_renamed(model.step, f"{prefix}_cs_f"))
+    sizes = [f.name() for f in cs]
     generated = casadi_module("estimator", cs, prefix=prefix)
     nz, ny = model.nz, len(model.measurement_names)
     z0 = np.zeros(nz)
@@ -162,14 +207,33 @@ def estimator_modules(config: EstimatorConfig, params: RobotParams, sample_time:
               "NG": len(flt.speeds) if steady else 0, "RADIUS": c_number(params.shell_radius),
               "I_AXLE": model.index("axle_rate"), "I_LEAN": model.index("lean"), "I_NORMAL": model.index("normal_rate"),
               "GRID": ", ".join(f"{v:g}" for v in getattr(flt, "speeds", ())),
-              "DETECT": 0 if quantile is None else 1, "INFLATE": ", ".join(map(str, inflate)), "DATA": data}
+              "DETECT": 0 if quantile is None else 1, "INFLATE": ", ".join(map(str, inflate)), "DATA": data,
+              "DELAY": delay, "LATENCY": c_number(config.sensors.latency)}
+    for what in ("ARG", "RES", "IW", "W"):  # the work arrays: the largest need of the generated Functions
+        expr = f"{sizes[0]}_SZ_{what}"
+        for name in sizes[1:]:
+            expr = f"MAX2({expr}, {name}_SZ_{what})"
+        values[f"SZ_{what}"] = expr
     values["WHAT"] = (STEADY_WHAT if steady else EKF_WHAT).replace("@PREFIX@", prefix).replace(
         "@SAMPLE_TIME@", values["SAMPLE_TIME"]).replace("@GRID@", values["GRID"])
     for key in ("THRESHOLD", "QUANTILE", "NY"):
         values["WHAT"] = values["WHAT"].replace(f"@{key}@", str(values[key]))
+    if output_feedback not in (None, "lqr", "mpc"):
+        raise ValueError(f"output_feedback = {output_feedback!r} is not one of None, 'lqr', 'mpc'")
+    mpc = output_feedback == "mpc"
+    of_values = {"@CONTROLLER@": "MPC" if mpc else "LQR",
+                 "@PREVIEW_PARAM@": "\n                     const @PREFIX@_reference *preview," if mpc else "",
+                 "@PREVIEW_ARG@": " preview," if mpc else "", "@PREVIEW_USE@": " preview," if mpc else "",
+                 "@PREVIEW_DOC@": (" `preview` as for @PREFIX@_step (NULL or the references of stages 1..N)."
+                                   if mpc else ""),
+                 "@FALLBACK_DOC@": ", @UPREFIX@_FALLBACK" if mpc else ""}
     for key, text in (("OF_DECL", OF_DECL), ("OF_USE", OF_USE), ("OF_DEF", OF_DEF)):
-        values[key] = (text.replace("@PREFIX@", prefix).replace("@UPREFIX@", prefix.upper())
-                       .replace("@NY@", str(ny))) if output_feedback else ""
+        if output_feedback is None:
+            values[key] = ""
+            continue
+        for name, value in of_values.items():
+            text = text.replace(name, value)
+        values[key] = text.replace("@PREFIX@", prefix).replace("@UPREFIX@", prefix.upper()).replace("@NY@", str(ny))
     values["FILTER_COMMON"] = render_template("filter_common.c", values)
     ekf = CModule("ekf", headers={f"{prefix}_ekf.h": render_template("ekf.h", values)},
                   sources={f"{prefix}_ekf.c": render_template("steady.c" if steady else "ekf.c", values)})
@@ -254,26 +318,39 @@ class ExportedEkf:
 
 
 class ExportedOutputFeedback:
-    """``<prefix>_of_step`` of a built LQR library with an estimator: the exported LQR (an
-    :class:`~spherectl.export.sil.ExportedLqr`, for its state and reference struct) on the exported EKF
-    (an :class:`ExportedEkf`), one call per sample with the sensors' measurement."""
+    """``<prefix>_of_step`` of a built library with an estimator: the exported controller (an
+    :class:`~spherectl.export.sil.ExportedLqr` or :class:`~spherectl.export.sil.ExportedMpc`, for its state
+    and reference struct) on the exported EKF (an :class:`ExportedEkf`), one call per sample with the
+    sensors' measurement. For the MPC a :class:`~spherectl.control.mpc.base.PreviewReference` is handed
+    over as its preview, as :class:`~spherectl.export.sil.ExportedMpc` does."""
 
-    def __init__(self, ekf: ExportedEkf, lqr):
-        self.ekf, self.lqr = ekf, lqr
+    def __init__(self, ekf: ExportedEkf, controller):
+        self.ekf, self.controller = ekf, controller
         self._of = getattr(ekf.lib, f"{ekf.prefix}_of_step")
         self._of.restype = ctypes.c_int
         self.torque = (ekf._real * 2)()
+        self.codes: list[int] = []
+
+    @property
+    def lqr(self):
+        """The wrapped controller (the name of the LQR-only version of this class)."""
+        return self.controller
 
     def reset(self, z0=None, P0=None) -> None:
         """Reset the controller and start the filter at *z0*, *P0* (``None``: the design's)."""
-        self.lqr.reset()
+        self.controller.reset()
         self.ekf.reset(z0, P0)
+        self.codes.clear()
 
     def step(self, t: float, y, reference) -> np.ndarray:
-        """Torques [N m] of one sample with the measurement *y*."""
+        """Torques [N m] of one sample with the measurement *y* (``None``: none arrived at this sample)."""
         ref = Reference.parse(reference)
-        code = self._of(self.ekf._state, self.lqr.state, self.ekf._real(float(t)), self.ekf._arr(y),
-                        ctypes.byref(self.lqr.reference(ref)), self.torque)
-        if code != 0:
+        args = [self.ekf._state, self.controller.state, self.ekf._real(float(t)), None if y is None else self.ekf._arr(y),
+                ctypes.byref(self.controller.reference(ref))]
+        if hasattr(self.controller, "preview_for"):  # the MPC
+            args.append(self.controller.preview_for(t, ref))
+        code = self._of(*args, self.torque)
+        self.codes.append(code)
+        if code < 0:
             raise RuntimeError(f"{self.ekf.prefix}_of_step returned {code}")
         return np.array(self.torque[:], dtype=float)

@@ -183,7 +183,7 @@ def export_c(design_file: str | Path, params: RobotParams, out: str | Path, *, p
     if estimator is not None:  # the [estimator] table: the EKF in the same library (ekf_c.py)
         ekf_mods, flt, em = estimator_modules(estimator, params, float(controller.sample_time), prefix=prefix,
                                               design=config.name, source=path.name,
-                                              output_feedback=kind == "lqr",
+                                              output_feedback=kind,
                                               speeds=tuple(config.speeds) if kind == "lqr" else tuple(schedule.speeds))
         modules += ekf_mods
         extra["estimator"] = {"kind": estimator.kind, "header": f"include/{prefix}_ekf.h", "n_states": em.nz,

@@ -185,14 +185,19 @@ class ExportedMpc(ExportedController):
         super().reset()
         self.infos.clear()
 
-    def __call__(self, t: float, x: np.ndarray, reference) -> np.ndarray:
-        """Torques ``(drive_torque, tilt_torque)`` [N m] from the C step."""
-        ref = Reference.parse(reference)
-        preview = None
+    def preview_for(self, t: float, ref):
+        """The C preview array of stages ``1..N`` of the reference *ref* at time *t* (``None`` when
+        *ref* has no preview)."""
         if isinstance(ref, PreviewReference) and ref.preview is not None:
             for k in range(1, self.horizon + 1):
                 self._preview[k - 1] = self.reference(ref.at(t + k * self.sample_time))
-            preview = self._preview
+            return self._preview
+        return None
+
+    def __call__(self, t: float, x: np.ndarray, reference) -> np.ndarray:
+        """Torques ``(drive_torque, tilt_torque)`` [N m] from the C step."""
+        ref = Reference.parse(reference)
+        preview = self.preview_for(t, ref)
         code = self._step(self.state, float(t), ctypes.byref(self.measurement(x)), ctypes.byref(self.reference(ref)),
                           preview, self.torque)
         self.status.append(code)

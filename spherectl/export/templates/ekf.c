@@ -10,10 +10,10 @@
 #define NZ @NZ@
 #define NY @NY@
 #define MAX2(a, b) ((a) > (b) ? (a) : (b))
-#define SZ_ARG MAX2(@PREFIX@_cs_update_SZ_ARG, @PREFIX@_cs_predict_SZ_ARG)
-#define SZ_RES MAX2(@PREFIX@_cs_update_SZ_RES, @PREFIX@_cs_predict_SZ_RES)
-#define SZ_IW MAX2(@PREFIX@_cs_update_SZ_IW, @PREFIX@_cs_predict_SZ_IW)
-#define SZ_W MAX2(@PREFIX@_cs_update_SZ_W, @PREFIX@_cs_predict_SZ_W)
+#define SZ_ARG @SZ_ARG@
+#define SZ_RES @SZ_RES@
+#define SZ_IW @SZ_IW@
+#define SZ_W @SZ_W@
 
 /* static work arrays, sized from the generated Functions' sz_arg, sz_res, sz_iw, sz_w */
 static const casadi_real *work_arg[SZ_ARG];

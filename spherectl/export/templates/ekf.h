@@ -35,6 +35,8 @@ extern "C" {
 #define @UPREFIX@_EKF_NZ @NZ@   /* estimator states */
 #define @UPREFIX@_EKF_NY @NY@   /* measurements */
 #define @UPREFIX@_EKF_NU 2    /* torques */
+#define @UPREFIX@_EKF_DELAY @DELAY@  /* controller samples from sampling to the filter: the design's latency @LATENCY@ s,
+                                  rounded up (spherectl.estimation.noise.sample_schedule) */
 
 /* return codes */
 #define @UPREFIX@_EKF_OK 0
@@ -49,6 +51,8 @@ typedef struct {
     @PREFIX@_real S[@NY@ * @NY@];   /* its covariance, column-major */
     @PREFIX@_real nis;              /* innovation' S^-1 innovation of the last update */
     @PREFIX@_real u_last[2];        /* [N m] the torques of the last predict (0 after reset) */
+    @PREFIX@_real pending[@UPREFIX@_EKF_DELAY + 1][2]; /* [N m] torques sent since the filter's time (of_step) */
+    unsigned int n_pending;         /* how many */
     unsigned long updates;          /* updates since reset */
     unsigned long inflations;       /* updates with a detected manoeuvre */
 } @PREFIX@_ekf_state;

@@ -10,6 +10,8 @@ void @PREFIX@_ekf_reset(@PREFIX@_ekf_state *s, const @PREFIX@_real z0[NZ], const
     memcpy(s->S, @PREFIX@_ekf_R, sizeof s->S);
     s->nis = 0;
     s->u_last[0] = s->u_last[1] = 0;
+    memset(s->pending, 0, sizeof s->pending);
+    s->n_pending = 0;
     s->updates = 0;
     s->inflations = 0;
 }

@@ -177,6 +177,29 @@ static inline void @PREFIX@_design_states(const @PREFIX@_analysis *m, @PREFIX@_r
     x[IX_TILT_RATE] = m->tilt_rate; x[IX_HEADING] = RL(0.0); x[IX_INTEGRAL] = RL(0.0);
 }
 
+/* the analysis-chart quantities of an estimate z = (heading, lean, spin, pendulum_pitch, tilt, lean_rate,
+ * axle_rate, normal_rate, pendulum_pitch_rate, tilt_rate): what the Python output-feedback loop hands the
+ * controller (spherectl.estimation.loop.OutputFeedback.simulation_state, then _measure). Returns 0 when an
+ * entry is not finite. */
+static inline int @PREFIX@_analysis_of_estimate(const @PREFIX@_real z[10], @PREFIX@_analysis *m)
+{
+    int c;
+    for (c = 0; c < 10; ++c)
+        if (!R_ISFINITE(z[c])) return 0;
+    m->heading = @PREFIX@_wrap(z[0]);
+    m->lean = z[1];
+    m->spin = z[2];
+    m->pitch = @PREFIX@_wrap(z[3]);
+    m->tilt = z[4];
+    m->lean_rate = z[5];
+    m->axle_rate = z[6];
+    m->normal_rate = z[7];
+    m->pitch_rate = z[8];
+    m->tilt_rate = z[9];
+    m->forward_speed = @UPREFIX@_RADIUS * (m->axle_rate * R_COS(m->lean) - m->normal_rate * R_SIN(m->lean));
+    return 1;
+}
+
 static inline int @PREFIX@_finite_measurement(const @PREFIX@_measurement *y)
 {
     int i, ok = 1;

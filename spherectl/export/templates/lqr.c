@@ -131,23 +131,9 @@ int @PREFIX@_step_estimate(@PREFIX@_state *state, @PREFIX@_real t, const @PREFIX
                            const @PREFIX@_reference *ref, @PREFIX@_real torque[2])
 {
     @PREFIX@_analysis m;
-    int c;
     (void)t;
     torque[0] = torque[1] = RL(0.0);
-    for (c = 0; c < 10; ++c)
-        if (!R_ISFINITE(z[c])) return @UPREFIX@_ERROR_INPUT;
-    if (!reference_finite(ref)) return @UPREFIX@_ERROR_INPUT;
+    if (!@PREFIX@_analysis_of_estimate(z, &m) || !reference_finite(ref)) return @UPREFIX@_ERROR_INPUT;
     if (!reference_ok(ref)) return @UPREFIX@_ERROR_REFERENCE;
-    m.heading = @PREFIX@_wrap(z[0]);
-    m.lean = z[1];
-    m.spin = z[2];
-    m.pitch = @PREFIX@_wrap(z[3]);
-    m.tilt = z[4];
-    m.lean_rate = z[5];
-    m.axle_rate = z[6];
-    m.normal_rate = z[7];
-    m.pitch_rate = z[8];
-    m.tilt_rate = z[9];
-    m.forward_speed = @UPREFIX@_RADIUS * (m.axle_rate * R_COS(m.lean) - m.normal_rate * R_SIN(m.lean));
     return step_analysis(state, &m, ref, torque);
 }

@@ -64,24 +64,60 @@ static void stage_reference(const @PREFIX@_reference *ref, const @PREFIX@_refere
     *speed = v > lo ? (v < hi ? v : hi) : lo;
 }
 
-int @PREFIX@_step(@PREFIX@_state *state, @PREFIX@_real t, const @PREFIX@_measurement *y,
-                  const @PREFIX@_reference *ref, const @PREFIX@_reference *preview, @PREFIX@_real torque[2])
+/* the input checks of a step: the reference, the preview and the reference speed in the grid */
+static int check_references(const @PREFIX@_reference *ref, const @PREFIX@_reference *preview)
 {
-    @PREFIX@_workspace *ws = &state->ws;
-    @PREFIX@_analysis m;
-    @PREFIX@_real x0[NX], u0[NU], xk[NX], uk[NU], meas[NX], k[NU][NX], u[NU], u_lqr[NU], u_prev[NU];
-    @PREFIX@_real v0, h0, w0, h_prev, h_acc = RL(0.0), speed, s, step;
-    int i, c, kk, hold0, qp, iterations = 0, ok, held = 0;
-    (void)t;
-    torque[0] = torque[1] = RL(0.0);
-    if (!@PREFIX@_finite_measurement(y) || !reference_finite(ref)) return @UPREFIX@_ERROR_INPUT;
+    int kk;
+    if (!reference_finite(ref)) return @UPREFIX@_ERROR_INPUT;
     if (preview != NULL)
         for (kk = 0; kk < HN; ++kk)
             if (!reference_finite(&preview[kk])) return @UPREFIX@_ERROR_INPUT;
     if (!(ref->speed >= @PREFIX@_speeds[0] - @UPREFIX@_SPEED_SLACK
           && ref->speed <= @PREFIX@_speeds[@UPREFIX@_NG - 1] + @UPREFIX@_SPEED_SLACK))
         return @UPREFIX@_ERROR_REFERENCE;
+    return @UPREFIX@_OK;
+}
+
+static int step_analysis(@PREFIX@_state *state, const @PREFIX@_analysis *mp, const @PREFIX@_reference *ref,
+                         const @PREFIX@_reference *preview, @PREFIX@_real torque[2]);
+
+int @PREFIX@_step(@PREFIX@_state *state, @PREFIX@_real t, const @PREFIX@_measurement *y,
+                  const @PREFIX@_reference *ref, const @PREFIX@_reference *preview, @PREFIX@_real torque[2])
+{
+    @PREFIX@_analysis m;
+    int code;
+    (void)t;
+    torque[0] = torque[1] = RL(0.0);
+    if (!@PREFIX@_finite_measurement(y)) return @UPREFIX@_ERROR_INPUT;
+    code = check_references(ref, preview);
+    if (code != @UPREFIX@_OK) return code;
     @PREFIX@_measure(y, &m);
+    return step_analysis(state, &m, ref, preview, torque);
+}
+
+int @PREFIX@_step_estimate(@PREFIX@_state *state, @PREFIX@_real t, const @PREFIX@_real z[10],
+                           const @PREFIX@_reference *ref, const @PREFIX@_reference *preview,
+                           @PREFIX@_real torque[2])
+{
+    @PREFIX@_analysis m;
+    int code;
+    (void)t;
+    torque[0] = torque[1] = RL(0.0);
+    if (!@PREFIX@_analysis_of_estimate(z, &m)) return @UPREFIX@_ERROR_INPUT;
+    code = check_references(ref, preview);
+    if (code != @UPREFIX@_OK) return code;
+    return step_analysis(state, &m, ref, preview, torque);
+}
+
+/* the step on the analysis-chart quantities m (of a measurement or of an estimate), inputs checked */
+static int step_analysis(@PREFIX@_state *state, const @PREFIX@_analysis *mp, const @PREFIX@_reference *ref,
+                         const @PREFIX@_reference *preview, @PREFIX@_real torque[2])
+{
+    @PREFIX@_workspace *ws = &state->ws;
+    const @PREFIX@_analysis m = *mp;
+    @PREFIX@_real x0[NX], u0[NU], xk[NX], uk[NU], meas[NX], k[NU][NX], u[NU], u_lqr[NU], u_prev[NU];
+    @PREFIX@_real v0, h0, w0, h_prev, h_acc = RL(0.0), speed, s, step;
+    int i, c, kk, hold0, qp, iterations = 0, ok, held = 0;
     /* targets along the horizon relative to the first stage's operating point (_MpcBase._targets) */
     stage_reference(ref, preview, 0, &v0, &h0, &hold0, &w0);
     @PREFIX@_trim(v0, w0, x0, u0);

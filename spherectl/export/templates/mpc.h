@@ -167,6 +167,14 @@ void @PREFIX@_reset(@PREFIX@_state *state);
 int @PREFIX@_step(@PREFIX@_state *state, @PREFIX@_real t, const @PREFIX@_measurement *y,
                   const @PREFIX@_reference *ref, const @PREFIX@_reference *preview, @PREFIX@_real torque[2]);
 
+/* The step on an estimate instead of a measurement: z = (heading, lean, spin, pendulum_pitch, tilt,
+ * lean_rate, axle_rate, normal_rate, pendulum_pitch_rate, tilt_rate) [rad, rad/s], the analysis chart
+ * of docs/model.md -- the first ten states of an estimator's estimate (@PREFIX@_ekf.h, when the design
+ * has one). Otherwise as @PREFIX@_step (the forward speed r (axle_rate cos lean - normal_rate sin lean)). */
+int @PREFIX@_step_estimate(@PREFIX@_state *state, @PREFIX@_real t, const @PREFIX@_real z[10],
+                           const @PREFIX@_reference *ref, const @PREFIX@_reference *preview,
+                           @PREFIX@_real torque[2]);
+
 /* what the last step did (status of its QP, iterations, fallback, slack) */
 const @PREFIX@_info *@PREFIX@_last_info(const @PREFIX@_state *state);
 

@@ -13,10 +13,10 @@
 #define NY @NY@
 #define NG @NG@
 #define MAX2(a, b) ((a) > (b) ? (a) : (b))
-#define SZ_ARG MAX2(@PREFIX@_cs_measure_SZ_ARG, @PREFIX@_cs_f_SZ_ARG)
-#define SZ_RES MAX2(@PREFIX@_cs_measure_SZ_RES, @PREFIX@_cs_f_SZ_RES)
-#define SZ_IW MAX2(@PREFIX@_cs_measure_SZ_IW, @PREFIX@_cs_f_SZ_IW)
-#define SZ_W MAX2(@PREFIX@_cs_measure_SZ_W, @PREFIX@_cs_f_SZ_W)
+#define SZ_ARG @SZ_ARG@
+#define SZ_RES @SZ_RES@
+#define SZ_IW @SZ_IW@
+#define SZ_W @SZ_W@
 
 static const casadi_real *work_arg[SZ_ARG];
 static casadi_real *work_res[SZ_RES];
