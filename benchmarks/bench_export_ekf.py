@@ -12,6 +12,9 @@
    through the Python filter (``update`` + ``predict``, timed) on the VM Functions and on the
    compiled Functions (``compile_filter``: CasADi's C of the same Functions, called from Python).
 4. ``size`` of the EKF's objects, host and (with ``arm-none-eabi-gcc``) Cortex-M4F, single and double.
+5. The Cortex-M4F step time at 168 MHz, an ESTIMATE (``benchmarks/m4f.py``): the operations of
+   ``ekf_update`` and ``ekf_predict`` counted on the same Functions built as SX graphs, times the
+   cycles per operation of the M4's FPU (single) and of soft float (double).
 
 ``--kind steady`` does the same for the constant-gain filter (the design file with ``kind = "steady"``;
 no compiled Python route). Goal: EKF step under 20 us (host). Writes
@@ -24,6 +27,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import shutil
 import struct
 import subprocess
@@ -31,6 +35,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 
 import spherectl as sc
@@ -40,6 +45,7 @@ from spherectl.estimation.design import build_filter, output_feedback
 from spherectl.estimation.filters import compile_filter, ekf_functions
 from spherectl.export import CORTEX_M4F_FLAGS, build_library, export_c, object_sizes
 from spherectl.fileio import atomic_write_json
+from m4f import M4F_CLOCK_HZ, M4F_CYCLES, OPERATION_CLASSES, cycles, sx_operation_counts  # noqa: E402 -- benchmarks/ is the script's folder
 
 HERE = Path(__file__).resolve().parent
 DESIGN = "lqr_cruise_imu"
@@ -113,15 +119,23 @@ def _sizes(objs, tool) -> dict:
 
 
 def ekf_row(params, tmp: Path, *, repetitions: int = 20, duration: float = 5.0, compiled: bool = True,
-            kind: str = "ekf") -> dict:
+            kind: str = "ekf", jacobian: str | None = None) -> dict:
     """The EKF's figures (module docstring) as a dict; *kind* ``"steady"``: the constant-gain filter
-    (the design file with ``kind = "steady"``)."""
+    (the design file with ``kind = "steady"``); *jacobian*: the design's ``[estimator]
+    transition_jacobian`` replaced by it (``None``: the file's own)."""
     design = builtin_path("controllers", DESIGN)
-    if kind != "ekf":
-        design = tmp / f"{DESIGN}_{kind}.toml"
-        design.write_text(builtin_path("controllers", DESIGN).read_text().replace('kind = "ekf"', f'kind = "{kind}"'))
-        compiled = False
-    export = export_c(design, params, tmp / f"{DESIGN}_{kind}")
+    if kind != "ekf" or jacobian is not None:
+        text = builtin_path("controllers", DESIGN).read_text()
+        if kind != "ekf":
+            text = text.replace('kind = "ekf"', f'kind = "{kind}"')
+            compiled = False
+        if jacobian is not None:
+            text = re.sub(r'(?m)^transition_jacobian = "[a-z]+"', f'transition_jacobian = "{jacobian}"', text)
+            if f'transition_jacobian = "{jacobian}"' not in text:
+                text = text.replace("[estimator]\n", f'[estimator]\ntransition_jacobian = "{jacobian}"\n', 1)
+        design = tmp / f"{DESIGN}_{kind}_{jacobian}.toml"
+        design.write_text(text)
+    export = export_c(design, params, tmp / f"{DESIGN}_{kind}_{jacobian}")
     folder, prefix, em = export.folder, export.prefix, export.estimator_model
     config = sc.load_lqr_config(design)
     loop = output_feedback(export.controller, params, config.estimator, speeds=config.speeds, seed=3)
@@ -144,7 +158,7 @@ def ekf_row(params, tmp: Path, *, repetitions: int = 20, duration: float = 5.0, 
     data = np.fromfile(out, dtype="<f8")
     times = data[:n * repetitions].reshape(repetitions, n) * 1e-9
     est = data[n * repetitions:n * repetitions + n * nz].reshape(n, nz)
-    row = {"design": DESIGN, "kind": kind, "scenario": "cruise_lean", "duration_s": duration, "steps": n, "repetitions": repetitions,
+    row = {"design": DESIGN, "kind": kind, "transition_jacobian": config.estimator.transition_jacobian, "scenario": "cruise_lean", "duration_s": duration, "steps": n, "repetitions": repetitions,
            "c": {**_stats(times.ravel()), "per_step_minimum": _stats(times.min(axis=0)),
                  "build": "make (gcc -O2), double", "api": f"{prefix}_ekf_step (update + predict)",
                  "max_estimate_difference_to_python": float(np.max(np.abs(est - np.array([s[3] for s in steps]))))}}
@@ -169,15 +183,35 @@ def ekf_row(params, tmp: Path, *, repetitions: int = 20, duration: float = 5.0, 
         row["size"]["cortex_m4f"] = {p: _sizes(_objects(folder, prefix, arm, CORTEX_M4F_FLAGS, p, tmp),
                                                "arm-none-eabi-size") for p in ("double", "single")}
         row["size"]["cortex_m4f_flags"] = " ".join(CORTEX_M4F_FLAGS)
+    if kind == "ekf":
+        row["cortex_m4f_estimate"] = m4f_estimate(em)
     row["goal_step_under_20us"] = {"goal_s": 20e-6, "median_s": row["c"]["median_s"], "p99_s": row["c"]["p99_s"],
                                    "met_median": row["c"]["median_s"] < 20e-6, "met_p99": row["c"]["p99_s"] < 20e-6}
     return row
 
 
+def m4f_estimate(em) -> dict:
+    """The Cortex-M4F ESTIMATE of one EKF step (update + predict) of the estimator model *em*
+    (module docstring, item 5)."""
+    step_jacobian = em.step_jacobian.expand()  # MX calls of SX Functions: expands
+    fns = ekf_functions(em.step, step_jacobian, em.measure, em.measure_jacobian, symbolic=ca.SX)
+    parts = {name: sx_operation_counts(fns[name]) for name in ("ekf_update", "ekf_predict")}
+    total = {k: sum(p[k] for p in parts.values()) for k in OPERATION_CLASSES}
+    est = {"ESTIMATE": True, "clock_hz": M4F_CLOCK_HZ, "transition_jacobian": em.jacobian,
+           "method": "static operation counts of ekf_update + ekf_predict as SX graphs x cycles per operation "
+                     "(benchmarks/m4f.py)", "operations": parts, "operations_total": total,
+           "cycles_per_operation": M4F_CYCLES}
+    for precision in ("single", "double"):
+        c = cycles(total, precision)
+        est[precision] = {"cycles": c, "step_s": c / M4F_CLOCK_HZ,
+                          "share_of_sample_period": c / M4F_CLOCK_HZ / em.sample_time}
+    return est
+
+
 def summary(row: dict) -> str:
     """One printed line per figure group of :func:`ekf_row`."""
     us = lambda st: f"median {1e6 * st['median_s']:.2f} us, p99 {1e6 * st['p99_s']:.2f} us"  # noqa: E731
-    lines = [f"{row['kind']} {row['design']}: {row['steps']} steps | C {us(row['c'])} (per-step min {us(row['c']['per_step_minimum'])})"
+    lines = [f"{row['kind']} ({row.get('transition_jacobian')} F) {row['design']}: {row['steps']} steps | C {us(row['c'])} (per-step min {us(row['c']['per_step_minimum'])})"
              f" | max |z_C - z_Python| {row['c']['max_estimate_difference_to_python']:.1e}"]
     for key in ("python_vm", "python_compiled"):
         if key in row:
@@ -185,6 +219,12 @@ def summary(row: dict) -> str:
     for where, by in row["size"].items():
         if isinstance(by, dict):
             lines.append(f"  size {where}: " + ", ".join(f"{p} {v['total_bytes']} B" for p, v in by.items()))
+    est = row.get("cortex_m4f_estimate")
+    if est:
+        lines.append(f"  Cortex-M4F at 168 MHz (ESTIMATE from operation counts, {sum(est['operations_total'].values())} "
+                     f"operations): single {1e6 * est['single']['step_s']:.0f} us "
+                     f"({100 * est['single']['share_of_sample_period']:.0f} % of the sample period), double (soft float) "
+                     f"{1e6 * est['double']['step_s']:.0f} us")
     return "\n".join(lines)
 
 
@@ -195,14 +235,17 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=5.0, help="[s] of the logged cruise_lean run")
     ap.add_argument("--kind", choices=("ekf", "steady"), default="ekf", help="the EKF or the constant-gain filter")
     ap.add_argument("--no-compiled", action="store_true", help="skip the compiled Python route (a long C compile)")
+    ap.add_argument("--jacobian", choices=("exact", "linearised"), default=None,
+                    help="the EKF's transition Jacobian (default: the design file's own)")
     args = ap.parse_args()
     load_start = list(os.getloadavg())
     with tempfile.TemporaryDirectory(prefix="bench_export_ekf_") as tmp:
         row = ekf_row(sc.preset(), Path(tmp), repetitions=args.repetitions, duration=args.duration,
-                      compiled=not args.no_compiled, kind=args.kind)
+                      compiled=not args.no_compiled, kind=args.kind, jacobian=args.jacobian)
     row["machine"] = {"cpus": os.cpu_count(), "load_average_start": load_start, "load_average_end": list(os.getloadavg())}
     print(summary(row))
-    path = atomic_write_json(args.out / f"export_{args.kind}.json", row, indent=1)
+    suffix = "" if args.jacobian is None else f"_{args.jacobian}"
+    path = atomic_write_json(args.out / f"export_{args.kind}{suffix}.json", row, indent=1)
     print("goal:", json.dumps(row["goal_step_under_20us"]))
     print(f"wrote {path}")
 
