@@ -177,6 +177,7 @@ def mpc_structured(repeat: int, duration: float, horizons=(10, 20, 30, 60)) -> d
     original = CondensedQp.__init__
     variants = {"structured": True, "today": False}
     solve = {(h, k): [] for h in horizons for k in variants}
+    cpu = {(h, k): 0.0 for h in horizons for k in variants}  # process CPU time of the runs: robust to load
     torques, load = {}, [os.getloadavg()[0]]
     try:
         for _ in range(repeat):
@@ -185,7 +186,9 @@ def mpc_structured(repeat: int, duration: float, horizons=(10, 20, 30, 60)) -> d
                     CondensedQp.__init__ = (lambda self, *a, _s=structured, **kw:  # noqa: E731
                                             original(self, *a, **kw, structured=_s))
                     mpc = sc.LinearMpc(schedule, model, cfg.limits, horizon=horizon, constraint_tail=cfg.constraint_tail)
+                    start = time.process_time()
                     traj = sim.run(x0, duration, mpc, reference=ref)
+                    cpu[horizon, name] += time.process_time() - start
                     solve[horizon, name] += [r.solve_seconds for r in mpc.log.records]
                     torques[horizon, name] = traj.u
     finally:
@@ -199,6 +202,8 @@ def mpc_structured(repeat: int, duration: float, horizons=(10, 20, 30, 60)) -> d
         out[f"horizon_{horizon}"] = {
             **stats, "median_ratio_today_to_structured": stats["today"]["median_ms"] / stats["structured"]["median_ms"],
             "p95_ratio_today_to_structured": stats["today"]["p95_ms"] / stats["structured"]["p95_ms"],
+            "run_cpu_s": {k: cpu[horizon, k] for k in variants},
+            "run_cpu_ratio_today_to_structured": cpu[horizon, "today"] / cpu[horizon, "structured"],
             "max_torque_difference_nm": float(np.max(np.abs(torques[horizon, "structured"] - torques[horizon, "today"])))}
     return out
 

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import spherectl as sc
-from spherectl.control.mpc.condensed import CondensedQp
+from spherectl.control.mpc.condensed import STRUCTURED_FROM, CondensedQp
 from spherectl.control.mpc.design import design_mpc, load_mpc_config
 from spherectl.control.mpc.structured import condensed_hessian, ldp_gradient, ldp_model, ldp_rows
 
@@ -40,7 +40,7 @@ def _values(mpc, speed, rng):
 def test_recursion_hessian_equals_r_transpose_r(designed, model, horizon, tail):
     config, schedule = designed
     mpc = sc.LinearMpc(schedule, model, config.limits, horizon=horizon, constraint_tail=tail)
-    new, old = CondensedQp(mpc, tail=tail), CondensedQp(mpc, tail=tail, structured=False)
+    new, old = CondensedQp(mpc, tail=tail, structured=True), CondensedQp(mpc, tail=tail, structured=False)
     rng = np.random.default_rng(horizon)
     for speed in (0.3, 2.0, 4.7):  # below the heading speed (fade 0), inside and at the grid's end
         values = _values(mpc, speed, rng)
@@ -116,7 +116,7 @@ def test_every_qp_solution_equals_the_dense_routes(designed, model, horizon):
         for scale in (0.01, 0.3):  # small deviations: the LQR's solution; large: limits active
             values = _values(mpc, speed, rng)
             values["x_init"] = rng.normal(scale=scale, size=10)
-            new = CondensedQp(mpc, tail=config.constraint_tail)
+            new = CondensedQp(mpc, tail=config.constraint_tail, structured=True)
             old = CondensedQp(mpc, tail=config.constraint_tail, structured=False)
             za, sa, *_ = new.solve_qp(values)
             zb, sb, *_ = old.solve_qp(values)
@@ -124,6 +124,14 @@ def test_every_qp_solution_equals_the_dense_routes(designed, model, horizon):
             np.testing.assert_allclose(za, zb, rtol=0, atol=1e-7)
             active += int(np.count_nonzero(new.lam)) > 0
     assert active >= 2  # some of the QPs had active constraints
+
+
+def test_the_default_is_structured_from_its_horizon(designed, model):
+    config, schedule = designed
+    for horizon, structured in ((10, False), (19, False), (20, True), (60, True)):
+        mpc = sc.LinearMpc(schedule, model, config.limits, horizon=horizon)
+        assert CondensedQp(mpc).structured is structured
+        assert (horizon >= STRUCTURED_FROM) is structured
 
 
 @pytest.mark.parametrize("horizon", [30, 60])

@@ -11,7 +11,7 @@ __getattr__, __dir__, __all__ = _lazy.attach(
     submodules=['base', 'condensed', 'design', 'limits', 'nonlinear', 'plots', 'prediction', 'problem', 'records', 'sparse', 'structured'],
     submod_attrs={
         'base': ['ROUTES', 'SOLVERS', 'ROUTE_SOLVERS', 'check_route_solver', 'MPC_ROUTES', 'QP_SOLVERS', 'LinearMpc'],
-        'condensed': ['CONDENSED_SOLVERS', 'PRIMAL_TOL', 'CondensedQp'],
+        'condensed': ['CONDENSED_SOLVERS', 'PRIMAL_TOL', 'STRUCTURED_FROM', 'CondensedQp'],
         'design': ['MPC_KINDS', 'LIMIT_SCENARIOS', 'MPC_DESIGN_SCHEMA', 'MPC_LIMITS_SCHEMA', 'MPC_VERIFICATION_SCHEMA', 'MpcConfig', 'load_mpc_config', 'design_mpc', 'limit_violations', 'compare_on_limits', 'MpcDesignRun', 'run_mpc_design'],
         'limits': ['MpcLimits'],
         'nonlinear': ['NLP_SOLVERS', 'NonlinearMpc'],

@@ -22,8 +22,8 @@ solver written for MPC, through its own Python binding (numpy arrays in place: C
 plugin needs ~1 ms only to convert the dense matrices), warm-started from the previous step's
 multipliers: one to a few active-set changes a step; the condensing is a few BLAS calls.
 
-**Structured solve** (default, :mod:`~spherectl.control.mpc.structured`; ``structured=False`` keeps
-the route before it, to test against). For one prediction model the Hessian comes from a backward
+**Structured solve** (default from :data:`STRUCTURED_FROM` stages,
+:mod:`~spherectl.control.mpc.structured`; ``structured=False`` keeps the route before it, to test against). For one prediction model the Hessian comes from a backward
 recursion on the powers ``Acl^m Bd`` instead of ``2 R' R``, and DAQP is handed the QP in its LDP
 form (``M = A L^-T`` from LAPACK's Cholesky factor and one triangular solve on the distinct rows)
 instead of factoring ``H`` and forming ``M`` in its own loops -- 2.6 ms of a 2.9 ms DAQP solve at
@@ -52,7 +52,7 @@ from ...exceptions import ParameterError
 from ..lqr import N_INPUTS, N_STATES, STATE_INDEX
 from .structured import condensed_hessian, ldp_gradient, ldp_matrix, ldp_model, ldp_rows, solve_lower
 
-__all__ = ["CONDENSED_SOLVERS", "PRIMAL_TOL", "CondensedQp"]
+__all__ = ["CONDENSED_SOLVERS", "PRIMAL_TOL", "STRUCTURED_FROM", "CondensedQp"]
 
 CONDENSED_SOLVERS: tuple[str, ...] = ("daqp",)
 """Dense QP solvers of the ``condensed`` route."""
@@ -62,6 +62,13 @@ PRIMAL_TOL = 1e-9
 default, 1e-6, left a tilt-limit row violated by 8.8e-7 rad at the optimum it returned, and the
 solution's torque 6e-4 N m from the QP's exact solution (``tilt_limit_turn``, measured); at 1e-9 it
 agrees with an exact active-set solution to 1e-12 N m (the exported C, :mod:`spherectl.export`)."""
+
+
+STRUCTURED_FROM = 20
+"""The horizon from which :class:`CondensedQp` takes the structured solve by default. Closed-loop CPU
+time of the dense route over the structured one (``python benchmarks/bench_step.py --only
+structured``, the two alternating, load 12): 0.90 at horizon 10, 1.13 at 20, 1.01 at 30, 1.57 at 60
+-- below 20 stages the structured route's extra calls outweigh the cubic terms it removes."""
 
 
 class CondensedQp:
@@ -78,14 +85,15 @@ class CondensedQp:
     tail : int
         Constraint-tail stages, >= 0 (module docstring): the softened state limits are also imposed
         on ``tail`` stages after the horizon, along which the LQR alone acts.
-    structured : bool
-        True (default): the Hessian by the backward recursion and DAQP handed the LDP form
+    structured : bool, optional
+        True: the Hessian by the backward recursion and DAQP handed the LDP form
         (:mod:`~spherectl.control.mpc.structured`); False: ``2 R' R`` and DAQP's own factoring, the
-        route before issue 19's structured solve (the same QP; kept to test against).
+        route before issue 19's structured solve (the same QP; kept to test against). None
+        (default): structured from a horizon of :data:`STRUCTURED_FROM` stages.
     """
 
     def __init__(self, mpc, solver: str = "daqp", iter_limit: int | None = None, tail: int = 0,
-                 structured: bool = True):
+                 structured: bool | None = None):
         if solver not in CONDENSED_SOLVERS:
             raise ParameterError(f"solver = {solver!r} is not one of {', '.join(CONDENSED_SOLVERS)}")
         self.mpc, self.solver_name = mpc, solver
@@ -120,7 +128,7 @@ class CondensedQp:
         self.g_slack = np.array([m * lin for m in stages for *_, lin, _ in self.soft])
         self.state_slacks = [b for b, (name, *_) in enumerate(self.soft) if name != "lean"]  # the horizon's
         self.sqrt_h_slack = np.sqrt(self.h_slack)
-        self.structured = bool(structured)
+        self.structured = (n >= STRUCTURED_FROM) if structured is None else bool(structured)
         self._identity = np.eye(self.nz)
         self.lam = None
         self.matrix_cache: dict = {}
