@@ -111,14 +111,19 @@ def compiled_bound(params, speeds, repeat=7) -> dict:
         np.linalg.eig(a_red)
 
     times = {"bound": [], "speed_sweep": []}
+    cpu = {"bound": [], "speed_sweep": []}  # process CPU time: what a loaded machine's waits leave out
     for _ in range(repeat):
         for name, fn in (("bound", bound), ("speed_sweep", lambda: sc.speed_sweep(params, speeds, "passive"))):
-            start = time.perf_counter()
+            start, start_cpu = time.perf_counter(), time.process_time()
             fn()
             times[name].append(time.perf_counter() - start)
+            cpu[name].append(time.process_time() - start_cpu)
     best = {k: min(v) for k, v in times.items()}
-    return {"seconds": best, "ratio_sweep_over_bound": best["speed_sweep"] / best["bound"],
-            "reduced_states": len(red), "goal_within_1.5x": best["speed_sweep"] / best["bound"] <= 1.5}
+    best_cpu = {k: min(v) for k, v in cpu.items()}
+    ratio = best["speed_sweep"] / best["bound"]
+    return {"seconds": best, "cpu_seconds": best_cpu, "ratio_sweep_over_bound": ratio,
+            "cpu_ratio_sweep_over_bound": best_cpu["speed_sweep"] / best_cpu["bound"],
+            "reduced_states": len(red), "goal_within_1.5x": ratio <= 1.5}
 
 
 def main(argv=None) -> dict:
