@@ -9,9 +9,10 @@
    ``trim``, ``np.clip``), ``2000`` calls a repeat, the median of the repeats.
 2. The linear MPC (``controllers/mpc_cruise.toml``, its 30-stage constraint tail, condensed route,
    DAQP), horizons 30 and 60, on the cruise case with a 90 degree heading step halfway (the tilt
-   limit binds): per-step solve wall times (median, p95) of ``new`` (one BLAS thread per step,
-   block-Toeplitz condensing) and ``before`` (the stage recursion -- a per-stage model of N equal
-   stages takes it -- with OpenBLAS's default threads), the two alternating run by run.
+   limit binds): per-step solve wall times (median, p95) of ``new`` (today's route: one BLAS thread
+      per step, the structured solve) and ``before`` (dense, ``structured=False``, the stage
+   recursion -- a per-stage model of N equal stages takes it -- with OpenBLAS's default threads),
+   the two alternating run by run.
 
 The machine is shared: every figure carries the load average at its start and end; read ratios,
 not absolute times. Writes the JSON atomically.
@@ -132,8 +133,9 @@ def mpc_steps(repeat: int, duration: float) -> dict:
         return sc.Reference(3.0, math.radians(90.0) if t >= duration / 2 else 0.0)
 
     sim = sc.Simulator(model, params)
-    original = CondensedQp._matrices
-    variants = {"new": (one_blas_thread, original), "before": (contextlib.nullcontext, _staged(original))}
+    original, init = CondensedQp._matrices, CondensedQp.__init__
+    dense = lambda self, *a, **kw: init(self, *a, **kw, structured=False)  # noqa: E731 - the stage recursion
+    variants = {"new": (one_blas_thread, original, init), "before": (contextlib.nullcontext, _staged(original), dense)}
     out = {}
     try:
         for horizon in (30, 60):
@@ -141,8 +143,9 @@ def mpc_steps(repeat: int, duration: float) -> dict:
             solve = {k: [] for k in variants}
             torques = {}
             for _ in range(repeat):
-                for name, (threads, matrices) in variants.items():
+                for name, (threads, matrices, constructor) in variants.items():
                     mpc_base.one_blas_thread, CondensedQp._matrices = threads, matrices
+                    CondensedQp.__init__ = constructor
                     mpc = sc.LinearMpc(schedule, model, cfg.limits, horizon=horizon, constraint_tail=cfg.constraint_tail)
                     traj = sim.run(x0, duration, mpc, reference=ref)
                     solve[name] += [r.solve_seconds for r in mpc.log.records]
@@ -155,7 +158,7 @@ def mpc_steps(repeat: int, duration: float) -> dict:
                 "max_torque_difference_nm": float(np.max(np.abs(torques["new"] - torques["before"]))),
                 "load_average_1min": load}
     finally:
-        mpc_base.one_blas_thread, CondensedQp._matrices = one_blas_thread, original
+        mpc_base.one_blas_thread, CondensedQp._matrices, CondensedQp.__init__ = one_blas_thread, original, init
     return out
 
 
