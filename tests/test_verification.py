@@ -73,6 +73,13 @@ def test_push_recovers(controller):
     assert 0.5 < o.metrics["push_1"]["peak_lean_deg"] < 10.0  # the push did something
 
 
+def test_push_times_outside_the_run_are_refused_before_simulating(controller):
+    # a run that ends before the second push (duration 4 s, pushes at 2 and 8 s) once failed deep in the
+    # settling-time computation with an IndexError
+    with pytest.raises(ValueError, match=r"push times \[2.0, 8.0\] s must increase within \(0, duration = 4 s\)"):
+        run_scenario_named("push", controller, sc.preset(), duration=4.0)
+
+
 def test_push_is_the_constrained_impulse_response():
     p = sc.preset()
     model = sc.build_model(sc.ModelSpec(chart="simulation"))

@@ -418,6 +418,8 @@ def _figure_eight(controller, params, *, speed=2.0, loop_time=24.0, rms_deg=5.0,
 
 def _push(controller, params, *, speed=2.0, impulse=4.0, times=(2.0, 8.0), duration=14.0, recover_s=5.0,
           band_deg=0.5):
+    if not (0.0 < times[0] < times[1] < duration):
+        raise ValueError(f"push scenario: push times {list(times)} s must increase within (0, duration = {duration:g} s)")
     # sideways = along the axle (heading 0: world +Y is the axle, to the left)
     pushes = [(times[0], (0.0, impulse)), (times[1], (0.0, -impulse))]
     traj = _simulate(controller, params, InitialCondition(speed=speed), duration, Reference(speed, 0.0), pushes)

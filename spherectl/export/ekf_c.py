@@ -118,7 +118,9 @@ int @PREFIX@_of_step(@PREFIX@_ekf_state *ekf, @PREFIX@_state *ctrl, @PREFIX@_rea
 {
     @PREFIX@_real u_prev[2], z_now[NZ];
     int code, predicted;
+#if @UPREFIX@_EKF_DELAY > 0
     unsigned int j;
+#endif
     torque[0] = torque[1] = 0;
     if (y != NULL) {  /* the measurement taken @UPREFIX@_EKF_DELAY samples ago, with the torques held then */
         u_prev[0] = ekf->u_last[0];
@@ -146,10 +148,12 @@ int @PREFIX@_of_step(@PREFIX@_ekf_state *ekf, @PREFIX@_state *ctrl, @PREFIX@_rea
             torque[0] = torque[1] = 0;
             return predicted;
         }
+#if @UPREFIX@_EKF_DELAY > 0
         for (j = 1; j < ekf->n_pending; ++j) {
             ekf->pending[j - 1][0] = ekf->pending[j][0];
             ekf->pending[j - 1][1] = ekf->pending[j][1];
         }
+#endif
         ekf->n_pending -= 1;
     }
     return code;
