@@ -1,6 +1,6 @@
 """Every benchmark once, in a short quiet-run mode, and one summary table of their ratios (issue 19).
 
-    python benchmarks/run_all.py [--out benchmarks/results/run_all] [--only mpc,sweep] [--full]
+    python benchmarks/run_all.py [--out benchmarks/results/run_all] [--only mpc,sweep] [--full] [--time-scale 1]
 
 Runs each ``benchmarks/bench_*.py`` as its own process, one after the other (never two at once, so
 none competes with another), with short settings that keep the whole run under about ten minutes
@@ -37,7 +37,7 @@ ROOT = HERE.parent
 # name: (arguments of the quick run, arguments of --full, JSON file it writes into OUT, time limit [s])
 # {out} is OUT; benchmarks that take a file get OUT/<name>.json.
 BENCHMARKS: dict[str, tuple[list[str], list[str], str | None, float]] = {
-    "startup": (["--repeat", "5", "--out", "{out}/startup.json"], ["--out", "{out}/startup.json"], "startup.json", 120),
+    "startup": (["--repeat", "3", "--out", "{out}/startup.json"], ["--out", "{out}/startup.json"], "startup.json", 120),
     "model": (["--processes", "1", "--out", "{out}/model.json"], ["--out", "{out}/model.json"], "model.json", 240),
     "sweep": (["--baseline-speeds", "100", "--out", "{out}/sweep.json"], ["--out", "{out}/sweep.json"], "sweep.json",
               180),
@@ -119,11 +119,16 @@ def main(argv=None) -> int:
     ap.add_argument("--only", default=None, help="comma-separated benchmark names (default: all): "
                     + ", ".join(BENCHMARKS))
     ap.add_argument("--full", action="store_true", help="each benchmark's own default settings (long)")
+    ap.add_argument("--time-scale", type=float, default=1.0,
+                    help="multiplies every benchmark's time limit (the limits fit a quiet machine; loaded, give 4)")
     args = ap.parse_args(argv)
     names = list(BENCHMARKS) if args.only is None else [n.strip() for n in args.only.split(",") if n.strip()]
     unknown = [n for n in names if n not in BENCHMARKS]
     if unknown:
         print(f"run_all: --only = {args.only!r}: {', '.join(unknown)} not one of {', '.join(BENCHMARKS)}", file=sys.stderr)
+        return 2
+    if not args.time_scale > 0:
+        print(f"run_all: --time-scale = {args.time_scale!r} is not allowed: a number > 0", file=sys.stderr)
         return 2
     out = args.out.resolve()
     out.mkdir(parents=True, exist_ok=True)
@@ -133,7 +138,7 @@ def main(argv=None) -> int:
     rows = {}
     for name in names:
         quick, full, json_name, limit = BENCHMARKS[name]
-        row = run_one(name, full if args.full else quick, out, limit * (6 if args.full else 1))
+        row = run_one(name, full if args.full else quick, out, limit * (6 if args.full else 1) * args.time_scale)
         if json_name is not None and (out / json_name).exists() and row["status"] == "ok":
             row["ratios"], row["goals"] = ratios_and_goals(json.loads((out / json_name).read_text()))
             row["json"] = str(out / json_name)
@@ -142,7 +147,8 @@ def main(argv=None) -> int:
         rows[name] = row
         print(f"{name}: {row['status']}, {row['wall_s']:.1f} s, load {row['load_1min_before']:.2f} -> "
               f"{row['load_1min_after']:.2f}", flush=True)
-    command = "python benchmarks/run_all.py" + (" --full" if args.full else "") + (f" --only {args.only}" if args.only else "")
+    command = ("python benchmarks/run_all.py" + (" --full" if args.full else "") + (f" --only {args.only}" if args.only else "")
+               + (f" --time-scale {args.time_scale:g}" if args.time_scale != 1.0 else ""))
     machine["load_average_end"] = [round(x, 2) for x in os.getloadavg()]
     atomic_write_json(out / "summary.json", {"command": command, "machine": machine, "benchmarks": rows}, indent=1)
     atomic_write_text(out / "summary.md", markdown(rows, command, machine))
