@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import platform
 import subprocess
@@ -44,7 +45,7 @@ _DERIVE_AND_BUILD = ("import spherectl as sc\nfrom spherectl.model.codegen impor
 _SYMPY_ROUTE = ("import importlib.util, sys\n"
                 "spec = importlib.util.spec_from_file_location('crosscheck', {path!r})\n"
                 "mod = importlib.util.module_from_spec(spec); sys.modules['crosscheck'] = mod\n"
-                "spec.loader.exec_module(mod)\nassert mod.build_sympy_route({jac}).jacobian_method == {method!r}\n")
+                "spec.loader.exec_module(mod)\nassert mod.build_sympy_route({jac}, jacobian_budget_s=float('inf')).jacobian_method == {method!r}\n")
 
 
 def _process_seconds(code: str, cache: Path) -> float:
@@ -110,7 +111,7 @@ def main(argv=None) -> dict:
     interpreted = Evaluator(model, params, compiled=False)
 
     # ---- sympy route
-    route = build_sympy_route()
+    route = build_sympy_route(jacobian_budget_s=math.inf)  # symbolic even on a loaded machine
 
     # the same physical state in both routes' coordinates
     state_a = model.from_physical(sc.PhysicalState(np.zeros(2), np.eye(3), np.array([0.3, 4.0, 0.2]),

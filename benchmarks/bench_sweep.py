@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import platform
 import time
@@ -133,7 +134,7 @@ def main(argv=None) -> dict:
     full = _best(lambda: sc.speed_sweep(params, speeds, "passive"))
     sweep = sc.speed_sweep(params, speeds, "passive")
 
-    route = build_sympy_route()
+    route = build_sympy_route(jacobian_budget_s=math.inf)  # the fair peer: never the FD fallback
     if route.jacobian_method != "symbolic":  # the fair peer needs it (built within its time budget)
         raise SystemExit(f"the sympy route's Jacobian is {route.jacobian_method!r}, not symbolic: no fair peer")
     n_base = max(2, min(1000, args.baseline_speeds))

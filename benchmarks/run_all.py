@@ -38,9 +38,9 @@ ROOT = HERE.parent
 # {out} is OUT; benchmarks that take a file get OUT/<name>.json.
 BENCHMARKS: dict[str, tuple[list[str], list[str], str | None, float]] = {
     "startup": (["--repeat", "3", "--out", "{out}/startup.json"], ["--out", "{out}/startup.json"], "startup.json", 120),
-    "model": (["--processes", "1", "--out", "{out}/model.json"], ["--out", "{out}/model.json"], "model.json", 240),
+    "model": (["--processes", "1", "--out", "{out}/model.json"], ["--out", "{out}/model.json"], "model.json", 360),
     "sweep": (["--baseline-speeds", "100", "--out", "{out}/sweep.json"], ["--out", "{out}/sweep.json"], "sweep.json",
-              180),
+              240),
     "simulate": (["--repeat", "3", "--out", "{out}/simulate.json"], ["--out", "{out}/simulate.json"], "simulate.json",
                  120),
     "lqr": (["--repeat", "3", "--out", "{out}/lqr.json"], ["--out", "{out}/lqr.json"], "lqr.json", 120),
