@@ -1,6 +1,7 @@
 """Benchmark: MPC solve times per step in closed loop on the nonlinear plant (issue 6).
 
-    python benchmarks/bench_mpc.py [--out benchmarks/results] [--duration 4]
+    python benchmarks/bench_mpc.py [--out benchmarks/results] [--duration 4] [--skip-nonlinear] [--skip-dompc]
+                                   [--skip-linear] [--skip-sqp-ipopt]
 
 Linear MPC, horizon 30, 10 states, 2 inputs, 50 Hz, limits of controllers/mpc_cruise.toml, on the
 cruise-from-a-5-degree-lean case at 3 m/s followed by a 90 degree heading step (the tilt limit
@@ -94,6 +95,8 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=4.0, help="[s] simulated per case")
     ap.add_argument("--skip-nonlinear", action="store_true")
     ap.add_argument("--skip-dompc", action="store_true", help="leave out the do-mpc peer (its set-up takes ~10 s)")
+    ap.add_argument("--skip-linear", action="store_true", help="leave out the linear MPC cases")
+    ap.add_argument("--skip-sqp-ipopt", action="store_true", help="nonlinear: the RTI (and do-mpc) only")
     args = ap.parse_args()
     params = sc.preset()
     cfg = sc.load_mpc_config(Path(__file__).parent.parent / "controllers" / "mpc_cruise.toml")
@@ -111,7 +114,7 @@ def main() -> None:
              ("condensed", "daqp", args.duration, 60, 0.0), ("condensed", "daqp", args.duration, 60, 0.01),
              ("osqp_direct", "osqp", args.duration, 30, 0.0), ("cvxpy", "osqp", args.duration, 30, 0.0),
              ("cvxpy", "clarabel", args.duration, 30, 0.0), ("cvxpy_rebuild", "osqp", min(args.duration, 1.0), 30, 0.0)]
-    for route, solver, dur, horizon, quantum in cases:
+    for route, solver, dur, horizon, quantum in ([] if args.skip_linear else cases):
         tail = cfg.constraint_tail if route == "condensed" else 0  # the design file's constraint tail
         mpc = sc.LinearMpc(schedule, model, cfg.limits, horizon=horizon, route=route, solver=solver,
                            constraint_tail=tail, model_quantum=quantum)
@@ -120,13 +123,13 @@ def main() -> None:
         print(f"linear {name}: median {1e3 * r['median_s']:.2f} ms, p95 {1e3 * r['p95_s']:.2f} ms, "
               f"max {1e3 * r['max_s']:.1f} ms, over period {100 * r['share_over_sample_period']:.1f} %, "
               f"fallbacks {r['fallbacks']}", flush=True)
-    if dompc:
+    if dompc and not args.skip_linear:
         results["linear"]["do-mpc/ipopt"] = r = run(peers["linear"], params, model, min(args.duration, 1.0))
         print(f"linear do-mpc/ipopt: median {1e3 * r['median_s']:.2f} ms, p95 {1e3 * r['p95_s']:.2f} ms", flush=True)
     if not args.skip_nonlinear:
         # do-mpc between two runs of the RTI (the load may change during the run): its ratio is taken
         # against the slower of the two RTI medians
-        order = ["rti"] + (["do-mpc", "rti/again"] if dompc else []) + ["sqp", "ipopt"]
+        order = ["rti"] + (["do-mpc", "rti/again"] if dompc else []) + ([] if args.skip_sqp_ipopt else ["sqp", "ipopt"])
         for solver in order:
             if solver == "do-mpc":
                 nm, duration = peers["nonlinear"], min(args.duration, 2.0)
@@ -140,16 +143,18 @@ def main() -> None:
                   f"max {1e3 * r['max_s']:.1f} ms, median iterations {r['median_iterations']}, fallbacks "
                   f"{r['fallbacks']} (load {os.getloadavg()[0]:.2f})", flush=True)
     lin, nl = results["linear"], results["nonlinear"]
-    base = lin["cvxpy_rebuild/osqp"]["median_s"]
-    results["ratios"] = {"linear_median_speedup_vs_rebuild": {k: base / v["median_s"] for k, v in lin.items()},
-                         "cached_vs_todays_condensed_h30_median": lin["condensed/daqp"]["median_s"]
-                         / lin["condensed/daqp/cached0.01"]["median_s"],
-                         "cached_vs_todays_condensed_h60_median": lin["condensed/daqp/h60"]["median_s"]
-                         / lin["condensed/daqp/h60/cached0.01"]["median_s"],
-                         "warm_cvxpy_vs_cached_h30_median": lin["cvxpy/osqp"]["median_s"]
-                         / lin["condensed/daqp/cached0.01"]["median_s"],
-                         "direct_osqp_vs_cached_h30_median": lin["osqp_direct/osqp"]["median_s"]
-                         / lin["condensed/daqp/cached0.01"]["median_s"]}
+    results["ratios"] = {}
+    if lin:
+        base = lin["cvxpy_rebuild/osqp"]["median_s"]
+        results["ratios"] = {"linear_median_speedup_vs_rebuild": {k: base / v["median_s"] for k, v in lin.items()},
+                             "cached_vs_todays_condensed_h30_median": lin["condensed/daqp"]["median_s"]
+                             / lin["condensed/daqp/cached0.01"]["median_s"],
+                             "cached_vs_todays_condensed_h60_median": lin["condensed/daqp/h60"]["median_s"]
+                             / lin["condensed/daqp/h60/cached0.01"]["median_s"],
+                             "warm_cvxpy_vs_cached_h30_median": lin["cvxpy/osqp"]["median_s"]
+                             / lin["condensed/daqp/cached0.01"]["median_s"],
+                             "direct_osqp_vs_cached_h30_median": lin["osqp_direct/osqp"]["median_s"]
+                             / lin["condensed/daqp/cached0.01"]["median_s"]}
     if "do-mpc/ipopt" in lin:
         results["ratios"]["dompc_linear_over_condensed_h30_median"] = {
             k: lin["do-mpc/ipopt"]["median_s"] / lin[k]["median_s"] for k in ("condensed/daqp", "condensed/daqp/cached0.01")}
@@ -157,18 +162,19 @@ def main() -> None:
         results["ratios"]["dompc_nonlinear_over_rti_median"] = nl["do-mpc"]["median_s"] / max(
             nl["rti"]["median_s"], nl["rti/again"]["median_s"])
         results["goals"] = {"rti_at_least_100x_dompc": results["ratios"]["dompc_nonlinear_over_rti_median"] >= 100}
-    if nl:
+    if "ipopt" in nl:
         results["ratios"]["nonlinear_median_speedup_vs_ipopt"] = {k: nl["ipopt"]["median_s"] / v["median_s"]
                                                                    for k, v in nl.items()}
     results.setdefault("goals", {}).update({"linear_median_s": 0.002, "linear_p95_s": 0.005, "nonlinear_median_s": 0.020})
-    print("cached condensing against today's condensed route, median: horizon 30 "
-          f"{results['ratios']['cached_vs_todays_condensed_h30_median']:.2f}x, horizon 60 "
-          f"{results['ratios']['cached_vs_todays_condensed_h60_median']:.2f}x; warm cvxpy/direct OSQP against it: "
-          f"{results['ratios']['warm_cvxpy_vs_cached_h30_median']:.1f}x / "
-          f"{results['ratios']['direct_osqp_vs_cached_h30_median']:.1f}x; load average {os.getloadavg()}")
-    print("median speed-up against the rebuilt cvxpy problem:",
-          ", ".join(f"{k} {v:.0f}x" for k, v in results["ratios"]["linear_median_speedup_vs_rebuild"].items()))
-    if nl:
+    if lin:
+        print("cached condensing against today's condensed route, median: horizon 30 "
+              f"{results['ratios']['cached_vs_todays_condensed_h30_median']:.2f}x, horizon 60 "
+              f"{results['ratios']['cached_vs_todays_condensed_h60_median']:.2f}x; warm cvxpy/direct OSQP against it: "
+              f"{results['ratios']['warm_cvxpy_vs_cached_h30_median']:.1f}x / "
+              f"{results['ratios']['direct_osqp_vs_cached_h30_median']:.1f}x; load average {os.getloadavg()}")
+        print("median speed-up against the rebuilt cvxpy problem:",
+              ", ".join(f"{k} {v:.0f}x" for k, v in results["ratios"]["linear_median_speedup_vs_rebuild"].items()))
+    if "ipopt" in nl:
         print("median speed-up against IPOPT:",
               ", ".join(f"{k} {v:.1f}x" for k, v in results["ratios"]["nonlinear_median_speedup_vs_ipopt"].items()))
     for key in ("dompc_linear_over_condensed_h30_median", "dompc_nonlinear_over_rti_median"):
