@@ -50,7 +50,7 @@ BENCHMARKS: dict[str, tuple[list[str], list[str], str | None, float]] = {
     "ekf": (["--steps", "200", "--out", "{out}"], ["--out", "{out}"], "ekf.json", 120),
     "export": (["--quick", "--no-ekf", "--out", "{out}"], ["--out", "{out}"], "export.json", 240),
     "export_ekf": (["--repetitions", "5", "--duration", "2", "--no-compiled", "--out", "{out}"], ["--out", "{out}"],
-                   "export_ekf.json", 180),
+                   "export_ekf.json", 300),
     "identify": (["--repeat", "1"], [], None, 180),
     "study": (["--light", "100", "--heavy", "16", "--out", "{out}/study.json"], ["--out", "{out}/study.json"],
               "study.json", 240),
