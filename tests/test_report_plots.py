@@ -88,3 +88,21 @@ def test_plot_outcome_shades_the_band_on_given_axes(outcomes):
     assert len(axes[1].collections) == 1 and len(axes[0].lines) == 1
     with pytest.raises(ValueError, match="ax has 1 axes; plot_outcome draws on 4"):
         plot_outcome(outcomes["heading_step"], ax=[axes[0]])
+
+
+def test_the_reference_is_drawn_from_the_run_itself(outcomes):
+    # heading_step: the reference heading steps by 45 deg at 1 s (the scenario's step time) and the speed
+    # reference holds; the series come from the reference the run was given, sampled at the plotted times
+    s = run_series(outcomes["heading_step"])
+    t, heading, speed = np.array(s["t"]), np.array(s["reference_heading_deg"]), np.array(s["reference_speed_m_s"])
+    assert heading[t < 0.99] == pytest.approx(0.0) and heading[t > 1.01] == pytest.approx(45.0)
+    assert np.all(speed == speed[0]) and speed[0] > 0
+    fig = verification_spec("heading_step", {"MPC": s, "LQR": s}, LIMITS).to_plotly()
+    refs = [d for d in fig["data"] if d.get("name") == "reference"]
+    assert len(refs) == 2 and {d["yaxis"] for d in refs} == {"y", "y2"}  # once per panel, not per controller
+    (on_heading,) = [d for d in refs if d["yaxis"] == "y2"]
+    assert list(on_heading["y"]) == pytest.approx(list(heading))
+    # cruise_lean: 3 m/s straight on (heading 0), whatever the run did (no torque here: it slows down)
+    c = run_series(outcomes["cruise_lean"])
+    assert set(c["reference_speed_m_s"]) == {3.0} and set(c["reference_heading_deg"]) == {0.0}
+    assert c["forward_speed_m_s"][-1] < 2.99

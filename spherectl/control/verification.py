@@ -308,7 +308,7 @@ def _run_segments(sim: Simulator, controller: Controller, x0, duration: float, r
     last = pieces[-1][1]
     return Trajectory(spec=last.spec, params=last.params, constants=last.constants, t=np.concatenate(ts),
                       x=np.vstack(xs), u=np.vstack(us), status=last.status, reason=last.reason,
-                      events=[e for _, tr in pieces for e in tr.events], metadata={"pushes": [
+                      events=[e for _, tr in pieces for e in tr.events], reference=reference, metadata={"pushes": [
                           [float(tp), list(map(float, imp))] for tp, imp in pushes]})
 
 

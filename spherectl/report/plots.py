@@ -54,11 +54,26 @@ def run_series(outcome) -> dict:
     def r(values, digits=4):
         return [round(float(x), digits) for x in np.asarray(values)[keep]]
 
-    return {"t": r(traj.t, 3), "forward_speed_m_s": r(s["forward_speed"]), "heading_deg": r(np.degrees(s["heading"])),
-            "lean_deg": r(np.degrees(s["lean"])), "tilt_deg": r(np.degrees(s["tilt"])),
-            "pendulum_pitch_deg": r(np.degrees(np.angle(np.exp(1j * s["pendulum_pitch"])))),
-            "drive_torque_nm": r(traj.u[:, 0]), "tilt_torque_nm": r(traj.u[:, 1]),
-            "bands": [dict(b) for b in getattr(outcome, "bands", [])]}
+    out = {"t": r(traj.t, 3), "forward_speed_m_s": r(s["forward_speed"]), "heading_deg": r(np.degrees(s["heading"])),
+           "lean_deg": r(np.degrees(s["lean"])), "tilt_deg": r(np.degrees(s["tilt"])),
+           "pendulum_pitch_deg": r(np.degrees(np.angle(np.exp(1j * s["pendulum_pitch"])))),
+           "drive_torque_nm": r(traj.u[:, 0]), "tilt_torque_nm": r(traj.u[:, 1]),
+           "bands": [dict(b) for b in getattr(outcome, "bands", [])]}
+    out.update(_reference_series(getattr(traj, "reference", None), np.asarray(traj.t)[keep]))
+    return out
+
+
+def _reference_series(reference, times) -> dict:
+    """``reference_speed_m_s`` and (when the run was given one at every sample, not "hold")
+    ``reference_heading_deg`` of the run's reference at *times* (empty without a reference)."""
+    if reference is None:
+        return {}
+    refs = [reference(float(t)) if callable(reference) else reference for t in times]
+    out = {"reference_speed_m_s": [round(float(getattr(ref, "speed", 0.0)), 4) for ref in refs]}
+    headings = [getattr(ref, "heading", None) for ref in refs]
+    if all(h is not None for h in headings):
+        out["reference_heading_deg"] = [round(math.degrees(float(h)), 4) for h in headings]
+    return out
 
 
 PANEL_OF_SIGNAL = {"forward_speed_m_s": 0, "heading_deg": 1, "lean_deg": 2, "tilt_deg": 3, "pendulum_pitch_deg": 3,
@@ -71,8 +86,8 @@ def verification_spec(name: str, runs: dict, limits: dict) -> PlotSpec:
     run_series(...)}``); the hard limits of the design (*limits*: ``tilt_deg``,
     ``pendulum_pitch_deg``, ``drive_torque``, ``tilt_torque``, as an MPC design file's
     ``[limits]``; a missing or infinite one is not drawn) dotted at +- the limit with one label
-    each, and the scenario's criterion bands (the ``bands`` of the runs, from the scenario's
-    criterion) shaded."""
+    each, the scenario's criterion bands (the ``bands`` of the runs, from the scenario's
+    criterion) shaded, and the reference speed and heading (:func:`run_series`) dotted black."""
     panels = ["forward speed [m/s]", "heading [deg]", "lean [deg]", "tilt / pendulum pitch [deg]", "torque [N m]"]
     series, guides = [], []
     colours = {"LQR": "tab:blue", "MPC": "tab:orange", "NMPC": "tab:green"}
@@ -84,6 +99,12 @@ def verification_spec(name: str, runs: dict, limits: dict) -> PlotSpec:
                                        (4, "drive_torque_nm", None, "drive torque"),
                                        (4, "tilt_torque_nm", "dash", "tilt torque")):
             series.append(Series(s["t"], s[key], f"{label} {text}", dash=dash, color=c, panel=panel, group=label))
+    ref = next((r for r in runs.values() if "reference_speed_m_s" in r), None)
+    if ref is not None:  # what the runs were asked to do, once (the scenario's reference is the same for all)
+        for panel, key in ((0, "reference_speed_m_s"), (1, "reference_heading_deg")):
+            if key in ref:
+                series.append(Series(ref["t"], ref[key], "reference", dash="dot", color="black", panel=panel,
+                                     group="reference"))
     guides += _limit_guides(limits)
     bands = next((r["bands"] for r in runs.values() if r.get("bands")), [])
     for b in bands:

@@ -90,6 +90,9 @@ class Trajectory:
     reason : str
     events : list of Event
     metadata : dict
+    reference : callable, optional
+        ``t -> reference`` the controller was given (a closed-loop run's; not saved to files), so that
+        plots can draw what the run was asked to do.
     """
 
     spec: ModelSpec
@@ -102,6 +105,7 @@ class Trajectory:
     reason: str
     events: list = field(default_factory=list)
     metadata: dict = field(default_factory=dict)
+    reference: object = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if self.status not in STATUSES:
