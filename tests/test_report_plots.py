@@ -3,6 +3,8 @@ limits from the design's limits, each limit labelled once (spherectl.report.plot
 
 from __future__ import annotations
 
+import pickle
+
 import numpy as np
 import pytest
 
@@ -106,3 +108,6 @@ def test_the_reference_is_drawn_from_the_run_itself(outcomes):
     c = run_series(outcomes["cruise_lean"])
     assert set(c["reference_speed_m_s"]) == {3.0} and set(c["reference_heading_deg"]) == {0.0}
     assert c["forward_speed_m_s"][-1] < 2.99
+    # the reference is kept as samples, so an outcome still crosses a process pool's pipe
+    back = pickle.loads(pickle.dumps(outcomes["heading_step"]))
+    assert run_series(back)["reference_heading_deg"] == s["reference_heading_deg"]

@@ -59,20 +59,20 @@ def run_series(outcome) -> dict:
            "pendulum_pitch_deg": r(np.degrees(np.angle(np.exp(1j * s["pendulum_pitch"])))),
            "drive_torque_nm": r(traj.u[:, 0]), "tilt_torque_nm": r(traj.u[:, 1]),
            "bands": [dict(b) for b in getattr(outcome, "bands", [])]}
-    out.update(_reference_series(getattr(traj, "reference", None), np.asarray(traj.t)[keep]))
+    out.update(_reference_series(getattr(traj, "reference", None), keep))
     return out
 
 
-def _reference_series(reference, times) -> dict:
-    """``reference_speed_m_s`` and (when the run was given one at every sample, not "hold")
-    ``reference_heading_deg`` of the run's reference at *times* (empty without a reference)."""
-    if reference is None:
+def _reference_series(reference, keep) -> dict:
+    """``reference_speed_m_s`` and (when the heading was given at every sample, not held)
+    ``reference_heading_deg`` at the samples *keep* of a run's
+    :attr:`~spherectl.simulation.trajectory.Trajectory.reference` (empty without one)."""
+    if not reference:
         return {}
-    refs = [reference(float(t)) if callable(reference) else reference for t in times]
-    out = {"reference_speed_m_s": [round(float(getattr(ref, "speed", 0.0)), 4) for ref in refs]}
-    headings = [getattr(ref, "heading", None) for ref in refs]
-    if all(h is not None for h in headings):
-        out["reference_heading_deg"] = [round(math.degrees(float(h)), 4) for h in headings]
+    speed, heading = np.asarray(reference["speed"])[keep], np.asarray(reference["heading"])[keep]
+    out = {"reference_speed_m_s": [round(float(v), 4) for v in speed]}
+    if np.all(np.isfinite(heading)):
+        out["reference_heading_deg"] = [round(math.degrees(float(h)), 4) for h in heading]
     return out
 
 

@@ -90,9 +90,11 @@ class Trajectory:
     reason : str
     events : list of Event
     metadata : dict
-    reference : callable, optional
-        ``t -> reference`` the controller was given (a closed-loop run's; not saved to files), so that
-        plots can draw what the run was asked to do.
+    reference : dict, optional
+        What a closed-loop run was asked to do, at every sample: ``{"speed": [m/s], "heading": [rad]}``
+        arrays (``nan`` where the heading was held), for plots; not saved to files. Given as the
+        callable ``t -> reference`` the controller was handed, it is sampled at :attr:`t` here (so the
+        trajectory stays picklable for the process pools).
     """
 
     spec: ModelSpec
@@ -111,6 +113,11 @@ class Trajectory:
         if self.status not in STATUSES:
             raise SimulationError(f"status = {self.status!r} must be one of {STATUSES}")
         self.t = np.asarray(self.t, dtype=float)
+        if callable(self.reference):
+            refs = [self.reference(float(t)) for t in self.t]
+            self.reference = {"speed": np.array([float(getattr(r, "speed", math.nan)) for r in refs]),
+                              "heading": np.array([math.nan if getattr(r, "heading", None) is None
+                                                   else float(r.heading) for r in refs])}
         self.x = np.asarray(self.x, dtype=float).reshape(len(self.t), -1)
         self.u = np.asarray(self.u, dtype=float).reshape(len(self.t), -1)
         self.constants = np.asarray(self.constants, dtype=float).ravel()
