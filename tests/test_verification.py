@@ -10,6 +10,7 @@ import pytest
 
 import spherectl as sc
 from spherectl.control.verification import mismatch_corners, run_scenario_named, settling_time, step_metrics
+from spherectl.simulation.controller import Controller
 
 
 @pytest.fixture(scope="module")
@@ -78,6 +79,21 @@ def test_push_times_outside_the_run_are_refused_before_simulating(controller):
     # settling-time computation with an IndexError
     with pytest.raises(ValueError, match=r"push times \[2.0, 8.0\] s must increase within \(0, duration = 4 s\)"):
         run_scenario_named("push", controller, sc.preset(), duration=4.0)
+
+
+def test_a_run_that_ends_before_a_push_fails_the_scenario_instead_of_raising():
+    # a latency sweep's push run that fell over before the second push once raised IndexError from the
+    # empty window after it; the controller here breaks the run at 1 s, before both pushes
+    class Breaks(Controller):
+        sample_time = 0.02
+
+        def __call__(self, t, x, reference):
+            return np.zeros(2) if t < 1.0 else np.full(2, np.nan)
+
+    o = run_scenario_named("push", Breaks(), sc.preset(), times=(2.0, 4.0), duration=5.0)
+    assert not o.passed
+    assert o.metrics["push_1"]["recovery_time_s"] == math.inf and o.metrics["push_2"]["recovery_time_s"] == math.inf
+    assert settling_time([], [], 0.5) == math.inf
 
 
 def test_push_is_the_constrained_impulse_response():

@@ -68,19 +68,8 @@ from .lqr import DESIGN_INPUTS
 from .mpc.prediction import previewed
 from .scheduled_lqr import Reference
 
-__all__ = [
-    "plot_outcome",
-    "SCENARIOS",
-    "ScenarioOutcome",
-    "VerificationReport",
-    "verify",
-    "run_scenario_named",
-    "push_state",
-    "mismatch_corners",
-    "loop_margins",
-    "settling_time",
-    "step_metrics",
-]
+__all__ = ["plot_outcome", "SCENARIOS", "ScenarioOutcome", "VerificationReport", "verify", "run_scenario_named",
+           "push_state", "mismatch_corners", "loop_margins", "settling_time", "step_metrics"]
 
 SCENARIOS: tuple[str, ...] = ("cruise_lean", "speed_steps", "heading_step", "figure_eight", "push", "mismatch")
 """The scenario names, in the order of issue 5."""
@@ -193,7 +182,7 @@ def settling_time(t, error, band: float) -> float:
     t, e = np.asarray(t, dtype=float), np.abs(np.asarray(error, dtype=float))
     outside = np.nonzero(e > band)[0]
     if len(outside) == 0:
-        return float(t[0])
+        return float(t[0]) if len(t) else math.inf  # no samples (a run that ended before): never settled
     if outside[-1] == len(t) - 1:
         return math.inf
     return float(t[outside[-1] + 1])
@@ -446,6 +435,9 @@ def _push(controller, params, *, speed=2.0, impulse=4.0, times=(2.0, 8.0), durat
     for k, (tp, _) in enumerate(pushes):
         end = pushes[k + 1][0] if k + 1 < len(pushes) else duration
         sel = (traj.t >= tp) & (traj.t <= end + 1e-9)
+        if not sel.any():  # the run ended before this push (it fell over): failed, nothing to measure
+            ok, metrics[f"push_{k + 1}"] = False, {"time_s": tp, "recovery_time_s": math.inf}
+            continue
         rec = settling_time(traj.t[sel], lean[sel], band_deg) - tp
         metrics[f"push_{k + 1}"] = {"time_s": tp, "peak_lean_deg": float(np.max(np.abs(lean[sel]))),
                                     "recovery_time_s": rec,
