@@ -6,10 +6,7 @@ from __future__ import annotations
 from dataclasses import replace
 from pathlib import Path
 
-from ..identification.logs import read_log
-from ..identification.output import validate, write_identification
-from ..identification.solve import identify
-from ..identification.study import Study, build_problem, load_study
+from .. import identification as ident  # lazy package: its modules load when a command runs, not with the CLI
 from .common import add_robot_arguments, path_argument, robot_from_arguments
 
 __all__ = ["register", "run_identify", "run_validate"]
@@ -40,10 +37,10 @@ def register(subparsers) -> None:
 
 def run_identify(args) -> int:
     """Run an identification study; exit status 0."""
-    study = load_study(args.study)
-    problem = build_problem(study)
-    result = identify(problem, compiled=args.compiled)
-    paths = write_identification(problem, result, args.out, extra={"study": str(args.study)})
+    study = ident.load_study(args.study)
+    problem = ident.build_problem(study)
+    result = ident.identify(problem, compiled=args.compiled)
+    paths = ident.write_identification(problem, result, args.out, extra={"study": str(args.study)})
     for name, value, err in zip(result.names, result.values, result.standard_errors):
         print(f"{name:<22s} = {value:.6g} +- {err:.2g}")
     for s, v in result.offsets.items():
@@ -58,16 +55,16 @@ def run_identify(args) -> int:
 def run_validate(args) -> int:
     """Validate a parameter set on logs; exit status 0."""
     params = robot_from_arguments(args)
-    logs = [read_log(path) for path in args.log]
+    logs = [ident.read_log(path) for path in args.log]
     experiment = logs[0].mapping.experiment
-    study = Study(path=Path("."), experiment=experiment, base=params, drive="locked", tilt="passive", dt=args.dt,
+    study = ident.Study(path=Path("."), experiment=experiment, base=params, drive="locked", tilt="passive", dt=args.dt,
                   shooting_interval=10 * args.dt, substeps=4, offsets=tuple(args.offset), fixed_initial=(),
                   signals=None, free=[], sigma={}, logs=[(log, list(range(len(log.segments)))) for log in logs])
     if experiment == "ground":
         study = replace(study, fixed_initial=("x", "y", "heading", "spin"))
-    problem = build_problem(study)
-    result = validate(problem, estimate_initial=not args.measured_initial)
-    paths = write_identification(problem, result, args.out, kind="validation",
+    problem = ident.build_problem(study)
+    result = ident.validate(problem, estimate_initial=not args.measured_initial)
+    paths = ident.write_identification(problem, result, args.out, kind="validation",
                                  extra={"logs": [str(p) for p in args.log]})
     for fit in result.fits:
         print(f"fit {fit['segment']}: " + ", ".join(f"{s} {fit[s]['fit_percent']:.1f} %" for s in problem.signals))

@@ -33,7 +33,6 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
-from scipy.optimize import least_squares
 
 from ..exceptions import ParameterError
 from ..model.codegen import compile_functions
@@ -160,6 +159,8 @@ def identify(problem: Problem, *, method: str = "gauss-newton", max_iter: int = 
                 r, jac = fn(z)
                 cache[key] = (np.asarray(r).ravel(), np.asarray(jac))
             return cache[key]
+
+        from scipy.optimize import least_squares  # heavy (0.6 s): imported when a fit runs, not with the CLI
 
         sol = least_squares(lambda z: both(z)[0], np.clip(z0, lower, upper), jac=lambda z: both(z)[1],
                             bounds=(lower, upper), method="trf", x_scale="jac", xtol=tol, ftol=tol, gtol=tol,
