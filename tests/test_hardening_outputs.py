@@ -189,6 +189,28 @@ def test_an_lqr_design_saved_with_an_unweighted_state_loads_back(tmp_path):
     assert back.weights["allowed_deviation"]["lean_deg"] == config.weights["allowed_deviation"]["lean_deg"]
 
 
+def test_a_sigterm_that_a_solver_reports_as_its_own_failure_still_ends_as_terminated(tmp_path, monkeypatch, capsys):
+    # CasADi's CVODES checks for signals while it integrates: the raised termination comes back as
+    # "rhs failed: KeyboardInterrupt" inside its own error, which once ended the command with exit 2
+    from spherectl.cli import app, check
+    from spherectl.exceptions import SimulationError
+
+    def swallowed(args):
+        try:
+            app._on_sigterm(signal.SIGTERM, None)
+        except app._Terminated:
+            raise SimulationError("CVODES failed for the simulation chart: rhs failed: KeyboardInterrupt") from None
+
+    monkeypatch.setattr(check, "run", swallowed)
+    previous = signal.getsignal(signal.SIGTERM)
+    assert app.main(["check", "--out", str(tmp_path / "out")]) == 143
+    assert "terminated (SIGTERM)" in capsys.readouterr().err
+    assert signal.getsignal(signal.SIGTERM) is previous  # the handler was restored
+    # and the next command starts without the flag: a real solver failure is exit 2 again
+    monkeypatch.setattr(check, "run", lambda args: (_ for _ in ()).throw(SimulationError("CVODES failed: step")))
+    assert app.main(["check", "--out", str(tmp_path / "out2")]) == 2
+
+
 def test_sigterm_unwinds_like_ctrl_c_leaving_no_temporary_file(tmp_path):
     # `kill PID` sends SIGTERM, which by default ends Python without running a single `finally`
     out = tmp_path / "out"

@@ -120,17 +120,19 @@ def main(argv: list[str] | None = None) -> int:
             with DirLock(out, error=ParameterError, who=f"another spherectl {args.command}"):
                 status = args.func(args)
         return status
-    except (ParameterError, ModelSpecError, SimulationError) as exc:
-        _say(args, exc)
-        return 2
-    except (OSError, MemoryError, CompilerNotFoundError) as exc:
+    except (ParameterError, ModelSpecError, SimulationError, OSError, MemoryError, CompilerNotFoundError) as exc:
+        if _SIGTERM_SEEN[0]:  # raised inside a solver (CVODES, IPOPT), which reported it as its own failure
+            status = _say_terminated(args)
+            return status
+        if isinstance(exc, (ParameterError, ModelSpecError, SimulationError)):
+            _say(args, exc)
+            return 2
         _say(args, _environment_message(exc))
         status = 3
         return 3
     except _Terminated:
-        _say(args, "terminated (SIGTERM); run the same command again to resume (finished files are complete)")
-        status = 143
-        return 143
+        status = _say_terminated(args)
+        return status
     except KeyboardInterrupt:
         _say(args, "interrupted; run the same command again to resume (finished files are complete)")
         status = 130
@@ -146,11 +148,24 @@ class _Terminated(BaseException):
     ``finally`` runs: temporary files are removed and worker pools shut down, as for Ctrl-C."""
 
 
+_SIGTERM_SEEN = [False]
+"""Whether a SIGTERM arrived during this command: a solver that calls back into Python while it
+integrates (CasADi's CVODES checks for signals) turns the raised :class:`_Terminated` into its own
+failure ("rhs failed: KeyboardInterrupt"), which must still end the command as a termination."""
+
+
 def _on_sigterm(signum, frame):
+    _SIGTERM_SEEN[0] = True
     raise _Terminated()
 
 
+def _say_terminated(args) -> int:
+    _say(args, "terminated (SIGTERM); run the same command again to resume (finished files are complete)")
+    return 143
+
+
 def _catch_sigterm():
+    _SIGTERM_SEEN[0] = False
     try:
         return signal.signal(signal.SIGTERM, _on_sigterm)
     except ValueError:  # not the main thread (main() called from a worker thread): leave it alone
