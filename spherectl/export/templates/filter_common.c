@@ -1,5 +1,6 @@
 /* The part of a filter's source that the EKF (ekf.c) and the constant-gain filter (steady.c) share:
-   the state's size, reset and init, and the finiteness check of a result (the FILTER_COMMON placeholder). */
+   the state's size, reset and init, the finiteness check of a result, the step (update then predict,
+   each the filter's own) and the output-feedback law (the FILTER_COMMON placeholder). */
 size_t @PREFIX@_ekf_state_size(void) { return sizeof(@PREFIX@_ekf_state); }
 
 void @PREFIX@_ekf_reset(@PREFIX@_ekf_state *s, const @PREFIX@_real z0[NZ], const @PREFIX@_real P0[NZ * NZ])
@@ -25,3 +26,15 @@ static int finite_all(const @PREFIX@_real *a, int n)
         if (!isfinite(a[i])) return 0;
     return 1;
 }
+
+int @PREFIX@_ekf_step(@PREFIX@_ekf_state *s, const @PREFIX@_real y[NY], const @PREFIX@_real u_prev[2],
+                      const @PREFIX@_real u[2], @PREFIX@_real estimate[NZ])
+{
+    int code;
+    if (!finite_all(u, 2)) return @UPREFIX@_EKF_ERROR_INPUT;
+    code = @PREFIX@_ekf_update(s, y, u_prev);
+    if (code != @UPREFIX@_EKF_OK) return code;
+    if (estimate) memcpy(estimate, s->z, sizeof s->z);
+    return @PREFIX@_ekf_predict(s, u);
+}
+@OF_DEF@

@@ -73,14 +73,3 @@ int @PREFIX@_ekf_predict(@PREFIX@_ekf_state *s, const @PREFIX@_real u[2])
     return @UPREFIX@_EKF_OK;
 }
 
-int @PREFIX@_ekf_step(@PREFIX@_ekf_state *s, const @PREFIX@_real y[NY], const @PREFIX@_real u_prev[2],
-                      const @PREFIX@_real u[2], @PREFIX@_real estimate[NZ])
-{
-    int code;
-    if (!finite_all(u, 2)) return @UPREFIX@_EKF_ERROR_INPUT;
-    code = @PREFIX@_ekf_update(s, y, u_prev);
-    if (code != @UPREFIX@_EKF_OK) return code;
-    if (estimate) memcpy(estimate, s->z, sizeof s->z);
-    return @PREFIX@_ekf_predict(s, u);
-}
-@OF_DEF@
