@@ -1,5 +1,6 @@
 """The verification scenarios of the report's LQR and MPC stages on the process pool (issue 19, item 1):
-the same outcomes, in the same order, as run in turn; opt-in; bad worker counts refused."""
+the same outcomes, in the same order, as run in turn; opt-in; bad worker counts refused; the stages on
+the pool longest first."""
 
 from __future__ import annotations
 
@@ -12,7 +13,8 @@ from spherectl.control.mpc.design import design_mpc, load_mpc_config
 from spherectl.control.schedule import design_schedule
 from spherectl.control.scheduled_lqr import ScheduledLqr
 from spherectl.model.sphere import simulation_model
-from spherectl.report import ReportSettings, run_report, stages
+from spherectl.report import STAGES, ReportSettings, run_report, runner, stages
+from spherectl.report.records import Stage
 from spherectl.report.settings import DEFAULT_MPC_DESIGN
 
 
@@ -91,3 +93,43 @@ def test_scenario_workers_refused_when_not_a_positive_integer(tmp_path, capsys):
         run_report(sc.preset(), tmp_path / "bad", ReportSettings.quick(), progress=False, scenario_workers=True)
     assert main(["report", "--quick", "--out", str(tmp_path / "cli"), "--scenario-workers", "0"]) == 2
     assert "--scenario-workers = 0 is not allowed: an integer >= 1" in capsys.readouterr().err
+
+
+def _no_stage(params, settings, progress):
+    raise RuntimeError("not computed in this test")  # recorded as failed: the page and summary need no data
+
+
+class _RecordingBackend:
+    """An in-process backend that records the order the stages are handed to it in."""
+
+    order: list = []
+
+    def __init__(self, name, workers, window):
+        self.workers = workers
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+    def map_unordered(self, function, items):
+        for item in items:
+            _RecordingBackend.order.append(item.stage.name)
+            yield item, function(item), None
+
+
+def test_the_pool_takes_the_longest_stages_first(tmp_path, monkeypatch):
+    """On the pool the stages go longest first (longest-processing-time order), by the measured stage
+    times of runner._EXPECTED_SECONDS: every stage of STAGES has one, so none (as the estimation stage
+    once did: 133.6 s instead of about 95 s with --workers 2) waits at the end alone."""
+    assert set(runner._EXPECTED_SECONDS) == {s.name for s in STAGES}
+    fakes = [Stage(s.name, s.title, s.params_used, _no_stage) for s in STAGES]
+    monkeypatch.setattr(runner, "make_backend", _RecordingBackend)
+    _RecordingBackend.order = []
+    report = run_report(sc.preset(), tmp_path, ReportSettings.quick(), progress=False, stages=fakes, workers=2)
+    assert report.ran == [s.name for s in STAGES]  # the records in the stages' order, whatever order they ran in
+    assert {r.status for r in report.records} == {"failed"}
+    order = _RecordingBackend.order
+    assert order[:3] == ["estimation", "mpc", "lqr"] and order[-1] == "model"
+    assert order == sorted(order, key=lambda n: -runner._EXPECTED_SECONDS[n])

@@ -246,7 +246,7 @@ def run_report(params: RobotParams, out: str | Path, settings: ReportSettings | 
     if jobs:  # workers > 1: the uncached stages at once on a process pool
         pool = min(workers, len(jobs))
         # the longest stages first, so that no core idles at the end (longest-processing-time order)
-        jobs.sort(key=lambda j: -_EXPECTED_SECONDS.get(j.stage.name, 1.0))
+        jobs.sort(key=lambda j: -_EXPECTED_SECONDS.get(j.stage.name, max(_EXPECTED_SECONDS.values())))
         backend = make_backend("processes" if pool > 1 else "inprocess", workers=pool, window=len(jobs))
         with backend:
             for job, record, error in backend.map_unordered(_run_stage_job, jobs):
@@ -283,9 +283,12 @@ class _StageJob:
     key: str
 
 
-_EXPECTED_SECONDS = {"mpc": 22.0, "lqr": 12.0, "scenarios": 4.0, "checks": 3.0, "sweep": 2.0, "mobility": 1.0,
-                     "model": 0.5}
-"""Rough stage times of the full report [s] (one core, thesis parameters): only their order matters."""
+_EXPECTED_SECONDS = {"estimation": 94.0, "mpc": 42.7, "lqr": 23.5, "checks": 11.6, "sweep": 2.8, "scenarios": 2.4,
+                     "mobility": 0.9, "model": 0.05}
+"""Stage times of the full report [s] (one core, thesis parameters, quiet 2-core machine, main at c1eb8ba): the
+order the pool takes the stages in (longest first). Every stage of :data:`STAGES` must be here (a stage not
+here, as a test's, counts as the longest). The ``estimation`` stage, the longest, was once missing and so taken
+last: ``--workers 2`` then waited for it alone at the end (133.6 s on the quiet machine)."""
 
 
 def _run_stage_job(job: _StageJob, progress: _Progress | None = None) -> StageRecord:
