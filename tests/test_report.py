@@ -173,19 +173,36 @@ def test_a_failed_stage_is_shown_and_the_others_still_run(tmp_path):
     assert again.ran == ["sweep"]
 
 
-def test_stages_run_here_in_turn_by_default_and_on_a_pool_only_when_asked(tmp_path, monkeypatch):
-    """workers=2 computes the stages on worker processes; the default (workers=None, i.e. 1) starts no
-    pool at all, and both give the same numbers."""
+def test_stages_on_a_pool_by_default_with_two_cores_and_here_with_one_or_workers_1(tmp_path, monkeypatch):
+    """By default the uncached stages go to a pool of one worker per core (at most one per stage); with
+    one core, with one stage to compute or with workers=1 no pool is started at all: the stages run
+    here, in turn. Both give the same numbers."""
     stages = [_BY_NAME[n] for n in ("model", "mobility")]
     params = sc.preset("thesis")
-    pool = run_report(params, tmp_path / "pool", QUICK, progress=False, stages=stages, workers=2)
+    started = []
+    real = runner.make_backend
+
+    def counting(*args, **kwargs):
+        started.append(kwargs["workers"])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(runner, "make_backend", counting)
+    monkeypatch.setattr(runner, "default_workers", lambda: 2)
+    pool = run_report(params, tmp_path / "pool", QUICK, progress=False, stages=stages)
+    assert started == [2]
+    monkeypatch.setattr(runner, "default_workers", lambda: 16)
+    run_report(params, tmp_path / "pool", QUICK, progress=False, stages=stages, fresh=True)
+    assert started == [2, 2]  # never more workers than stages to compute
 
     def no_pool(*args, **kwargs):
         raise AssertionError(f"a backend was started: {args} {kwargs}")
 
     monkeypatch.setattr(runner, "make_backend", no_pool)
-    serial = run_report(params, tmp_path / "serial", QUICK, progress=False, stages=stages)
-    assert serial.ran == pool.ran == ["model", "mobility"]
+    serial = run_report(params, tmp_path / "serial", QUICK, progress=False, stages=stages, workers=1)
+    one = run_report(params, tmp_path / "one", QUICK, progress=False, stages=stages[:1])  # one stage to compute
+    monkeypatch.setattr(runner, "default_workers", lambda: 1)
+    single_core = run_report(params, tmp_path / "core", QUICK, progress=False, stages=stages)
+    assert serial.ran == pool.ran == single_core.ran == ["model", "mobility"] and one.ran == ["model"]
     for name in ("model", "mobility"):
         a, b = serial.record(name).output, pool.record(name).output
         assert _flat(a.data) == _flat(b.data) and a.criteria == b.criteria

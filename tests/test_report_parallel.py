@@ -4,16 +4,21 @@ the pool longest first."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 import spherectl as sc
 from spherectl.cli import main
+from spherectl.control.lqr_config import load_lqr_config
 from spherectl.control.mpc.design import design_mpc, load_mpc_config
+from spherectl.control.output_feedback import verify_output_feedback
 from spherectl.control.schedule import design_schedule
 from spherectl.control.scheduled_lqr import ScheduledLqr
 from spherectl.model.sphere import simulation_model
-from spherectl.report import STAGES, ReportSettings, run_report, runner, stages
+from spherectl.report import STAGES, ReportSettings, run_report, runner
+from spherectl.report import estimation, jobs
 from spherectl.report.records import Stage
 from spherectl.report.settings import DEFAULT_MPC_DESIGN
 
@@ -52,21 +57,21 @@ def test_lqr_scenarios_on_the_pool_equal_the_scenarios_in_turn(monkeypatch):
     controller = ScheduledLqr(design_schedule(params, ReportSettings().lqr_design).table(), simulation_model())
     names = ["heading_step", "cruise_lean", "push"]  # not the order they finish in on a pool
     pooled = _Steps(2)
-    on_pool = stages.run_scenarios(controller, params, names, pooled)
+    on_pool = jobs.run_scenarios(controller, params, names, pooled)
 
     def no_pool(*args, **kwargs):
         raise AssertionError(f"a backend was started: {args} {kwargs}")
 
-    monkeypatch.setattr(stages, "make_backend", no_pool)
+    monkeypatch.setattr(jobs, "make_backend", no_pool)
     serial = _Steps(1)
-    in_turn = stages.run_scenarios(controller, params, names, serial)
+    in_turn = jobs.run_scenarios(controller, params, names, serial)
     assert serial.steps == names and sorted(pooled.steps) == sorted(names)
     _same_outcomes([o for o, _, _ in in_turn], [o for o, _, _ in on_pool])
     assert all(stats is None and hist is None for _, stats, hist in on_pool)  # the LQR keeps no solve log
     # and a fresh controller in turn agrees too: the shared object carries nothing from one scenario to the next
     fresh = ScheduledLqr(design_schedule(params, ReportSettings().lqr_design).table(), simulation_model())
     _same_outcomes([o for o, _, _ in in_turn[1:2]],
-                   [o for o, _, _ in stages.run_scenarios(fresh, params, ["cruise_lean"], _Steps(1))])
+                   [o for o, _, _ in jobs.run_scenarios(fresh, params, ["cruise_lean"], _Steps(1))])
 
 
 def test_mpc_scenarios_on_the_pool_return_their_solve_logs():
@@ -75,8 +80,8 @@ def test_mpc_scenarios_on_the_pool_return_their_solve_logs():
     params = sc.preset()
     _, mpc = design_mpc(params, load_mpc_config(DEFAULT_MPC_DESIGN))
     names = ["push", "cruise_lean"]
-    on_pool = stages.run_scenarios(mpc, params, names, _Steps(2))
-    in_turn = stages.run_scenarios(mpc, params, names, _Steps(1))
+    on_pool = jobs.run_scenarios(mpc, params, names, _Steps(2))
+    in_turn = jobs.run_scenarios(mpc, params, names, _Steps(1))
     _same_outcomes([o for o, _, _ in in_turn], [o for o, _, _ in on_pool])
     for (oa, sa, ha), (_, sb, hb) in zip(in_turn, on_pool):
         steps = sum(len(t.t) for t in oa.trajectories.values())
@@ -133,3 +138,53 @@ def test_the_pool_takes_the_longest_stages_first(tmp_path, monkeypatch):
     order = _RecordingBackend.order
     assert order[:3] == ["estimation", "mpc", "lqr"] and order[-1] == "model"
     assert order == sorted(order, key=lambda n: -runner._EXPECTED_SECONDS[n])
+
+
+def test_the_runs_memo_reuses_a_scenario_only_for_the_same_controller_and_parameters(monkeypatch):
+    """Two stages of one run with controllers of the same gains (the estimation stage's full-state runs
+    and the LQR stage's): the second takes the first's outcomes from the memo and runs nothing; other
+    gains, other parameters or an MPC (its solve log is measured) are run."""
+    params = sc.preset()
+    design = ReportSettings().lqr_design
+    first = ScheduledLqr(design_schedule(params, design).table(), simulation_model())
+    memo, names = {}, ["heading_step"]
+    progress = _Steps(1)
+    progress.memo = memo
+    ran = jobs.run_scenarios(first, params, names, progress)
+    assert len(memo) == 1 and progress.steps == names
+    again = ScheduledLqr(design_schedule(params, design).table(), simulation_model())  # built afresh, same gains
+
+    def must_not_run(item):
+        raise AssertionError(f"run again: {item[0]}")
+
+    monkeypatch.setattr(jobs, "_scenario_job", must_not_run)
+    reused = jobs.run_scenarios(again, params, names, progress)
+    assert reused[0][0] is ran[0][0] and progress.steps[-1].startswith("heading_step (the same run")
+    weights = {**design.weights, "allowed_input": {"drive_torque": 2.0, "tilt_torque": 5.0}}
+    other = ScheduledLqr(design_schedule(params, dataclasses.replace(design, weights=weights)).table(),
+                         simulation_model())
+    for controller, p in ((other, params), (again, params.replace(pendulum_mass=12.0))):
+        assert jobs.scenario_key("heading_step", controller, p) not in memo
+        with pytest.raises(AssertionError, match="run again: heading_step"):
+            jobs.run_scenarios(controller, p, names, progress)
+    _, mpc = design_mpc(params, load_mpc_config(DEFAULT_MPC_DESIGN))
+    assert jobs.scenario_key("heading_step", mpc, params) is None
+
+
+def test_the_estimation_stage_runs_equal_verify_output_feedback():
+    """The estimation stage runs each scenario with the estimator in the loop on a fresh loop (seed 0)
+    instead of verify_output_feedback's one loop reset between scenarios, and draws its figure from
+    that run of cruise_lean instead of one more: the same outcomes and the same filter consistency."""
+    params = sc.preset()
+    config = load_lqr_config(estimation.DEFAULT_IMU_DESIGN)
+    controller = ScheduledLqr(design_schedule(params, config).table(), simulation_model())
+    names = ["heading_step", "cruise_lean"]  # cruise_lean second: on verify's loop after another run
+    report = verify_output_feedback(controller, params, config.estimator, scenarios=names, speeds=config.speeds)
+    runs = jobs.run_jobs(estimation._output_feedback_job,
+                         [(n, controller, params, config.estimator, tuple(config.speeds), 0) for n in names],
+                         names, _Steps(1))
+    _same_outcomes(report.output, [o for o, _, _ in runs])
+    for name, (_, consistency, record) in zip(names, runs):
+        assert consistency == report.consistency[name] and consistency["mean_nees_per_state"] > 0
+    t = runs[1][2]["t"]
+    assert t[0] == 0.0 and abs(t[-1] - 10.0) < 0.01 and runs[1][2]["error"].shape == runs[1][2]["sigma"].shape

@@ -6,11 +6,12 @@ import lazy_loader as _lazy
 
 __getattr__, __dir__, __all__ = _lazy.attach(
     __name__,
-    submodules=['compare', 'estimation', 'html', 'nmpc', 'notebook', 'plots', 'records', 'runner', 'settings', 'stages'],
+    submodules=['compare', 'estimation', 'html', 'jobs', 'nmpc', 'notebook', 'plots', 'records', 'runner', 'settings', 'stages'],
     submod_attrs={
         'compare': ['compare_reports', 'render_comparison', 'write_comparison'],
-        'estimation': ['DEFAULT_IMU_DESIGN', 'estimation_stage', 'plot_estimation_error'],
+        'estimation': ['DEFAULT_IMU_DESIGN', 'estimation_stage', 'plot_estimation_error', 'error_record'],
         'html': ['render_html', 'format_value'],
+        'jobs': ['run_jobs', 'run_scenarios', 'scenario_key'],
         'nmpc': ['nonlinear_mpc_run', 'same_schedule'],
         'notebook': ['show', 'show_replay', 'Replay'],
         'plots': ['PANEL_OF_SIGNAL', 'sweep_spec', 'run_series', 'verification_spec', 'solve_time_histogram', 'solve_time_spec', 'mpc_solve_time_spec', 'plot_stability_scan', 'plot_mode_shape'],

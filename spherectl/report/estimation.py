@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..control.output_feedback import verify_output_feedback
+from ..control.output_feedback import OutputFeedbackReport, consistency
 from ..control.lqr_config import load_lqr_config
 from ..control.schedule import design_schedule
 from ..control.scheduled_lqr import ScheduledLqr
@@ -31,8 +31,9 @@ from ..figures import figure_bytes, new_figure
 from ..model.params import RobotParams
 from ..model.sphere import simulation_model
 from .records import Image, StageOutput
+from .jobs import run_jobs, run_scenarios
 
-__all__ = ["DEFAULT_IMU_DESIGN", "estimation_stage", "plot_estimation_error"]
+__all__ = ["DEFAULT_IMU_DESIGN", "estimation_stage", "plot_estimation_error", "error_record"]
 
 DEFAULT_IMU_DESIGN = builtin_path("controllers", "lqr_cruise_imu")
 """The output-feedback LQR design file the stage reads."""
@@ -44,19 +45,27 @@ def estimation_stage(params: RobotParams, settings, progress) -> StageOutput:
     """The stage of the module docstring (``settings.scenarios`` are the scenarios run in both modes)."""
     config = load_lqr_config(DEFAULT_IMU_DESIGN)
     est = config.estimator
-    progress.total(3)
+    scenarios = list(settings.scenarios)
+    plotted = "cruise_lean"  # its estimation error is the figure; run once more only when not verified
+    extra = [] if plotted in scenarios else [plotted]
+    progress.total(2 + 2 * len(scenarios) + len(extra))
     speeds = [v for v in config.speeds if float(v).is_integer()]
     rows = observability_table(params, est.sensors, speeds, config.sample_time)
     progress.step("observability")
     controller = ScheduledLqr(design_schedule(params, config).table(), simulation_model())
-    loop = output_feedback(controller, params, est, speeds=config.speeds, seed=0)
-    run_scenario_named("cruise_lean", loop, params)
+    # the full-state runs: the LQR stage's own when it ran in this process with the same gains (the run's memo)
+    full = [o for o, _, _ in run_scenarios(controller, params, scenarios, progress)]
+    # the estimator in the loop: each scenario on a fresh loop (seed 0), as verify_output_feedback runs them
+    # on one loop it resets (same outcomes); on the scenario pool when the report has one
+    jobs = [(name, controller, params, est, tuple(config.speeds), 0) for name in scenarios + extra]
+    runs = run_jobs(_output_feedback_job, jobs, [f"{n} with the EKF" for n in scenarios + extra], progress)
+    report = OutputFeedbackReport(f"ScheduledLqr {config.name}", est.to_dict(), full,
+                                  [o for o, _, _ in runs[:len(scenarios)]],
+                                  {name: c for name, (_, c, _) in zip(scenarios, runs)})
+    record = next(r for name, (_, _, r) in zip(scenarios + extra, runs) if name == plotted)
     images = [Image("estimation_error", "EKF estimation error with its 3-sigma band, cruise_lean (LQR on the estimate)",
-                    figure_bytes(plot_estimation_error(loop)))]
+                    figure_bytes(plot_estimation_error(record)))]
     progress.step("estimation error")
-    report = verify_output_feedback(controller, params, est, scenarios=settings.scenarios, speeds=config.speeds,
-                                    description=f"ScheduledLqr {config.name}")
-    progress.step("full state vs output feedback")
     expected = [["heading"], ["x"], ["y"]]
     criteria = [{"name": "observability", "criterion": "at every grid speed only the position and the heading (no "
                  "compass) are unobservable", "passed": all(r.unobservable == expected for r in rows)}]
@@ -78,17 +87,37 @@ def estimation_stage(params: RobotParams, settings, progress) -> StageOutput:
     return StageOutput(data, images, criteria)
 
 
+def _output_feedback_job(item):
+    """One scenario with the estimator in the loop (in a worker or here): ``(outcome, consistency,
+    error record)``; the loop is built here from its design (it does not pickle), fresh, so the run
+    is the one :func:`~spherectl.control.output_feedback.verify_output_feedback` makes of it."""
+    name, controller, params, estimator, speeds, seed = item
+    loop = output_feedback(controller, params, estimator, speeds=speeds, seed=seed)
+    outcome = run_scenario_named(name, loop, params)
+    return outcome, consistency(loop.log, loop.em.nz, loop.em.ny), error_record(loop)
+
+
+def error_record(loop) -> dict:
+    """What :func:`plot_estimation_error` draws of a run of *loop* (an
+    :class:`~spherectl.estimation.loop.OutputFeedback` after a run): time [s], estimation error and
+    the filter's one-sigma per estimator state (SI units), and the state names."""
+    a = loop.log.arrays()
+    return {"t": a["t"], "error": a["error"], "sigma": a["sigma"], "state_names": list(loop.em.state_names)}
+
+
 def plot_estimation_error(loop, states=_BAND_STATES, fig=None):
     """Estimation error (estimate minus truth) of *states* over the run of *loop* (an
-    :class:`~spherectl.estimation.loop.OutputFeedback` after a run) with its 3-sigma band."""
-    a = loop.log.arrays()
-    states = [s for s in states if s in loop.em.state_names]
+    :class:`~spherectl.estimation.loop.OutputFeedback` after a run, or its :func:`error_record`) with
+    its 3-sigma band."""
+    a = loop if isinstance(loop, dict) else error_record(loop)
+    names = a["state_names"]
+    states = [s for s in states if s in names]
     if fig is None:
         fig, axes = new_figure(len(states), 1, figsize=(8, 1.6 * len(states) + 1), sharex=True)
     else:
         axes = fig.subplots(len(states), 1, sharex=True)
     for ax, name in zip(np.atleast_1d(axes), states):
-        i = loop.em.index(name)
+        i = names.index(name)
         scale, unit = (np.degrees(1.0), "deg" if "rate" not in name and "bias" not in name else "deg/s")
         ax.fill_between(a["t"], -3 * scale * a["sigma"][:, i], 3 * scale * a["sigma"][:, i], color="tab:blue",
                         alpha=0.2, label="3 sigma")

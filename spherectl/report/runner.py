@@ -50,7 +50,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .._version import __version__
-from ..backends import make_backend
+from ..backends import default_workers, make_backend
 from ..exceptions import ParameterError
 from ..fileio import atomic_write_bytes, atomic_write_json
 from ..progress import progress_bar
@@ -181,9 +181,11 @@ def run_report(params: RobotParams, out: str | Path, settings: ReportSettings | 
     workers : int, optional
         Uncached stages computed at once, each in its own worker process
         (:class:`~spherectl.backends.ProcessPoolBackend`, longest first; each stage's progress then shows
-        only when it finishes). Default ``None`` means 1: the stages computed here, one after the
-        other, each with its steps on its progress line. Opt-in: the pool measured 0.84x (slower)
-        on a loaded 2-core machine (``benchmarks/RESULTS.md``). The results are the same.
+        only when it finishes). Default ``None``: one per core this process may use
+        (:func:`~spherectl.backends.default_workers`), at most one per stage to compute -- so on one
+        core, or with one stage to compute (a rerun after one change), the stages run here, in turn,
+        each with its steps on its progress line, as ``workers=1`` always does. The results are the
+        same either way; the times side by side: ``benchmarks/bench_report.py`` (figures in README.md).
     force : bool
         Write into *out* even when it holds the report of another robot (other parameters);
         without it that is refused (:func:`check_same_robot`), so a variant never overwrites a
@@ -209,45 +211,45 @@ def run_report(params: RobotParams, out: str | Path, settings: ReportSettings | 
     (out / "cache").mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     fingerprint = source_fingerprint()
-    if workers is None:
-        workers = 1
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ParameterError(f"workers = {workers!r} is not allowed: an integer >= 1 (1, the default: in turn, here)")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise ParameterError(f"workers = {workers!r} is not allowed: an integer >= 1 (1: in turn, here; default: "
+                             "one per core, at most one per stage to compute)")
     scenario_workers = 1 if scenario_workers is None else scenario_workers
     if isinstance(scenario_workers, bool) or not isinstance(scenario_workers, int) or scenario_workers < 1:
         raise ParameterError(f"scenario_workers = {scenario_workers!r} is not allowed: an integer >= 1 (1, the "
                              "default: the verification scenarios in turn)")
     records: list = [None] * len(stages)
-    bars, jobs = {}, []
+    memo: dict = {}  # scenario outcomes shared by the stages computed here (spherectl.report.stages.run_scenarios)
+    jobs = []
     for i, stage in enumerate(stages):
         key = stage_key(stage, params, settings, fingerprint=fingerprint)
+        records[i] = None if fresh else _load_cached(out / "cache" / f"{stage.name}.json", key)
+        if records[i] is None:
+            jobs.append(_StageJob(i, stage, params, settings, key))
+    pool = min(default_workers() if workers is None else workers, len(jobs))
+    bars, pending = {}, {job.index: job for job in jobs}
+    for i, stage in enumerate(stages):
         # in turn: a bar per stage that counts the stage's steps; on the pool: one unit, the stage
-        bar = progress_bar(1, desc=f"{stage.name:<9s} {stage.title}", unit="step" if workers == 1 else "stage",
+        bar = progress_bar(1, desc=f"{stage.name:<9s} {stage.title}", unit="step" if pool <= 1 else "stage",
                            disable=not progress, leave=True)
-        cached = None if fresh else _load_cached(out / "cache" / f"{stage.name}.json", key)
-        if cached is not None:
+        if i not in pending:
             bar.set_postfix_str("reused")
             bar.update(1)
             bar.close()
-            records[i] = cached
-            continue
-        job = _StageJob(i, stage, params, settings, key)
-        if workers == 1:  # computed here, now, its steps on its bar
-            record = _run_stage_job(job, _Progress(bar, scenario_workers))
+        elif pool <= 1:  # computed here, now, its steps on its bar
+            record = _run_stage_job(pending[i], _Progress(bar, scenario_workers, memo))
             bar.set_postfix_str("FAILED" if record.status == "failed" else
                                 "done" if record.passed else "criteria failed")
             bar.close()
             _write_json(out / "cache" / f"{stage.name}.json", record.to_dict(images="base64"))
             records[i] = record
-            continue
-        bar.set_postfix_str("queued")
-        bars[i] = bar
-        jobs.append(job)
-    if jobs:  # workers > 1: the uncached stages at once on a process pool
-        pool = min(workers, len(jobs))
+        else:
+            bar.set_postfix_str("queued")
+            bars[i] = bar
+    if pool > 1:  # the uncached stages at once on a process pool
         # the longest stages first, so that no core idles at the end (longest-processing-time order)
         jobs.sort(key=lambda j: -_EXPECTED_SECONDS.get(j.stage.name, max(_EXPECTED_SECONDS.values())))
-        backend = make_backend("processes" if pool > 1 else "inprocess", workers=pool, window=len(jobs))
+        backend = make_backend("processes", workers=pool, window=len(jobs))
         with backend:
             for job, record, error in backend.map_unordered(_run_stage_job, jobs):
                 if error is not None:  # the machinery failed (a worker died): the stage failed, the others go on
@@ -309,9 +311,12 @@ class _Progress:
     """The handle a stage reports its progress through (a stage in a worker process reports nothing:
     the parent's bar shows each stage as it finishes)."""
 
-    def __init__(self, bar, scenario_workers: int = 1):
+    def __init__(self, bar, scenario_workers: int = 1, memo: dict | None = None):
         self._bar = bar
-        self.scenario_workers = scenario_workers  # read by spherectl.report.stages.run_scenarios
+        self.scenario_workers = scenario_workers  # read by spherectl.report.stages.run_jobs
+        # the run's verification outcomes by spherectl.report.stages.scenario_key: the stages computed here
+        # share one (the estimation stage's full-state runs are the LQR stage's), a stage on the pool its own
+        self.memo = {} if memo is None else memo
 
     def total(self, n: int) -> None:
         if self._bar is not None:

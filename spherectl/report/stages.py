@@ -8,13 +8,9 @@ call the same public functions as the individual commands (``spherectl check``, 
 sweep``, ``spherectl design lqr``, ``spherectl mobility``), so the report's figures are theirs.
 Plots are the library's own, written to a scratch folder and read back as PNG bytes.
 
-**Verification scenarios in parallel.** The LQR and MPC stages run their verification scenarios
-through :func:`run_scenarios`: one after the other here, or -- when the progress handle carries
-``scenario_workers`` > 1 (``run_report(scenario_workers=N)``, ``spherectl report --scenario-workers
-N``) -- at once on the project's process pool (:class:`~spherectl.backends.ProcessPoolBackend`),
-each scenario with its own copy of the controller, as it is when run in turn: every scenario starts
-from the controller's reset, so the outcomes are the same either way (``report.json`` equal,
-``tools/compare_reports.py``). The progress handle counts each scenario as it finishes.
+**Verification scenarios** run through :func:`spherectl.report.jobs.run_scenarios`: in turn here, or
+on the process pool with ``scenario_workers`` > 1, and taken from the run's memo when an earlier stage
+of the same run made the same run (:mod:`spherectl.report.jobs`).
 """
 
 from __future__ import annotations
@@ -32,7 +28,6 @@ from ..control.mpc.plots import plot_limit_comparison
 from ..control.schedule import design_schedule
 from ..control.scheduled_lqr import ScheduledLqr
 from ..control.verification import VerificationReport, loop_margins, plot_outcome, run_scenario_named
-from ..backends import make_backend
 from ..figures import figure_bytes
 from ..mobility.limits import mobility_limits, plot_limit_geometry, plot_mobility_limits
 from ..exceptions import ParameterError
@@ -48,8 +43,9 @@ from ..stability.steady import max_straight_speed
 from ..stability.modes import NEUTRAL_TOL
 from ..stability.sweep import speed_sweep
 from ..testing.assertions import frozen_speed_eigenvalues
+from .jobs import run_scenarios
 from .nmpc import nonlinear_mpc_run
-from .plots import mpc_solve_time_spec, plot_mode_shape, plot_stability_scan, run_series, solve_time_histogram, sweep_spec
+from .plots import mpc_solve_time_spec, plot_mode_shape, plot_stability_scan, run_series, sweep_spec
 from .records import Image, StageOutput
 from .settings import DEFAULT_MPC_DESIGN
 
@@ -269,36 +265,6 @@ def sweep_stage(params: RobotParams, settings, progress) -> StageOutput:
 
 
 # ---------------------------------------------------------------------- controllers
-def _scenario_job(item):
-    """One verification scenario (in a worker or here): ``(outcome, solver statistics, solve-time
-    histogram)``, the last two None for a controller without a solve log."""
-    name, controller, params = item
-    outcome = run_scenario_named(name, controller, params)
-    log = getattr(controller, "log", None)
-    return outcome, (None if log is None else log.statistics()), (None if log is None else solve_time_histogram(log))
-
-
-def run_scenarios(controller, params: RobotParams, names, progress) -> list:
-    """``[(outcome, statistics, histogram)]`` of the scenarios *names* in their order (module docstring):
-    in turn here, or on ``progress.scenario_workers`` worker processes when that is > 1."""
-    names = list(names)
-    workers = min(int(getattr(progress, "scenario_workers", 1) or 1), len(names))
-    if workers <= 1:
-        out = []
-        for name in names:
-            out.append(_scenario_job((name, controller, params)))
-            progress.step(name)
-        return out
-    results: dict = {}
-    with make_backend("processes", workers=workers, window=len(names)) as backend:
-        for (name, _, _), result, error in backend.map_unordered(_scenario_job, [(n, controller, params) for n in names]):
-            if error is not None:  # the machinery failed (a worker died): the stage fails with it
-                raise RuntimeError(f"verification scenario {name!r}: {type(error).__name__}: {error}") from error
-            results[name] = result
-            progress.step(name)
-    return [results[name] for name in names]
-
-
 def lqr_stage(params: RobotParams, settings, progress) -> StageOutput:
     """The gain-scheduled LQR of ``settings.lqr_design``: design, frozen-speed stability at the
     grid speeds and midpoints, the frozen-speed scan for the speed range it stabilises, loop

@@ -1,0 +1,107 @@
+"""Verification runs of the report's stages: in turn here, or on the process pool, and a run's memo.
+
+**Verification scenarios in parallel.** The LQR, MPC and estimation stages run their verification
+scenarios through :func:`run_scenarios` (:func:`run_jobs` for any module-level function): one after
+the other here, or -- when the progress handle carries ``scenario_workers`` > 1
+(``run_report(scenario_workers=N)``, ``spherectl report --scenario-workers N``) -- at once on the
+project's process pool (:class:`~spherectl.backends.ProcessPoolBackend`), each scenario with its own
+copy of the controller, as it is when run in turn: every scenario starts from the controller's reset,
+so the outcomes are the same either way (``report.json`` equal, ``tools/compare_reports.py``). The
+progress handle counts each scenario as it finishes.
+
+**The run's memo.** The stages one report run computes in one process share a memo of verification
+outcomes (``progress.memo``, a dict; :func:`spherectl.report.run_report` makes one per run): a
+scenario whose :func:`scenario_key` -- scenario, parameters, the controller as pickled after its
+reset -- is already there is taken from it instead of being run again. So the ``estimation`` stage's
+full-state runs (``controllers/lqr_cruise_imu.toml`` has the gains of ``lqr_cruise.toml``) are the
+``lqr`` stage's when both run here. A stage computed on the stage pool has a memo of its own.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import pickle
+
+from ..backends import make_backend
+from ..control.verification import run_scenario_named
+from ..model.params import RobotParams
+from .plots import solve_time_histogram
+
+__all__ = ["run_jobs", "run_scenarios", "scenario_key"]
+
+
+def _scenario_job(item):
+    """One verification scenario (in a worker or here): ``(outcome, solver statistics, solve-time
+    histogram)``, the last two None for a controller without a solve log."""
+    name, controller, params = item
+    outcome = run_scenario_named(name, controller, params)
+    log = getattr(controller, "log", None)
+    return outcome, (None if log is None else log.statistics()), (None if log is None else solve_time_histogram(log))
+
+
+def scenario_key(name: str, controller, params: RobotParams) -> str | None:
+    """The key of one verification scenario's outcome in a run's memo (module docstring): the SHA-256
+    of the scenario, the parameters and the controller as pickled after its reset. Every scenario
+    resets its controller first, so two controllers that pickle alike after a reset give the same
+    outcome (a controller that ran before may pickle otherwise, e.g. with a stale trim cache: then
+    the key differs and the scenario is run again, never reused wrongly). None (no memo) for a
+    controller with a solve log (the MPC: its statistics are measured, not reproduced) or one that
+    does not pickle (an output-feedback loop)."""
+    if getattr(controller, "log", None) is not None:
+        return None
+    try:
+        controller.reset()
+        state = pickle.dumps(controller, protocol=4)
+    except (pickle.PicklingError, AttributeError, TypeError):
+        return None
+    payload = json.dumps([name, params.to_dict()], sort_keys=True, default=str).encode()
+    return hashlib.sha256(payload + state).hexdigest()
+
+
+def run_jobs(function, items, labels, progress) -> list:
+    """``[function(item) for item in items]`` in their order: in turn here (one progress step per item,
+    named by *labels*), or on ``progress.scenario_workers`` worker processes when that is > 1 (each
+    step as its item finishes). *function* is a module-level function (it is pickled to the workers)."""
+    items, labels = list(items), list(labels)
+    workers = min(int(getattr(progress, "scenario_workers", 1) or 1), len(items))
+    if workers <= 1:
+        out = []
+        for item, label in zip(items, labels):
+            out.append(function(item))
+            progress.step(label)
+        return out
+    results: dict = {}
+    with make_backend("processes", workers=workers, window=len(items)) as backend:
+        for (index, item), result, error in backend.map_unordered(_indexed, [(i, (function, it))
+                                                                             for i, it in enumerate(items)]):
+            if error is not None:  # the machinery failed (a worker died): the stage fails with it
+                raise RuntimeError(f"{labels[index]!r}: {type(error).__name__}: {error}") from error
+            results[index] = result
+            progress.step(labels[index])
+    return [results[i] for i in range(len(items))]
+
+
+def _indexed(item):
+    _, (function, argument) = item
+    return function(argument)
+
+
+def run_scenarios(controller, params: RobotParams, names, progress) -> list:
+    """``[(outcome, statistics, histogram)]`` of the scenarios *names* in their order (module docstring):
+    in turn here, or on ``progress.scenario_workers`` worker processes when that is > 1. A scenario
+    already in the run's memo (``progress.memo``, keyed by :func:`scenario_key`) is taken from it."""
+    names = list(names)
+    memo = getattr(progress, "memo", None)
+    # every key before any run: the controller as it came, fresh (it pickles otherwise once it has run)
+    keys = [scenario_key(n, controller, params) if memo is not None else None for n in names]
+    todo = [i for i, k in enumerate(keys) if k is None or k not in memo]
+    for i, k in enumerate(keys):
+        if i not in todo:
+            progress.step(f"{names[i]} (the same run as an earlier stage's)")
+    done = run_jobs(_scenario_job, [(names[i], controller, params) for i in todo], [names[i] for i in todo], progress)
+    results = {i: r for i, r in zip(todo, done)}
+    for i in todo:
+        if keys[i] is not None:
+            memo[keys[i]] = results[i]
+    return [results[i] if i in results else memo[keys[i]] for i in range(len(names))]
