@@ -159,7 +159,6 @@ class SphereModel:
     inputs: list[Variable]
     constants: list[Variable]
     dynamics: ca.Function
-    dynamics_jacobian: ca.Function
     energy: ca.Function
     power: ca.Function
     constraint: ca.Function
@@ -169,6 +168,16 @@ class SphereModel:
     parameters: ca.Function | None = None  # named parameters (one input each, PARAM_NAMES) -> the vector p
     build_seconds: float = 0.0
     _from_physical: object = field(default=None, repr=False)
+    _jacobian: object = field(default=None, repr=False)  # dynamics_jacobian, or the callable that builds it
+
+    @property
+    def dynamics_jacobian(self) -> ca.Function:
+        """``A = dxdot/dx``, ``B = dxdot/du`` (:func:`_dynamics_functions`), built on first use: its
+        common-subexpression pass is most of a model's build (3.0 of 3.9 s for the thesis chart),
+        and many models -- the thesis checks', the scenarios' -- are only integrated."""
+        if not isinstance(self._jacobian, ca.Function):
+            self._jacobian = self._jacobian()
+        return self._jacobian
 
     # -------------------------------------------------------------- names
     @property
@@ -308,8 +317,9 @@ class _Joint:
 
 
 def _dynamics_functions(lhs, rhs, coordinate_rates, x, u, p, c, n_speeds, *, spd: bool):
-    """The ``dynamics`` and ``dynamics_jacobian`` Functions of the implicit form
-    ``lhs(x) w = rhs(x, u)``, ``xdot = [coordinate_rates; w[:n_speeds]]``.
+    """The ``dynamics`` Function of the implicit form ``lhs(x) w = rhs(x, u)``, ``xdot =
+    [coordinate_rates; w[:n_speeds]]``, and a callable that builds ``dynamics_jacobian`` (on first
+    use: :attr:`SphereModel.dynamics_jacobian`).
 
     The small linear system is solved symbolically (an ``L D L^T`` factorisation when *spd*,
     i.e. Kane's mass matrix, else CasADi's symbolic QR) so that both Functions
@@ -323,9 +333,12 @@ def _dynamics_functions(lhs, rhs, coordinate_rates, x, u, p, c, n_speeds, *, spd
     xdot = ca.cse(ca.vertcat(coordinate_rates, solution[:n_speeds]))
     names = ["x", "u", "p", "c"]
     dynamics = ca.Function("dynamics", [x, u, p, c], [xdot], names, ["xdot"])
-    jac_x = ca.cse(ca.densify(ca.jacobian(xdot, x)))
-    jac_u = ca.cse(ca.densify(ca.jacobian(xdot, u)))
-    jacobian = ca.Function("dynamics_jacobian", [x, u, p, c], [jac_x, jac_u], names, ["A", "B"])
+
+    def jacobian() -> ca.Function:  # built on first use (SphereModel.dynamics_jacobian)
+        jac_x = ca.cse(ca.densify(ca.jacobian(xdot, x)))
+        jac_u = ca.cse(ca.densify(ca.jacobian(xdot, u)))
+        return ca.Function("dynamics_jacobian", [x, u, p, c], [jac_x, jac_u], names, ["A", "B"])
+
     return dynamics, jacobian
 
 
@@ -494,7 +507,6 @@ def build_model(spec: ModelSpec = ModelSpec()) -> SphereModel:
         inputs=drive.inputs + tilt.inputs + (gimbal.inputs if gimbal else []),
         constants=drive.constants + tilt.constants + (gimbal.constants if gimbal else []) + extra_constants,
         dynamics=dynamics,
-        dynamics_jacobian=jacobian,
         energy=energy,
         power=power,
         constraint=constraint,
@@ -505,4 +517,5 @@ def build_model(spec: ModelSpec = ModelSpec()) -> SphereModel:
                                ["p"]),
         build_seconds=time.perf_counter() - start,
         _from_physical=from_physical,
+        _jacobian=jacobian,
     )
