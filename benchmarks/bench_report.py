@@ -3,12 +3,14 @@ this tree against a baseline commit, side by side in the same run, and their ``r
 number for number.
 
 Run:  python benchmarks/bench_report.py [--baseline-ref 9dfb88c] [--no-baseline] [--repeat 1]
-          [--modes serial,scenarios2,workers2] [--quick] [--out benchmarks/results/report.json]
+          [--modes serial,default,workers2] [--quick] [--out benchmarks/results/report.json]
 
-This tree runs in each of ``--modes`` (issue 19): ``serial`` (the report's default: stages and
-their verification scenarios in turn), ``scenariosN`` (``--scenario-workers N``: the LQR and MPC
-stages' verification scenarios on N worker processes) and ``workersN`` (``--workers N``: the
-uncached stages at once on N worker processes). ``--quick`` runs every report with ``--quick``
+This tree runs in each of ``--modes`` (issue 19): ``default`` (no option: the report's default, the
+uncached stages at once on one worker process per core), ``serial`` (``--workers 1``: stages and
+their verification scenarios in turn, here), ``scenariosN`` (``--workers 1 --scenario-workers N``:
+in turn, the LQR, MPC and estimation stages' verification scenarios on N worker processes) and
+``workersN`` (``--workers N``: the uncached stages at once on N worker processes). The baseline runs
+with no option (its own default: in turn, before this tree's default changed). ``--quick`` runs every report with ``--quick``
 (the short settings; the baseline must know the option). The old ``--workers N`` option of this
 benchmark is ``--modes workersN``.
 
@@ -59,12 +61,16 @@ def run_once(tree: Path, out: Path, extra: tuple[str, ...] = ()) -> dict:
 
 def mode_options(mode: str) -> tuple[str, ...]:
     """The command-line options of one ``--modes`` entry (module docstring)."""
-    if mode == "serial":
+    if mode == "default":
         return ()
+    if mode == "serial":
+        return ("--workers", "1")
     m = re.fullmatch(r"(scenarios|workers)([1-9][0-9]*)", mode)
     if m is None:
-        raise SystemExit(f"bench_report: mode {mode!r} is not one of serial, scenariosN, workersN (N >= 1)")
-    return ("--scenario-workers" if m.group(1) == "scenarios" else "--workers", m.group(2))
+        raise SystemExit(f"bench_report: mode {mode!r} is not one of default, serial, scenariosN, workersN (N >= 1)")
+    if m.group(1) == "scenarios":
+        return ("--workers", "1", "--scenario-workers", m.group(2))
+    return ("--workers", m.group(2))
 
 
 def compare(a: Path, b: Path) -> dict:
@@ -78,7 +84,7 @@ def main() -> None:
     ap.add_argument("--baseline-ref", default=BASELINE_REF)
     ap.add_argument("--no-baseline", action="store_true", help="this tree's modes only")
     ap.add_argument("--repeat", type=int, default=1)
-    ap.add_argument("--modes", default="serial,scenarios2,workers2", help="this tree's runs (module docstring)")
+    ap.add_argument("--modes", default="serial,default", help="this tree's runs (module docstring)")
     ap.add_argument("--quick", action="store_true", help="every report with --quick")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "report.json")
     args = ap.parse_args()
