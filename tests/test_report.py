@@ -173,10 +173,10 @@ def test_a_failed_stage_is_shown_and_the_others_still_run(tmp_path):
     assert again.ran == ["sweep"]
 
 
-def test_stages_on_a_pool_by_default_with_two_cores_and_here_with_one_or_workers_1(tmp_path, monkeypatch):
-    """By default the uncached stages go to a pool of one worker per core (at most one per stage); with
-    one core, with one stage to compute or with workers=1 no pool is started at all: the stages run
-    here, in turn. Both give the same numbers."""
+def test_stages_on_a_pool_by_default_with_two_idle_cores_and_here_otherwise(tmp_path, monkeypatch):
+    """By default the uncached stages go to a pool of one worker per idle core (at most one per core and
+    one per stage); with one core, one stage to compute, a busy machine or workers=1 no pool is started
+    at all: the stages run here, in turn. Both give the same numbers."""
     stages = [_BY_NAME[n] for n in ("model", "mobility")]
     params = sc.preset("thesis")
     started = []
@@ -188,11 +188,16 @@ def test_stages_on_a_pool_by_default_with_two_cores_and_here_with_one_or_workers
 
     monkeypatch.setattr(runner, "make_backend", counting)
     monkeypatch.setattr(runner, "default_workers", lambda: 2)
+    monkeypatch.setattr(runner, "idle_cores", lambda: 1.9)
     pool = run_report(params, tmp_path / "pool", QUICK, progress=False, stages=stages)
     assert started == [2]
     monkeypatch.setattr(runner, "default_workers", lambda: 16)
+    monkeypatch.setattr(runner, "idle_cores", lambda: 15.0)
     run_report(params, tmp_path / "pool", QUICK, progress=False, stages=stages, fresh=True)
     assert started == [2, 2]  # never more workers than stages to compute
+    assert runner.auto_workers(8) == 8 and runner.auto_workers(20) == 15  # one per stage, one per idle core
+    monkeypatch.setattr(runner, "idle_cores", lambda: None)  # no /proc/stat: one per core
+    assert runner.auto_workers(20) == 16
 
     def no_pool(*args, **kwargs):
         raise AssertionError(f"a backend was started: {args} {kwargs}")
@@ -200,15 +205,34 @@ def test_stages_on_a_pool_by_default_with_two_cores_and_here_with_one_or_workers
     monkeypatch.setattr(runner, "make_backend", no_pool)
     serial = run_report(params, tmp_path / "serial", QUICK, progress=False, stages=stages, workers=1)
     one = run_report(params, tmp_path / "one", QUICK, progress=False, stages=stages[:1])  # one stage to compute
+    monkeypatch.setattr(runner, "idle_cores", lambda: 1.2)  # 16 cores, others keep all but about one busy
+    busy = run_report(params, tmp_path / "busy", QUICK, progress=False, stages=stages)
     monkeypatch.setattr(runner, "default_workers", lambda: 1)
+    monkeypatch.setattr(runner, "idle_cores", lambda: 2.0)
     single_core = run_report(params, tmp_path / "core", QUICK, progress=False, stages=stages)
-    assert serial.ran == pool.ran == single_core.ran == ["model", "mobility"] and one.ran == ["model"]
+    assert serial.ran == pool.ran == single_core.ran == busy.ran == ["model", "mobility"] and one.ran == ["model"]
     for name in ("model", "mobility"):
         a, b = serial.record(name).output, pool.record(name).output
         assert _flat(a.data) == _flat(b.data) and a.criteria == b.criteria
     assert serial.record("mobility").output.data["limits"]["max_step"] > 0.0
     with pytest.raises(sc.ParameterError, match=r"workers = 0 is not allowed"):
         run_report(params, tmp_path / "bad", QUICK, progress=False, stages=stages, workers=0)
+
+
+def test_idle_cores_measures_the_machine():
+    """The idle cores of /proc/stat: between none and all, and fewer while this process keeps one busy."""
+    import threading
+
+    idle = runner.idle_cores(0.2)
+    assert idle is None or 0.0 <= idle <= os.cpu_count() + 1e-9
+    if idle is None:
+        return
+    stop = time.monotonic() + 0.6
+    spin = threading.Thread(target=lambda: [None for _ in iter(lambda: time.monotonic() < stop, False)])
+    spin.start()
+    busy = runner.idle_cores(0.3)
+    spin.join()
+    assert busy <= os.cpu_count() - 0.5  # the spinning thread holds about one core
 
 
 def test_report_settings_errors():

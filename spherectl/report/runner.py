@@ -44,6 +44,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
+import os
 import time
 import traceback
 from dataclasses import dataclass
@@ -76,6 +77,8 @@ __all__ = [
     "run_report",
     "check_same_robot",
     "summarise",
+    "auto_workers",
+    "idle_cores",
 ]
 
 _CACHE_FORMAT = 1
@@ -181,10 +184,10 @@ def run_report(params: RobotParams, out: str | Path, settings: ReportSettings | 
     workers : int, optional
         Uncached stages computed at once, each in its own worker process
         (:class:`~spherectl.backends.ProcessPoolBackend`, longest first; each stage's progress then shows
-        only when it finishes). Default ``None``: one per core this process may use
-        (:func:`~spherectl.backends.default_workers`), at most one per stage to compute -- so on one
-        core, or with one stage to compute (a rerun after one change), the stages run here, in turn,
-        each with its steps on its progress line, as ``workers=1`` always does. The results are the
+        only when it finishes). Default ``None``: one per idle core, at most one per core this process
+        may use and one per stage to compute (:func:`auto_workers`) -- so on one core, on a machine
+        other sessions keep busy, or with one stage to compute (a rerun after one change), the stages
+        run here, in turn, each with its steps on its progress line, as ``workers=1`` always does. The results are the
         same either way; the times side by side: ``benchmarks/bench_report.py`` (figures in README.md).
     force : bool
         Write into *out* even when it holds the report of another robot (other parameters);
@@ -226,7 +229,7 @@ def run_report(params: RobotParams, out: str | Path, settings: ReportSettings | 
         records[i] = None if fresh else _load_cached(out / "cache" / f"{stage.name}.json", key)
         if records[i] is None:
             jobs.append(_StageJob(i, stage, params, settings, key))
-    pool = min(default_workers() if workers is None else workers, len(jobs))
+    pool = auto_workers(len(jobs)) if workers is None else min(workers, len(jobs))
     bars, pending = {}, {job.index: job for job in jobs}
     for i, stage in enumerate(stages):
         # in turn: a bar per stage that counts the stage's steps; on the pool: one unit, the stage
@@ -272,6 +275,44 @@ def run_report(params: RobotParams, out: str | Path, settings: ReportSettings | 
     atomic_write_bytes(out / "index.html", render_html(report, data["summary"]).encode("utf-8"))
     _write_json(out / "report.json", data)
     return report
+
+
+def idle_cores(sample: float = 0.25) -> float | None:
+    """Cores idle right now: the idle share (idle and I/O wait) of the machine's CPU time in
+    ``/proc/stat`` over *sample* seconds, times the core count; None where there is no ``/proc/stat``."""
+    def read():
+        with open("/proc/stat", encoding="ascii") as f:
+            v = [int(x) for x in f.readline().split()[1:9]]  # user nice system idle iowait irq softirq steal
+        return v[3] + v[4], sum(v)
+
+    try:
+        idle0, total0 = read()
+        time.sleep(sample)
+        idle1, total1 = read()
+    except (OSError, ValueError, IndexError):
+        return None
+    if total1 <= total0:
+        return None
+    return (idle1 - idle0) / (total1 - total0) * (os.cpu_count() or 1)
+
+
+def auto_workers(stages: int) -> int:
+    """The default number of stage workers for *stages* stages to compute: one per idle core, at most
+    one per core this process may use (:func:`~spherectl.backends.default_workers`) and one per stage;
+    1 (in turn, here) with one core, one stage, or less than 1.5 cores idle (:func:`idle_cores`).
+
+    Why idle cores and not cores: Linux shares the CPU fairly between sessions (autogroup scheduling),
+    so on a machine that other sessions keep busy a second worker adds no CPU time to this report,
+    only its own start-up and models. Measured on the 2-core machine at load average 4 to 5
+    (``benchmarks/bench_report.py --modes serial,default``): two workers 333.2 s against 261.2 s in
+    turn (0.78x); quiet, two workers finish in about half the time (README)."""
+    cores = default_workers()
+    if cores < 2 or stages < 2:
+        return 1
+    idle = idle_cores()
+    if idle is None:
+        return min(cores, stages)
+    return max(1, min(cores, stages, int(idle + 0.5)))
 
 
 @dataclass(frozen=True)
