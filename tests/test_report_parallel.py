@@ -5,6 +5,7 @@ the pool longest first."""
 from __future__ import annotations
 
 import dataclasses
+import re
 
 import numpy as np
 import pytest
@@ -188,3 +189,18 @@ def test_the_estimation_stage_runs_equal_verify_output_feedback():
         assert consistency == report.consistency[name] and consistency["mean_nees_per_state"] > 0
     t = runs[1][2]["t"]
     assert t[0] == 0.0 and abs(t[-1] - 10.0) < 0.01 and runs[1][2]["error"].shape == runs[1][2]["sigma"].shape
+
+
+def test_stages_on_the_pool_show_their_steps(tmp_path, monkeypatch, capsys):
+    """With progress shown, each stage computed on the pool counts its own steps on its line as it does
+    in turn (the workers send them to the command); without progress nothing is relayed or written."""
+    monkeypatch.setenv("SPHERECTL_PROGRESS", "lines")
+    chosen = [s for s in STAGES if s.name in ("model", "mobility")]
+    report = run_report(sc.preset(), tmp_path / "shown", ReportSettings.quick(), stages=chosen, workers=2)
+    assert [r.status for r in report.records] == ["completed", "completed"]
+    err = capsys.readouterr().err
+    assert "mobility  mobility limits (thesis 2.6): 1/2 step figure 2-18" in err, err
+    assert re.search(r"mobility  mobility limits \(thesis 2\.6\): done 2/2 step in [0-9.]+ s \(computed in", err), err
+    assert re.search(r"model     model summary: parameters and derived quantities: done 1/1 step", err), err
+    run_report(sc.preset(), tmp_path / "quiet", ReportSettings.quick(), stages=chosen, workers=2, progress=False)
+    assert capsys.readouterr().err == ""

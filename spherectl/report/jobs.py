@@ -15,13 +15,21 @@ scenario whose :func:`scenario_key` -- scenario, parameters, the controller as p
 reset -- is already there is taken from it instead of being run again. So the ``estimation`` stage's
 full-state runs (``controllers/lqr_cruise_imu.toml`` has the gains of ``lqr_cruise.toml``) are the
 ``lqr`` stage's when both run here. A stage computed on the stage pool has a memo of its own.
+
+**Steps of the stages on the pool.** :class:`StepRelay` (the command's side) and :class:`RemoteBar`
+(a worker's) carry each stage's progress steps from its worker process to its bar, so that a stage
+on the pool counts its steps as one computed here does.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import os
 import pickle
+import queue
+import threading
+from multiprocessing.connection import Client, Listener
 
 from ..backends import make_backend
 from ..control.verification import run_scenario_named
@@ -105,3 +113,124 @@ def run_scenarios(controller, params: RobotParams, names, progress) -> list:
         if keys[i] is not None:
             memo[keys[i]] = results[i]
     return [results[i] if i in results else memo[keys[i]] for i in range(len(names))]
+
+
+# ---------------------------------------------------------------------- the steps of stages on the pool
+class RemoteBar:
+    """A stage's bar as seen from a worker process: each call is sent to the parent's
+    :class:`StepRelay` (a lost connection only loses the steps: the stage goes on)."""
+
+    def __init__(self, steps: tuple, index: int):
+        self._index = index
+        try:
+            self._conn = Client(steps[0], authkey=steps[1])
+        except OSError:
+            self._conn = None
+
+    def _send(self, what: str, value) -> None:
+        if self._conn is not None:
+            try:
+                self._conn.send((self._index, what, value))
+            except OSError:
+                self._conn = None
+
+    def reset(self, total=None) -> None:
+        """The bar's ``reset(total)``, in the parent."""
+        self._send("reset", total)
+
+    def set_postfix_str(self, text: str = "") -> None:
+        """The bar's ``set_postfix_str(text)``, in the parent."""
+        self._send("postfix", text)
+
+    def update(self, n=1) -> None:
+        """The bar's ``update(n)``, in the parent."""
+        self._send("update", n)
+
+    def close(self) -> None:
+        """End the connection (the bar itself is ended by the parent, :meth:`StepRelay.done`)."""
+        if self._conn is not None:
+            self._conn.close()
+            self._conn = None
+
+
+class StepRelay:
+    """The parent's side of the steps of the stages computed on the pool, so that each stage's bar
+    counts its steps as it does in turn: a local listener (:mod:`multiprocessing.connection`, a Unix
+    socket with an authentication key) that each worker's :class:`RemoteBar` connects to, a thread
+    per connection that reads its messages, and one thread that owns the bars and applies them in
+    order. :meth:`done` ends a stage's bar (later steps of that stage are dropped). With *bars* None
+    (no progress shown) nothing is started and :attr:`address` is None."""
+
+    def __init__(self, bars: dict | None):
+        self._bars, self.address = bars, None
+        self._messages: queue.Queue = queue.Queue()
+        self._listener = None
+        self._threads: list = []
+
+    def __enter__(self):
+        if self._bars:
+            key = os.urandom(32)
+            self._listener = Listener(authkey=key)
+            self.address = (self._listener.address, key)
+            for target in (self._accept, self._apply):
+                self._threads.append(threading.Thread(target=target, daemon=True, name="spherectl-report-steps"))
+                self._threads[-1].start()
+        return self
+
+    def done(self, index: int, text: str) -> None:
+        """End the bar of stage *index* with *text* (directly when no progress is relayed)."""
+        if self._listener is not None:
+            self._messages.put((index, "done", text))
+        elif self._bars and index in self._bars:
+            _finish(self._bars[index], text)
+
+    def _accept(self) -> None:
+        while True:
+            try:
+                conn = self._listener.accept()
+            except (OSError, EOFError):  # closed (the pool is done), or a bad key
+                return
+            threading.Thread(target=self._read, args=(conn,), daemon=True).start()
+
+    def _read(self, conn) -> None:
+        with conn:
+            while True:
+                try:
+                    self._messages.put(conn.recv())
+                except (EOFError, OSError):
+                    return
+
+    def _apply(self) -> None:
+        ended: set = set()
+        while True:
+            message = self._messages.get()
+            if message is None:
+                return
+            index, what, value = message
+            bar = self._bars.get(index)
+            if bar is None or index in ended:
+                continue
+            if what == "reset":
+                bar.reset(total=value)
+            elif what == "postfix":
+                bar.set_postfix_str(value)
+            elif what == "update":
+                bar.update(value)
+            else:
+                ended.add(index)
+                _finish(bar, value)
+
+    def __exit__(self, *exc):
+        if self._listener is not None:
+            self._listener.close()
+            self._messages.put(None)
+            self._threads[-1].join(timeout=30)
+        for bar in (self._bars or {}).values():  # a stage whose result never came (interrupted): closed too
+            bar.close()
+        return False
+
+
+def _finish(bar, text: str) -> None:
+    bar.set_postfix_str(text)
+    bar.update(max((bar.total or 1) - bar.n, 0))
+    bar.close()

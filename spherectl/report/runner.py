@@ -41,6 +41,7 @@ written into unless ``force=True`` (:func:`check_same_robot`; ``--force``).
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import hashlib
 import json
@@ -59,6 +60,7 @@ from ..model.params import RobotParams
 from . import stages as s
 from .estimation import estimation_stage
 from .html import render_html
+from .jobs import RemoteBar, StepRelay
 from .records import Image, ReportDisplay, Stage, StageOutput, StageRecord
 from .settings import DEFAULT_LQR_DESIGN, DEFAULT_MPC_DESIGN, ReportSettings
 
@@ -183,8 +185,8 @@ def run_report(params: RobotParams, out: str | Path, settings: ReportSettings | 
         Default :data:`STAGES` (tests substitute one).
     workers : int, optional
         Uncached stages computed at once, each in its own worker process
-        (:class:`~spherectl.backends.ProcessPoolBackend`, longest first; each stage's progress then shows
-        only when it finishes). Default ``None``: one per idle core, at most one per core this process
+        (:class:`~spherectl.backends.ProcessPoolBackend`, longest first; each stage's bar still counts its
+        steps: the workers send them, :class:`StepRelay`). Default ``None``: one per idle core, at most one per core this process
         may use and one per stage to compute (:func:`auto_workers`) -- so on one core, on a machine
         other sessions keep busy, or with one stage to compute (a rerun after one change), the stages
         run here, in turn, each with its steps on its progress line, as ``workers=1`` always does. The results are the
@@ -232,9 +234,8 @@ def run_report(params: RobotParams, out: str | Path, settings: ReportSettings | 
     pool = auto_workers(len(jobs)) if workers is None else min(workers, len(jobs))
     bars, pending = {}, {job.index: job for job in jobs}
     for i, stage in enumerate(stages):
-        # in turn: a bar per stage that counts the stage's steps; on the pool: one unit, the stage
-        bar = progress_bar(1, desc=f"{stage.name:<9s} {stage.title}", unit="step" if pool <= 1 else "stage",
-                           disable=not progress, leave=True)
+        # a bar per stage that counts the stage's steps (on the pool, the workers send them: StepRelay)
+        bar = progress_bar(1, desc=f"{stage.name:<9s} {stage.title}", unit="step", disable=not progress, leave=True)
         if i not in pending:
             bar.set_postfix_str("reused")
             bar.update(1)
@@ -253,16 +254,14 @@ def run_report(params: RobotParams, out: str | Path, settings: ReportSettings | 
         # the longest stages first, so that no core idles at the end (longest-processing-time order)
         jobs.sort(key=lambda j: -_EXPECTED_SECONDS.get(j.stage.name, max(_EXPECTED_SECONDS.values())))
         backend = make_backend("processes", workers=pool, window=len(jobs))
-        with backend:
+        with StepRelay(bars if progress else None) as relay, backend:
+            jobs = [dataclasses.replace(job, steps=relay.address) for job in jobs]
             for job, record, error in backend.map_unordered(_run_stage_job, jobs):
                 if error is not None:  # the machinery failed (a worker died): the stage failed, the others go on
                     record = StageRecord(job.stage.name, job.stage.title, "failed",
                                          f"{type(error).__name__}: {error}", job.key, 0.0, False, None)
-                bar = bars[job.index]
-                bar.set_postfix_str("FAILED" if record.status == "failed" else
-                                    f"done in {record.seconds:.1f} s" if record.passed else "criteria failed")
-                bar.update(1)
-                bar.close()
+                relay.done(job.index, "FAILED" if record.status == "failed" else
+                           f"computed in {record.seconds:.1f} s" if record.passed else "criteria failed")
                 _write_json(out / "cache" / f"{job.stage.name}.json", record.to_dict(images="base64"))
                 records[job.index] = record
     report = Report(params, settings, records, out, time.perf_counter() - start)
@@ -324,6 +323,7 @@ class _StageJob:
     params: RobotParams
     settings: ReportSettings
     key: str
+    steps: tuple | None = None  # on the pool with progress shown: (address, authkey) of the parent's StepRelay
 
 
 _EXPECTED_SECONDS = {"estimation": 94.0, "mpc": 42.7, "lqr": 23.5, "checks": 11.6, "sweep": 2.8, "scenarios": 2.4,
@@ -338,19 +338,23 @@ def _run_stage_job(job: _StageJob, progress: _Progress | None = None) -> StageRe
     """Compute one stage (in a worker or here): its record, ``failed`` with the exception's text and
     place if it raised. *progress* receives the stage's steps (none in a worker)."""
     stage, t0 = job.stage, time.perf_counter()
+    remote = None if progress is not None or job.steps is None else RemoteBar(job.steps, job.index)
     try:
-        output = stage.run(job.params, job.settings, _Progress(None) if progress is None else progress)
+        output = stage.run(job.params, job.settings, progress if progress is not None else _Progress(remote))
         return StageRecord(stage.name, stage.title, "completed", "", job.key, time.perf_counter() - t0, False, output)
     except Exception as exc:  # a failed stage is reported, and the others still run
         reason = f"{type(exc).__name__}: {exc}"
         where = traceback.extract_tb(exc.__traceback__)[-1]
         return StageRecord(stage.name, stage.title, "failed", f"{reason} (at {Path(where.filename).name}:{where.lineno})",
                            job.key, time.perf_counter() - t0, False, None)
+    finally:
+        if remote is not None:
+            remote.close()
 
 
 class _Progress:
-    """The handle a stage reports its progress through (a stage in a worker process reports nothing:
-    the parent's bar shows each stage as it finishes)."""
+    """The handle a stage reports its progress through (in a worker process: through a
+    :class:`RemoteBar` when the parent shows progress, else nowhere)."""
 
     def __init__(self, bar, scenario_workers: int = 1, memo: dict | None = None):
         self._bar = bar
