@@ -19,8 +19,9 @@ scenarios one after the other, the MPC condensed afresh every step), exported wi
 into a temporary folder; both run with this interpreter and its installed packages, each from its own
 source tree (``sys.path[0]``), alternately, so that load affects both alike; each writes into its own
 fresh folder. The compiled CasADi libraries (``~/.cache/spherectl``) are shared, as a user's are.
-Recorded: wall seconds of each whole process, their ratio, the load average before and after each
-run, the core count, and ``tools/compare_reports.py``'s verdict on the two ``report.json`` files
+Recorded: wall seconds of each whole process, their ratio, its CPU seconds (with its worker
+processes), each stage's own seconds and their sum over the stages every run has (the stages the
+baseline has too), the load average before and after each run, the core count, and ``tools/compare_reports.py``'s verdict on the two ``report.json`` files
 (timings and keys aside, every number must be equal): the baseline's and every mode's against
 the ``serial`` mode's (or the first mode's). Written atomically.
 """
@@ -28,8 +29,10 @@ the ``serial`` mode's (or the first mode's). Written atomically.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import re
+import resource
 import statistics
 import subprocess
 import sys
@@ -50,13 +53,18 @@ CODE = ("import sys; from spherectl.cli import main; "
 def run_once(tree: Path, out: Path, extra: tuple[str, ...] = ()) -> dict:
     env = dict(os.environ, PYTHONPATH=str(tree))
     before = os.getloadavg()
+    cpu0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
     proc = subprocess.run([sys.executable, "-c", CODE, str(out), *extra], cwd=out.parent, env=env,
                           capture_output=True, text=True)
     wall = time.perf_counter() - start
+    cpu1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode != 0:
         raise SystemExit(f"report from {tree} failed ({proc.returncode}):\n{proc.stdout[-2000:]}{proc.stderr[-2000:]}")
-    return {"wall_s": wall, "load_before": list(before), "load_after": list(os.getloadavg())}
+    stages = json.loads((out / "report.json").read_text())["summary"]["stages"]
+    return {"wall_s": wall, "cpu_s": (cpu1.ru_utime - cpu0.ru_utime) + (cpu1.ru_stime - cpu0.ru_stime),
+            "stage_seconds": {s["name"]: s["seconds"] for s in stages},
+            "load_before": list(before), "load_after": list(os.getloadavg())}
 
 
 def mode_options(mode: str) -> tuple[str, ...]:
@@ -112,15 +120,23 @@ def main() -> None:
         ref = "serial" if "serial" in modes else modes[0]
         comparisons = {name: compare(tmp / f"{ref}_0", tmp / f"{name}_0") for name, _, _ in cases if name != ref}
     med = {k: statistics.median(r["wall_s"] for r in v) for k, v in runs.items()}
+    # the stages the baseline has too, as each run's own stage times add up (issue 18: "no more than 10 % slower")
+    common = (set.intersection(*(set(r["stage_seconds"]) for v in runs.values() for r in v)) if runs else set())
+    common_s = {k: statistics.median(sum(r["stage_seconds"][n] for n in common) for r in v) for k, v in runs.items()}
     result = {"cpus": os.cpu_count(), "baseline_ref": None if args.no_baseline else args.baseline_ref,
               "modes": modes, "quick": args.quick, "runs": runs, "median_wall_s": med,
               "speedup_over_baseline": ({m: med["baseline"] / med[m] for m in modes} if "baseline" in med else {}),
               "speedup_over_serial": ({m: med["serial"] / med[m] for m in modes if m != "serial"}
                                       if "serial" in med else {}),
+              "common_stages": sorted(common), "common_stage_seconds": common_s,
               "compare_reports_against": ref, "compare_reports": comparisons,
               "reports_equal": all(c["equal"] for c in comparisons.values())}
     print(f"report --fresh{' --quick' if args.quick else ''} on {os.cpu_count()} cores, median wall: "
           + ", ".join(f"{k} {v:.1f} s" for k, v in med.items()))
+    print("stages both have (" + ", ".join(sorted(common)) + "), summed stage seconds: "
+          + ", ".join(f"{k} {v:.1f} s" for k, v in common_s.items()))
+    print("CPU seconds (the process and its workers): " + ", ".join(
+        f"{k} {statistics.median(r['cpu_s'] for r in v):.1f} s" for k, v in runs.items()))
     for key in ("speedup_over_baseline", "speedup_over_serial"):
         if result[key]:
             print(f"{key}: " + ", ".join(f"{k} {v:.2f}x" for k, v in result[key].items()))
