@@ -29,7 +29,7 @@ import numpy as np
 from .exceptions import ParameterError
 from .fileio import atomic_path
 
-__all__ = ["new_figure", "axes_for", "save_figure", "figure_bytes", "figure_or_file", "Series", "Guide", "PlotSpec"]
+__all__ = ["new_figure", "axes_for", "figure_or_axes", "save_figure", "figure_bytes", "figure_or_file", "Series", "Guide", "PlotSpec"]
 
 
 def new_figure(nrows: int = 1, ncols: int = 1, *, figsize=(8, 5), **subplot_kw):
@@ -51,6 +51,22 @@ def new_figure(nrows: int = 1, ncols: int = 1, *, figsize=(8, 5), **subplot_kw):
     fig = Figure(figsize=figsize, dpi=subplot_kw.pop("dpi", None))
     axes = fig.subplots(nrows, ncols, **subplot_kw) if nrows and ncols else None
     return fig, axes
+
+
+def figure_or_axes(ax, fig):
+    """The one drawing target of a plot function that takes both ``ax`` and its older name ``fig``
+    (a Figure): whichever is given, None when neither is.
+
+    Raises
+    ------
+    ParameterError
+        Both are given.
+    """
+    if fig is None:
+        return ax
+    if ax is not None:
+        raise ParameterError("ax and fig are both given: give one (fig is the older name of ax for a Figure)")
+    return fig
 
 
 def axes_for(ax, nrows: int = 1, ncols: int = 1, *, figsize=(8, 5), what: str = "this plot", **subplot_kw):

@@ -107,8 +107,14 @@ def test_stability_plots_draw_on_given_axes(sweep):
     checks = [SimpleNamespace(speed=v, eigenvalues_open_loop=np.array([0.5 + 1j, 0.5 - 1j]),
                               eigenvalues_continuous=np.array([-1 + 2j, -1 - 2j])) for v in (0.0, 1.0)]
     fig, _ = new_figure(0, 0)
-    result = plot_eigenvalues(checks, fig=fig)
+    result = plot_eigenvalues(checks, fig=fig)  # the older name, a Figure
     _check(fig, fig.axes, result)
+    fig, axes = new_figure(2, 1)
+    _check(fig, axes, plot_eigenvalues(checks, axes))
+    with pytest.raises(sc.ParameterError, match="ax and fig are both given"):
+        plot_eigenvalues(checks, axes, fig=fig)
+    with pytest.raises(sc.ParameterError, match="draws on 2"):
+        plot_eigenvalues(checks, axes[0])
 
 
 def test_simulation_plots_draw_on_given_axes(trajectory):
@@ -155,12 +161,18 @@ def test_mobility_identification_and_estimation_plots_draw_on_given_axes():
     _check(fig, ax, plot_mobility_limits(mobility_limits(p), ax=ax))
     fig, _ = new_figure(0, 0)
     _check(fig, fig.axes, plot_limit_geometry(p.com_displacement, p.shell_radius, fig=fig))
+    fig, axes = new_figure(1, 2)
+    _check(fig, axes, plot_limit_geometry(p.com_displacement, p.shell_radius, axes))
     climb = simulate_step_climb(p, StepClimbSetup(step_height=0.01))
     fig, _ = new_figure(0, 0)
     result = climb.plot(fig=fig)
     assert result is fig and all(_drawn(a) for a in fig.axes[:4])
+    fig, axes = new_figure(4, 1)
+    _check(fig, axes, climb.plot(axes))
     fig, _ = new_figure(0, 0)
     _check(fig, fig.axes, plot_climb_snapshots(climb, count=2, fig=fig))
+    fig, axes = new_figure(1, 3)
+    _check(fig, axes, plot_climb_snapshots(climb, axes, count=3))
     t = np.linspace(0.0, 1.0, 10)
     seg = SimpleNamespace(t=t, y=np.vstack([np.sin(t), np.cos(t)]), label="segment 1")
     problem = SimpleNamespace(segments=[seg], signals=["lean", "lean_rate"])
@@ -172,6 +184,8 @@ def test_mobility_identification_and_estimation_plots_draw_on_given_axes():
     log = SimpleNamespace(arrays=lambda: {"t": t, "sigma": np.full((10, 2), 0.01), "error": np.full((10, 2), 0.001)})
     fig, _ = new_figure(0, 0)
     _check(fig, fig.axes, plot_estimation_error(SimpleNamespace(log=log, em=em), states=names, fig=fig))
+    fig, axes = new_figure(2, 1)
+    _check(fig, axes, plot_estimation_error(SimpleNamespace(log=log, em=em), states=names, ax=axes))
 
 
 def test_study_plots_draw_on_given_axes(study_records):
@@ -226,3 +240,35 @@ def test_study_page_draws_offline_in_headless_chromium(study_records, tmp_path):
     assert state["hover"].endswith("onset_speed = 0.06 m/s")
     assert not browser.errors(), browser.errors()
     assert not [u for u in browser.requests() if not u.startswith(("file:", "data:", "blob:"))]
+
+
+def _plot_callables():
+    """Every public function or method named ``plot*`` in the package that draws a figure (those that
+    take an output folder write files and are left out), as ``(qualified name, callable)``."""
+    import importlib
+    import inspect
+    import pkgutil
+
+    found = {}
+    for info in pkgutil.walk_packages(sc.__path__, "spherectl."):
+        if info.name.startswith("spherectl.cli") or info.name.endswith("__main__"):
+            continue
+        module = importlib.import_module(info.name)
+        for name, obj in vars(module).items():
+            if getattr(obj, "__module__", None) != module.__name__ or name.startswith("_"):
+                continue
+            members = [(name, obj)] if inspect.isfunction(obj) else (
+                [(f"{name}.{m}", f) for m, f in vars(obj).items() if inspect.isfunction(f)] if inspect.isclass(obj) else [])
+            for qual, fn in members:
+                short = qual.rsplit(".", 1)[-1]
+                params = inspect.signature(fn).parameters
+                if short.startswith("plot") and not short.startswith("plotly") and "out_dir" not in params:
+                    found[f"{module.__name__}.{qual}"] = params
+    return found
+
+
+def test_every_plot_function_takes_ax():
+    found = _plot_callables()
+    assert len(found) >= 20, sorted(found)  # the walk found the package's plot functions
+    missing = sorted(name for name, params in found.items() if "ax" not in params)
+    assert not missing, f"plot functions without an ax parameter: {missing}"

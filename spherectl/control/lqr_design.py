@@ -28,7 +28,7 @@ import numpy as np
 
 from ..exceptions import ParameterError, did_you_mean
 from ..fileio import atomic_write_json
-from ..figures import new_figure, save_figure
+from ..figures import axes_for, figure_or_axes, save_figure
 from ..model.params import RobotParams
 from ..model.sphere import simulation_model
 from .lqr_config import LqrConfig
@@ -112,13 +112,11 @@ def run_lqr_design(params: RobotParams, config: LqrConfig, out: str | Path, *, s
     return LqrDesignRun(schedule, checks, report, files, of_report)
 
 
-def plot_eigenvalues(checks, fig=None):
+def plot_eigenvalues(checks, ax=None, *, fig=None):
     """Real parts and frequencies of the closed-loop (frozen-speed, continuous) and open-loop
-    eigenvalues against speed; returns the :class:`~matplotlib.figure.Figure` (a new one, or *fig*)."""
-    if fig is None:
-        fig, axes = new_figure(2, 1, figsize=(8, 7), sharex=True)
-    else:
-        axes = fig.subplots(2, 1, sharex=True)
+    eigenvalues against speed, on *ax* (two Axes, a Figure, or None: a new figure; ``fig=`` is the older
+    name); returns the :class:`~matplotlib.figure.Figure`."""
+    fig, axes = axes_for(figure_or_axes(ax, fig), 2, 1, figsize=(8, 7), what="plot_eigenvalues", sharex=True)
     for c in checks:
         for ev, style, label in ((c.eigenvalues_open_loop, "x", "open loop"),
                                  (c.eigenvalues_continuous, "o", "closed loop (LQR)")):

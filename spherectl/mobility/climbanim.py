@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ..exceptions import ParameterError
-from ..figures import new_figure
+from ..figures import axes_for, figure_or_axes, new_figure
 from ..fileio import atomic_path
 from .stepclimb import StepClimbResult
 
@@ -94,7 +94,7 @@ def animate_climb(result: StepClimbResult, path: str | Path, *, frames: int = 40
     return path
 
 
-def plot_climb_snapshots(result: StepClimbResult, *, count: int = 6, fig=None):
+def plot_climb_snapshots(result: StepClimbResult, ax=None, *, count: int = 6, fig=None):
     """Snapshots at evenly spaced times, as the thesis's figures 3-6 and 3-7.
 
     Parameters
@@ -103,8 +103,10 @@ def plot_climb_snapshots(result: StepClimbResult, *, count: int = 6, fig=None):
         A simulated climb.
     count : int
         Number of snapshots, ``1 <= count <= 20``.
+    ax : *count* matplotlib Axes or a Figure, optional
+        Where to draw (a Figure without axes gets one row of *count*); a new figure if None.
     fig : matplotlib Figure, optional
-        Figure to draw on; a new one if None.
+        The older name of *ax* for a Figure.
 
     Returns
     -------
@@ -112,11 +114,9 @@ def plot_climb_snapshots(result: StepClimbResult, *, count: int = 6, fig=None):
     """
     if not (isinstance(count, int) and 1 <= count <= 20):
         raise ParameterError(f"count = {count!r} must be an integer in [1, 20]")
-    if fig is None:
-        fig, axes = new_figure(1, count, figsize=(2.6 * count, 2.6))
-    else:
-        axes = fig.subplots(1, count)
-    axes = np.atleast_1d(axes)
+    fig, axes = axes_for(figure_or_axes(ax, fig), 1, count, figsize=(2.6 * count, 2.6), what="plot_climb_snapshots",
+                         squeeze=False)
+    axes = axes.ravel()
     for ax, index in zip(axes, np.linspace(0, len(result.time) - 1, count).round().astype(int)):
         draw_climb_frame(ax, result, int(index))
     return fig

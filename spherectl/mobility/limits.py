@@ -30,7 +30,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from ..exceptions import ParameterError
-from ..figures import new_figure
+from ..figures import axes_for, figure_or_axes, new_figure
 from ..fileio import write_json_atomic  # noqa: F401  (public here since the mobility analyses)
 from ..model.params import RobotParams
 
@@ -285,7 +285,7 @@ def plot_mobility_limits(limits: MobilityLimits | None = None, *, ax=None, mark_
     return fig
 
 
-def plot_limit_geometry(displacement: float, radius: float, *, fig=None):
+def plot_limit_geometry(displacement: float, radius: float, ax=None, *, fig=None):
     """Figure 2-17: the limiting incline and the limiting step for displacement x.
 
     Parameters
@@ -294,18 +294,17 @@ def plot_limit_geometry(displacement: float, radius: float, *, fig=None):
         ``x`` [m], ``0 <= x < R``.
     radius : float
         ``R`` [m].
+    ax : two matplotlib Axes or a Figure, optional
+        Where to draw (a Figure without axes gets two); a new figure if None.
     fig : matplotlib Figure, optional
-        Figure to draw on (two axes are added); a new one if None.
+        The older name of *ax* for a Figure.
 
     Returns
     -------
     matplotlib.figure.Figure
     """
     x, r = _check_xr(displacement, radius)
-    if fig is None:
-        fig, (ax_a, ax_b) = new_figure(1, 2, figsize=(9, 4))
-    else:
-        ax_a, ax_b = fig.subplots(1, 2)
+    fig, (ax_a, ax_b) = axes_for(figure_or_axes(ax, fig), 1, 2, figsize=(9, 4), what="plot_limit_geometry")
     theta = max_incline(x, r)
     # (a) incline: contact at the origin, centre along the slope normal, CM straight above contact
     normal = np.array([-math.sin(theta), math.cos(theta)])

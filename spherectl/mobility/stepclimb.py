@@ -22,7 +22,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import minimize_scalar
 
 from ..exceptions import ParameterError, SimulationError
-from ..figures import new_figure
+from ..figures import axes_for, figure_or_axes
 from ..fileio import to_jsonable
 from ..model.params import RobotParams
 from .climbmodel import PlanarClimbModel, StepClimbSetup
@@ -125,22 +125,21 @@ class StepClimbResult:
         out["setup"] = setup
         return to_jsonable(out)
 
-    def plot(self, fig=None):
+    def plot(self, ax=None, *, fig=None):
         """Plot contact angle, forces, friction ratio, torques and energy against time.
 
         Parameters
         ----------
+        ax : four matplotlib Axes or a Figure, optional
+            Where to draw (a Figure without axes gets four rows); a new figure if None.
         fig : matplotlib Figure, optional
-            Figure to draw on; a new one if None.
+            The older name of *ax* for a Figure.
 
         Returns
         -------
         matplotlib.figure.Figure
         """
-        if fig is None:
-            fig, axes = new_figure(4, 1, figsize=(9, 8), sharex=True)
-        else:
-            axes = fig.subplots(4, 1, sharex=True)
+        fig, axes = axes_for(figure_or_axes(ax, fig), 4, 1, figsize=(9, 8), what="StepClimbResult.plot", sharex=True)
         t = self.time
         axes[0].plot(t, np.degrees(self.contact_angle), label="contact angle eps [deg]")
         axes[0].plot(t, np.degrees(self.state[:, 2]), label="gimbal angle [deg]")

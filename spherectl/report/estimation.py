@@ -27,7 +27,7 @@ from ..control.verification import run_scenario_named
 from ..data import builtin_path
 from ..estimation.design import output_feedback
 from ..estimation.observability import observability_table
-from ..figures import figure_bytes, new_figure
+from ..figures import axes_for, figure_bytes, figure_or_axes
 from ..model.params import RobotParams
 from ..model.sphere import simulation_model
 from .records import Image, StageOutput
@@ -78,15 +78,16 @@ def estimation_stage(params: RobotParams, settings, progress) -> StageOutput:
     return StageOutput(data, images, criteria)
 
 
-def plot_estimation_error(loop, states=_BAND_STATES, fig=None):
+def plot_estimation_error(loop, states=_BAND_STATES, ax=None, *, fig=None):
     """Estimation error (estimate minus truth) of *states* over the run of *loop* (an
-    :class:`~spherectl.estimation.loop.OutputFeedback` after a run) with its 3-sigma band."""
+    :class:`~spherectl.estimation.loop.OutputFeedback` after a run) with its 3-sigma band, one row per
+    state; *ax*: one Axes per state, a Figure, or None (a new figure; ``fig=`` is the older name).
+    Returns the Figure."""
     a = loop.log.arrays()
     states = [s for s in states if s in loop.em.state_names]
-    if fig is None:
-        fig, axes = new_figure(len(states), 1, figsize=(8, 1.6 * len(states) + 1), sharex=True)
-    else:
-        axes = fig.subplots(len(states), 1, sharex=True)
+    fig, axes = axes_for(figure_or_axes(ax, fig), len(states), 1, figsize=(8, 1.6 * len(states) + 1),
+                         what="plot_estimation_error", sharex=True, squeeze=False)
+    axes = axes.ravel()
     for ax, name in zip(np.atleast_1d(axes), states):
         i = loop.em.index(name)
         scale, unit = (np.degrees(1.0), "deg" if "rate" not in name and "bias" not in name else "deg/s")
