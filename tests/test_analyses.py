@@ -90,3 +90,21 @@ def test_roboball_stand_extensions_pendulum_is_the_stand_model():
     offline = ext.simulate(theta, (-1.2, 0.3), t.size, "none")
     assert np.max(np.abs(offline - reference)) < 3e-5
     assert np.max(np.abs(ext.simulate(theta[:3] + (5.0,), (-1.2, 0.3), t.size, "spring") - offline)) > 0.05
+
+
+def test_estimation_sweep_latency_changes_the_loop_and_the_design_holds(tmp_path):
+    """analyses/estimation_sweep.py on one rate and two latencies: the LQR + EKF design passes
+    cruise_lean at 0 and 0.1 s of sensor latency (README, issue 16: compensated by prediction), the
+    latency really reaches the loop (the metrics differ), and the JSON on disk is what it returned."""
+    out = _load("estimation_sweep").main(["--out", str(tmp_path), "--only", "lqr", "--sample-rates", "50",
+                                          "--scenarios", "cruise_lean", "--latencies", "0", "0.1"])
+    sweep = out["lqr_cruise_imu"]
+    assert [(g["sample_rate"], g["latency"]) for g in sweep["grid"]] == [(50.0, 0.0), (50.0, 0.1)]
+    assert all(g["passed"]["cruise_lean"] for g in sweep["grid"])
+    assert sweep["first_failing_latency"] == {"cruise_lean": {"50.0": None}}
+    first, late = (g["metrics"]["cruise_lean"] for g in sweep["grid"])
+    assert first.keys() == late.keys()
+    assert max(abs(first[k] - late[k]) for k in first if first[k] is not None and late[k] is not None) > 1e-6
+    saved = json.loads((tmp_path / "estimation_sweep.json").read_text())
+    assert saved.pop("conventions").startswith("spherectl-json-1")
+    assert saved == json.loads(json.dumps(out))

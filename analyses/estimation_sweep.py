@@ -1,6 +1,6 @@
 """Latency and sample-rate sweep of the output-feedback designs (issue 16): where each stops meeting its criteria.
 
-    python tools/estimation_sweep.py --out results/estimation_sweep [--quick] [--latencies 0.2 0.4]
+    python analyses/estimation_sweep.py --out results/estimation_sweep [--quick] [--latencies 0.2 0.4]
                                      [--scenarios push mismatch] [--only lqr] [--sample-rates 200]
 
 Runs :func:`spherectl.control.output_feedback.latency_sweep` for the LQR of
@@ -19,6 +19,7 @@ import spherectl as sc
 from spherectl.control.mpc.design import design_mpc, load_mpc_config
 from spherectl.control.output_feedback import latency_sweep
 from spherectl.control.verification import SCENARIOS
+from spherectl.data import builtin_path
 from spherectl.fileio import atomic_write_json
 from spherectl.model.sphere import simulation_model
 
@@ -41,14 +42,14 @@ def main(argv=None) -> dict:
                                                               else (0.0, 0.02, 0.05, 0.1, 0.2))
     out = {}
     if args.only in (None, "lqr"):
-        lqr_config = sc.load_lqr_config("controllers/lqr_cruise_imu.toml")
+        lqr_config = sc.load_lqr_config(builtin_path("controllers", "lqr_cruise_imu"))
         lqr = sc.ScheduledLqr(sc.design_schedule(params, lqr_config).table(), simulation_model())
         out["lqr_cruise_imu"] = latency_sweep(lqr, params, lqr_config.estimator, latencies=latencies,
                                               sample_rates=tuple(args.sample_rates or (200.0, 50.0)),
                                               scenarios=scenarios, speeds=lqr_config.speeds)
         path = atomic_write_json(Path(args.out) / "estimation_sweep.json", out, indent=1)  # the LQR's, kept
     if args.only in (None, "mpc"):
-        mpc_config = load_mpc_config("controllers/mpc_cruise_imu.toml")
+        mpc_config = load_mpc_config(builtin_path("controllers", "mpc_cruise_imu"))
         schedule, mpc = design_mpc(params, mpc_config)
         out["mpc_cruise_imu"] = latency_sweep(mpc, params, mpc_config.estimator, latencies=latencies,
                                               sample_rates=(50.0,), scenarios=scenarios,
