@@ -27,7 +27,7 @@ from ..control.verification import run_scenario_named
 from ..data import builtin_path
 from ..estimation.design import output_feedback
 from ..estimation.observability import observability_table
-from ..figures import figure_bytes, new_figure
+from ..figures import axes_for, figure_bytes, figure_or_axes
 from ..model.params import RobotParams
 from ..model.sphere import simulation_model
 from .records import Image, StageOutput
@@ -105,17 +105,17 @@ def error_record(loop) -> dict:
     return {"t": a["t"], "error": a["error"], "sigma": a["sigma"], "state_names": list(loop.em.state_names)}
 
 
-def plot_estimation_error(loop, states=_BAND_STATES, fig=None):
+def plot_estimation_error(loop, states=_BAND_STATES, ax=None, *, fig=None):
     """Estimation error (estimate minus truth) of *states* over the run of *loop* (an
     :class:`~spherectl.estimation.loop.OutputFeedback` after a run, or its :func:`error_record`) with
-    its 3-sigma band."""
+    its 3-sigma band, one row per state; *ax*: one Axes per state, a Figure, or None (a new figure;
+    ``fig=`` is the older name). Returns the Figure."""
     a = loop if isinstance(loop, dict) else error_record(loop)
     names = a["state_names"]
     states = [s for s in states if s in names]
-    if fig is None:
-        fig, axes = new_figure(len(states), 1, figsize=(8, 1.6 * len(states) + 1), sharex=True)
-    else:
-        axes = fig.subplots(len(states), 1, sharex=True)
+    fig, axes = axes_for(figure_or_axes(ax, fig), len(states), 1, figsize=(8, 1.6 * len(states) + 1),
+                         what="plot_estimation_error", sharex=True, squeeze=False)
+    axes = axes.ravel()
     for ax, name in zip(np.atleast_1d(axes), states):
         i = names.index(name)
         scale, unit = (np.degrees(1.0), "deg" if "rate" not in name and "bias" not in name else "deg/s")
