@@ -3,7 +3,7 @@ this tree against a baseline commit, side by side in the same run, and their ``r
 number for number.
 
 Run:  python benchmarks/bench_report.py [--baseline-ref 9dfb88c] [--no-baseline] [--repeat 1]
-          [--modes serial,default,workers2] [--quick] [--out benchmarks/results/report.json]
+          [--modes serial,default,workers2] [--warm-up] [--quick] [--out benchmarks/results/report.json]
 
 This tree runs in each of ``--modes`` (issue 19): ``default`` (no option: the report's default, the
 uncached stages at once on one worker process per core), ``serial`` (``--workers 1``: stages and
@@ -18,7 +18,9 @@ The baseline is the commit *--baseline-ref* (default: the last commit before iss
 scenarios one after the other, the MPC condensed afresh every step), exported with ``git archive``
 into a temporary folder; both run with this interpreter and its installed packages, each from its own
 source tree (``sys.path[0]``), alternately, so that load affects both alike; each writes into its own
-fresh folder. The compiled CasADi libraries (``~/.cache/spherectl``) are shared, as a user's are.
+fresh folder. The compiled CasADi libraries (``~/.cache/spherectl``) are shared, as a user's are; a
+tree's first run compiles its own (9dfb88c's MPC stage: 138.9 s instead of about 31 s), so measure
+with ``--warm-up`` (each case once with ``--quick`` first, unrecorded) or ``--repeat 2``.
 Recorded: wall seconds of each whole process, their ratio, its CPU seconds (with its worker
 processes), each stage's own seconds and their sum over the stages every run has (the stages the
 baseline has too), the load average before and after each run, the core count, and ``tools/compare_reports.py``'s verdict on the two ``report.json`` files
@@ -94,6 +96,9 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--modes", default="serial,default", help="this tree's runs (module docstring)")
     ap.add_argument("--quick", action="store_true", help="every report with --quick")
+    ap.add_argument("--warm-up", action="store_true",
+                    help="first run every case once with --quick, unrecorded: a tree whose CasADi C libraries are "
+                         "not cached yet (a baseline's first run) compiles them then, not in the measured run")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "report.json")
     args = ap.parse_args()
     modes = [m.strip() for m in args.modes.split(",") if m.strip()]
@@ -110,6 +115,10 @@ def main() -> None:
             with tarfile.open(tmp / "b.tar") as tar:
                 tar.extractall(base, filter="tar")
             cases.insert(0, ("baseline", base, ()))
+        if args.warm_up:
+            for name, tree, extra in cases:
+                r = run_once(tree, tmp / f"warmup_{name}", ("--quick", *extra))
+                print(f"{name} warm-up (--quick, not recorded): {r['wall_s']:.1f} s", flush=True)
         runs: dict[str, list] = {name: [] for name, _, _ in cases}
         for i in range(args.repeat):
             for name, tree, extra in cases:  # alternately, so that load affects every case alike
