@@ -3,7 +3,8 @@
 ``spherectl report [--preset NAME] [--params FILE.toml] [--set FIELD=VALUE ...] --out DIR
 [--fresh] [--force] [--quick] [--compare DIR_A DIR_B] [--lqr-design FILE.toml] [--sweep-speeds START:STOP:N] [--quiet] [--workers N] [--scenario-workers N]`` runs the
 stages of :mod:`spherectl.report` with a progress bar each (the uncached stages at once on one worker
-process per core, at most one per stage; ``--workers 1``: in turn, here, each stage's steps shown) and writes ``DIR/index.html`` (one
+process per idle core, at most one per stage, :func:`spherectl.report.auto_workers`; ``--workers 1``: in
+turn, here) and writes ``DIR/index.html`` (one
 self-contained page), ``DIR/report.json`` (every figure of the page), ``DIR/figures/`` and
 ``DIR/cache/``. ``--compare DIR_A DIR_B`` instead writes ``DIR/compare.html``: two finished reports
 side by side, the differences highlighted. A folder that holds another robot's report is refused
@@ -45,8 +46,8 @@ def register(subparsers) -> None:
                         "computes nothing")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="stages computed at once, each in a worker process (default: one per core, at most one "
-                        "per stage to compute; 1: here, in turn, with each stage's steps shown; same results)")
+                   help="stages computed at once, each in a worker process (default: one per idle core, at most one "
+                        "per stage to compute; 1: here, in turn; same results)")
     p.add_argument("--scenario-workers", type=int, default=None, metavar="N",
                    help="worker processes for the verification scenarios inside the LQR and MPC stages (default 1: "
                         "in turn; same results; applies to stages computed here, i.e. with --workers 1 or one stage to compute)")
