@@ -185,12 +185,13 @@ def run_report(params: RobotParams, out: str | Path, settings: ReportSettings | 
         Default :data:`STAGES` (tests substitute one).
     workers : int, optional
         Uncached stages computed at once, each in its own worker process
-        (:class:`~spherectl.backends.ProcessPoolBackend`, longest first; each stage's bar still counts its
-        steps: the workers send them, :class:`StepRelay`). Default ``None``: one per idle core, at most one per core this process
-        may use and one per stage to compute (:func:`auto_workers`) -- so on one core, on a machine
-        other sessions keep busy, or with one stage to compute (a rerun after one change), the stages
-        run here, in turn, each with its steps on its progress line, as ``workers=1`` always does. The results are the
-        same either way; the times side by side: ``benchmarks/bench_report.py`` (figures in README.md).
+        (:class:`~spherectl.backends.ProcessPoolBackend`, longest first; each stage's bar still counts
+        its steps: the workers send them, :class:`~spherectl.report.jobs.StepRelay`). Default
+        ``None``: one per idle core, at most one per core this process may use and one per stage to
+        compute (:func:`auto_workers`) -- so on one core, on a machine other sessions keep busy, or
+        with one stage to compute (a rerun after one change), the stages run here, in turn, each
+        with its steps on its progress line, as ``workers=1`` always does. The results are the same
+        either way; the times side by side: ``benchmarks/bench_report.py`` (figures in README.md).
     force : bool
         Write into *out* even when it holds the report of another robot (other parameters);
         without it that is refused (:func:`check_same_robot`), so a variant never overwrites a
@@ -218,13 +219,13 @@ def run_report(params: RobotParams, out: str | Path, settings: ReportSettings | 
     fingerprint = source_fingerprint()
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise ParameterError(f"workers = {workers!r} is not allowed: an integer >= 1 (1: in turn, here; default: "
-                             "one per core, at most one per stage to compute)")
+                             "one per idle core, at most one per stage to compute)")
     scenario_workers = 1 if scenario_workers is None else scenario_workers
     if isinstance(scenario_workers, bool) or not isinstance(scenario_workers, int) or scenario_workers < 1:
         raise ParameterError(f"scenario_workers = {scenario_workers!r} is not allowed: an integer >= 1 (1, the "
                              "default: the verification scenarios in turn)")
     records: list = [None] * len(stages)
-    memo: dict = {}  # scenario outcomes shared by the stages computed here (spherectl.report.stages.run_scenarios)
+    memo: dict = {}  # scenario outcomes shared by the stages computed here (spherectl.report.jobs.run_scenarios)
     jobs = []
     for i, stage in enumerate(stages):
         key = stage_key(stage, params, settings, fingerprint=fingerprint)
