@@ -21,9 +21,10 @@ source tree (``sys.path[0]``), alternately, so that load affects both alike; eac
 fresh folder. The compiled CasADi libraries (``~/.cache/spherectl``) are shared, as a user's are; a
 tree's first run compiles its own (9dfb88c's MPC stage: 138.9 s instead of about 31 s), so measure
 with ``--warm-up`` (each case once with ``--quick`` first, unrecorded) or ``--repeat 2``.
-Recorded: wall seconds of each whole process, their ratio, its CPU seconds (with its worker
-processes), each stage's own seconds and their sum over the stages every run has (the stages the
-baseline has too), the load average before and after each run, the core count, and ``tools/compare_reports.py``'s verdict on the two ``report.json`` files
+Recorded: wall seconds of each whole process, their ratio, its CPU seconds (of the report process
+and the children it waited for: not the pool's workers, which the fork server starts), each stage's
+own seconds and their sum over the stages every run has (the stages the baseline has too; on the
+pool two stages share the cores, so their seconds are longer), the load average before and after each run, the core count, and ``tools/compare_reports.py``'s verdict on the two ``report.json`` files
 (timings and keys aside, every number must be equal): the baseline's and every mode's against
 the ``serial`` mode's (or the first mode's). Written atomically.
 """
@@ -144,7 +145,7 @@ def main() -> None:
           + ", ".join(f"{k} {v:.1f} s" for k, v in med.items()))
     print("stages both have (" + ", ".join(sorted(common)) + "), summed stage seconds: "
           + ", ".join(f"{k} {v:.1f} s" for k, v in common_s.items()))
-    print("CPU seconds (the process and its workers): " + ", ".join(
+    print("CPU seconds (the report process, not its pool workers): " + ", ".join(
         f"{k} {statistics.median(r['cpu_s'] for r in v):.1f} s" for k, v in runs.items()))
     for key in ("speedup_over_baseline", "speedup_over_serial"):
         if result[key]:
