@@ -34,7 +34,9 @@ import numpy as np
 import spherectl as sc
 import spherectl.control.mpc.base as mpc_base
 from spherectl.control.lqr import DESIGN_STATES, STATE_INDEX
+from spherectl.control.mpc.base import LinearMpc
 from spherectl.control.mpc.condensed import CondensedQp
+from spherectl.control.mpc.structured import solve_lower
 from spherectl.control.scheduled_lqr import state_indices
 from spherectl.fileio import atomic_write_json
 from spherectl.model.rotations import np_euler_zxy, np_quat_to_matrix, np_rot_x, np_rot_z
@@ -122,7 +124,28 @@ def _staged(original):
     return matrices
 
 
+def _values_route(self, qp, speed, dev, x0, u0, xref, uref, c, u_prev):
+    """``LinearMpc._solve_structured`` as it was before the whole-array step (main at c1eb8ba): the
+    parameter values of the sparse problem, then the structured route's ``ldp_model`` per step."""
+    values = self._parameter_values(speed, dev, x0, u0, xref, uref, c, u_prev)
+    values["model_key"] = self._model_key
+    return qp.solve(values, u0 - values["K"] @ dev)
+
+
+def _ldp_data_route(self, values):
+    """``CondensedQp.solve_qp``'s structured branch before the whole-array step (``_ldp_data``)."""
+    m, f, lo, hi, mats = self._ldp_data(values)
+    return self._daqp(self._identity, f, m, lo, hi, lambda y: np.concatenate(
+        [y[:self.ns] / self.sqrt_h_slack, solve_lower(mats["chol"], y[self.ns:], transpose=True)]))
+
+
 def mpc_steps(repeat: int, duration: float) -> dict:
+    """Per-step solve times of the linear MPC at horizons 30 and 60, four routes alternating run by run:
+    ``new`` (today's: one BLAS thread, the whole-array structured step, ldp_step.py), ``main`` (the
+    structured step before it: ``ldp_model`` on the sparse problem's parameter values), ``before``
+    (issue 19's filing: dense, the stage recursion, OpenBLAS's default threads) and
+    ``before_one_thread`` (the same on one BLAS thread: the baseline without the threads' waiting,
+    which a loaded machine inflates)."""
     params = sc.preset()
     cfg = sc.load_mpc_config(ROOT / "controllers" / "mpc_cruise.toml")
     schedule, _ = sc.design_mpc(params, cfg)
@@ -134,8 +157,13 @@ def mpc_steps(repeat: int, duration: float) -> dict:
 
     sim = sc.Simulator(model, params)
     original, init = CondensedQp._matrices, CondensedQp.__init__
+    step_route, by_step = LinearMpc._solve_structured, CondensedQp._solve_values_by_step
     dense = lambda self, *a, **kw: init(self, *a, **kw, structured=False)  # noqa: E731 - the stage recursion
-    variants = {"new": (one_blas_thread, original, init), "before": (contextlib.nullcontext, _staged(original), dense)}
+    # name: (BLAS threads, CondensedQp._matrices, CondensedQp.__init__, the structured step, solve_qp's 2-D branch)
+    variants = {"new": (one_blas_thread, original, init, step_route, by_step),
+                "main": (one_blas_thread, original, init, _values_route, _ldp_data_route),
+                "before": (contextlib.nullcontext, _staged(original), dense, step_route, by_step),
+                "before_one_thread": (one_blas_thread, _staged(original), dense, step_route, by_step)}
     out = {}
     try:
         for horizon in (30, 60):
@@ -143,9 +171,10 @@ def mpc_steps(repeat: int, duration: float) -> dict:
             solve = {k: [] for k in variants}
             torques = {}
             for _ in range(repeat):
-                for name, (threads, matrices, constructor) in variants.items():
+                for name, (threads, matrices, constructor, route, qp_branch) in variants.items():
                     mpc_base.one_blas_thread, CondensedQp._matrices = threads, matrices
-                    CondensedQp.__init__ = constructor
+                    CondensedQp.__init__, CondensedQp._solve_values_by_step = constructor, qp_branch
+                    LinearMpc._solve_structured = route
                     mpc = sc.LinearMpc(schedule, model, cfg.limits, horizon=horizon, constraint_tail=cfg.constraint_tail)
                     traj = sim.run(x0, duration, mpc, reference=ref)
                     solve[name] += [r.solve_seconds for r in mpc.log.records]
@@ -155,10 +184,16 @@ def mpc_steps(repeat: int, duration: float) -> dict:
                          "steps": len(v)} for k, v in solve.items()}
             out[f"horizon_{horizon}"] = {
                 **stats, "median_ratio_before_to_new": stats["before"]["median_ms"] / stats["new"]["median_ms"],
-                "max_torque_difference_nm": float(np.max(np.abs(torques["new"] - torques["before"]))),
+                "median_ratio_before_one_thread_to_new": (stats["before_one_thread"]["median_ms"]
+                                                          / stats["new"]["median_ms"]),
+                "median_ratio_main_to_new": stats["main"]["median_ms"] / stats["new"]["median_ms"],
+                "p95_ratio_before_to_new": stats["before"]["p95_ms"] / stats["new"]["p95_ms"],
+                "max_torque_difference_nm": float(max(np.max(np.abs(torques["new"] - torques[k]))
+                                                      for k in variants if k != "new")),
                 "load_average_1min": load}
     finally:
         mpc_base.one_blas_thread, CondensedQp._matrices, CondensedQp.__init__ = one_blas_thread, original, init
+        CondensedQp._solve_values_by_step, LinearMpc._solve_structured = by_step, step_route
     return out
 
 

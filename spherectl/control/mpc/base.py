@@ -406,6 +406,7 @@ class LinearMpc(_MpcBase):
             raise ParameterError(f"model_quantum = {model_quantum} needs route 'condensed' (route = {route!r})")
         self.model_quantum = float(model_quantum)
         self._models_by_key: dict = {}
+        self._step_models: dict = {}
         self._matrix_cache: dict = {}
         if not (isinstance(eps, (int, float)) and math.isfinite(eps) and eps > 0):
             raise ParameterError(f"eps = {eps!r} must be a finite number > 0")
@@ -458,14 +459,56 @@ class LinearMpc(_MpcBase):
                 val[f"{name}_hi"] = np.full(n, bound - base)
         return val
 
+    def _condensed_qp(self) -> CondensedQp:
+        """The condensed route's QP (made on the first step and after a reset)."""
+        if self._condensed is None:
+            self._condensed = CondensedQp(self, self.solver, iter_limit=self.max_iter, tail=self.constraint_tail)
+            self._condensed.matrix_cache = self._matrix_cache  # kept over resets: a model's matrices stay valid
+            self._soft_bounds = np.array([self.limits.tightened(getattr(self.limits, f"{name}_deg"))
+                                          for name, *_ in self._condensed.soft])
+            self._soft_states = np.array([idx for _, idx, *_ in self._condensed.soft], dtype=int)
+        return self._condensed
+
+    def _step_model(self, speed):
+        """``(Acl, Bd, K, P, w, key)``: :meth:`_prediction_model` with the terminal cost ``P`` itself, as
+        the structured step takes it (no ``Lp``)."""
+        q = self.model_quantum
+        key = None if q == 0.0 else int(round(float(speed) / q))
+        model = self._step_models.get(key) if key is not None else None
+        if model is None:
+            at = speed if key is None else key * q
+            ad, bd, p, hw = self.models.at(at)
+            k = self.table.gain(at)
+            model = (ad - bd @ k, bd, k, p, hw * self._wh, key)
+            if key is not None:
+                self._step_models[key] = model
+        return model
+
+    def _solve_structured(self, qp, speed, dev, x0, u0, xref, uref, c, u_prev):
+        """The condensed route's step for one prediction model in whole arrays
+        (:mod:`~spherectl.control.mpc.ldp_step`): the same QP as :meth:`_parameter_values` states."""
+        acl, bd, k, p, w, key = self._step_model(speed)
+        mats = qp.step_model(key, acl, bd, k, p, w)
+        n = self.horizon
+        lim = self.limits.torque
+        base = x0[self._soft_states][:, None]  # absolute = first stage's operating point + deviation
+        bound = self._soft_bounds[:, None]
+        z, status, iterations, seconds = qp.solve_step(
+            mats, dev, c, xref, uref, w * xref[STATE_INDEX["heading_error"], :n], p @ xref[:, n], -lim - u0,
+            lim - u0, u_prev - u0, -bound - base, bound - base)
+        if z is None:
+            return None, status, iterations, seconds
+        return u0 - k @ dev + z[qp.ns:qp.ns + qp.nu], status, iterations, seconds
+
     def _solve(self, t, speed, m, dev, x0, u0, xref, uref, c, u_prev):
+        if self.route == "condensed":
+            qp = self._condensed_qp()
+            if qp.structured:
+                return self._solve_structured(qp, speed, dev, x0, u0, xref, uref, c, u_prev)
         values = self._parameter_values(speed, dev, x0, u0, xref, uref, c, u_prev)
         u_lqr = u0 - values["K"] @ dev  # u[0] = u0 - K x[0] + v[0]
         if self.route == "condensed":
             values["model_key"] = self._model_key  # names the condensed matrices (None: condense afresh)
-            if self._condensed is None:
-                self._condensed = CondensedQp(self, self.solver, iter_limit=self.max_iter, tail=self.constraint_tail)
-                self._condensed.matrix_cache = self._matrix_cache  # kept over resets: a model's matrices stay valid
             return self._condensed.solve(values, u_lqr)
         if self.route == "osqp_direct":
             if self._direct is None:

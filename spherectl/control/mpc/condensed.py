@@ -50,6 +50,7 @@ import numpy as np
 
 from ...exceptions import ParameterError
 from ..lqr import N_INPUTS, N_STATES, STATE_INDEX
+from .ldp_step import DAQP_INFINITY, LdpStep
 from .structured import condensed_hessian, ldp_gradient, ldp_matrix, ldp_model, ldp_rows, solve_lower
 
 __all__ = ["CONDENSED_SOLVERS", "PRIMAL_TOL", "STRUCTURED_FROM", "CondensedQp"]
@@ -132,6 +133,7 @@ class CondensedQp:
         self._identity = np.eye(self.nz)
         self.lam = None
         self.matrix_cache: dict = {}
+        self._step: LdpStep | None = None
 
     # ------------------------------------------------------------------ condensing
     def _prediction(self, acl, bd, dev, c):
@@ -381,29 +383,77 @@ class CondensedQp:
     # ------------------------------------------------------------------ solve
     def solve_qp(self, values):
         """Solve the QP of *values*: ``(z, status, iterations, solver_seconds)`` with ``z = [s, V]``
-        (None unless solved); :attr:`last_prediction` holds that step's ``(G, X0)``."""
-        big = 1e30  # DAQP's infinity
-        kw = dict(self.settings) if self.lam is None else {"dual_start": self.lam, **self.settings}
+        (None unless solved); :attr:`last_prediction` holds that step's ``(G, X0)`` (``G`` None on the
+        structured route, which forms none)."""
+        if self.structured and values["Acl"].ndim == 2 and values.get("u_bar_steps") is None:
+            return self._solve_values_by_step(values)
         if self.structured:  # the LDP form: y = L' z (structured.py)
             m, f, lo, hi, mats = self._ldp_data(values)
-            lo, hi = np.maximum(lo, -big), np.minimum(hi, big)
-            y, _, flag, info = daqp.solve(self._identity, f, m, hi, lo, np.zeros(len(hi), dtype=np.int32), **kw)
-            if flag == 1:
-                ns, y = self.ns, np.asarray(y, dtype=float)
-                z = np.concatenate([y[:ns] / self.sqrt_h_slack, solve_lower(
-                    mats["chol"], y[ns:], transpose=True)])
-        else:
-            hmat, gvec, a, lo, hi = self.data(values)
-            lo, hi = np.maximum(lo, -big), np.minimum(hi, big)
-            z, _, flag, info = daqp.solve(hmat, gvec, a, hi, lo, np.zeros(len(hi), dtype=np.int32), **kw)
+            return self._daqp(self._identity, f, m, lo, hi, lambda y: np.concatenate(
+                [y[:self.ns] / self.sqrt_h_slack, solve_lower(mats["chol"], y[self.ns:], transpose=True)]))
+        hmat, gvec, a, lo, hi = self.data(values)
+        return self._daqp(hmat, gvec, a, lo, hi, None)
+
+    def _daqp(self, hmat, f, a, lo, hi, recover):
+        """DAQP on ``min 1/2 y' H y + f' y, lo <= [y_s; A y] <= hi``, warm-started from the last
+        multipliers; *recover* maps its solution to ``z`` (None: ``z = y``)."""
+        big = DAQP_INFINITY
+        kw = dict(self.settings) if self.lam is None else {"dual_start": self.lam, **self.settings}
+        lo, hi = np.maximum(lo, -big), np.minimum(hi, big)
+        y, _, flag, info = daqp.solve(hmat, f, a, hi, lo, np.zeros(len(hi), dtype=np.int32), **kw)
         iters, seconds = int(info.get("iterations", 0)), float(info.get("solve_time", math.nan))
         if flag != 1:
             self.lam = None
             return None, _DAQP_STATUS.get(int(flag), f"daqp exit flag {flag}"), iters, seconds
         self.lam = np.asarray(info["lam"], dtype=float)
-        z = np.asarray(z, dtype=float)
+        y = np.asarray(y, dtype=float)
+        z = y if recover is None else recover(y)
         self.mpc._last_slack = max((float(z[b]) for b in self.state_slacks), default=0.0)
         return z, "optimal", iters, seconds
+
+    # ------------------------------------------------------------------ one model, whole arrays (ldp_step.py)
+    def ldp_step(self) -> LdpStep:
+        """The :class:`~spherectl.control.mpc.ldp_step.LdpStep` of this QP (made once)."""
+        if self._step is None:
+            self._step = LdpStep(self)
+        return self._step
+
+    def step_model(self, key, acl, bd, k, p, w) -> dict:
+        """:meth:`LdpStep.model <spherectl.control.mpc.ldp_step.LdpStep.model>` of ``(Acl, Bd, K, P, w)``,
+        kept in :attr:`matrix_cache` under *key* where it is not None (a quantised speed)."""
+        mats = self.matrix_cache.get(key) if key is not None else None
+        if mats is None or "apow" not in mats:
+            mats = self.ldp_step().model(acl, bd, k, p, w)
+            if key is not None:
+                self._keep(key, mats)
+        return mats
+
+    def solve_step(self, mats, x_init, c, xref, uref, heading_target, terminal_offset, u_lo, u_hi, u_prev,
+                   soft_lo, soft_hi):
+        """Solve this step's QP for the model part *mats* (:meth:`step_model`); the other arguments as
+        :meth:`LdpStep.vectors <spherectl.control.mpc.ldp_step.LdpStep.vectors>` takes them. Returns
+        what :meth:`solve_qp` returns."""
+        step = self.ldp_step()
+        f, lo, hi, x0 = step.vectors(mats, x_init, c, xref, uref, heading_target, terminal_offset, u_lo, u_hi,
+                                     u_prev, soft_lo, soft_hi)
+        self.last_prediction = (None, x0[:self.n + 1])
+        self._last_model = mats
+        return self._daqp(step.identity, f, mats["m"], lo, hi, lambda y: step.solution(mats, y))
+
+    def _solve_values_by_step(self, values):
+        """:meth:`solve_qp` for one model (2-D ``Acl``) through :meth:`solve_step`, from the parameter
+        values of the sparse problem (``P = Lp' Lp`` unless *values* carries ``P``)."""
+        lp = values["Lp"]
+        p = values.get("P")
+        mats = self.step_model(values.get("model_key"), values["Acl"], values["Bd"], values["K"],
+                               lp.T @ lp if p is None else p, float(values["heading_weight"]))
+        n = self.n
+        soft = [(values[f"{name}_lo"], values[f"{name}_hi"]) for name, *_ in self.soft]
+        soft_lo = np.array([a for a, _ in soft]).reshape(len(soft), n)
+        soft_hi = np.array([b for _, b in soft]).reshape(len(soft), n)
+        return self.solve_step(mats, values["x_init"], values["c"], values["xref"], values["uref"],
+                               values["heading_target"], lp.T @ values["terminal_target"], values["u_lo"].T,
+                               values["u_hi"].T, values["u_prev"], soft_lo, soft_hi)
 
     def trajectories(self, z, k):
         """The predicted deviations ``(X (N+1, nx), U (N, nu))`` of a solution *z* of :meth:`solve_qp`

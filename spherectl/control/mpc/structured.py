@@ -37,7 +37,7 @@ import functools
 import numpy as np
 from scipy.linalg.lapack import dtrtrs as _dtrtrs
 
-__all__ = ["condensed_hessian", "ldp_rows", "solve_lower", "ldp_model", "ldp_matrix", "ldp_gradient"]
+__all__ = ["condensed_hessian", "hessian_from_y", "ldp_rows", "solve_lower", "ldp_model", "ldp_matrix", "ldp_gradient"]
 
 
 def condensed_hessian(powers: np.ndarray, acl: np.ndarray, k: np.ndarray, wx: np.ndarray, wu: np.ndarray,
@@ -73,31 +73,43 @@ def condensed_hessian(powers: np.ndarray, acl: np.ndarray, k: np.ndarray, wx: np
     for j in range(n - 2, -1, -1):
         s = q + at @ s @ acl
         y[j] = s @ bd
+    return hessian_from_y(powers, y, ruk, ru, n)
+
+
+def hessian_from_y(powers: np.ndarray, y: np.ndarray, ruk: np.ndarray, ru: np.ndarray, n: int) -> np.ndarray:
+    """``2 R' R`` in ``V`` from ``Y_j = S_j Bd`` (``(N, nx, nu)``, :func:`condensed_hessian`): the x-terms'
+    blocks ``P_(j-i)' Y_j`` (``i <= j``), the cross term ``-Ru K P_(i-1-j)`` (*ruk* ``= Ru K``) and ``Ru`` on
+    the diagonal."""
+    nx, nu = powers.shape[1], powers.shape[2]
     nv = n * nu
     # T[(d, a), (j, b)] = (P_d' Y_j)[a, b]: one matrix product
     t = powers[1:n + 1].transpose(0, 2, 1).reshape(nv, nx) @ y.transpose(1, 0, 2).reshape(nx, nv)
     c = np.matmul(ruk, powers[:n]).reshape(-1)  # c[m] = Ru K P_(m-1), c[0] = 0
-    up, strict, diag, cross, below = _block_indices(n, nu)
-    u = t.reshape(-1)[up]  # block (i, j) of the x-terms for i <= j
-    hx = np.where(strict, u, 0.0)
-    cr = np.where(below, c[cross], 0.0)  # the cross term -Ru K P_(i-1-j), i > j
-    hmat = hx + hx.T + np.where(diag, u, 0.0) - cr - cr.T
-    ar = np.arange(n)
-    hmat.reshape(n, nu, n, nu)[ar, :, ar, :] += ru
-    return 2.0 * hmat
+    source = np.concatenate([t.reshape(-1), -c, ru.reshape(-1)])
+    first, second = _hessian_indices(n, nu)
+    hmat = np.take(source, first)
+    hmat += np.take(source, second)
+    hmat *= 2.0
+    return hmat
 
 
 @functools.lru_cache(maxsize=16)
-def _block_indices(n: int, nu: int):
-    """Flat indices and masks of :func:`condensed_hessian` for horizon *n* and *nu* inputs, as
-    ``(nu n, nu n)`` arrays over ``(i, a), (j, b)``: into ``T`` for block ``(i, j)`` of the x-terms
-    (``T[(j - i, a), (j, b)]``, valid where ``j >= i``), the masks ``j > i`` and ``j == i``, and into the
-    cross term's ``c[i - j, a, b]`` with its mask ``i > j``."""
+def _hessian_indices(n: int, nu: int):
+    """Two ``(nu n, nu n)`` index arrays into ``[T, -c, Ru]`` (:func:`hessian_from_y`) whose entries add
+    up to block ``(i, j)`` of the Hessian over ``(i, a), (j, b)``: the first ``T[(j - i, a), (j, b)]`` for
+    ``i <= j`` (the x-terms) and ``-c[i - j, a, b]`` for ``i > j`` (the cross term); the second the
+    transposed pair, ``T[(i - j, b), (i, a)]`` for ``i > j`` and ``-c[j - i, b, a]`` for ``i < j``, and
+    ``Ru[a, b]`` on the diagonal blocks."""
     i, a, j, b = np.indices((n, nu, n, nu)).reshape(4, n * nu, n * nu)
+    nv = n * nu
+    size_t, size_c = nv * nv, n * nu * nu
     d = j - i
-    up = np.where(d >= 0, (np.maximum(d, 0) * nu + a) * (n * nu) + j * nu + b, 0)
-    cross = np.where(d < 0, (np.maximum(-d, 0) * nu + a) * nu + b, 0)
-    return up, d > 0, d == 0, cross, d < 0
+    into_t = lambda dd, aa, jj, bb: (dd * nu + aa) * nv + jj * nu + bb  # noqa: E731
+    into_c = lambda dd, aa, bb: size_t + (dd * nu + aa) * nu + bb  # noqa: E731
+    first = np.where(d >= 0, into_t(np.maximum(d, 0), a, j, b), into_c(np.maximum(-d, 0), a, b))
+    second = np.where(d < 0, into_t(np.maximum(-d, 0), b, i, a),
+                      np.where(d > 0, into_c(np.maximum(d, 0), b, a), size_t + size_c + a * nu + b))
+    return first, second
 
 
 def ldp_rows(hvv: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,277 @@
+"""One condensed-QP step for a single prediction model, in a few whole-array operations (issue 19).
+
+:mod:`~spherectl.control.mpc.structured` gave the linear MPC's condensed QP its Hessian by a
+backward recursion and DAQP its LDP form; the QP at horizon 30 then took DAQP 17 us to solve and
+the step about 1.5 ms to *assemble*: ``N + tail`` matrix products in Python loops for the powers
+``Acl^m Bd``, ``N`` for the Lyapunov recursion, ``N`` each for the free response over the horizon
+and the tail, and some 60 small numpy calls for the gradient and the bounds. :class:`LdpStep`
+forms the same QP -- the same formulas, only their order of summation differs -- with no loop over
+the stages:
+
+- **Powers by doubling.** ``Acl^0 .. Acl^(N+tail)`` in ``ceil(log2(N + tail + 1))`` batched products
+  (``Acl^(a+j) = Acl^a Acl^j`` for all ``j < a`` at once); ``Acl^m Bd`` and the free response
+  ``Acl^m x_dev`` are then one batched product each.
+- **The Lyapunov sums in closed form.** The recursion ``S_(N-1) = P``, ``S_j = Q + Acl' S_(j+1) Acl``
+  of :func:`~spherectl.control.mpc.structured.condensed_hessian` has the solution
+  ``S_(N-1-m) = sum_(p<m) (Acl^p)' Q Acl^p + (Acl^m)' P Acl^m``, so ``Y_j = S_j Bd`` is a cumulative sum
+  of the ``N`` products ``(Acl^p)' Q P_p`` plus ``(Acl^m)' P P_m`` (``P_p = Acl^p Bd``).
+- **The offsets of the speed reference** (``c[k]`` on ``speed_error_integral`` alone, as the linear
+  MPC forms them) as one lower-triangular Toeplitz product with the column ``Acl^m e_i``.
+- **Preallocated templates** for the constraint matrix ``M`` (its slack columns are constants), the
+  bounds (the slacks' and the one-sided rows' infinite sides) and the gradient; the rate rows are
+  gathered from the input rows as differences, each softened state's rows once for both its sides.
+- **No ``Lp``**: the terminal cost enters the Hessian as ``P`` and the gradient as ``P x[N]``
+  (``Lp' Lp = P``), so the step needs no eigen-decomposition of ``P``.
+
+The cost left is LAPACK's Cholesky factor of the ``2N x 2N`` Hessian, one BLAS triangular solve on
+the distinct constraint rows and DAQP. ``tests/test_mpc_ldp_step.py`` holds every piece to the dense
+route (``2 R' R``, ``A``, ``2 R' b`` of :class:`~spherectl.control.mpc.condensed.CondensedQp` with
+``structured=False``) and the closed-loop torques to the route before issue 19.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg.blas import dtrsm as _dtrsm
+from scipy.linalg.lapack import dpotrf as _dpotrf
+
+from ..lqr import STATE_INDEX
+from .structured import _toeplitz_index, hessian_from_y, solve_lower
+
+__all__ = ["DAQP_INFINITY", "LdpStep", "matrix_powers", "hessian_from_lyapunov"]
+
+DAQP_INFINITY = 1e30
+"""What DAQP reads as an infinite bound; a bound beyond it is clipped to it."""
+
+_INTEGRAL = STATE_INDEX["speed_error_integral"]
+
+
+def matrix_powers(a: np.ndarray, count: int) -> np.ndarray:
+    """``a^0 .. a^(count-1)`` as ``(count, n, n)`` by doubling: each round multiplies the powers it has
+    by the next one, ``a^(j+f) = a^j a^f`` for ``j < f``, so ``ceil(log2 count)`` matrix products."""
+    n = a.shape[0]
+    out = np.empty((count, n, n))
+    out[0] = np.eye(n)
+    if count > 1:
+        out[1] = a
+    stacked = out.reshape(count * n, n)  # the powers one under another: a round is one matrix product
+    filled = 2
+    while filled < count:
+        step = min(filled, count - filled)
+        np.matmul(stacked[:step * n], out[filled - 1] @ a, out=stacked[filled * n:(filled + step) * n])
+        filled += step
+    return out
+
+
+def hessian_from_lyapunov(apow: np.ndarray, powers: np.ndarray, q: np.ndarray, p: np.ndarray, n: int) -> np.ndarray:
+    """``Y_j = S_j Bd`` (``(N, nx, nu)``) of :func:`~spherectl.control.mpc.structured.condensed_hessian`
+    from the closed form of its backward recursion (module docstring): *apow* the powers of ``Acl``
+    (``>= N``), *powers* ``[0, Bd, Acl Bd, ...]`` (``>= N + 1``), *q* the stage weight on the state, *p*
+    the terminal cost."""
+    pb = powers[1:n + 1]
+    at = apow[:n].transpose(0, 2, 1)
+    y = at @ np.matmul(p, pb)  # (Acl^m)' P P_m, m = 0..N-1
+    if n > 1:
+        y[1:] += np.cumsum(at[:n - 1] @ np.matmul(q, pb[:n - 1]), axis=0)  # sum_(p<m) (Acl^p)' Q P_p
+    return y[::-1]
+
+
+class LdpStep:
+    """The LDP form of one :class:`~spherectl.control.mpc.condensed.CondensedQp`'s QP for a single
+    prediction model (module docstring): :meth:`model` forms what depends on the model alone,
+    :meth:`vectors` what each step adds (the free response, the gradient and the bounds).
+
+    Parameters
+    ----------
+    qp : CondensedQp
+        The condensed QP (its horizon, tail, softened limits, rate rows, slack weights, the MPC's
+        stage weights).
+    """
+
+    def __init__(self, qp):
+        self.qp = qp
+        n, nx, nu, t, ns = qp.n, qp.nx, qp.nu, qp.tail, qp.ns
+        self.n, self.nx, self.nu, self.tail, self.ns = n, nx, nu, t, ns
+        self.stages = n + t
+        self.nv = nv = nu * n
+        self.h = qp.h
+        wx, wu = qp.mpc._wx, qp.mpc._wu
+        self.qrest, self.ru = wx.T @ wx, wu.T @ wu
+        self.soft_idx = np.array([idx for _, idx, *_ in qp.soft], dtype=int)
+        self.nsoft = ns_h = len(qp.soft)
+        self.rate_rows = np.array(qp.rate_rows, dtype=int)
+        self.rate = np.asarray(qp.rate, dtype=float)[self.rate_rows]
+        nr, stages = len(self.rate_rows), self.stages
+        self.index = _toeplitz_index(n, t)
+        # Toeplitz of the speed-reference offsets: [k, m] -> c[k-1-m] (index into [0, c...]), 0 for m >= k
+        k_, m_ = np.indices((stages + 1, stages))
+        self.offset_index = np.where(m_ < k_, k_ - m_, 0)
+        index = self.index
+        # the distinct rows in V as one gather from [-K P_m (stages+1, nu, nu), P_m (stages+1, nx, nu)]:
+        # Mu's off the identity, row (k, a), column (j, b): -K P_(k-1-j); each softened state's rows
+        # over the stages 1..N+tail
+        kk, a_, j_, b_ = np.indices((n, nu, n, nu)).reshape(4, nv, nv)
+        mu_index = (index[kk, j_] * nu + a_) * nu + b_
+        size_kp = (stages + 1) * nu * nu
+        sb, st, sj, sbb = np.indices((ns_h, stages, n, nu)).reshape(4, ns_h * stages, nv)
+        soft_index = size_kp + (index[st + 1, sj] * nx + self.soft_idx[sb]) * nu + sbb
+        self.distinct_index = np.concatenate([mu_index, soft_index]).reshape(-1)
+        self.distinct_rows = nv + ns_h * stages
+        # G over the horizon, rows (k - 1, r) for k = 1..N, from P_m: the gradient's 2 G' Qbar (X0 - r)
+        gk, gr, gj, gb = np.indices((n, nx, n, nu)).reshape(4, n * nx, nv)
+        self.g_index = (index[gk + 1, gj] * nx + gr) * nu + gb
+        # M as one gather from [solved rows (distinct_rows, nv), the slack entries +-1/sqrt(h_slack), 0]:
+        # the input rows, each rate row as its input row (the previous stage's subtracted after), each
+        # softened state's rows twice (x - s <= hi, then x + s >= lo: ldp_matrix's order)
+        sq = qp.sqrt_h_slack
+        rate_sel = np.concatenate([np.arange(n) * nu + j for j in self.rate_rows]) if nr else np.zeros(0, int)
+        soft_sel = [nv + b * stages + np.arange(stages) for b in range(ns_h) for _ in (0, 1)]
+        select = np.concatenate([np.arange(nv), rate_sel, *soft_sel]).astype(int)
+        self.rows = len(select)
+        size_solved = self.distinct_rows * nv
+        zero = size_solved + 2 * ns
+        slack = np.full((self.rows, ns), zero)
+        row = nv + nr * n
+        for b in range(ns_h):
+            for side in (0, 1):  # -1/sqrt(h) on the upper rows, +1/sqrt(h) on the lower
+                slack[row:row + n, b] = size_solved + 2 * b + side
+                if t:
+                    slack[row + n:row + stages, ns_h + b] = size_solved + 2 * (ns_h + b) + side
+                row += stages
+        self.slack_entries = np.array([v for q_ in sq for v in (-1.0 / q_, 1.0 / q_)] + [0.0])
+        self.m_index = np.hstack([slack, select[:, None] * nv + np.arange(nv)[None, :]])
+        first = np.concatenate([np.arange(n) == 0 for _ in self.rate_rows]) if nr else np.zeros(0, bool)
+        self.rate_dst = nv + np.flatnonzero(~first)
+        self.rate_src = rate_sel[~first] - nu
+        big = DAQP_INFINITY
+        lo, hi = np.zeros(ns + self.rows), np.zeros(ns + self.rows)
+        hi[:ns] = big  # s >= 0, scaled by sqrt(h_slack): still 0 and infinite
+        base = ns + nv + nr * n
+        lo[base:].reshape(ns_h, 2, stages)[:, 0, :] = -big  # upper rows: no lower bound
+        hi[base:].reshape(ns_h, 2, stages)[:, 1, :] = big  # lower rows: no upper bound
+        self.lo_template, self.hi_template, self.soft_base = lo, hi, base
+        self.f_slack = qp.g_slack / sq
+        self.identity = np.eye(ns + nv)
+        self.sense = np.zeros(ns + self.rows, dtype=np.int32)
+
+    # ------------------------------------------------------------------ the model's part
+    def model(self, acl: np.ndarray, bd: np.ndarray, k: np.ndarray, p: np.ndarray, w: float) -> dict:
+        """What the step needs of the prediction model ``(Acl, Bd, K, P, w)``: the powers of ``Acl``, the
+        powers ``Acl^m Bd``, the Hessian's Cholesky factor ``L_V`` and ``M = A L^-T``."""
+        n, nx, nu, stages, nv = self.n, self.nx, self.nu, self.stages, self.nv
+        apow = matrix_powers(acl, stages + 1)
+        powers = np.empty((stages + 1, nx, nu))  # index 0: the zero block; m + 1: Acl^m Bd
+        powers[0] = 0.0
+        np.matmul(apow[:stages].reshape(stages * nx, nx), bd, out=powers[1:].reshape(stages * nx, nu))
+        ruk = self.ru @ k
+        q = self.qrest + k.T @ ruk
+        q[self.h, self.h] += w * w
+        y = hessian_from_lyapunov(apow, powers, q, p, n)
+        hvv = hessian_from_y(powers, y, ruk, self.ru, n)
+        chol, info = _dpotrf(hvv, lower=1, clean=1, overwrite_a=1)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"the condensed Hessian is not positive definite (dpotrf info {info})")
+        source = np.concatenate([-np.matmul(k, powers).reshape(-1), powers.reshape(-1)])
+        distinct = np.take(source, self.distinct_index).reshape(self.distinct_rows, nv)
+        distinct[:nv].flat[::nv + 1] += 1.0  # Mu = I - (I (x) K) G
+        solved = _dtrsm(1.0, chol, distinct.T, side=0, lower=1, overwrite_b=1).T  # the rows times L^-T
+        m = np.take(np.concatenate([solved.reshape(-1), self.slack_entries]), self.m_index)
+        m[self.rate_dst, self.ns:] -= solved[self.rate_src]
+        g = np.take(powers.reshape(-1), self.g_index)
+        return {"acl": acl, "bd": bd, "k": k, "p": p, "w": float(w), "apow": apow, "powers": powers,
+                "g": g, "chol": chol, "m": m}
+
+    # ------------------------------------------------------------------ the step's part
+    def free_response(self, mod: dict, x_init: np.ndarray, c: np.ndarray) -> np.ndarray:
+        """``X0`` over the horizon and the tail, ``(N + tail + 1, nx)``: ``x[k+1] = Acl x[k] + c[k]``
+        from *x_init*, the tail continuing with the last stage's offset."""
+        apow = mod["apow"]
+        x = (apow.reshape(-1, self.nx) @ x_init).reshape(self.stages + 1, self.nx)
+        if c.any():
+            nonzero = np.flatnonzero(c.any(axis=1))
+            if len(nonzero) == 1 and nonzero[0] == _INTEGRAL:  # the linear MPC's speed-reference offsets
+                ci = c[_INTEGRAL]
+                pad = np.zeros(self.stages + 1)
+                pad[1:self.n + 1] = ci
+                pad[self.n + 1:] = ci[-1]
+                x += pad[self.offset_index] @ apow[:self.stages, :, _INTEGRAL]
+            else:  # any other offsets: the recursion itself
+                acl, n = mod["acl"], self.n
+                for j in range(self.stages):
+                    x[j + 1] = acl @ x[j] + c[:, min(j, n - 1)]
+        return x
+
+    def vectors(self, mod: dict, x_init, c, xref, uref, heading_target, terminal_offset, u_lo, u_hi, u_prev,
+                soft_lo, soft_hi):
+        """``(f, lo, hi, X0)`` of the LDP form for this step.
+
+        Parameters
+        ----------
+        mod : dict
+            :meth:`model`.
+        x_init, c : ndarray
+            The deviation ``x[0]`` (nx,) and the model offsets ``c`` (nx, N).
+        xref, uref : ndarray
+            Stage targets ``(nx, >= N)``, ``(nu, N)``.
+        heading_target : ndarray
+            ``w`` times the heading target of stages ``0..N-1`` (N,).
+        terminal_offset : ndarray
+            ``P r[N]``, the terminal target through the terminal cost (nx,).
+        u_lo, u_hi : ndarray
+            Input bounds, broadcastable to ``(N, nu)``.
+        u_prev : ndarray
+            The input applied last, as a deviation (nu,).
+        soft_lo, soft_hi : ndarray
+            Each softened state's bounds over the horizon, broadcastable to ``(nsoft, N)`` (the tail
+            keeps the last stage's).
+        """
+        n, nu, ns, h, stages = self.n, self.nu, self.ns, self.h, self.stages
+        k, w = mod["k"], mod["w"]
+        x = self.free_response(mod, x_init, c)
+        u0 = -(x[:n] @ k.T)  # (N, nu)
+        dx = x[:n] - xref[:, :n].T
+        du = u0 - uref.T
+        q = np.empty((n + 1, self.nx))
+        np.matmul(dx, self.qrest, out=q[:n])
+        dru = du @ self.ru
+        q[:n] -= dru @ k
+        q[:n, h] += w * (w * x[:n, h] - heading_target)
+        np.matmul(mod["p"], x[n], out=q[n])
+        q[n] -= terminal_offset
+        grad = (q[1:].reshape(-1) @ mod["g"]).reshape(n, nu)  # sum_(k>j) P_(k-1-j)' q[k]
+        grad += dru
+        grad *= 2.0
+        f = np.empty(ns + self.nv)
+        f[:ns] = self.f_slack
+        f[ns:] = solve_lower(mod["chol"], grad.reshape(self.nv))
+        lo, hi = self.lo_template.copy(), self.hi_template.copy()
+        np.subtract(u_lo, u0, out=lo[ns:ns + self.nv].reshape(n, nu))
+        np.subtract(u_hi, u0, out=hi[ns:ns + self.nv].reshape(n, nu))
+        nr = len(self.rate_rows)
+        if nr:
+            ur = u0[:, self.rate_rows]
+            off = ur.copy()
+            off[1:] -= ur[:-1]
+            off[0] -= u_prev[self.rate_rows]
+            rows = slice(ns + self.nv, self.soft_base)
+            np.subtract(-self.rate, off, out=lo[rows].reshape(nr, n).T)
+            np.subtract(self.rate, off, out=hi[rows].reshape(nr, n).T)
+        if self.nsoft:
+            off = x[1:, self.soft_idx].T  # (nsoft, stages)
+            lo_v = lo[self.soft_base:].reshape(self.nsoft, 2, stages)
+            hi_v = hi[self.soft_base:].reshape(self.nsoft, 2, stages)
+            soft_lo, soft_hi = np.asarray(soft_lo, dtype=float), np.asarray(soft_hi, dtype=float)
+            np.subtract(soft_hi, off[:, :n], out=hi_v[:, 0, :n])
+            np.subtract(soft_lo, off[:, :n], out=lo_v[:, 1, :n])
+            if self.tail:
+                np.subtract(np.broadcast_to(soft_hi, (self.nsoft, n))[:, -1:], off[:, n:], out=hi_v[:, 0, n:])
+                np.subtract(np.broadcast_to(soft_lo, (self.nsoft, n))[:, -1:], off[:, n:], out=lo_v[:, 1, n:])
+        np.maximum(lo, -DAQP_INFINITY, out=lo)
+        np.minimum(hi, DAQP_INFINITY, out=hi)
+        return f, lo, hi, x
+
+    def solution(self, mod: dict, y: np.ndarray) -> np.ndarray:
+        """``z = [s, V]`` of a solution *y* of the LDP form (``y = [sqrt(h_slack) s, L_V' V]``)."""
+        ns = self.ns
+        return np.concatenate([y[:ns] / self.qp.sqrt_h_slack, solve_lower(mod["chol"], y[ns:], transpose=True)])
+
