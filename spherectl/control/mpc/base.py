@@ -103,6 +103,7 @@ the integrator up on the speed steps: 0.034 m/s steady-state error against 0.005
 
 from __future__ import annotations
 
+import bisect
 import math
 import time
 
@@ -407,6 +408,7 @@ class LinearMpc(_MpcBase):
         self.model_quantum = float(model_quantum)
         self._models_by_key: dict = {}
         self._step_models: dict = {}
+        self._grid = None
         self._matrix_cache: dict = {}
         if not (isinstance(eps, (int, float)) and math.isfinite(eps) and eps > 0):
             raise ParameterError(f"eps = {eps!r} must be a finite number > 0")
@@ -476,13 +478,30 @@ class LinearMpc(_MpcBase):
         key = None if q == 0.0 else int(round(float(speed) / q))
         model = self._step_models.get(key) if key is not None else None
         if model is None:
-            at = speed if key is None else key * q
-            ad, bd, p, hw = self.models.at(at)
-            k = self.table.gain(at)
+            ad, bd, p, hw, k = self._interpolated(speed if key is None else key * q)
             model = (ad - bd @ k, bd, k, p, hw * self._wh, key)
             if key is not None:
                 self._step_models[key] = model
         return model
+
+    def _interpolated(self, speed):
+        """``(Ad, Bd, P, heading_weight, K)`` at *speed*, interpolated as :meth:`ModelTable.at
+        <spherectl.control.mpc.prediction.ModelTable.at>` and :meth:`ScheduleTable.gain
+        <spherectl.control.schedule.ScheduleTable.gain>` interpolate them (the same arithmetic, on one
+        stacked table)."""
+        grid = self._grid
+        if grid is None:
+            mt = self.models
+            grid = self._grid = (mt.speeds.tolist(), np.concatenate([mt.Ad, mt.Bd, mt.P], axis=2),
+                                 np.array(self.table.K_discrete, dtype=float), mt.heading_weight.tolist())
+        speeds, stacked, gains, hws = grid
+        v = min(max(float(speed), speeds[0]), speeds[-1])
+        i = min(max(bisect.bisect_right(speeds, v) - 1, 0), len(speeds) - 2)
+        s = (v - speeds[i]) / (speeds[i + 1] - speeds[i])
+        mix = (1.0 - s) * stacked[i] + s * stacked[i + 1]
+        nx = N_STATES
+        return (mix[:, :nx], mix[:, nx:nx + N_INPUTS], mix[:, nx + N_INPUTS:], (1.0 - s) * hws[i] + s * hws[i + 1],
+                (1.0 - s) * gains[i] + s * gains[i + 1])
 
     def _solve_structured(self, qp, speed, dev, x0, u0, xref, uref, c, u_prev):
         """The condensed route's step for one prediction model in whole arrays

@@ -68,11 +68,13 @@ def hessian_from_lyapunov(apow: np.ndarray, powers: np.ndarray, q: np.ndarray, p
     from the closed form of its backward recursion (module docstring): *apow* the powers of ``Acl``
     (``>= N``), *powers* ``[0, Bd, Acl Bd, ...]`` (``>= N + 1``), *q* the stage weight on the state, *p*
     the terminal cost."""
-    pb = powers[1:n + 1]
-    at = apow[:n].transpose(0, 2, 1)
-    y = at @ np.matmul(p, pb)  # (Acl^m)' P P_m, m = 0..N-1
+    nx, nu = powers.shape[1], powers.shape[2]
+    pb = powers[1:n + 1].transpose(1, 0, 2).reshape(nx, n * nu)  # [P_0 .. P_(N-1)] side by side
+    both = (np.concatenate([p, q]) @ pb).reshape(2, nx, n, nu).transpose(0, 2, 1, 3)  # P P_m, Q P_m
+    r = np.matmul(apow[:n].transpose(0, 2, 1), both)  # (Acl^m)' P P_m and (Acl^m)' Q P_m
+    y = r[0]
     if n > 1:
-        y[1:] += np.cumsum(at[:n - 1] @ np.matmul(q, pb[:n - 1]), axis=0)  # sum_(p<m) (Acl^p)' Q P_p
+        y[1:] += np.cumsum(r[1, :n - 1], axis=0)  # sum_(p<m) (Acl^p)' Q P_p
     return y[::-1]
 
 
@@ -117,6 +119,7 @@ class LdpStep:
         soft_index = size_kp + (index[st + 1, sj] * nx + self.soft_idx[sb]) * nu + sbb
         self.distinct_index = np.concatenate([mu_index, soft_index]).reshape(-1)
         self.distinct_rows = nv + ns_h * stages
+        self.size_kp, self.size_solved = size_kp, self.distinct_rows * nv
         # G over the horizon, rows (k - 1, r) for k = 1..N, from P_m: the gradient's 2 G' Qbar (X0 - r)
         gk, gr, gj, gb = np.indices((n, nx, n, nu)).reshape(4, n * nx, nv)
         self.g_index = (index[gk + 1, gj] * nx + gr) * nu + gb
@@ -160,7 +163,9 @@ class LdpStep:
         powers ``Acl^m Bd``, the Hessian's Cholesky factor ``L_V`` and ``M = A L^-T``."""
         n, nx, nu, stages, nv = self.n, self.nx, self.nu, self.stages, self.nv
         apow = matrix_powers(acl, stages + 1)
-        powers = np.empty((stages + 1, nx, nu))  # index 0: the zero block; m + 1: Acl^m Bd
+        # one buffer for the sources of the gathers: [-K P_m (stages+1, nu, nu), P_m (stages+1, nx, nu)]
+        source = np.empty(self.size_kp + (stages + 1) * nx * nu)
+        powers = source[self.size_kp:].reshape(stages + 1, nx, nu)  # index 0: the zero block; m + 1: Acl^m Bd
         powers[0] = 0.0
         np.matmul(apow[:stages].reshape(stages * nx, nx), bd, out=powers[1:].reshape(stages * nx, nu))
         ruk = self.ru @ k
@@ -171,12 +176,18 @@ class LdpStep:
         chol, info = _dpotrf(hvv, lower=1, clean=1, overwrite_a=1)
         if info != 0:
             raise np.linalg.LinAlgError(f"the condensed Hessian is not positive definite (dpotrf info {info})")
-        source = np.concatenate([-np.matmul(k, powers).reshape(-1), powers.reshape(-1)])
-        distinct = np.take(source, self.distinct_index).reshape(self.distinct_rows, nv)
+        np.matmul(-k, powers, out=source[:self.size_kp].reshape(stages + 1, nu, nu))
+        # the distinct rows in a buffer that ends in the slack entries of M: solved in place, then gathered
+        rows = np.empty(self.size_solved + len(self.slack_entries))
+        rows[self.size_solved:] = self.slack_entries
+        distinct = rows[:self.size_solved].reshape(self.distinct_rows, nv)
+        np.take(source, self.distinct_index, out=distinct.reshape(-1), mode="clip")
         distinct[:nv].flat[::nv + 1] += 1.0  # Mu = I - (I (x) K) G
         solved = _dtrsm(1.0, chol, distinct.T, side=0, lower=1, overwrite_b=1).T  # the rows times L^-T
-        m = np.take(np.concatenate([solved.reshape(-1), self.slack_entries]), self.m_index)
-        m[self.rate_dst, self.ns:] -= solved[self.rate_src]
+        if not np.shares_memory(solved, distinct):  # pragma: no cover - dtrsm solves an F-ordered b in place
+            distinct[...] = solved
+        m = np.take(rows, self.m_index)
+        m[self.rate_dst, self.ns:] -= distinct[self.rate_src]
         g = np.take(powers.reshape(-1), self.g_index)
         return {"acl": acl, "bd": bd, "k": k, "p": p, "w": float(w), "apow": apow, "powers": powers,
                 "g": g, "chol": chol, "m": m}
