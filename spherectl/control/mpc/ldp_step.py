@@ -103,6 +103,8 @@ class LdpStep:
         self.nsoft = ns_h = len(qp.soft)
         self.rate_rows = np.array(qp.rate_rows, dtype=int)
         self.rate = np.asarray(qp.rate, dtype=float)[self.rate_rows]
+        self.all_rates = list(self.rate_rows) == list(range(nu))
+        self.neg_rate = -self.rate
         nr, stages = len(self.rate_rows), self.stages
         self.index = _toeplitz_index(n, t)
         # Toeplitz of the speed-reference offsets: [k, m] -> c[k-1-m] (index into [0, c...]), 0 for m >= k
@@ -233,8 +235,8 @@ class LdpStep:
         u_prev : ndarray
             The input applied last, as a deviation (nu,).
         soft_lo, soft_hi : ndarray
-            Each softened state's bounds over the horizon, broadcastable to ``(nsoft, N)`` (the tail
-            keeps the last stage's).
+            Each softened state's bounds over the horizon, ``(nsoft, N)``, or ``(nsoft, 1)`` for one
+            bound over every stage (the tail keeps the last stage's).
         """
         n, nu, ns, h, stages = self.n, self.nu, self.ns, self.h, self.stages
         k, w = mod["k"], mod["w"]
@@ -260,23 +262,26 @@ class LdpStep:
         np.subtract(u_hi, u0, out=hi[ns:ns + self.nv].reshape(n, nu))
         nr = len(self.rate_rows)
         if nr:
-            ur = u0[:, self.rate_rows]
+            ur = u0 if self.all_rates else u0[:, self.rate_rows]
             off = ur.copy()
             off[1:] -= ur[:-1]
             off[0] -= u_prev[self.rate_rows]
             rows = slice(ns + self.nv, self.soft_base)
-            np.subtract(-self.rate, off, out=lo[rows].reshape(nr, n).T)
+            np.subtract(self.neg_rate, off, out=lo[rows].reshape(nr, n).T)
             np.subtract(self.rate, off, out=hi[rows].reshape(nr, n).T)
-        if self.nsoft:
+        if self.nsoft:  # each softened state's upper rows, then its lower rows, over the stages
             off = x[1:, self.soft_idx].T  # (nsoft, stages)
-            lo_v = lo[self.soft_base:].reshape(self.nsoft, 2, stages)
-            hi_v = hi[self.soft_base:].reshape(self.nsoft, 2, stages)
-            soft_lo, soft_hi = np.asarray(soft_lo, dtype=float), np.asarray(soft_hi, dtype=float)
-            np.subtract(soft_hi, off[:, :n], out=hi_v[:, 0, :n])
-            np.subtract(soft_lo, off[:, :n], out=lo_v[:, 1, :n])
-            if self.tail:
-                np.subtract(np.broadcast_to(soft_hi, (self.nsoft, n))[:, -1:], off[:, n:], out=hi_v[:, 0, n:])
-                np.subtract(np.broadcast_to(soft_lo, (self.nsoft, n))[:, -1:], off[:, n:], out=lo_v[:, 1, n:])
+            lo_v = lo[self.soft_base:].reshape(self.nsoft, 2, stages)[:, 1, :]
+            hi_v = hi[self.soft_base:].reshape(self.nsoft, 2, stages)[:, 0, :]
+            if soft_hi.shape[1] == 1:  # one bound over the horizon, and so over the tail
+                np.subtract(soft_hi, off, out=hi_v)
+                np.subtract(soft_lo, off, out=lo_v)
+            else:
+                np.subtract(soft_hi, off[:, :n], out=hi_v[:, :n])
+                np.subtract(soft_lo, off[:, :n], out=lo_v[:, :n])
+                if self.tail:  # the tail keeps the last stage's bound
+                    np.subtract(soft_hi[:, -1:], off[:, n:], out=hi_v[:, n:])
+                    np.subtract(soft_lo[:, -1:], off[:, n:], out=lo_v[:, n:])
         np.maximum(lo, -DAQP_INFINITY, out=lo)
         np.minimum(hi, DAQP_INFINITY, out=hi)
         return f, lo, hi, x
