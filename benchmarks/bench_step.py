@@ -165,10 +165,22 @@ def mpc_steps(repeat: int, duration: float) -> dict:
                 "before": (contextlib.nullcontext, _staged(original), dense, step_route, by_step),
                 "before_one_thread": (one_blas_thread, _staged(original), dense, step_route, by_step)}
     out = {}
+    solve_method = LinearMpc._solve
+    cpu_now: list = []
+
+    def timed(self, *args):  # the solve's own CPU time (this thread's): robust to the machine's load
+        start = time.thread_time()
+        try:
+            return solve_method(self, *args)
+        finally:
+            cpu_now.append(time.thread_time() - start)
+
+    LinearMpc._solve = timed
     try:
         for horizon in (30, 60):
             load = [os.getloadavg()[0]]
             solve = {k: [] for k in variants}
+            cpu = {k: [] for k in variants}
             torques = {}
             for _ in range(repeat):
                 for name, (threads, matrices, constructor, route, qp_branch) in variants.items():
@@ -176,24 +188,32 @@ def mpc_steps(repeat: int, duration: float) -> dict:
                     CondensedQp.__init__, CondensedQp._solve_values_by_step = constructor, qp_branch
                     LinearMpc._solve_structured = route
                     mpc = sc.LinearMpc(schedule, model, cfg.limits, horizon=horizon, constraint_tail=cfg.constraint_tail)
+                    cpu_now.clear()
                     traj = sim.run(x0, duration, mpc, reference=ref)
                     solve[name] += [r.solve_seconds for r in mpc.log.records]
+                    cpu[name] += cpu_now
                     torques[name] = traj.u
             load.append(os.getloadavg()[0])
             stats = {k: {"median_ms": 1e3 * float(np.median(v)), "p95_ms": 1e3 * float(np.percentile(v, 95)),
-                         "steps": len(v)} for k, v in solve.items()}
+                         "steps": len(v), "median_thread_cpu_ms": 1e3 * float(np.median(cpu[k]))}
+                     for k, v in solve.items()}
+            cpu_ratio = lambda k: stats[k]["median_thread_cpu_ms"] / stats["new"]["median_thread_cpu_ms"]  # noqa: E731
             out[f"horizon_{horizon}"] = {
                 **stats, "median_ratio_before_to_new": stats["before"]["median_ms"] / stats["new"]["median_ms"],
                 "median_ratio_before_one_thread_to_new": (stats["before_one_thread"]["median_ms"]
                                                           / stats["new"]["median_ms"]),
                 "median_ratio_main_to_new": stats["main"]["median_ms"] / stats["new"]["median_ms"],
                 "p95_ratio_before_to_new": stats["before"]["p95_ms"] / stats["new"]["p95_ms"],
+                # the one-thread routes' own CPU time (the threaded "before" spends part of its in other threads)
+                "thread_cpu_ratio_before_one_thread_to_new": cpu_ratio("before_one_thread"),
+                "thread_cpu_ratio_main_to_new": cpu_ratio("main"),
                 "max_torque_difference_nm": float(max(np.max(np.abs(torques["new"] - torques[k]))
                                                       for k in variants if k != "new")),
                 "load_average_1min": load}
     finally:
         mpc_base.one_blas_thread, CondensedQp._matrices, CondensedQp.__init__ = one_blas_thread, original, init
         CondensedQp._solve_values_by_step, LinearMpc._solve_structured = by_step, step_route
+        LinearMpc._solve = solve_method
     return out
 
 

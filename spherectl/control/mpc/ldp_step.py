@@ -36,7 +36,7 @@ from scipy.linalg.blas import dtrsm as _dtrsm
 from scipy.linalg.lapack import dpotrf as _dpotrf
 
 from ..lqr import STATE_INDEX
-from .structured import _toeplitz_index, hessian_from_y, solve_lower
+from .structured import hessian_from_y, solve_lower
 
 __all__ = ["DAQP_INFINITY", "LdpStep", "matrix_powers", "hessian_from_lyapunov"]
 
@@ -106,48 +106,38 @@ class LdpStep:
         self.all_rates = list(self.rate_rows) == list(range(nu))
         self.neg_rate = -self.rate
         nr, stages = len(self.rate_rows), self.stages
-        self.index = _toeplitz_index(n, t)
         # Toeplitz of the speed-reference offsets: [k, m] -> c[k-1-m] (index into [0, c...]), 0 for m >= k
         k_, m_ = np.indices((stages + 1, stages))
         self.offset_index = np.where(m_ < k_, k_ - m_, 0)
-        index = self.index
-        # the distinct rows in V as one gather from [-K P_m (stages+1, nu, nu), P_m (stages+1, nx, nu)]:
-        # Mu's off the identity, row (k, a), column (j, b): -K P_(k-1-j); each softened state's rows
-        # over the stages 1..N+tail
-        kk, a_, j_, b_ = np.indices((n, nu, n, nu)).reshape(4, nv, nv)
-        mu_index = (index[kk, j_] * nu + a_) * nu + b_
-        size_kp = (stages + 1) * nu * nu
-        sb, st, sj, sbb = np.indices((ns_h, stages, n, nu)).reshape(4, ns_h * stages, nv)
-        soft_index = size_kp + (index[st + 1, sj] * nx + self.soft_idx[sb]) * nu + sbb
-        self.distinct_index = np.concatenate([mu_index, soft_index]).reshape(-1)
+        # Block Toeplitz matrices as views. Row (k, r) of G, over the blocks j, is P_(k-1-j)[r, :] for
+        # j < k, zero after: a run of consecutive blocks of a sequence read backwards. So a scratch
+        # buffer holds, for every state r, the rows P_m[r, :] for m = N+tail-1 .. 0 and then N zero
+        # blocks; a row of G is then N consecutive entries of it, and the rows of all stages are the
+        # sliding windows of N blocks (numpy views, made once here): a step writes the powers into the
+        # buffer and copies the views out, rows of N nu contiguous numbers each. Mu's -K P rows alike.
+        wide = stages + n  # [P_(stages-1) .. P_0, 0 .. 0] per state
+        self._rev = np.zeros((nx, wide, nu))
+        windows = np.lib.stride_tricks.sliding_window_view(self._rev.reshape(nx, wide * nu), nv, axis=1)[:, ::nu]
+        # window s starts at P_(stages-1-s): stage k (1..stages) of a row is window stages - k
+        self._g_view = windows[:, stages - n:stages][:, ::-1].transpose(1, 0, 2)  # (N, nx, nv): stages 1..N
+        self._soft_views = [windows[idx, :stages][::-1] for idx in self.soft_idx]  # (stages, nv): stages 1..stages
+        self._krev = np.zeros((nu, 2 * n - 1, nu))  # [-K P_(N-2) .. -K P_0, 0, .., 0] (stage k: -K P_(k-1-j))
+        kwin = np.lib.stride_tricks.sliding_window_view(self._krev.reshape(nu, (2 * n - 1) * nu), nv, axis=1)[:, ::nu]
+        self._mu_view = kwin[:, :n][:, ::-1].transpose(1, 0, 2)  # (N, nu, nv): stage k is window n - 1 - k
         self.distinct_rows = nv + ns_h * stages
-        self.size_kp, self.size_solved = size_kp, self.distinct_rows * nv
-        # G over the horizon, rows (k - 1, r) for k = 1..N, from P_m: the gradient's 2 G' Qbar (X0 - r)
-        gk, gr, gj, gb = np.indices((n, nx, n, nu)).reshape(4, n * nx, nv)
-        self.g_index = (index[gk + 1, gj] * nx + gr) * nu + gb
-        # M as one gather from [solved rows (distinct_rows, nv), the slack entries +-1/sqrt(h_slack), 0]:
-        # the input rows, each rate row as its input row (the previous stage's subtracted after), each
-        # softened state's rows twice (x - s <= hi, then x + s >= lo: ldp_matrix's order)
+        # M's slack columns (+-1/sqrt(h_slack) on each softened state's upper and lower rows), the rows'
+        # order ldp_matrix's: the inputs, the rates, each softened state's upper then lower rows
         sq = qp.sqrt_h_slack
-        rate_sel = np.concatenate([np.arange(n) * nu + j for j in self.rate_rows]) if nr else np.zeros(0, int)
-        soft_sel = [nv + b * stages + np.arange(stages) for b in range(ns_h) for _ in (0, 1)]
-        select = np.concatenate([np.arange(nv), rate_sel, *soft_sel]).astype(int)
-        self.rows = len(select)
-        size_solved = self.distinct_rows * nv
-        zero = size_solved + 2 * ns
-        slack = np.full((self.rows, ns), zero)
+        self.rows = nv + nr * n + 2 * ns_h * stages
+        slack = np.zeros((self.rows, ns))
         row = nv + nr * n
         for b in range(ns_h):
-            for side in (0, 1):  # -1/sqrt(h) on the upper rows, +1/sqrt(h) on the lower
-                slack[row:row + n, b] = size_solved + 2 * b + side
+            for sign in (-1.0, 1.0):  # x - s <= hi, then x + s >= lo
+                slack[row:row + n, b] = sign / sq[b]
                 if t:
-                    slack[row + n:row + stages, ns_h + b] = size_solved + 2 * (ns_h + b) + side
+                    slack[row + n:row + stages, ns_h + b] = sign / sq[ns_h + b]
                 row += stages
-        self.slack_entries = np.array([v for q_ in sq for v in (-1.0 / q_, 1.0 / q_)] + [0.0])
-        self.m_index = np.hstack([slack, select[:, None] * nv + np.arange(nv)[None, :]])
-        first = np.concatenate([np.arange(n) == 0 for _ in self.rate_rows]) if nr else np.zeros(0, bool)
-        self.rate_dst = nv + np.flatnonzero(~first)
-        self.rate_src = rate_sel[~first] - nu
+        self.slack_columns = slack
         big = DAQP_INFINITY
         lo, hi = np.zeros(ns + self.rows), np.zeros(ns + self.rows)
         hi[:ns] = big  # s >= 0, scaled by sqrt(h_slack): still 0 and infinite
@@ -165,9 +155,7 @@ class LdpStep:
         powers ``Acl^m Bd``, the Hessian's Cholesky factor ``L_V`` and ``M = A L^-T``."""
         n, nx, nu, stages, nv = self.n, self.nx, self.nu, self.stages, self.nv
         apow = matrix_powers(acl, stages + 1)
-        # one buffer for the sources of the gathers: [-K P_m (stages+1, nu, nu), P_m (stages+1, nx, nu)]
-        source = np.empty(self.size_kp + (stages + 1) * nx * nu)
-        powers = source[self.size_kp:].reshape(stages + 1, nx, nu)  # index 0: the zero block; m + 1: Acl^m Bd
+        powers = np.empty((stages + 1, nx, nu))  # index 0: the zero block; m + 1: Acl^m Bd
         powers[0] = 0.0
         np.matmul(apow[:stages].reshape(stages * nx, nx), bd, out=powers[1:].reshape(stages * nx, nu))
         ruk = self.ru @ k
@@ -178,21 +166,40 @@ class LdpStep:
         chol, info = _dpotrf(hvv, lower=1, clean=1, overwrite_a=1)
         if info != 0:
             raise np.linalg.LinAlgError(f"the condensed Hessian is not positive definite (dpotrf info {info})")
-        np.matmul(-k, powers, out=source[:self.size_kp].reshape(stages + 1, nu, nu))
-        # the distinct rows in a buffer that ends in the slack entries of M: solved in place, then gathered
-        rows = np.empty(self.size_solved + len(self.slack_entries))
-        rows[self.size_solved:] = self.slack_entries
-        distinct = rows[:self.size_solved].reshape(self.distinct_rows, nv)
-        np.take(source, self.distinct_index, out=distinct.reshape(-1), mode="clip")
+        self._rev[:, :stages] = powers[stages:0:-1].transpose(1, 0, 2)  # P_(stages-1) .. P_0 per state
+        if n > 1:
+            self._krev[:, :n - 1] = np.matmul(-k, powers[n - 1:0:-1]).transpose(1, 0, 2)  # -K P_(N-2) .. -K P_0
+        distinct = np.empty((self.distinct_rows, nv))
+        distinct[:nv].reshape(n, nu, nv)[...] = self._mu_view
         distinct[:nv].flat[::nv + 1] += 1.0  # Mu = I - (I (x) K) G
+        for b, view in enumerate(self._soft_views):
+            distinct[nv + b * stages:nv + (b + 1) * stages] = view
+        g = np.empty((n, nx, nv))
+        g[...] = self._g_view
         solved = _dtrsm(1.0, chol, distinct.T, side=0, lower=1, overwrite_b=1).T  # the rows times L^-T
-        if not np.shares_memory(solved, distinct):  # pragma: no cover - dtrsm solves an F-ordered b in place
-            distinct[...] = solved
-        m = np.take(rows, self.m_index)
-        m[self.rate_dst, self.ns:] -= distinct[self.rate_src]
-        g = np.take(powers.reshape(-1), self.g_index)
-        return {"acl": acl, "bd": bd, "k": k, "p": p, "w": float(w), "apow": apow, "powers": powers,
-                "g": g, "chol": chol, "m": m}
+        return {"acl": acl, "bd": bd, "k": k, "p": p, "w": float(w), "apow": apow, "g": g.reshape(n * nx, nv),
+                "chol": chol, "m": self._constraint_matrix(solved)}
+
+    def _constraint_matrix(self, solved: np.ndarray) -> np.ndarray:
+        """``M`` from the distinct rows times ``L^-T`` (:meth:`model`): each rate row the difference of two
+        input rows, each softened state's rows twice, the slack columns."""
+        n, nu, nv, ns, stages = self.n, self.nu, self.nv, self.ns, self.stages
+        m = np.empty((self.rows, ns + nv))
+        m[:, :ns] = self.slack_columns
+        v = m[:, ns:]
+        v[:nv] = solved[:nv]
+        row = nv
+        for j in self.rate_rows:  # u[k] - u[k-1]
+            inputs = solved[j:nv:nu]
+            v[row:row + n] = inputs
+            v[row + 1:row + n] -= inputs[:-1]
+            row += n
+        for b in range(self.nsoft):
+            rows = solved[nv + b * stages:nv + (b + 1) * stages]
+            v[row:row + stages] = rows
+            v[row + stages:row + 2 * stages] = rows
+            row += 2 * stages
+        return m
 
     # ------------------------------------------------------------------ the step's part
     def free_response(self, mod: dict, x_init: np.ndarray, c: np.ndarray) -> np.ndarray:
