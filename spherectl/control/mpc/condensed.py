@@ -420,10 +420,11 @@ class CondensedQp:
 
     def step_model(self, key, acl, bd, k, p, w) -> dict:
         """:meth:`LdpStep.model <spherectl.control.mpc.ldp_step.LdpStep.model>` of ``(Acl, Bd, K, P, w)``,
-        kept in :attr:`matrix_cache` under *key* where it is not None (a quantised speed)."""
+        kept in :attr:`matrix_cache` under *key* where it is not None (a quantised speed); without a key
+        in the step's scratch buffers, valid until the next model without one."""
         mats = self.matrix_cache.get(key) if key is not None else None
         if mats is None or "apow" not in mats:
-            mats = self.ldp_step().model(acl, bd, k, p, w)
+            mats = self.ldp_step().model(acl, bd, k, p, w, kept=key is not None)
             if key is not None:
                 self._keep(key, mats)
         return mats

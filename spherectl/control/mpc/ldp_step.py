@@ -46,11 +46,11 @@ DAQP_INFINITY = 1e30
 _INTEGRAL = STATE_INDEX["speed_error_integral"]
 
 
-def matrix_powers(a: np.ndarray, count: int) -> np.ndarray:
+def matrix_powers(a: np.ndarray, count: int, out: np.ndarray | None = None) -> np.ndarray:
     """``a^0 .. a^(count-1)`` as ``(count, n, n)`` by doubling: each round multiplies the powers it has
     by the next one, ``a^(j+f) = a^j a^f`` for ``j < f``, so ``ceil(log2 count)`` matrix products."""
     n = a.shape[0]
-    out = np.empty((count, n, n))
+    out = np.empty((count, n, n)) if out is None else out
     out[0] = np.eye(n)
     if count > 1:
         out[1] = a
@@ -138,6 +138,7 @@ class LdpStep:
                     slack[row + n:row + stages, ns_h + b] = sign / sq[ns_h + b]
                 row += stages
         self.slack_columns = slack
+        self._scratch: dict | None = None
         big = DAQP_INFINITY
         lo, hi = np.zeros(ns + self.rows), np.zeros(ns + self.rows)
         hi[:ns] = big  # s >= 0, scaled by sqrt(h_slack): still 0 and infinite
@@ -150,13 +151,16 @@ class LdpStep:
         self.sense = np.zeros(ns + self.rows, dtype=np.int32)
 
     # ------------------------------------------------------------------ the model's part
-    def model(self, acl: np.ndarray, bd: np.ndarray, k: np.ndarray, p: np.ndarray, w: float) -> dict:
-        """What the step needs of the prediction model ``(Acl, Bd, K, P, w)``: the powers of ``Acl``, the
-        powers ``Acl^m Bd``, the Hessian's Cholesky factor ``L_V`` and ``M = A L^-T``."""
+    def model(self, acl: np.ndarray, bd: np.ndarray, k: np.ndarray, p: np.ndarray, w: float,
+              kept: bool = True) -> dict:
+        """What the step needs of the prediction model ``(Acl, Bd, K, P, w)``: the powers of ``Acl``, ``G``
+        over the horizon, the Hessian's Cholesky factor ``L_V`` and ``M = A L^-T``. With *kept* False
+        the arrays are this object's scratch buffers, valid until the next such call (a model used for
+        one step: no allocation of the large arrays, ``M``'s slack columns written once)."""
         n, nx, nu, stages, nv = self.n, self.nx, self.nu, self.stages, self.nv
-        apow = matrix_powers(acl, stages + 1)
-        powers = np.empty((stages + 1, nx, nu))  # index 0: the zero block; m + 1: Acl^m Bd
-        powers[0] = 0.0
+        buf = self._buffers(kept)
+        apow = matrix_powers(acl, stages + 1, out=buf["apow"])
+        powers = buf["powers"]  # index 0: the zero block; m + 1: Acl^m Bd
         np.matmul(apow[:stages].reshape(stages * nx, nx), bd, out=powers[1:].reshape(stages * nx, nu))
         ruk = self.ru @ k
         q = self.qrest + k.T @ ruk
@@ -169,23 +173,38 @@ class LdpStep:
         self._rev[:, :stages] = powers[stages:0:-1].transpose(1, 0, 2)  # P_(stages-1) .. P_0 per state
         if n > 1:
             self._krev[:, :n - 1] = np.matmul(-k, powers[n - 1:0:-1]).transpose(1, 0, 2)  # -K P_(N-2) .. -K P_0
-        distinct = np.empty((self.distinct_rows, nv))
+        distinct = buf["distinct"]
         distinct[:nv].reshape(n, nu, nv)[...] = self._mu_view
         distinct[:nv].flat[::nv + 1] += 1.0  # Mu = I - (I (x) K) G
         for b, view in enumerate(self._soft_views):
             distinct[nv + b * stages:nv + (b + 1) * stages] = view
-        g = np.empty((n, nx, nv))
-        g[...] = self._g_view
+        g = buf["g"]
+        g.reshape(n, nx, nv)[...] = self._g_view
         solved = _dtrsm(1.0, chol, distinct.T, side=0, lower=1, overwrite_b=1).T  # the rows times L^-T
-        return {"acl": acl, "bd": bd, "k": k, "p": p, "w": float(w), "apow": apow, "g": g.reshape(n * nx, nv),
-                "chol": chol, "m": self._constraint_matrix(solved)}
+        if not np.shares_memory(solved, distinct):  # pragma: no cover - dtrsm solves an F-ordered b in place
+            distinct[...] = solved
+        return {"acl": acl, "bd": bd, "k": k, "p": p, "w": float(w), "apow": apow, "g": g, "chol": chol,
+                "m": self._constraint_matrix(distinct, buf["m"])}
 
-    def _constraint_matrix(self, solved: np.ndarray) -> np.ndarray:
-        """``M`` from the distinct rows times ``L^-T`` (:meth:`model`): each rate row the difference of two
-        input rows, each softened state's rows twice, the slack columns."""
+    def _buffers(self, kept: bool) -> dict:
+        """The large arrays of :meth:`model`: new ones (*kept*), or the scratch set, made once."""
+        if not kept and self._scratch is not None:
+            return self._scratch
+        n, nx, nu, stages, nv = self.n, self.nx, self.nu, self.stages, self.nv
+        buf = {"apow": np.empty((stages + 1, nx, nx)), "powers": np.empty((stages + 1, nx, nu)),
+               "distinct": np.empty((self.distinct_rows, nv)), "g": np.empty((n * nx, nv)),
+               "m": np.empty((self.rows, self.ns + nv))}
+        buf["powers"][0] = 0.0
+        buf["m"][:, :self.ns] = self.slack_columns
+        if not kept:
+            self._scratch = buf
+        return buf
+
+    def _constraint_matrix(self, solved: np.ndarray, m: np.ndarray) -> np.ndarray:
+        """``M`` (into *m*, whose slack columns are written) from the distinct rows times ``L^-T``
+        (:meth:`model`): each rate row the difference of two input rows, each softened state's rows
+        twice."""
         n, nu, nv, ns, stages = self.n, self.nu, self.nv, self.ns, self.stages
-        m = np.empty((self.rows, ns + nv))
-        m[:, :ns] = self.slack_columns
         v = m[:, ns:]
         v[:nv] = solved[:nv]
         row = nv
