@@ -124,12 +124,10 @@ def _staged(original):
     return matrices
 
 
-def _values_route(self, qp, speed, dev, x0, u0, xref, uref, c, u_prev):
-    """``LinearMpc._solve_structured`` as it was before the whole-array step (main at c1eb8ba): the
-    parameter values of the sparse problem, then the structured route's ``ldp_model`` per step."""
-    values = self._parameter_values(speed, dev, x0, u0, xref, uref, c, u_prev)
-    values["model_key"] = self._model_key
-    return qp.solve(values, u0 - values["K"] @ dev)
+def _main_values(self, speed, dev, x0, u0, xref, uref, c, u_prev):
+    """``LinearMpc._step_values`` as it was before the whole-array step (main at c1eb8ba): the parameter
+    values of the sparse problem (``Lp``, every bound stage by stage), then ``ldp_model`` per step."""
+    return dict(self._parameter_values(speed, dev, x0, u0, xref, uref, c, u_prev), model_key=self._model_key)
 
 
 def _ldp_data_route(self, values):
@@ -157,11 +155,12 @@ def mpc_steps(repeat: int, duration: float) -> dict:
 
     sim = sc.Simulator(model, params)
     original, init = CondensedQp._matrices, CondensedQp.__init__
-    step_route, by_step = LinearMpc._solve_structured, CondensedQp._solve_values_by_step
+    step_route, by_step = LinearMpc._step_values, CondensedQp._solve_values_by_step
     dense = lambda self, *a, **kw: init(self, *a, **kw, structured=False)  # noqa: E731 - the stage recursion
-    # name: (BLAS threads, CondensedQp._matrices, CondensedQp.__init__, the structured step, solve_qp's 2-D branch)
+    # name: (BLAS threads, CondensedQp._matrices, CondensedQp.__init__, the structured step's values, solve_qp's
+    # 2-D branch)
     variants = {"new": (one_blas_thread, original, init, step_route, by_step),
-                "main": (one_blas_thread, original, init, _values_route, _ldp_data_route),
+                "main": (one_blas_thread, original, init, _main_values, _ldp_data_route),
                 "before": (contextlib.nullcontext, _staged(original), dense, step_route, by_step),
                 "before_one_thread": (one_blas_thread, _staged(original), dense, step_route, by_step)}
     out = {}
@@ -186,7 +185,7 @@ def mpc_steps(repeat: int, duration: float) -> dict:
                 for name, (threads, matrices, constructor, route, qp_branch) in variants.items():
                     mpc_base.one_blas_thread, CondensedQp._matrices = threads, matrices
                     CondensedQp.__init__, CondensedQp._solve_values_by_step = constructor, qp_branch
-                    LinearMpc._solve_structured = route
+                    LinearMpc._step_values = route
                     mpc = sc.LinearMpc(schedule, model, cfg.limits, horizon=horizon, constraint_tail=cfg.constraint_tail)
                     cpu_now.clear()
                     traj = sim.run(x0, duration, mpc, reference=ref)
@@ -212,7 +211,7 @@ def mpc_steps(repeat: int, duration: float) -> dict:
                 "load_average_1min": load}
     finally:
         mpc_base.one_blas_thread, CondensedQp._matrices, CondensedQp.__init__ = one_blas_thread, original, init
-        CondensedQp._solve_values_by_step, LinearMpc._solve_structured = by_step, step_route
+        CondensedQp._solve_values_by_step, LinearMpc._step_values = by_step, step_route
         LinearMpc._solve = solve_method
     return out
 

@@ -209,3 +209,26 @@ def test_controller_step_equals_the_qp_of_its_parameter_values(designed, model):
     np.testing.assert_allclose(u, u_dense, rtol=0, atol=1e-7)
     step = config.limits.torque_rate[1] * mpc.sample_time
     assert abs(abs(u[1] - u_prev[1]) - step) < 1e-7  # the tilt torque on its rate limit: not the LQR's law
+
+
+def test_step_values_give_every_parameter_value_of_the_sparse_problem(designed, model):
+    """What the controller hands the condensed QP (``StepValues``) reads, entry by entry, as
+    ``_parameter_values`` (the lazy ``Lp``, terminal target and per-stage bounds included): a recorder
+    of ``solve_qp``'s values (the dense ``data``) sees the QP of before."""
+    config, schedule = designed
+    mpc = sc.LinearMpc(schedule, model, config.limits, horizon=8, constraint_tail=5)
+    mpc._condensed_qp()
+    rng = np.random.default_rng(4)
+    for speed in (0.3, 2.2):
+        x0, u0 = mpc.table.trim(speed)
+        args = (speed, rng.normal(scale=0.05, size=10), x0, u0, rng.normal(scale=0.1, size=(10, 9)),
+                rng.normal(scale=0.1, size=(2, 8)), np.zeros((10, 8)), u0 + 0.2)
+        plain, lazy = mpc._parameter_values(*args), mpc._step_values(*args)
+        for key, value in plain.items():
+            np.testing.assert_array_equal(np.asarray(lazy[key], dtype=float), np.asarray(value, dtype=float), err_msg=key)
+        assert set(plain) <= set(lazy)
+        with pytest.raises(KeyError):
+            lazy["no_such_entry"]
+        old = CondensedQp(mpc, tail=5, structured=False)
+        for a, b in zip(old.data(dict(plain, model_key=None)), old.data(lazy)):
+            np.testing.assert_array_equal(a, b)

@@ -127,8 +127,10 @@ def test_every_qp_solution_equals_the_dense_routes(designed, model, horizon):
 
 
 def test_the_default_is_structured_from_its_horizon(designed, model):
+    """Structured at every horizon since the whole-array step (ldp_step.py) outran the dense route at 1..10."""
     config, schedule = designed
-    for horizon, structured in ((10, False), (19, False), (20, True), (60, True)):
+    assert STRUCTURED_FROM == 1
+    for horizon, structured in ((1, True), (10, True), (19, True), (20, True), (60, True)):
         mpc = sc.LinearMpc(schedule, model, config.limits, horizon=horizon)
         assert CondensedQp(mpc).structured is structured
         assert (horizon >= STRUCTURED_FROM) is structured

@@ -13,7 +13,7 @@ __getattr__, __dir__, __all__ = _lazy.attach(
         'base': ['ROUTES', 'SOLVERS', 'ROUTE_SOLVERS', 'check_route_solver', 'MPC_ROUTES', 'QP_SOLVERS', 'LinearMpc'],
         'condensed': ['CONDENSED_SOLVERS', 'PRIMAL_TOL', 'STRUCTURED_FROM', 'CondensedQp'],
         'design': ['MPC_KINDS', 'LIMIT_SCENARIOS', 'MPC_DESIGN_SCHEMA', 'MPC_LIMITS_SCHEMA', 'MPC_VERIFICATION_SCHEMA', 'MpcConfig', 'load_mpc_config', 'design_mpc', 'limit_violations', 'compare_on_limits', 'MpcDesignRun', 'run_mpc_design'],
-        'ldp_step': ['DAQP_INFINITY', 'LdpStep', 'matrix_powers', 'hessian_from_lyapunov'],
+        'ldp_step': ['DAQP_INFINITY', 'LdpStep', 'StepValues', 'matrix_powers', 'hessian_from_lyapunov'],
         'limits': ['MpcLimits'],
         'nonlinear': ['NLP_SOLVERS', 'NonlinearMpc'],
         'plots': ['plot_limit_comparison', 'plot_solve_times'],

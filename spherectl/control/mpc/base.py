@@ -117,6 +117,7 @@ from ..lqr import DESIGN_STATES, N_INPUTS, N_STATES, STATE_INDEX
 from ..schedule import GainSchedule
 from ..scheduled_lqr import Reference, measure_state, state_indices, wrap_angle
 from .condensed import CondensedQp
+from .ldp_step import StepValues
 from .limits import MpcLimits
 from .prediction import PreviewReference, model_table, sqrt_psd
 from .records import SolveLog, StepRecord
@@ -503,32 +504,30 @@ class LinearMpc(_MpcBase):
         return (mix[:, :nx], mix[:, nx:nx + N_INPUTS], mix[:, nx + N_INPUTS:], (1.0 - s) * hws[i] + s * hws[i + 1],
                 (1.0 - s) * gains[i] + s * gains[i + 1])
 
-    def _solve_structured(self, qp, speed, dev, x0, u0, xref, uref, c, u_prev):
-        """The condensed route's step for one prediction model in whole arrays
-        (:mod:`~spherectl.control.mpc.ldp_step`): the same QP as :meth:`_parameter_values` states."""
+    def _step_values(self, speed, dev, x0, u0, xref, uref, c, u_prev) -> StepValues:
+        """:meth:`_parameter_values` for the condensed route's whole-array step
+        (:class:`~spherectl.control.mpc.ldp_step.StepValues`): the terminal cost as ``P``, the bounds as
+        one column a limit; ``Lp`` and the per-stage arrays made only if a route reads them."""
         acl, bd, k, p, w, key = self._step_model(speed)
-        mats = qp.step_model(key, acl, bd, k, p, w)
         n = self.horizon
         lim = self.limits.torque
-        base = x0[self._soft_states][:, None]  # absolute = first stage's operating point + deviation
-        bound = self._soft_bounds[:, None]
-        z, status, iterations, seconds = qp.solve_step(
-            mats, dev, c, xref, uref, w * xref[STATE_INDEX["heading_error"], :n], p @ xref[:, n], -lim - u0,
-            lim - u0, u_prev - u0, -bound - base, bound - base)
-        if z is None:
-            return None, status, iterations, seconds
-        return u0 - k @ dev + z[qp.ns:qp.ns + qp.nu], status, iterations, seconds
+        base = x0[self._soft_states]  # absolute = first stage's operating point + deviation
+        names = [name for name, *_ in self._condensed.soft]
+        return StepValues(
+            {"Acl": acl, "Bd": bd, "K": k, "P": p, "x_init": dev, "xref": xref[:, :n], "xref_end": xref[:, n],
+             "uref": uref, "c": c, "heading_weight": w, "heading_target": w * xref[STATE_INDEX["heading_error"], :n],
+             "u_prev": u_prev - u0, "model_key": key},
+            n, -lim - u0, lim - u0, names, -self._soft_bounds - base, self._soft_bounds - base)
 
     def _solve(self, t, speed, m, dev, x0, u0, xref, uref, c, u_prev):
-        if self.route == "condensed":
-            qp = self._condensed_qp()
-            if qp.structured:
-                return self._solve_structured(qp, speed, dev, x0, u0, xref, uref, c, u_prev)
+        if self.route == "condensed" and self._condensed_qp().structured:
+            values = self._step_values(speed, dev, x0, u0, xref, uref, c, u_prev)
+            return self._condensed.solve(values, u0 - values["K"] @ dev)  # u[0] = u0 - K x[0] + v[0]
         values = self._parameter_values(speed, dev, x0, u0, xref, uref, c, u_prev)
         u_lqr = u0 - values["K"] @ dev  # u[0] = u0 - K x[0] + v[0]
         if self.route == "condensed":
             values["model_key"] = self._model_key  # names the condensed matrices (None: condense afresh)
-            return self._condensed.solve(values, u_lqr)
+            return self._condensed_qp().solve(values, u_lqr)
         if self.route == "osqp_direct":
             if self._direct is None:
                 self._direct = DirectOsqp(self._sparse, values)

@@ -28,6 +28,13 @@ recursion on the powers ``Acl^m Bd`` instead of ``2 R' R``, and DAQP is handed t
 form (``M = A L^-T`` from LAPACK's Cholesky factor and one triangular solve on the distinct rows)
 instead of factoring ``H`` and forming ``M`` in its own loops -- 2.6 ms of a 2.9 ms DAQP solve at
 horizon 60. The QP is the same; the torques agree with the route before to about 1e-12 N m.
+For one prediction model (the linear MPC's) the step is formed by
+:class:`~spherectl.control.mpc.ldp_step.LdpStep` in whole arrays -- the powers by doubling, the
+recursion's sums in closed form, ``G`` and the rows copied out of views, no loop over the stages --
+and the model's part (``L_V``, ``M``, ``G``) kept per quantised speed with ``model_key``: the
+horizon-30 step 2.1-2.5x faster than the structured route before it, 2.7x (CPU time) the dense
+route of issue 19's filing on one BLAS thread (``benchmarks/RESULTS.md``, "The linear MPC step in
+whole arrays").
 
 **Constraint tail.** The terminal cost ``x' P x`` is the LQR's cost-to-go *without* limits: a short
 horizon may steer into states from which the LQR, after the horizon, would need more tilt than the
@@ -50,7 +57,7 @@ import numpy as np
 
 from ...exceptions import ParameterError
 from ..lqr import N_INPUTS, N_STATES, STATE_INDEX
-from .ldp_step import DAQP_INFINITY, LdpStep
+from .ldp_step import DAQP_INFINITY, LdpStep, StepValues
 from .structured import condensed_hessian, ldp_gradient, ldp_matrix, ldp_model, ldp_rows, solve_lower
 
 __all__ = ["CONDENSED_SOLVERS", "PRIMAL_TOL", "STRUCTURED_FROM", "CondensedQp"]
@@ -65,11 +72,13 @@ solution's torque 6e-4 N m from the QP's exact solution (``tilt_limit_turn``, me
 agrees with an exact active-set solution to 1e-12 N m (the exported C, :mod:`spherectl.export`)."""
 
 
-STRUCTURED_FROM = 20
-"""The horizon from which :class:`CondensedQp` takes the structured solve by default. Closed-loop CPU
-time of the dense route over the structured one (``python benchmarks/bench_step.py --only
-structured``, the two alternating, load 12): 0.90 at horizon 10, 1.13 at 20, 1.01 at 30, 1.57 at 60
--- below 20 stages the structured route's extra calls outweigh the cubic terms it removes."""
+STRUCTURED_FROM = 1
+"""The horizon from which :class:`CondensedQp` takes the structured solve by default: every horizon.
+With the structured route's per-stage loops (before :mod:`~spherectl.control.mpc.ldp_step`) it was
+20 stages (closed-loop CPU time of the dense route over the structured one 0.90 at horizon 10, load
+12); with the whole-array step the dense route takes 1.26, 1.28, 1.37 and 1.38 times the structured
+one's CPU time at horizons 1, 3, 5 and 10 (``benchmarks/bench_step.py``'s ``mpc_structured``, the two
+alternating, load 4.8), 1.19 to 2.6 at 10 to 60 (``--only structured``)."""
 
 
 class CondensedQp:
@@ -443,7 +452,15 @@ class CondensedQp:
 
     def _solve_values_by_step(self, values):
         """:meth:`solve_qp` for one model (2-D ``Acl``) through :meth:`solve_step`, from the parameter
-        values of the sparse problem (``P = Lp' Lp`` unless *values* carries ``P``)."""
+        values of the sparse problem: a :class:`~spherectl.control.mpc.ldp_step.StepValues` (the
+        linear MPC's), or a plain dict (``P = Lp' Lp`` unless it carries ``P``)."""
+        if isinstance(values, StepValues):
+            p = values["P"]
+            mats = self.step_model(values.get("model_key"), values["Acl"], values["Bd"], values["K"], p,
+                                   float(values["heading_weight"]))
+            return self.solve_step(mats, values["x_init"], values["c"], values["xref"], values["uref"],
+                                   values["heading_target"], p @ values["xref_end"], values.u_lo_row,
+                                   values.u_hi_row, values["u_prev"], values.soft_lo_col, values.soft_hi_col)
         lp = values["Lp"]
         p = values.get("P")
         mats = self.step_model(values.get("model_key"), values["Acl"], values["Bd"], values["K"],

@@ -36,9 +36,10 @@ from scipy.linalg.blas import dtrsm as _dtrsm
 from scipy.linalg.lapack import dpotrf as _dpotrf
 
 from ..lqr import STATE_INDEX
+from .prediction import sqrt_psd
 from .structured import hessian_from_y, solve_lower
 
-__all__ = ["DAQP_INFINITY", "LdpStep", "matrix_powers", "hessian_from_lyapunov"]
+__all__ = ["DAQP_INFINITY", "LdpStep", "StepValues", "matrix_powers", "hessian_from_lyapunov"]
 
 DAQP_INFINITY = 1e30
 """What DAQP reads as an infinite bound; a bound beyond it is clipped to it."""
@@ -317,3 +318,52 @@ class LdpStep:
         ns = self.ns
         return np.concatenate([y[:ns] / self.qp.sqrt_h_slack, solve_lower(mod["chol"], y[ns:], transpose=True)])
 
+
+
+class StepValues(dict):
+    """The parameter values of the sparse problem (:meth:`LinearMpc._parameter_values
+    <spherectl.control.mpc.base.LinearMpc._parameter_values>`, by the same names) as the whole-array
+    step reads them: the terminal cost ``P`` itself, the last stage's target ``xref_end``, the input
+    bounds as one row and each softened limit's bounds as one column (:attr:`u_lo_row` ...). The
+    entries only the other routes read -- ``Lp`` (an eigen-decomposition of ``P``), the
+    ``terminal_target``, the bounds stage by stage -- are made on first access, so that a route or a
+    recorder that asks for them (the dense QP's :meth:`~spherectl.control.mpc.condensed.CondensedQp.data`)
+    gets the values :meth:`_parameter_values` would have given.
+
+    Parameters
+    ----------
+    entries : dict
+        ``Acl, Bd, K, P, x_init, xref (nx, N), xref_end, uref, c, heading_weight, heading_target,
+        u_prev, model_key``.
+    n : int
+        Horizon.
+    u_lo, u_hi : ndarray
+        Input bounds (deviations), one for every stage (nu,).
+    soft_names : list of str
+        The softened limits' names, in :attr:`CondensedQp.soft <spherectl.control.mpc.condensed.CondensedQp>`'s order.
+    soft_lo, soft_hi : ndarray
+        Their bounds (deviations), one for every stage (nsoft,).
+    """
+
+    def __init__(self, entries: dict, n: int, u_lo, u_hi, soft_names, soft_lo, soft_hi):
+        super().__init__(entries)
+        self.n, self.soft_names = int(n), list(soft_names)
+        self.u_lo_row, self.u_hi_row = u_lo, u_hi
+        self.soft_lo_col = np.asarray(soft_lo, dtype=float).reshape(-1, 1)
+        self.soft_hi_col = np.asarray(soft_hi, dtype=float).reshape(-1, 1)
+
+    def __missing__(self, key):
+        n = self.n
+        if key == "Lp":
+            value = sqrt_psd(self["P"])
+        elif key == "terminal_target":
+            value = self["Lp"] @ self["xref_end"]
+        elif key in ("u_lo", "u_hi"):
+            value = np.repeat(np.asarray(self.u_lo_row if key == "u_lo" else self.u_hi_row)[:, None], n, axis=1)
+        elif key.endswith(("_lo", "_hi")) and key[:-3] in self.soft_names:
+            b = self.soft_names.index(key[:-3])
+            value = np.full(n, (self.soft_lo_col if key.endswith("_lo") else self.soft_hi_col)[b, 0])
+        else:
+            raise KeyError(key)
+        self[key] = value
+        return value
