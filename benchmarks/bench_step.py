@@ -9,10 +9,15 @@
    ``trim``, ``np.clip``), ``2000`` calls a repeat, the median of the repeats.
 2. The linear MPC (``controllers/mpc_cruise.toml``, its 30-stage constraint tail, condensed route,
    DAQP), horizons 30 and 60, on the cruise case with a 90 degree heading step halfway (the tilt
-   limit binds): per-step solve wall times (median, p95) of ``new`` (today's route: one BLAS thread
-      per step, the structured solve) and ``before`` (dense, ``structured=False``, the stage
+   limit binds): per-step solve wall times (median, p95) and the solve's own thread CPU time of
+   ``new`` (today's route: one BLAS thread per step, the whole-array structured step of
+   spherectl/control/mpc/ldp_step.py), ``main`` (the structured step before it, ``ldp_model`` on the
+   sparse problem's values), ``before`` (issue 19's filing: dense, ``structured=False``, the stage
    recursion -- a per-stage model of N equal stages takes it -- with OpenBLAS's default threads),
-   the two alternating run by run.
+   ``before_one_thread`` (the same on one BLAS thread) and ``new_cached`` (``model_quantum`` 0.01),
+   alternating run by run.
+3. ``--only structured``: the structured route against the dense one (``structured=False``), both
+   today's, at horizons 10, 20, 30 and 60.
 
 The machine is shared: every figure carries the load average at its start and end; read ratios,
 not absolute times. Writes the JSON atomically.
@@ -143,7 +148,8 @@ def mpc_steps(repeat: int, duration: float) -> dict:
     structured step before it: ``ldp_model`` on the sparse problem's parameter values), ``before``
     (issue 19's filing: dense, the stage recursion, OpenBLAS's default threads) and
     ``before_one_thread`` (the same on one BLAS thread: the baseline without the threads' waiting,
-    which a loaded machine inflates)."""
+    which a loaded machine inflates); ``new_cached`` is ``new`` with ``model_quantum`` 0.01 (the model's
+    part kept per 0.01 m/s: not the same QP, so left out of the torque comparison)."""
     params = sc.preset()
     cfg = sc.load_mpc_config(ROOT / "controllers" / "mpc_cruise.toml")
     schedule, _ = sc.design_mpc(params, cfg)
@@ -162,7 +168,8 @@ def mpc_steps(repeat: int, duration: float) -> dict:
     variants = {"new": (one_blas_thread, original, init, step_route, by_step),
                 "main": (one_blas_thread, original, init, _main_values, _ldp_data_route),
                 "before": (contextlib.nullcontext, _staged(original), dense, step_route, by_step),
-                "before_one_thread": (one_blas_thread, _staged(original), dense, step_route, by_step)}
+                "before_one_thread": (one_blas_thread, _staged(original), dense, step_route, by_step),
+                "new_cached": (one_blas_thread, original, init, step_route, by_step)}  # model_quantum 0.01
     out = {}
     solve_method = LinearMpc._solve
     cpu_now: list = []
@@ -186,7 +193,8 @@ def mpc_steps(repeat: int, duration: float) -> dict:
                     mpc_base.one_blas_thread, CondensedQp._matrices = threads, matrices
                     CondensedQp.__init__, CondensedQp._solve_values_by_step = constructor, qp_branch
                     LinearMpc._step_values = route
-                    mpc = sc.LinearMpc(schedule, model, cfg.limits, horizon=horizon, constraint_tail=cfg.constraint_tail)
+                    mpc = sc.LinearMpc(schedule, model, cfg.limits, horizon=horizon, constraint_tail=cfg.constraint_tail,
+                                       model_quantum=0.01 if name == "new_cached" else 0.0)
                     cpu_now.clear()
                     traj = sim.run(x0, duration, mpc, reference=ref)
                     solve[name] += [r.solve_seconds for r in mpc.log.records]
@@ -206,8 +214,10 @@ def mpc_steps(repeat: int, duration: float) -> dict:
                 # the one-thread routes' own CPU time (the threaded "before" spends part of its in other threads)
                 "thread_cpu_ratio_before_one_thread_to_new": cpu_ratio("before_one_thread"),
                 "thread_cpu_ratio_main_to_new": cpu_ratio("main"),
+                "median_ratio_new_to_new_cached": stats["new"]["median_ms"] / stats["new_cached"]["median_ms"],
+                # the cached variant predicts with the model at the nearest 0.01 m/s: not the same QP
                 "max_torque_difference_nm": float(max(np.max(np.abs(torques["new"] - torques[k]))
-                                                      for k in variants if k != "new")),
+                                                      for k in variants if k not in ("new", "new_cached"))),
                 "load_average_1min": load}
     finally:
         mpc_base.one_blas_thread, CondensedQp._matrices, CondensedQp.__init__ = one_blas_thread, original, init

@@ -28,6 +28,11 @@ slacks' Hessian is diagonal and uncoupled), ``L_V`` is LAPACK's Cholesky factor 
 triangular solve (BLAS) on the distinct rows only: the input rows ``Mu``, each softened state's
 prediction rows once (its upper and lower rows share them) -- the rate rows are differences of
 the input rows, so their ``M`` rows are the same differences. DAQP is then handed ``H = I``.
+
+For one prediction model the controller's step takes :mod:`~spherectl.control.mpc.ldp_step` (the
+same formulas in whole arrays, without the loops over the stages); :func:`ldp_model` and
+:func:`ldp_gradient` stay as the stage-by-stage form it is checked against and as the route of
+issue 19's second session that ``benchmarks/bench_step.py`` runs beside it.
 """
 
 from __future__ import annotations
