@@ -77,8 +77,9 @@ the largest violation over the horizon, weighted ``N`` times the per-stage weigh
 other routes' solution whenever the tightened limits are reachable, tested; optionally a
 *constraint tail*, ``constraint_tail`` stages after the horizon on which the state limits are
 imposed along the LQR's own continuation; the default, with a 30-stage tail in
-``controllers/mpc_cruise.toml``: median 1.5 ms, p95 1.7 ms at horizon 30 with limits binding,
-``benchmarks/bench_mpc.py``); the sparse routes (:mod:`spherectl.control.mpc.sparse`): ``cvxpy`` -- the problem is written once in cvxpy with
+``controllers/mpc_cruise.toml``: the QP formed for one model in whole arrays,
+:mod:`spherectl.control.mpc.ldp_step`; median 1.4 ms at horizon 30 with limits binding at load 6,
+``benchmarks/bench_step.py``); the sparse routes (:mod:`spherectl.control.mpc.sparse`): ``cvxpy`` -- the problem is written once in cvxpy with
 parameters (DPP), compiled once and re-solved with warm start (``solver`` OSQP or Clarabel);
 ``osqp_direct`` -- the problem data cvxpy compiled (its parameter-to-data map) applied to the new
 parameters and handed to one OSQP object with in-place updates (``update(q, l, u, Ax)``; ``Ax``
@@ -364,8 +365,8 @@ class LinearMpc(_MpcBase):
         at the nearest multiple of ``q`` (the schedule's interpolation there) and keeps the condensed
         matrices of each multiple (:meth:`~spherectl.control.mpc.condensed.CondensedQp.data`), so a
         step only forms the gradient and the bounds; the model then differs from the measured speed's
-        by at most ``q / 2`` of interpolation (0.01 m/s: median step 4.7x faster at horizon 30, one run,
-        ``benchmarks/bench_mpc.py``). At multiples of ``q`` the QP is the default's.
+        by at most ``q / 2`` of interpolation (0.01 m/s: median step 2.0x faster than the default at
+        horizon 30, ``benchmarks/bench_step.py --only mpc``). At multiples of ``q`` the QP is the default's.
 
     Attributes
     ----------
