@@ -232,3 +232,23 @@ def test_step_values_give_every_parameter_value_of_the_sparse_problem(designed, 
         old = CondensedQp(mpc, tail=5, structured=False)
         for a, b in zip(old.data(dict(plain, model_key=None)), old.data(lazy)):
             np.testing.assert_array_equal(a, b)
+
+
+def test_a_copied_or_pickled_step_still_forms_the_qp(designed, model):
+    """The step's Toeplitz rows are views of its buffers; a pickled or deep-copied step (the scenario
+    pool sends controllers to worker processes) must make them views of *its* buffers again, or it
+    would copy out the numbers of the model it had when it was copied."""
+    import copy
+    import pickle
+
+    config, schedule = designed
+    mpc = sc.LinearMpc(schedule, model, config.limits, horizon=9, constraint_tail=4)
+    step = CondensedQp(mpc, tail=4, structured=True).ldp_step()
+    first, second = mpc._step_model(1.0)[:5], mpc._step_model(3.5)[:5]
+    step.model(*first, kept=False)  # the buffers now hold the first model
+    expected = step.model(*second)
+    for other in (pickle.loads(pickle.dumps(step)), copy.deepcopy(step)):
+        got = other.model(*second)
+        for key in ("m", "g", "chol"):
+            np.testing.assert_array_equal(got[key], expected[key], err_msg=key)
+        assert np.shares_memory(other._g_view, other._rev)

@@ -116,15 +116,9 @@ class LdpStep:
         # blocks; a row of G is then N consecutive entries of it, and the rows of all stages are the
         # sliding windows of N blocks (numpy views, made once here): a step writes the powers into the
         # buffer and copies the views out, rows of N nu contiguous numbers each. Mu's -K P rows alike.
-        wide = stages + n  # [P_(stages-1) .. P_0, 0 .. 0] per state
-        self._rev = np.zeros((nx, wide, nu))
-        windows = np.lib.stride_tricks.sliding_window_view(self._rev.reshape(nx, wide * nu), nv, axis=1)[:, ::nu]
-        # window s starts at P_(stages-1-s): stage k (1..stages) of a row is window stages - k
-        self._g_view = windows[:, stages - n:stages][:, ::-1].transpose(1, 0, 2)  # (N, nx, nv): stages 1..N
-        self._soft_views = [windows[idx, :stages][::-1] for idx in self.soft_idx]  # (stages, nv): stages 1..stages
+        self._rev = np.zeros((nx, stages + n, nu))  # [P_(stages-1) .. P_0, 0 .. 0] per state
         self._krev = np.zeros((nu, 2 * n - 1, nu))  # [-K P_(N-2) .. -K P_0, 0, .., 0] (stage k: -K P_(k-1-j))
-        kwin = np.lib.stride_tricks.sliding_window_view(self._krev.reshape(nu, (2 * n - 1) * nu), nv, axis=1)[:, ::nu]
-        self._mu_view = kwin[:, :n][:, ::-1].transpose(1, 0, 2)  # (N, nu, nv): stage k is window n - 1 - k
+        self._make_views()
         self.distinct_rows = nv + ns_h * stages
         # M's slack columns (+-1/sqrt(h_slack) on each softened state's upper and lower rows), the rows'
         # order ldp_matrix's: the inputs, the rates, each softened state's upper then lower rows
@@ -150,6 +144,29 @@ class LdpStep:
         self.f_slack = qp.g_slack / sq
         self.identity = np.eye(ns + nv)
         self.sense = np.zeros(ns + self.rows, dtype=np.int32)
+
+    def _make_views(self) -> None:
+        """The sliding-window views of :attr:`_rev` and :attr:`_krev` (``__init__``'s comment)."""
+        n, nx, nu, stages, nv = self.n, self.nx, self.nu, self.stages, self.nv
+        windows = np.lib.stride_tricks.sliding_window_view(self._rev.reshape(nx, -1), nv, axis=1)[:, ::nu]
+        # window s starts at P_(stages-1-s): stage k (1..stages) of a row is window stages - k
+        self._g_view = windows[:, stages - n:stages][:, ::-1].transpose(1, 0, 2)  # (N, nx, nv): stages 1..N
+        self._soft_views = [windows[idx, :stages][::-1] for idx in self.soft_idx]  # (stages, nv): stages 1..stages
+        kwin = np.lib.stride_tricks.sliding_window_view(self._krev.reshape(nu, -1), nv, axis=1)[:, ::nu]
+        self._mu_view = kwin[:, :n][:, ::-1].transpose(1, 0, 2)  # (N, nu, nv): stage k is window n - 1 - k
+
+    def __getstate__(self) -> dict:
+        # a pickled (or deep-copied) view is a copy of its numbers, no longer a view of the buffer the
+        # step writes: the views are made again on unpickling, the scratch set on first use
+        state = dict(self.__dict__)
+        for name in ("_g_view", "_soft_views", "_mu_view"):
+            state.pop(name)
+        state["_scratch"] = None
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._make_views()
 
     # ------------------------------------------------------------------ the model's part
     def model(self, acl: np.ndarray, bd: np.ndarray, k: np.ndarray, p: np.ndarray, w: float,
