@@ -402,12 +402,14 @@ class CondensedQp:
         hmat, gvec, a, lo, hi = self.data(values)
         return self._daqp(hmat, gvec, a, lo, hi, None)
 
-    def _daqp(self, hmat, f, a, lo, hi, recover):
+    def _daqp(self, hmat, f, a, lo, hi, recover, clipped=False):
         """DAQP on ``min 1/2 y' H y + f' y, lo <= [y_s; A y] <= hi``, warm-started from the last
-        multipliers; *recover* maps its solution to ``z`` (None: ``z = y``)."""
+        multipliers; *recover* maps its solution to ``z`` (None: ``z = y``); bounds beyond DAQP's
+        infinity are clipped to it unless *clipped* says they are."""
         big = DAQP_INFINITY
         kw = dict(self.settings) if self.lam is None else {"dual_start": self.lam, **self.settings}
-        lo, hi = np.maximum(lo, -big), np.minimum(hi, big)
+        if not clipped:
+            lo, hi = np.maximum(lo, -big), np.minimum(hi, big)
         y, _, flag, info = daqp.solve(hmat, f, a, hi, lo, np.zeros(len(hi), dtype=np.int32), **kw)
         iters, seconds = int(info.get("iterations", 0)), float(info.get("solve_time", math.nan))
         if flag != 1:
@@ -447,7 +449,7 @@ class CondensedQp:
                                      u_prev, soft_lo, soft_hi)
         self.last_prediction = (None, x0[:self.n + 1])
         self._last_model = mats
-        return self._daqp(step.identity, f, mats["m"], lo, hi, lambda y: step.solution(mats, y))
+        return self._daqp(step.identity, f, mats["m"], lo, hi, lambda y: step.solution(mats, y), clipped=True)
 
     def _solve_values_by_step(self, values):
         """:meth:`solve_qp` for one model (2-D ``Acl``) through :meth:`solve_step`, from the parameter

@@ -199,7 +199,7 @@ class LdpStep:
         g = buf["g"]
         g.reshape(n, nx, nv)[...] = self._g_view
         solved = _dtrsm(1.0, chol, distinct.T, side=0, lower=1, overwrite_b=1).T  # the rows times L^-T
-        if not np.shares_memory(solved, distinct):  # pragma: no cover - dtrsm solves an F-ordered b in place
+        if not np.may_share_memory(solved, distinct):  # pragma: no cover - dtrsm solves an F-ordered b in place
             distinct[...] = solved
         return {"acl": acl, "bd": bd, "k": k, "p": p, "w": float(w), "apow": apow, "g": g, "chol": chol,
                 "m": self._constraint_matrix(distinct, buf["m"])}
