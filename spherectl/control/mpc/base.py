@@ -78,7 +78,7 @@ other routes' solution whenever the tightened limits are reachable, tested; opti
 *constraint tail*, ``constraint_tail`` stages after the horizon on which the state limits are
 imposed along the LQR's own continuation; the default, with a 30-stage tail in
 ``controllers/mpc_cruise.toml``: the QP formed for one model in whole arrays,
-:mod:`spherectl.control.mpc.ldp_step`; median 1.4 ms at horizon 30 with limits binding at load 6,
+:mod:`spherectl.control.mpc.ldp_step`; median 0.9 ms at horizon 30 with limits binding at load 3.4,
 ``benchmarks/bench_step.py``); the sparse routes (:mod:`spherectl.control.mpc.sparse`): ``cvxpy`` -- the problem is written once in cvxpy with
 parameters (DPP), compiled once and re-solved with warm start (``solver`` OSQP or Clarabel);
 ``osqp_direct`` -- the problem data cvxpy compiled (its parameter-to-data map) applied to the new
@@ -365,7 +365,7 @@ class LinearMpc(_MpcBase):
         at the nearest multiple of ``q`` (the schedule's interpolation there) and keeps the condensed
         matrices of each multiple (:meth:`~spherectl.control.mpc.condensed.CondensedQp.data`), so a
         step only forms the gradient and the bounds; the model then differs from the measured speed's
-        by at most ``q / 2`` of interpolation (0.01 m/s: median step 2.0x faster than the default at
+        by at most ``q / 2`` of interpolation (0.01 m/s: median step 2.2x faster than the default at
         horizon 30, ``benchmarks/bench_step.py --only mpc``). At multiples of ``q`` the QP is the default's.
 
     Attributes

@@ -32,8 +32,8 @@ For one prediction model (the linear MPC's) the step is formed by
 :class:`~spherectl.control.mpc.ldp_step.LdpStep` in whole arrays -- the powers by doubling, the
 recursion's sums in closed form, ``G`` and the rows copied out of views, no loop over the stages --
 and the model's part (``L_V``, ``M``, ``G``) kept per quantised speed with ``model_key``: the
-horizon-30 step 2.3x faster (CPU time) than the structured route before it and 2.6x than the
-dense route of issue 19's filing on one BLAS thread (``benchmarks/RESULTS.md``, "Fourth session").
+horizon-30 step 1.9-2.3x faster (CPU time) than the structured route before it and 2.6-2.7x than
+the dense route of issue 19's filing on one BLAS thread (``benchmarks/RESULTS.md``, "Fourth session").
 
 **Constraint tail.** The terminal cost ``x' P x`` is the LQR's cost-to-go *without* limits: a short
 horizon may steer into states from which the LQR, after the horizon, would need more tilt than the
