@@ -8,25 +8,29 @@ and the tail, and some 60 small numpy calls for the gradient and the bounds. :cl
 forms the same QP -- the same formulas, only their order of summation differs -- with no loop over
 the stages:
 
-- **Powers by doubling.** ``Acl^0 .. Acl^(N+tail)`` in ``ceil(log2(N + tail + 1))`` batched products
-  (``Acl^(a+j) = Acl^a Acl^j`` for all ``j < a`` at once); ``Acl^m Bd`` and the free response
-  ``Acl^m x_dev`` are then one batched product each.
+- **Powers by doubling.** ``Acl^0 .. Acl^(N+tail)`` in ``ceil(log2(N + tail + 1))`` rounds of one
+  matrix product (``Acl^(j+a) = Acl^j Acl^a`` for all ``j < a`` at once, the powers stacked);
+  ``Acl^m Bd`` and the free response ``Acl^m x_dev`` are then one product each.
 - **The Lyapunov sums in closed form.** The recursion ``S_(N-1) = P``, ``S_j = Q + Acl' S_(j+1) Acl``
   of :func:`~spherectl.control.mpc.structured.condensed_hessian` has the solution
   ``S_(N-1-m) = sum_(p<m) (Acl^p)' Q Acl^p + (Acl^m)' P Acl^m``, so ``Y_j = S_j Bd`` is a cumulative sum
   of the ``N`` products ``(Acl^p)' Q P_p`` plus ``(Acl^m)' P P_m`` (``P_p = Acl^p Bd``).
 - **The offsets of the speed reference** (``c[k]`` on ``speed_error_integral`` alone, as the linear
   MPC forms them) as one lower-triangular Toeplitz product with the column ``Acl^m e_i``.
-- **Preallocated templates** for the constraint matrix ``M`` (its slack columns are constants), the
-  bounds (the slacks' and the one-sided rows' infinite sides) and the gradient; the rate rows are
-  gathered from the input rows as differences, each softened state's rows once for both its sides.
+- **Block Toeplitz rows as views.** ``G`` (block ``(k, j)`` = ``Acl^(k-1-j) Bd``), ``Mu`` and the
+  softened states' rows are sliding windows of the powers read backwards (numpy views of a scratch
+  buffer, made once): a model's rows are copied out as contiguous runs, with no index arrays.
+- **Templates and scratch buffers** for the constraint matrix ``M`` (its slack columns are
+  constants), the bounds (the slacks' and the one-sided rows' infinite sides) and the large arrays
+  of a model used for one step; the rate rows are the input rows' differences, each softened
+  state's rows solved once for both its sides.
 - **No ``Lp``**: the terminal cost enters the Hessian as ``P`` and the gradient as ``P x[N]``
   (``Lp' Lp = P``), so the step needs no eigen-decomposition of ``P``.
 
 The cost left is LAPACK's Cholesky factor of the ``2N x 2N`` Hessian, one BLAS triangular solve on
 the distinct constraint rows and DAQP. ``tests/test_mpc_ldp_step.py`` holds every piece to the dense
 route (``2 R' R``, ``A``, ``2 R' b`` of :class:`~spherectl.control.mpc.condensed.CondensedQp` with
-``structured=False``) and the closed-loop torques to the route before issue 19.
+``structured=False``); ``tests/test_mpc_structured.py`` the closed-loop torques to that route.
 """
 
 from __future__ import annotations
@@ -143,7 +147,6 @@ class LdpStep:
         self.lo_template, self.hi_template, self.soft_base = lo, hi, base
         self.f_slack = qp.g_slack / sq
         self.identity = np.eye(ns + nv)
-        self.sense = np.zeros(ns + self.rows, dtype=np.int32)
 
     def _make_views(self) -> None:
         """The sliding-window views of :attr:`_rev` and :attr:`_krev` (``__init__``'s comment)."""
