@@ -9,10 +9,15 @@
    ``trim``, ``np.clip``), ``2000`` calls a repeat, the median of the repeats.
 2. The linear MPC (``controllers/mpc_cruise.toml``, its 30-stage constraint tail, condensed route,
    DAQP), horizons 30 and 60, on the cruise case with a 90 degree heading step halfway (the tilt
-   limit binds): per-step solve wall times (median, p95) of ``new`` (today's route: one BLAS thread
-      per step, the structured solve) and ``before`` (dense, ``structured=False``, the stage
+   limit binds): per-step solve wall times (median, p95) and the solve's own thread CPU time of
+   ``new`` (today's route: one BLAS thread per step, the whole-array structured step of
+   spherectl/control/mpc/ldp_step.py), ``main`` (the structured step before it, ``ldp_model`` on the
+   sparse problem's values), ``before`` (issue 19's filing: dense, ``structured=False``, the stage
    recursion -- a per-stage model of N equal stages takes it -- with OpenBLAS's default threads),
-   the two alternating run by run.
+   ``before_one_thread`` (the same on one BLAS thread) and ``new_cached`` (``model_quantum`` 0.01),
+   alternating run by run.
+3. ``--only structured``: the structured route against the dense one (``structured=False``), both
+   today's, at horizons 10, 20, 30 and 60.
 
 The machine is shared: every figure carries the load average at its start and end; read ratios,
 not absolute times. Writes the JSON atomically.
@@ -34,7 +39,9 @@ import numpy as np
 import spherectl as sc
 import spherectl.control.mpc.base as mpc_base
 from spherectl.control.lqr import DESIGN_STATES, STATE_INDEX
+from spherectl.control.mpc.base import LinearMpc
 from spherectl.control.mpc.condensed import CondensedQp
+from spherectl.control.mpc.structured import solve_lower
 from spherectl.control.scheduled_lqr import state_indices
 from spherectl.fileio import atomic_write_json
 from spherectl.model.rotations import np_euler_zxy, np_quat_to_matrix, np_rot_x, np_rot_z
@@ -122,7 +129,27 @@ def _staged(original):
     return matrices
 
 
+def _main_values(self, speed, dev, x0, u0, xref, uref, c, u_prev):
+    """``LinearMpc._step_values`` as it was before the whole-array step (main at c1eb8ba): the parameter
+    values of the sparse problem (``Lp``, every bound stage by stage), then ``ldp_model`` per step."""
+    return dict(self._parameter_values(speed, dev, x0, u0, xref, uref, c, u_prev), model_key=self._model_key)
+
+
+def _ldp_data_route(self, values):
+    """``CondensedQp.solve_qp``'s structured branch before the whole-array step (``_ldp_data``)."""
+    m, f, lo, hi, mats = self._ldp_data(values)
+    return self._daqp(self._identity, f, m, lo, hi, lambda y: np.concatenate(
+        [y[:self.ns] / self.sqrt_h_slack, solve_lower(mats["chol"], y[self.ns:], transpose=True)]))
+
+
 def mpc_steps(repeat: int, duration: float) -> dict:
+    """Per-step solve times of the linear MPC at horizons 30 and 60, four routes alternating run by run:
+    ``new`` (today's: one BLAS thread, the whole-array structured step, ldp_step.py), ``main`` (the
+    structured step before it: ``ldp_model`` on the sparse problem's parameter values), ``before``
+    (issue 19's filing: dense, the stage recursion, OpenBLAS's default threads) and
+    ``before_one_thread`` (the same on one BLAS thread: the baseline without the threads' waiting,
+    which a loaded machine inflates); ``new_cached`` is ``new`` with ``model_quantum`` 0.01 (the model's
+    part kept per 0.01 m/s: not the same QP, so left out of the torque comparison)."""
     params = sc.preset()
     cfg = sc.load_mpc_config(ROOT / "controllers" / "mpc_cruise.toml")
     schedule, _ = sc.design_mpc(params, cfg)
@@ -134,31 +161,68 @@ def mpc_steps(repeat: int, duration: float) -> dict:
 
     sim = sc.Simulator(model, params)
     original, init = CondensedQp._matrices, CondensedQp.__init__
+    step_route, by_step = LinearMpc._step_values, CondensedQp._solve_values_by_step
     dense = lambda self, *a, **kw: init(self, *a, **kw, structured=False)  # noqa: E731 - the stage recursion
-    variants = {"new": (one_blas_thread, original, init), "before": (contextlib.nullcontext, _staged(original), dense)}
+    # name: (BLAS threads, CondensedQp._matrices, CondensedQp.__init__, the structured step's values, solve_qp's
+    # 2-D branch)
+    variants = {"new": (one_blas_thread, original, init, step_route, by_step),
+                "main": (one_blas_thread, original, init, _main_values, _ldp_data_route),
+                "before": (contextlib.nullcontext, _staged(original), dense, step_route, by_step),
+                "before_one_thread": (one_blas_thread, _staged(original), dense, step_route, by_step),
+                "new_cached": (one_blas_thread, original, init, step_route, by_step)}  # model_quantum 0.01
     out = {}
+    solve_method = LinearMpc._solve
+    cpu_now: list = []
+
+    def timed(self, *args):  # the solve's own CPU time (this thread's): robust to the machine's load
+        start = time.thread_time()
+        try:
+            return solve_method(self, *args)
+        finally:
+            cpu_now.append(time.thread_time() - start)
+
+    LinearMpc._solve = timed
     try:
         for horizon in (30, 60):
             load = [os.getloadavg()[0]]
             solve = {k: [] for k in variants}
+            cpu = {k: [] for k in variants}
             torques = {}
             for _ in range(repeat):
-                for name, (threads, matrices, constructor) in variants.items():
+                for name, (threads, matrices, constructor, route, qp_branch) in variants.items():
                     mpc_base.one_blas_thread, CondensedQp._matrices = threads, matrices
-                    CondensedQp.__init__ = constructor
-                    mpc = sc.LinearMpc(schedule, model, cfg.limits, horizon=horizon, constraint_tail=cfg.constraint_tail)
+                    CondensedQp.__init__, CondensedQp._solve_values_by_step = constructor, qp_branch
+                    LinearMpc._step_values = route
+                    mpc = sc.LinearMpc(schedule, model, cfg.limits, horizon=horizon, constraint_tail=cfg.constraint_tail,
+                                       model_quantum=0.01 if name == "new_cached" else 0.0)
+                    cpu_now.clear()
                     traj = sim.run(x0, duration, mpc, reference=ref)
                     solve[name] += [r.solve_seconds for r in mpc.log.records]
+                    cpu[name] += cpu_now
                     torques[name] = traj.u
             load.append(os.getloadavg()[0])
             stats = {k: {"median_ms": 1e3 * float(np.median(v)), "p95_ms": 1e3 * float(np.percentile(v, 95)),
-                         "steps": len(v)} for k, v in solve.items()}
+                         "steps": len(v), "median_thread_cpu_ms": 1e3 * float(np.median(cpu[k]))}
+                     for k, v in solve.items()}
+            cpu_ratio = lambda k: stats[k]["median_thread_cpu_ms"] / stats["new"]["median_thread_cpu_ms"]  # noqa: E731
             out[f"horizon_{horizon}"] = {
                 **stats, "median_ratio_before_to_new": stats["before"]["median_ms"] / stats["new"]["median_ms"],
-                "max_torque_difference_nm": float(np.max(np.abs(torques["new"] - torques["before"]))),
+                "median_ratio_before_one_thread_to_new": (stats["before_one_thread"]["median_ms"]
+                                                          / stats["new"]["median_ms"]),
+                "median_ratio_main_to_new": stats["main"]["median_ms"] / stats["new"]["median_ms"],
+                "p95_ratio_before_to_new": stats["before"]["p95_ms"] / stats["new"]["p95_ms"],
+                # the one-thread routes' own CPU time (the threaded "before" spends part of its in other threads)
+                "thread_cpu_ratio_before_one_thread_to_new": cpu_ratio("before_one_thread"),
+                "thread_cpu_ratio_main_to_new": cpu_ratio("main"),
+                "median_ratio_new_to_new_cached": stats["new"]["median_ms"] / stats["new_cached"]["median_ms"],
+                # the cached variant predicts with the model at the nearest 0.01 m/s: not the same QP
+                "max_torque_difference_nm": float(max(np.max(np.abs(torques["new"] - torques[k]))
+                                                      for k in variants if k not in ("new", "new_cached"))),
                 "load_average_1min": load}
     finally:
         mpc_base.one_blas_thread, CondensedQp._matrices, CondensedQp.__init__ = one_blas_thread, original, init
+        CondensedQp._solve_values_by_step, LinearMpc._step_values = by_step, step_route
+        LinearMpc._solve = solve_method
     return out
 
 

@@ -77,8 +77,9 @@ the largest violation over the horizon, weighted ``N`` times the per-stage weigh
 other routes' solution whenever the tightened limits are reachable, tested; optionally a
 *constraint tail*, ``constraint_tail`` stages after the horizon on which the state limits are
 imposed along the LQR's own continuation; the default, with a 30-stage tail in
-``controllers/mpc_cruise.toml``: median 1.5 ms, p95 1.7 ms at horizon 30 with limits binding,
-``benchmarks/bench_mpc.py``); the sparse routes (:mod:`spherectl.control.mpc.sparse`): ``cvxpy`` -- the problem is written once in cvxpy with
+``controllers/mpc_cruise.toml``: the QP formed for one model in whole arrays,
+:mod:`spherectl.control.mpc.ldp_step`; median 0.9 ms at horizon 30 with limits binding at load 3.4,
+``benchmarks/bench_step.py``); the sparse routes (:mod:`spherectl.control.mpc.sparse`): ``cvxpy`` -- the problem is written once in cvxpy with
 parameters (DPP), compiled once and re-solved with warm start (``solver`` OSQP or Clarabel);
 ``osqp_direct`` -- the problem data cvxpy compiled (its parameter-to-data map) applied to the new
 parameters and handed to one OSQP object with in-place updates (``update(q, l, u, Ax)``; ``Ax``
@@ -103,6 +104,7 @@ the integrator up on the speed steps: 0.034 m/s steady-state error against 0.005
 
 from __future__ import annotations
 
+import bisect
 import math
 import time
 
@@ -116,6 +118,7 @@ from ..lqr import DESIGN_STATES, N_INPUTS, N_STATES, STATE_INDEX
 from ..schedule import GainSchedule
 from ..scheduled_lqr import Reference, measure_state, state_indices, wrap_angle
 from .condensed import CondensedQp
+from .ldp_step import StepValues
 from .limits import MpcLimits
 from .prediction import PreviewReference, model_table, sqrt_psd
 from .records import SolveLog, StepRecord
@@ -362,8 +365,8 @@ class LinearMpc(_MpcBase):
         at the nearest multiple of ``q`` (the schedule's interpolation there) and keeps the condensed
         matrices of each multiple (:meth:`~spherectl.control.mpc.condensed.CondensedQp.data`), so a
         step only forms the gradient and the bounds; the model then differs from the measured speed's
-        by at most ``q / 2`` of interpolation (0.01 m/s: median step 4.7x faster at horizon 30, one run,
-        ``benchmarks/bench_mpc.py``). At multiples of ``q`` the QP is the default's.
+        by at most ``q / 2`` of interpolation (0.01 m/s: median step 2.2x faster than the default at
+        horizon 30, ``benchmarks/bench_step.py --only mpc``). At multiples of ``q`` the QP is the default's.
 
     Attributes
     ----------
@@ -406,6 +409,8 @@ class LinearMpc(_MpcBase):
             raise ParameterError(f"model_quantum = {model_quantum} needs route 'condensed' (route = {route!r})")
         self.model_quantum = float(model_quantum)
         self._models_by_key: dict = {}
+        self._step_models: dict = {}
+        self._grid = None
         self._matrix_cache: dict = {}
         if not (isinstance(eps, (int, float)) and math.isfinite(eps) and eps > 0):
             raise ParameterError(f"eps = {eps!r} must be a finite number > 0")
@@ -458,15 +463,72 @@ class LinearMpc(_MpcBase):
                 val[f"{name}_hi"] = np.full(n, bound - base)
         return val
 
+    def _condensed_qp(self) -> CondensedQp:
+        """The condensed route's QP (made on the first step and after a reset)."""
+        if self._condensed is None:
+            self._condensed = CondensedQp(self, self.solver, iter_limit=self.max_iter, tail=self.constraint_tail)
+            self._condensed.matrix_cache = self._matrix_cache  # kept over resets: a model's matrices stay valid
+            self._soft_bounds = np.array([self.limits.tightened(getattr(self.limits, f"{name}_deg"))
+                                          for name, *_ in self._condensed.soft])
+            self._soft_states = np.array([idx for _, idx, *_ in self._condensed.soft], dtype=int)
+        return self._condensed
+
+    def _step_model(self, speed):
+        """``(Acl, Bd, K, P, w, key)``: :meth:`_prediction_model` with the terminal cost ``P`` itself, as
+        the structured step takes it (no ``Lp``)."""
+        q = self.model_quantum
+        key = None if q == 0.0 else int(round(float(speed) / q))
+        model = self._step_models.get(key) if key is not None else None
+        if model is None:
+            ad, bd, p, hw, k = self._interpolated(speed if key is None else key * q)
+            model = (ad - bd @ k, bd, k, p, hw * self._wh, key)
+            if key is not None:
+                self._step_models[key] = model
+        return model
+
+    def _interpolated(self, speed):
+        """``(Ad, Bd, P, heading_weight, K)`` at *speed*, interpolated as :meth:`ModelTable.at
+        <spherectl.control.mpc.prediction.ModelTable.at>` and :meth:`ScheduleTable.gain
+        <spherectl.control.schedule.ScheduleTable.gain>` interpolate them (the same arithmetic, on one
+        stacked table)."""
+        grid = self._grid
+        if grid is None:
+            mt = self.models
+            grid = self._grid = (mt.speeds.tolist(), np.concatenate([mt.Ad, mt.Bd, mt.P], axis=2),
+                                 np.array(self.table.K_discrete, dtype=float), mt.heading_weight.tolist())
+        speeds, stacked, gains, hws = grid
+        v = min(max(float(speed), speeds[0]), speeds[-1])
+        i = min(max(bisect.bisect_right(speeds, v) - 1, 0), len(speeds) - 2)
+        s = (v - speeds[i]) / (speeds[i + 1] - speeds[i])
+        mix = (1.0 - s) * stacked[i] + s * stacked[i + 1]
+        nx = N_STATES
+        return (mix[:, :nx], mix[:, nx:nx + N_INPUTS], mix[:, nx + N_INPUTS:], (1.0 - s) * hws[i] + s * hws[i + 1],
+                (1.0 - s) * gains[i] + s * gains[i + 1])
+
+    def _step_values(self, speed, dev, x0, u0, xref, uref, c, u_prev) -> StepValues:
+        """:meth:`_parameter_values` for the condensed route's whole-array step
+        (:class:`~spherectl.control.mpc.ldp_step.StepValues`): the terminal cost as ``P``, the bounds as
+        one column a limit; ``Lp`` and the per-stage arrays made only if a route reads them."""
+        acl, bd, k, p, w, key = self._step_model(speed)
+        n = self.horizon
+        lim = self.limits.torque
+        base = x0[self._soft_states]  # absolute = first stage's operating point + deviation
+        names = [name for name, *_ in self._condensed.soft]
+        return StepValues(
+            {"Acl": acl, "Bd": bd, "K": k, "P": p, "x_init": dev, "xref": xref[:, :n], "xref_end": xref[:, n],
+             "uref": uref, "c": c, "heading_weight": w, "heading_target": w * xref[STATE_INDEX["heading_error"], :n],
+             "u_prev": u_prev - u0, "model_key": key},
+            n, -lim - u0, lim - u0, names, -self._soft_bounds - base, self._soft_bounds - base)
+
     def _solve(self, t, speed, m, dev, x0, u0, xref, uref, c, u_prev):
+        if self.route == "condensed" and self._condensed_qp().structured:
+            values = self._step_values(speed, dev, x0, u0, xref, uref, c, u_prev)
+            return self._condensed.solve(values, u0 - values["K"] @ dev)  # u[0] = u0 - K x[0] + v[0]
         values = self._parameter_values(speed, dev, x0, u0, xref, uref, c, u_prev)
         u_lqr = u0 - values["K"] @ dev  # u[0] = u0 - K x[0] + v[0]
         if self.route == "condensed":
             values["model_key"] = self._model_key  # names the condensed matrices (None: condense afresh)
-            if self._condensed is None:
-                self._condensed = CondensedQp(self, self.solver, iter_limit=self.max_iter, tail=self.constraint_tail)
-                self._condensed.matrix_cache = self._matrix_cache  # kept over resets: a model's matrices stay valid
-            return self._condensed.solve(values, u_lqr)
+            return self._condensed_qp().solve(values, u_lqr)
         if self.route == "osqp_direct":
             if self._direct is None:
                 self._direct = DirectOsqp(self._sparse, values)
