@@ -269,6 +269,9 @@ class _Continuing(Controller):
     def reset(self) -> None:
         """Nothing: the inner controller keeps its state across segments."""
 
+    def plant_disturbance(self, t, x):
+        return self.inner.plant_disturbance(t + self.offset, x)
+
     def __call__(self, t, x, reference):
         return self.inner(t + self.offset, x, reference)
 

@@ -79,7 +79,9 @@ def build_filter(params: RobotParams, config: EstimatorConfig, sample_time: floa
 
 
 def output_feedback(controller: Controller, params: RobotParams, config: EstimatorConfig, *,
-                    speeds=(0.0, 1.0, 2.0, 3.0), seed: int = 0) -> OutputFeedback:
-    """*controller* run on the estimate of the filter of *config* (:class:`OutputFeedback`)."""
+                    speeds=(0.0, 1.0, 2.0, 3.0), seed: int = 0, plant_process_noise: float = 0.0) -> OutputFeedback:
+    """*controller* run on the estimate of the filter of *config* (:class:`OutputFeedback`; *plant_process_noise*
+    [rad/s^2/sqrt(Hz)] jumps the plant's speeds between samples, 0: a deterministic plant)."""
     flt, model = build_filter(params, config, controller.sample_time, speeds=speeds)
-    return OutputFeedback(controller, flt, model, simulation_model(), params, config, seed=seed)
+    return OutputFeedback(controller, flt, model, simulation_model(), params, config, seed=seed,
+                          plant_process_noise=plant_process_noise)

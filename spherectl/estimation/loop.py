@@ -23,6 +23,14 @@ reference -- and its estimate starts exact (variance :data:`HEADING_START_VARIAN
 dead-reckons. (Started with a 2 degree error instead, the heading-step and figure-eight criteria
 failed by that error alone, which no sensor here can remove.)
 
+**Simulated process noise** (``plant_process_noise`` [rad/s^2/sqrt(Hz)], default 0: none): the
+plant's analysis-chart speeds jump by a white angular acceleration of that density between samples
+(:class:`~spherectl.estimation.noise.ProcessNoise`, through the simulator's
+:meth:`~spherectl.simulation.controller.Controller.plant_disturbance` hook), the jump before sample
+``k`` landing in the truth the sensors see at ``k``. At the filter's own ``process_noise`` the truth
+moves exactly as the filter's model says (the speed block of ``Q``), which is what the Monte Carlo
+consistency check runs on; the default plant is deterministic.
+
 The loop keeps a log (:attr:`OutputFeedback.log`) of every update: time, estimate, true state,
 covariance diagonal, NEES and NIS.
 """
@@ -38,7 +46,7 @@ from ..model.sphere import SphereModel
 from ..simulation.controller import Controller
 from .config import EstimatorConfig
 from .model import ANGLE_STATES, EstimatorModel
-from .noise import SensorStream
+from .noise import ProcessNoise, SensorStream
 
 __all__ = ["OutputFeedback", "EstimationLog", "wrap_errors", "HEADING_START_VARIANCE"]
 
@@ -90,11 +98,13 @@ class OutputFeedback(Controller):
         The parameters the estimator assumes (the plant may differ, as in the mismatch scenario).
     config : EstimatorConfig
     seed : int
-        Seeds the sensor noise and the initial estimation error.
+        Seeds the sensor noise, the initial estimation error and the plant's process noise.
+    plant_process_noise : float
+        [rad/s^2/sqrt(Hz)] density of the simulated process noise on the plant (module docstring); 0: none.
     """
 
     def __init__(self, controller: Controller, filter, estimator_model: EstimatorModel, plant: SphereModel,
-                 params: RobotParams, config: EstimatorConfig, *, seed: int = 0):
+                 params: RobotParams, config: EstimatorConfig, *, seed: int = 0, plant_process_noise: float = 0.0):
         if abs(estimator_model.sample_time - controller.sample_time) > 1e-12:
             raise ValueError(f"the estimator's sample time {estimator_model.sample_time} s differs from the "
                              f"controller's {controller.sample_time} s")
@@ -103,6 +113,9 @@ class OutputFeedback(Controller):
         self.sample_time = controller.sample_time
         self.seed = int(seed)
         self.stream = SensorStream(plant, params, config.sensors, self.sample_time, seed=self.seed)
+        self.process_noise = (ProcessNoise(plant, estimator_model.analysis, params, plant_process_noise,
+                                           self.sample_time, seed=self.seed + 104729)
+                              if plant_process_noise > 0.0 else None)
         self._pv = params.to_vector()
         self._drive = plant.index("drive_angle")
         self.reset()
@@ -111,6 +124,8 @@ class OutputFeedback(Controller):
         """Reset the controller, the sensors and the filter (the estimate starts at the next call)."""
         self.controller.reset()
         self.stream.reset()
+        if self.process_noise is not None:
+            self.process_noise.reset()
         self._rng = np.random.default_rng(self.seed + 7919)
         self._k = 0
         self._tf = 0
@@ -135,6 +150,13 @@ class OutputFeedback(Controller):
         return self.plant.from_physical(s, self.params)
 
     # ------------------------------------------------------------------ the loop
+    def plant_disturbance(self, t: float, x) -> np.ndarray | None:
+        """The plant's state jumped by the simulated process noise before every sample but the first
+        (module docstring); ``None`` without it."""
+        if self.process_noise is None or self._k == 0:
+            return None
+        return self.process_noise(x)
+
     def __call__(self, t: float, x, reference) -> np.ndarray:
         k = self._k
         nu = len(self.plant.inputs)

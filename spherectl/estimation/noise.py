@@ -16,6 +16,16 @@ measurement of :func:`~spherectl.estimation.sensors.sensor_function` and
 
 Everything random comes from one ``numpy.random.Generator`` seeded at construction, so a run is
 reproducible.
+
+:class:`ProcessNoise` is the plant's side of the filter's process model: a white angular
+acceleration of density ``q`` [rad/s^2/sqrt(Hz)] on each of the five speeds of the analysis chart
+(``lean_rate, axle_rate, normal_rate, pendulum_pitch_rate, tilt_rate``), applied as a jump of the
+speeds by ``q sqrt(Ts) w`` (``w`` standard normal, independent per speed) between samples -- exactly
+the speed block ``q^2 Ts`` of the filter's ``Q``
+(:meth:`~spherectl.estimation.model.EstimatorModel.process_covariance`). It is what a Monte Carlo
+consistency check needs (the truth moving by the filter's own noise model, the textbook check): the
+simulated plant is otherwise deterministic, and a filter that assumes process noise the truth does not
+have is pessimistic (docs/guide/estimation.md, "Consistency, measured").
 """
 
 from __future__ import annotations
@@ -31,7 +41,7 @@ from ..model.sphere import SphereModel
 from .config import SensorConfig
 from .sensors import sensor_function
 
-__all__ = ["SensorStream", "sample_schedule"]
+__all__ = ["SensorStream", "ProcessNoise", "sample_schedule"]
 
 
 def sample_schedule(sensors: SensorConfig, controller_sample_time: float) -> tuple[int, int]:
@@ -100,3 +110,54 @@ class SensorStream:
         if self._buffer and self._buffer[0][0] + self.delay <= k:
             return self._buffer.popleft()
         return None
+
+
+class ProcessNoise:
+    """Random jumps of the analysis-chart speeds of the *plant* (simulation chart) state (module docstring).
+
+    Parameters
+    ----------
+    plant : SphereModel
+        The simulation-chart model whose states are jumped.
+    analysis : SphereModel
+        The analysis-chart model (same joints) whose speeds carry the noise.
+    params : RobotParams
+        The plant's parameters (the charts' conversions need the shell radius).
+    density : float
+        [rad/s^2/sqrt(Hz)] ``q``, >= 0 (0: no jumps).
+    sample_time : float
+        [s] the interval between jumps, ``Ts``.
+    seed : int
+        Seeds the generator (restarted by :meth:`reset`).
+    speeds : sequence of str
+        The analysis-chart speeds that are jumped (default all five).
+    """
+
+    SPEEDS: tuple[str, ...] = ("lean_rate", "axle_rate", "normal_rate", "pendulum_pitch_rate", "tilt_rate")
+
+    def __init__(self, plant: SphereModel, analysis: SphereModel, params: RobotParams, density: float,
+                 sample_time: float, *, seed: int = 0, speeds=SPEEDS):
+        if not (math.isfinite(density) and density >= 0.0):
+            raise ParameterError(f"process noise density = {density!r} rad/s^2/sqrt(Hz) must be a finite number >= 0")
+        self.plant, self.analysis, self.params = plant, analysis, params
+        self.density, self.sample_time, self.seed = float(density), float(sample_time), int(seed)
+        self._speeds = [analysis.state_names.index(name) for name in speeds]
+        n_speeds = len(self.SPEEDS)
+        # the simulation chart's speeds (omega, joint rates) are its last entries, as the analysis chart's
+        self._plant_speeds = slice(len(plant.state_names) - n_speeds, None)
+        self.reset()
+
+    def reset(self) -> None:
+        """Restart the generator from the seed."""
+        self.rng = np.random.default_rng(self.seed)
+
+    def __call__(self, x) -> np.ndarray:
+        """*x* with its speeds jumped by one sample's noise (its configuration unchanged)."""
+        x = np.asarray(x, dtype=float).ravel()
+        w = self.density * math.sqrt(self.sample_time) * self.rng.standard_normal(len(self._speeds))
+        xa = self.analysis.from_physical(self.plant.to_physical(x, self.params), self.params)
+        xa[self._speeds] += w
+        jumped = self.plant.from_physical(self.analysis.to_physical(xa, self.params), self.params)
+        out = x.copy()
+        out[self._plant_speeds] = jumped[self._plant_speeds]
+        return out

@@ -38,6 +38,13 @@ class Controller(ABC):
     def reset(self) -> None:
         """Forget everything from a previous run."""
 
+    def plant_disturbance(self, t: float, x: np.ndarray) -> np.ndarray | None:
+        """The plant state to go on from at the sample time *t* [s] instead of *x*, or ``None`` (the
+        default): no disturbance. The simulator asks just before every call of the controller, so a
+        harness around a controller can jump the plant's state between samples, as a push does -- the
+        output-feedback loop's simulated process noise (:mod:`spherectl.estimation.loop`)."""
+        return None
+
     @abstractmethod
     def __call__(self, t: float, x: np.ndarray, reference) -> np.ndarray:
         """Inputs to hold from time *t* [s] on, for the simulation-chart state *x*.

@@ -294,6 +294,11 @@ class Simulator:
         for k in range(n_total):
             t = k * ts
             ref = reference(t) if callable(reference) else reference
+            jumped = controller.plant_disturbance(t, x)
+            if jumped is not None:  # a state jump between samples (recorded as the state at t)
+                x = np.asarray(jumped, dtype=float).ravel()
+                if run.t:
+                    run.x[-1] = x
             u = np.asarray(controller(t, x, ref), dtype=float).ravel()
             if u.size != self._nu or not np.all(np.isfinite(u)):
                 run.status, run.reason = "failed", (f"controller returned {u.tolist()} at t = {t:.6g} s: expected "
@@ -302,7 +307,7 @@ class Simulator:
                     self._record(run, t, x, np.zeros(self._nu))
                 return
             if k == 0:
-                self._record(run, 0.0, x0, u)
+                self._record(run, 0.0, x, u)
             else:
                 run.u[-1] = u  # the sample at t holds the input applied from t on
             try:
