@@ -28,24 +28,30 @@ def lqr():
     return sc.ScheduledLqr(schedule.table(), simulation_model()), config
 
 
-def test_nis_inside_and_nees_near_their_95_percent_bounds_over_monte_carlo_runs(lqr):
+def test_nees_and_nis_inside_their_95_percent_bounds_when_the_truth_has_the_filters_process_noise(lqr):
+    # the standard Monte Carlo check (10 seeds, 1 s of cruise_lean): at every update the NEES (NIS) averaged over
+    # the runs lies inside chi2.ppf([.025, .975], N n) / N. The plant is driven by the white angular acceleration
+    # the filter assumes (its process_noise, as jumps of the speeds between samples: the textbook check); on the
+    # deterministic plant the filter is pessimistic by exactly that noise (docs/guide/estimation.md, measured:
+    # mean ANEES 9.7 of 13, below the lower bound at 2/3 of the updates)
     controller, config = lqr
-    mc = monte_carlo_consistency(controller, P, config.estimator, scenario="cruise_lean", runs=10,
-                                 speeds=config.speeds, duration=1.0)
+    est = config.estimator
+    mc = monte_carlo_consistency(controller, P, est, scenario="cruise_lean", runs=10, speeds=config.speeds,
+                                 duration=1.0, plant_process_noise=est.process_noise)
     assert mc["updates"] == 200 and mc["n_states"] == 13 and mc["n_measurements"] == 8
     lo, hi = mc["nees_bounds"]
     assert lo < 13 < hi and mc["nis_bounds"][0] < 8 < mc["nis_bounds"][1]
-    # the innovations are consistent: the Monte Carlo average NIS lies inside its two-sided 95 % interval
-    # at (nearly) every update
-    assert mc["anis_inside_95"] >= 0.9, mc["mean_anis"]
+    anees, anis = np.array(mc["anees"]), np.array(mc["anis"])
+    # the innovations: inside at (nearly) every update
+    assert mc["anis_inside_95"] >= 0.95, anis.round(1).tolist()
     assert mc["nis_bounds"][0] <= mc["mean_anis"] <= mc["nis_bounds"][1]
-    # the state errors are on the safe side: the average NEES is below n (a pessimistic covariance, by
-    # about 30 %: it falls under the lower bound at many updates, see docs/guide/estimation.md) and, after
-    # the first 0.1 s (the first updates linearise about the drawn initial errors of 2 deg and 5 deg/s),
-    # hardly ever above the upper bound (an overconfident filter would be)
-    assert 0.5 * 13 <= mc["mean_anees"] <= 13
-    anees = np.array(mc["anees"])
-    assert np.mean(anees[20:] > hi) <= 0.025, anees.round(1).tolist()
+    # the state errors: the mean inside the bounds, never pessimistic (below the lower bound at 1 % of the updates,
+    # measured), and above the upper bound only where an encoder count is held (its quantisation error is not white,
+    # the filter fuses it as white: 19 % of the updates, at most 1.25 times the bound, measured)
+    assert lo <= mc["mean_anees"] <= hi
+    assert np.mean(anees < lo) <= 0.03, anees.round(1).tolist()
+    assert mc["anees_inside_95"] >= 0.75, anees.round(1).tolist()
+    assert anees.max() <= 1.5 * hi, anees.round(1).tolist()
 
 
 def test_a_biased_gyro_is_estimated_within_its_predicted_covariance(lqr):

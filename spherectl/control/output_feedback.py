@@ -117,12 +117,15 @@ def verify_output_feedback(controller: Controller, params: RobotParams, estimato
 
 def monte_carlo_consistency(controller: Controller, params: RobotParams, estimator: EstimatorConfig, *,
                             scenario: str = "cruise_lean", runs: int = 10, speeds=(0.0, 1.0, 2.0, 3.0),
-                            **options) -> dict:
+                            plant_process_noise: float = 0.0, **options) -> dict:
     """The Monte Carlo NEES/NIS test of the module docstring over *runs* seeds of *scenario*
-    (keyword *options* shorten it, e.g. ``duration=3``)."""
+    (keyword *options* shorten it, e.g. ``duration=3``). *plant_process_noise* [rad/s^2/sqrt(Hz)]
+    jumps the plant's speeds between samples (:class:`~spherectl.estimation.noise.ProcessNoise`): at
+    the estimator's own ``process_noise`` the truth follows the filter's model, the textbook check."""
     nees, nis, n, m = [], [], 0, 0
     for seed in range(runs):
-        loop = output_feedback(controller, params, estimator, speeds=speeds, seed=1000 + seed)
+        loop = output_feedback(controller, params, estimator, speeds=speeds, seed=1000 + seed,
+                               plant_process_noise=plant_process_noise)
         run_scenario_named(scenario, loop, params, **options)
         a = loop.log.arrays()
         nees.append(a["nees"])
@@ -134,6 +137,7 @@ def monte_carlo_consistency(controller: Controller, params: RobotParams, estimat
     lo_n, hi_n = scipy.stats.chi2.ppf([0.025, 0.975], runs * n) / runs
     lo_m, hi_m = scipy.stats.chi2.ppf([0.025, 0.975], runs * m) / runs
     return {"scenario": scenario, "runs": runs, "updates": k, "n_states": n, "n_measurements": m,
+            "plant_process_noise": float(plant_process_noise),
             "nees_bounds": [float(lo_n), float(hi_n)], "nis_bounds": [float(lo_m), float(hi_m)],
             "mean_anees": float(anees.mean()), "mean_anis": float(anis.mean()),
             "anees_inside_95": float(np.mean((anees >= lo_n) & (anees <= hi_n))),

@@ -27,7 +27,7 @@ encoders, figures and sources in docs/guide/estimation.md)::
     kind = "ekf"                     # "ekf" (extended Kalman filter) or "steady" (scheduled constant gain)
     process_noise = 0.005            # [rad/s^2/sqrt(Hz)] white angular-acceleration noise on every speed
     inflation_quantile = 0.999       # EKF: inflate the covariance on an innovation beyond this chi-square quantile
-    initial_angle_sigma_deg = 2.0    # one sigma of the initial angle errors
+    initial_angle_sigma_deg = 0.5    # one sigma of the initial angle errors (docs/guide/estimation.md: why not 2)
     initial_rate_sigma_deg_s = 5.0   # one sigma of the initial rate errors
     transition_jacobian = "exact"    # "exact" or "linearised": F of the EKF's covariance prediction
                                      # (spherectl.estimation.model: "linearised" is a quarter of the cost,
@@ -183,7 +183,7 @@ class EstimatorConfig:
 
     kind: str = "ekf"
     process_noise: float = 0.005
-    initial_angle_sigma_deg: float = 2.0
+    initial_angle_sigma_deg: float = 0.5
     initial_rate_sigma_deg_s: float = 5.0
     inflation_quantile: float | None = 0.999
     transition_jacobian: str = "exact"
