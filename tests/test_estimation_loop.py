@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import spherectl as sc
-from spherectl.control.mpc.design import load_mpc_config
+from spherectl.control.mpc.design import design_mpc, load_mpc_config
 from spherectl.control.output_feedback import monte_carlo_consistency
 from spherectl.control.verification import run_scenario_named
 from spherectl.estimation.config import EstimatorConfig, SensorConfig
@@ -52,6 +52,23 @@ def test_nees_and_nis_inside_their_95_percent_bounds_when_the_truth_has_the_filt
     assert np.mean(anees < lo) <= 0.03, anees.round(1).tolist()
     assert mc["anees_inside_95"] >= 0.75, anees.round(1).tolist()
     assert anees.max() <= 1.5 * hi, anees.round(1).tolist()
+
+
+def test_mpc_imu_design_nees_and_nis_inside_their_95_percent_bounds():
+    # controllers/mpc_cruise_imu.toml (50 Hz): the same check, 10 runs of 2 s (100 updates); measured ANEES 14.4
+    # inside at 91 % (the encoder quantisation above the bound at 9 %), ANIS inside at 96 %; on the deterministic
+    # plant ANEES 10.3, below the lower bound at 48 % of the updates
+    config = load_mpc_config("controllers/mpc_cruise_imu.toml")
+    schedule, mpc = design_mpc(P, config)
+    est = config.estimator
+    mc = monte_carlo_consistency(mpc, P, est, scenario="cruise_lean", runs=10, speeds=tuple(schedule.speeds),
+                                 duration=2.0, plant_process_noise=est.process_noise)
+    assert mc["updates"] == 100
+    lo, hi = mc["nees_bounds"]
+    anees = np.array(mc["anees"])
+    assert mc["anis_inside_95"] >= 0.93, mc["anis"]
+    assert lo <= mc["mean_anees"] <= hi
+    assert np.mean(anees < lo) <= 0.03 and mc["anees_inside_95"] >= 0.85, anees.round(1).tolist()
 
 
 def test_a_biased_gyro_is_estimated_within_its_predicted_covariance(lqr):
