@@ -16,6 +16,7 @@ from spherectl.estimation.config import EstimatorConfig, SensorConfig
 from spherectl.estimation.design import output_feedback
 from spherectl.exceptions import ParameterError
 from spherectl.model.sphere import simulation_model
+from spherectl.simulation.controller import Controller
 from spherectl.report.estimation import estimation_stage
 
 P = sc.preset()
@@ -69,6 +70,39 @@ def test_mpc_imu_design_nees_and_nis_inside_their_95_percent_bounds():
     assert mc["anis_inside_95"] >= 0.93, mc["anis"]
     assert lo <= mc["mean_anees"] <= hi
     assert np.mean(anees < lo) <= 0.03 and mc["anees_inside_95"] >= 0.85, anees.round(1).tolist()
+
+
+def test_plant_process_noise_jumps_exactly_the_analysis_speeds_and_the_simulator_applies_it(lqr):
+    controller, config = lqr
+    q = 0.3
+    loop = output_feedback(controller, P, config.estimator, speeds=config.speeds, seed=3, plant_process_noise=q)
+    x = sc.InitialCondition(speed=2.0, lean_deg=4.0, tilt_deg=3.0, pendulum_pitch_deg=-10.0, lean_rate_deg_s=4.0,
+                            yaw_rate_deg_s=7.0).state(loop.plant, P)
+    z0 = loop.true_estimator_state(x)
+    loop.process_noise.reset()
+    jumped = loop.process_noise(x)
+    loop.process_noise.reset()
+    w = q * math.sqrt(loop.sample_time) * loop.process_noise.rng.standard_normal(5)
+    dz = loop.true_estimator_state(jumped) - z0
+    speeds = [loop.em.index(n) for n in ("lean_rate", "axle_rate", "normal_rate", "pendulum_pitch_rate", "tilt_rate")]
+    np.testing.assert_allclose(dz[speeds], w, atol=1e-12)  # exactly the speed block q^2 Ts of the filter's Q
+    assert np.max(np.abs(np.delete(dz, speeds))) < 1e-12 and np.array_equal(jumped[:8], x[:8])
+
+    class Zero(Controller):
+        sample_time = 0.005
+
+        def __call__(self, t, x, reference):
+            return np.zeros(2)
+
+    class Jumper(Zero):  # the plant's state replaced at the third sample
+        def plant_disturbance(self, t, x):
+            return jumped if abs(t - 3 * self.sample_time) < 1e-12 else None
+
+    tr = sc.Simulator(loop.plant, P).run(x, 0.03, Jumper())
+    i = int(np.argmin(np.abs(tr.t - 0.015)))
+    np.testing.assert_array_equal(tr.x[i], jumped)  # recorded as the state at the sample, integrated on from it
+    free = sc.Simulator(loop.plant, P).run(jumped, 0.015, Zero())
+    np.testing.assert_allclose(tr.x[-1], free.x[-1], rtol=1e-6, atol=1e-9)
 
 
 def test_a_biased_gyro_is_estimated_within_its_predicted_covariance(lqr):
