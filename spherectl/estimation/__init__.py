@@ -14,7 +14,7 @@ __getattr__, __dir__, __all__ = _lazy.attach(
         'filters': ['ekf_functions', 'ExtendedKalmanFilter', 'SteadyStateFilter', 'kalman_gain', 'compile_filter', 'BufferedEkfStep'],
         'loop': ['OutputFeedback', 'EstimationLog', 'wrap_errors', 'HEADING_START_VARIANCE'],
         'model': ['EstimatorModel', 'estimator_model', 'PLANT_STATES', 'ANGLE_STATES', 'RATE_STATES', 'TRANSITION_JACOBIANS'],
-        'noise': ['SensorStream', 'sample_schedule'],
+        'noise': ['SensorStream', 'ProcessNoise', 'sample_schedule'],
         'observability': ['ObservabilityRow', 'observable_subspace', 'observability', 'observability_table', 'MEANING'],
         'sensors': ['measurement_names', 'sensor_function', 'sensor_jacobian', 'sensor_expressions'],
     },
