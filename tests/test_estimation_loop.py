@@ -9,13 +9,14 @@ import numpy as np
 import pytest
 
 import spherectl as sc
-from spherectl.control.mpc.design import load_mpc_config
+from spherectl.control.mpc.design import design_mpc, load_mpc_config
 from spherectl.control.output_feedback import monte_carlo_consistency
 from spherectl.control.verification import run_scenario_named
 from spherectl.estimation.config import EstimatorConfig, SensorConfig
 from spherectl.estimation.design import output_feedback
 from spherectl.exceptions import ParameterError
 from spherectl.model.sphere import simulation_model
+from spherectl.simulation.controller import Controller
 from spherectl.report.estimation import estimation_stage
 
 P = sc.preset()
@@ -28,24 +29,80 @@ def lqr():
     return sc.ScheduledLqr(schedule.table(), simulation_model()), config
 
 
-def test_nis_inside_and_nees_near_their_95_percent_bounds_over_monte_carlo_runs(lqr):
+def test_nees_and_nis_inside_their_95_percent_bounds_when_the_truth_has_the_filters_process_noise(lqr):
+    # the standard Monte Carlo check (10 seeds, 1 s of cruise_lean): at every update the NEES (NIS) averaged over
+    # the runs lies inside chi2.ppf([.025, .975], N n) / N. The plant is driven by the white angular acceleration
+    # the filter assumes (its process_noise, as jumps of the speeds between samples: the textbook check); on the
+    # deterministic plant the filter is pessimistic by exactly that noise (docs/guide/estimation.md, measured:
+    # mean ANEES 9.7 of 13, below the lower bound at 2/3 of the updates)
     controller, config = lqr
-    mc = monte_carlo_consistency(controller, P, config.estimator, scenario="cruise_lean", runs=10,
-                                 speeds=config.speeds, duration=1.0)
+    est = config.estimator
+    mc = monte_carlo_consistency(controller, P, est, scenario="cruise_lean", runs=10, speeds=config.speeds,
+                                 duration=1.0, plant_process_noise=est.process_noise)
     assert mc["updates"] == 200 and mc["n_states"] == 13 and mc["n_measurements"] == 8
     lo, hi = mc["nees_bounds"]
     assert lo < 13 < hi and mc["nis_bounds"][0] < 8 < mc["nis_bounds"][1]
-    # the innovations are consistent: the Monte Carlo average NIS lies inside its two-sided 95 % interval
-    # at (nearly) every update
-    assert mc["anis_inside_95"] >= 0.9, mc["mean_anis"]
+    anees, anis = np.array(mc["anees"]), np.array(mc["anis"])
+    # the innovations: inside at (nearly) every update
+    assert mc["anis_inside_95"] >= 0.95, anis.round(1).tolist()
     assert mc["nis_bounds"][0] <= mc["mean_anis"] <= mc["nis_bounds"][1]
-    # the state errors are on the safe side: the average NEES is below n (a pessimistic covariance, by
-    # about 30 %: it falls under the lower bound at many updates, see docs/guide/estimation.md) and, after
-    # the first 0.1 s (the first updates linearise about the drawn initial errors of 2 deg and 5 deg/s),
-    # hardly ever above the upper bound (an overconfident filter would be)
-    assert 0.5 * 13 <= mc["mean_anees"] <= 13
+    # the state errors: the mean inside the bounds, never pessimistic (below the lower bound at 1 % of the updates,
+    # measured), and above the upper bound only where an encoder count is held (its quantisation error is not white,
+    # the filter fuses it as white: 19 % of the updates, at most 1.25 times the bound, measured)
+    assert lo <= mc["mean_anees"] <= hi
+    assert np.mean(anees < lo) <= 0.03, anees.round(1).tolist()
+    assert mc["anees_inside_95"] >= 0.75, anees.round(1).tolist()
+    assert anees.max() <= 1.5 * hi, anees.round(1).tolist()
+
+
+def test_mpc_imu_design_nees_and_nis_inside_their_95_percent_bounds():
+    # controllers/mpc_cruise_imu.toml (50 Hz): the same check, 10 runs of 2 s (100 updates); measured ANEES 14.4
+    # inside at 91 % (the encoder quantisation above the bound at 9 %), ANIS inside at 96 %; on the deterministic
+    # plant ANEES 10.3, below the lower bound at 48 % of the updates
+    config = load_mpc_config("controllers/mpc_cruise_imu.toml")
+    schedule, mpc = design_mpc(P, config)
+    est = config.estimator
+    mc = monte_carlo_consistency(mpc, P, est, scenario="cruise_lean", runs=10, speeds=tuple(schedule.speeds),
+                                 duration=2.0, plant_process_noise=est.process_noise)
+    assert mc["updates"] == 100
+    lo, hi = mc["nees_bounds"]
     anees = np.array(mc["anees"])
-    assert np.mean(anees[20:] > hi) <= 0.025, anees.round(1).tolist()
+    assert mc["anis_inside_95"] >= 0.93, mc["anis"]
+    assert lo <= mc["mean_anees"] <= hi
+    assert np.mean(anees < lo) <= 0.03 and mc["anees_inside_95"] >= 0.85, anees.round(1).tolist()
+
+
+def test_plant_process_noise_jumps_exactly_the_analysis_speeds_and_the_simulator_applies_it(lqr):
+    controller, config = lqr
+    q = 0.3
+    loop = output_feedback(controller, P, config.estimator, speeds=config.speeds, seed=3, plant_process_noise=q)
+    x = sc.InitialCondition(speed=2.0, lean_deg=4.0, tilt_deg=3.0, pendulum_pitch_deg=-10.0, lean_rate_deg_s=4.0,
+                            yaw_rate_deg_s=7.0).state(loop.plant, P)
+    z0 = loop.true_estimator_state(x)
+    loop.process_noise.reset()
+    jumped = loop.process_noise(x)
+    loop.process_noise.reset()
+    w = q * math.sqrt(loop.sample_time) * loop.process_noise.rng.standard_normal(5)
+    dz = loop.true_estimator_state(jumped) - z0
+    speeds = [loop.em.index(n) for n in ("lean_rate", "axle_rate", "normal_rate", "pendulum_pitch_rate", "tilt_rate")]
+    np.testing.assert_allclose(dz[speeds], w, atol=1e-12)  # exactly the speed block q^2 Ts of the filter's Q
+    assert np.max(np.abs(np.delete(dz, speeds))) < 1e-12 and np.array_equal(jumped[:8], x[:8])
+
+    class Zero(Controller):
+        sample_time = 0.005
+
+        def __call__(self, t, x, reference):
+            return np.zeros(2)
+
+    class Jumper(Zero):  # the plant's state replaced at the third sample
+        def plant_disturbance(self, t, x):
+            return jumped if abs(t - 3 * self.sample_time) < 1e-12 else None
+
+    tr = sc.Simulator(loop.plant, P).run(x, 0.03, Jumper())
+    i = int(np.argmin(np.abs(tr.t - 0.015)))
+    np.testing.assert_array_equal(tr.x[i], jumped)  # recorded as the state at the sample, integrated on from it
+    free = sc.Simulator(loop.plant, P).run(jumped, 0.015, Zero())
+    np.testing.assert_allclose(tr.x[-1], free.x[-1], rtol=1e-6, atol=1e-9)
 
 
 def test_a_biased_gyro_is_estimated_within_its_predicted_covariance(lqr):
