@@ -42,59 +42,89 @@ import scipy.linalg
 import scipy.stats
 
 from ..model.codegen import compile_functions
+from ..model.mechanics import ldl_solve
 
 __all__ = ["ekf_functions", "ExtendedKalmanFilter", "SteadyStateFilter", "kalman_gain", "compile_filter",
            "BufferedEkfStep"]
 
 
 def ekf_functions(step: ca.Function, step_jacobian: ca.Function, measure: ca.Function,
-                  measure_jacobian: ca.Function, *, symbolic=ca.MX) -> dict[str, ca.Function]:
+                  measure_jacobian: ca.Function) -> dict[str, ca.Function]:
     """The Functions ``ekf_update(z, P, y, u, p, R) -> (z, P, nu, S)``, ``ekf_predict(z, P, u, p,
     Q) -> (z, P)`` and ``ekf_step(z, P, y, u_prev, u, p, Q, R) -> (z, P, z_post, P_post, nu, S)``
-    of the model Functions (module docstring). (CasADi compares I/O names without case, so the
-    covariance ``P`` is named ``covariance`` beside the parameters ``p``.)
+    (the two in a row) of the model Functions (module docstring). (CasADi compares I/O names without
+    case, so the covariance ``P`` is named ``covariance`` beside the parameters ``p``.)
 
-    *symbolic* ``casadi.SX`` builds them as scalar expression graphs instead (the gain by CasADi's
-    symbolic solve of ``S K' = H P``): the same arithmetic, every operation visible, which is how
-    ``benchmarks/bench_export_ekf.py`` counts the operations of one step."""
+    How they are evaluated (the same mathematics as the module docstring's, to rounding):
+
+    * each is one **SX graph** (straight-line scalar code) when its model Functions are SX Functions
+      (the robot's, except the ``"exact"`` transition Jacobian, an MX graph of model calls: then the
+      prediction is an MX graph too). In an SX graph the model Functions are inlined and merged
+      (``casadi.cse``): ``h`` shares every operation with ``H`` at the same point (the prior with
+      ``u[k-1]``), ``f``'s first Runge-Kutta stage with ``F`` (the posterior with ``u[k]``); the
+      structural zeros of ``H`` and ``F`` (the biases' identity block, the heading's columns) drop
+      out of the products.
+    * the **gain** from ``S K' = H P`` by a symbolic ``L D L'`` factorisation of the symmetric positive
+      definite ``S`` (:func:`~spherectl.model.mechanics.ldl_solve`; CasADi's QR in an MX graph);
+    * the **Joseph form** ``P+ = (I - K H) P (I - K H)' + K R K'`` multiplied out with ``U = H P``
+      and ``S = H P H' + R`` (which the gain needs anyway): ``P+ = P - K U - (U' - K S) K'``. This is
+      Joseph's covariance for *any* gain -- nothing assumes ``K`` optimal -- and keeps what the form is
+      chosen for: the error of a gain ``K + dK`` enters ``P+`` only at second order (the factor ``U'
+      - K S`` is the residual of the gain's equation, zero to rounding at the computed ``K``, and is
+      kept, not dropped as the short form ``P - K U`` drops it), symmetry by construction. It needs
+      no ``nz x nz x nz`` product: about a quarter of the operations of the product form;
+    * the symmetric results ``S``, ``P+`` and ``F P F' + Q`` are computed on their **lower
+      triangle** and mirrored (in an SX graph the upper triangle is never evaluated).
+
+    ``benchmarks/bench_export_ekf.py`` counts the operations of the SX graphs
+    (``benchmarks/m4f.py``)."""
     nz = step.size1_in(0)
     nu_ = step.size1_in(1)
     ny = measure.size1_out(0)
     npar = step.size1_in(2)
-    z, y = symbolic.sym("z", nz), symbolic.sym("y", ny)
-    P = symbolic.sym("P", nz, nz)
-    u, u_prev, p = symbolic.sym("u", nu_), symbolic.sym("u_prev", nu_), symbolic.sym("p", npar)
-    Q, R = symbolic.sym("Q", nz, nz), symbolic.sym("R", ny, ny)
 
-    def update(z, P, y, u):
-        H = measure_jacobian(z, u, p)
-        innovation = y - measure(z, u, p)
-        S = H @ P @ H.T + R
-        S = (S + S.T) / 2
-        # "qr": CasADi's sparse QR, which generates C
-        K = (ca.solve(S, H @ P, "qr") if symbolic is ca.MX else ca.solve(S, H @ P)).T
-        IKH = symbolic.eye(nz) - K @ H
-        P_post = IKH @ P @ IKH.T + K @ R @ K.T
-        return z + K @ innovation, (P_post + P_post.T) / 2, innovation, S
+    def graph(*functions):
+        return ca.SX if all(fn.is_a("SXFunction") for fn in functions) else ca.MX
 
-    def predict(z, P, u):
-        F = step_jacobian(z, u, p)[0]
-        P_next = F @ P @ F.T + Q
-        return step(z, u, p), (P_next + P_next.T) / 2
+    sym = graph(measure, measure_jacobian)
+    z, P, y = sym.sym("z", nz), sym.sym("P", nz, nz), sym.sym("y", ny)
+    u, p, R = sym.sym("u", nu_), sym.sym("p", npar), sym.sym("R", ny, ny)
+    H = measure_jacobian(z, u, p)
+    innovation = y - measure(z, u, p)
+    U = H @ P
+    S = _lower_mirrored(U @ H.T + R)
+    K = (ldl_solve(S, U) if sym is ca.SX else ca.solve(S, U, "qr")).T  # "qr": CasADi's sparse QR, generates C
+    # Joseph's (I - K H) P (I - K H)' + K R K' = P - K U - (U' - K S) K' for any K (class docstring)
+    P_post = _lower_mirrored(P - K @ U - (U.T - K @ S) @ K.T)
+    outs = [ca.densify(o) for o in (z + K @ innovation, P_post, innovation, S)]
+    update = ca.Function("ekf_update", [z, P, y, u, p, R], ca.cse(outs) if sym is ca.SX else outs,
+                         ["z", "covariance", "y", "u", "p", "R"], ["z_post", "covariance_post", "innovation", "S"])
 
-    z_post, P_post, innovation, S = update(z, P, y, u_prev)
-    z_next, P_next = predict(z_post, P_post, u)
-    z_pred, P_pred = predict(z, P, u)
+    sym = graph(step, step_jacobian)
+    z, P, u, p, Q = sym.sym("z", nz), sym.sym("P", nz, nz), sym.sym("u", nu_), sym.sym("p", npar), sym.sym("Q", nz, nz)
+    F = step_jacobian(z, u, p)[0]
+    outs = [ca.densify(o) for o in (step(z, u, p), _lower_mirrored(F @ P @ F.T + Q))]
+    predict = ca.Function("ekf_predict", [z, P, u, p, Q], ca.cse(outs) if sym is ca.SX else outs,
+                          ["z", "covariance", "u", "p", "Q"], ["z_next", "covariance_next"])
+
+    z, P, y = ca.MX.sym("z", nz), ca.MX.sym("P", nz, nz), ca.MX.sym("y", ny)
+    u_prev, u, p = ca.MX.sym("u_prev", nu_), ca.MX.sym("u", nu_), ca.MX.sym("p", npar)
+    Q, R = ca.MX.sym("Q", nz, nz), ca.MX.sym("R", ny, ny)
+    z_post, P_post, innovation, S = update(z, P, y, u_prev, p, R)
+    z_next, P_next = predict(z_post, P_post, u, p, Q)
     return {
-        "ekf_update": ca.Function("ekf_update", [z, P, y, u_prev, p, R], [z_post, P_post, innovation, S],
-                                  ["z", "covariance", "y", "u", "p", "R"], ["z_post", "covariance_post", "innovation", "S"]),
-        "ekf_predict": ca.Function("ekf_predict", [z, P, u, p, Q], [z_pred, P_pred],
-                                   ["z", "covariance", "u", "p", "Q"], ["z_next", "covariance_next"]),
+        "ekf_update": update,
+        "ekf_predict": predict,
         "ekf_step": ca.Function("ekf_step", [z, P, y, u_prev, u, p, Q, R],
                                 [z_next, P_next, z_post, P_post, innovation, S],
                                 ["z", "covariance", "y", "u_prev", "u", "p", "Q", "R"],
                                 ["z_next", "covariance_next", "z_post", "covariance_post", "innovation", "S"]),
     }
+
+
+def _lower_mirrored(X):
+    """The symmetric matrix of *X*'s lower triangle (an SX graph never evaluates the upper one)."""
+    return ca.tril(X) + ca.tril(X, False).T
 
 
 def compile_filter(functions: dict[str, ca.Function], *, name: str = "ekf",
@@ -163,8 +193,6 @@ class ExtendedKalmanFilter:
 
     def __init__(self, functions: dict[str, ca.Function], params, Q, R, *, inflation_quantile: float | None = None,
                  inflate=None):
-        self._update = functions["ekf_update"]
-        self._predict = functions["ekf_predict"]
         self.p = np.asarray(params, dtype=float).ravel()
         self.Q = np.asarray(Q, dtype=float)
         self.R = np.asarray(R, dtype=float)
@@ -179,6 +207,10 @@ class ExtendedKalmanFilter:
         self._select = np.zeros((n, n))
         idx = list(range(n)) if inflate is None else list(inflate)
         self._select[idx, idx] = 1.0
+        # each Function called on preallocated arrays (Function.buffer): a plain call with numpy arguments
+        # converts every argument and result, about 250 us per call, more than the compiled step itself
+        self._update = _Buffered(functions["ekf_update"])
+        self._predict = _Buffered(functions["ekf_predict"])
 
     def reset(self, z0, P0) -> None:
         """Start from the estimate *z0* with covariance *P0*."""
@@ -187,24 +219,26 @@ class ExtendedKalmanFilter:
 
     def update(self, y, u_prev) -> None:
         """Fuse the measurement *y* taken with the torques *u_prev* held."""
-        y, u_prev = np.asarray(y, dtype=float), np.asarray(u_prev, dtype=float)
-        out = self._update(self.z, self.P, y, u_prev, self.p, self.R)
-        innovation, S = np.asarray(out[2]).ravel(), np.asarray(out[3])
+        up = self._update
+        z, P, y_in, u_in, p, R = up.args
+        z[:], P[:], y_in[:], u_in[:], p[:], R[:] = self.z, self.P, np.ravel(y), np.ravel(u_prev), self.p, self.R
+        up()
+        innovation, S = up.res[2], up.res[3]
         nis = float(innovation @ np.linalg.solve(S, innovation))
         if nis > self.threshold:
             self.inflations += 1
-            extra = (nis / innovation.size - 1.0) * (self._select @ self.P @ self._select)
-            out = self._update(self.z, self.P + extra, y, u_prev, self.p, self.R)
-        self.z = np.asarray(out[0]).ravel()
-        self.P = np.asarray(out[1])
-        self.innovation = np.asarray(out[2]).ravel()
-        self.S = np.asarray(out[3])
+            P[:] = self.P + (nis / innovation.size - 1.0) * (self._select @ self.P @ self._select)
+            up()
+        self.z, self.P = up.res[0].copy(), up.res[1].copy()
+        self.innovation, self.S = up.res[2].copy(), up.res[3].copy()
 
     def predict(self, u) -> None:
         """Propagate one sample with the torques *u*."""
-        out = self._predict(self.z, self.P, np.asarray(u, dtype=float), self.p, self.Q)
-        self.z = np.asarray(out[0]).ravel()
-        self.P = np.asarray(out[1])
+        pr = self._predict
+        z, P, u_in, p, Q = pr.args
+        z[:], P[:], u_in[:], p[:], Q[:] = self.z, self.P, np.ravel(u), self.p, self.Q
+        pr()
+        self.z, self.P = pr.res[0].copy(), pr.res[1].copy()
 
     def nis(self) -> float:
         """Normalised innovation squared of the last update."""
@@ -278,3 +312,29 @@ class SteadyStateFilter:
     def predict(self, u) -> None:
         """Propagate one sample with *u*."""
         self.z = np.asarray(self._step(self.z, np.asarray(u, dtype=float), self.p)).ravel()
+
+
+class _Buffered:
+    """A Function evaluated on preallocated arrays (``casadi.Function.buffer``): :attr:`args` and
+    :attr:`res` are numpy arrays (vectors, or column-major matrices) bound to its inputs and dense
+    outputs; load :attr:`args` in place and call."""
+
+    def __init__(self, fn: ca.Function):
+        def array(shape):
+            rows, cols = shape
+            return np.zeros(rows) if cols == 1 else np.zeros((rows, cols), order="F")
+
+        self.args = [array(fn.size_in(i)) for i in range(fn.n_in())]
+        self.res = [array(fn.size_out(i)) for i in range(fn.n_out())]
+        for i in range(fn.n_out()):
+            if not fn.sparsity_out(i).is_dense():
+                raise ValueError(f"{fn.name()}: output {fn.name_out(i)!r} is not dense (ekf_functions densifies them)")
+        self._buf, self._eval = fn.buffer()
+        for i, arr in enumerate(self.args):
+            self._buf.set_arg(i, memoryview(arr.reshape(-1, order="F")))
+        for i, arr in enumerate(self.res):
+            self._buf.set_res(i, memoryview(arr.reshape(-1, order="F")))
+
+    def __call__(self) -> None:
+        self._eval()
+

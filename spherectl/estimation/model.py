@@ -163,16 +163,17 @@ def estimator_model(sensors: SensorConfig, sample_time: float, *, substeps: int 
     n_bias = len(names) - n_plant
     full = z[:12] if position else ca.vertcat(0, 0, z[:10])
     h = sample_time / substeps
+    dynamics = _heading_free(analysis.dynamics, position)
     xk = full
     for _ in range(substeps):
-        k1 = analysis.dynamics(xk, u, p, c)
-        k2 = analysis.dynamics(xk + h / 2 * k1, u, p, c)
-        k3 = analysis.dynamics(xk + h / 2 * k2, u, p, c)
-        k4 = analysis.dynamics(xk + h * k3, u, p, c)
+        k1 = dynamics(xk, u, p, c)
+        k2 = dynamics(xk + h / 2 * k1, u, p, c)
+        k3 = dynamics(xk + h / 2 * k2, u, p, c)
+        k4 = dynamics(xk + h * k3, u, p, c)
         xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     plant_next = xk if position else xk[2:]
     z_next = ca.cse(ca.vertcat(plant_next, z[n_plant:]))
-    y = sensor_function(analysis, sensors)(full, u, p, c)[0]
+    y = _heading_free(sensor_function(analysis, sensors), position)(full, u, p, c)[0]
     bias = ca.vertcat(z[n_plant:n_plant + 3], z[n_plant + 3:n_plant + 6] if accel_bias else ca.SX.zeros(3),
                       ca.SX.zeros(y.numel() - 6))
     y = ca.cse(y + bias)
@@ -198,23 +199,25 @@ def _rk4_jacobian(analysis: SphereModel, nz: int, n_plant: int, n_bias: int, h: 
     differentiated step is 160 000 instructions, too large to compile quickly)."""
     z, u, p = ca.MX.sym("z", nz), ca.MX.sym("u", 2), ca.MX.sym("p", len(PARAM_NAMES))
     c = ca.MX(0, 1)
+    dynamics = _heading_free(analysis.dynamics, position)
+    jacobian = _heading_free(analysis.dynamics_jacobian, position)
     x = z[:12] if position else ca.vertcat(0, 0, z[:10])
     eye = ca.MX.eye(12)
     # d x / d z_plant: the analysis state's position rows are constant without position
     dx = ca.MX.eye(12) if position else ca.vertcat(ca.MX.zeros(2, 10), ca.MX.eye(10))
     jx, ju = dx, ca.MX.zeros(12, 2)
     for _ in range(substeps):
-        k1 = analysis.dynamics(x, u, p, c)
-        a1, b1 = analysis.dynamics_jacobian(x, u, p, c)
+        k1 = dynamics(x, u, p, c)
+        a1, b1 = jacobian(x, u, p, c)
         x2 = x + h / 2 * k1
-        k2 = analysis.dynamics(x2, u, p, c)
-        a2, b2 = analysis.dynamics_jacobian(x2, u, p, c)
+        k2 = dynamics(x2, u, p, c)
+        a2, b2 = jacobian(x2, u, p, c)
         x3 = x + h / 2 * k2
-        k3 = analysis.dynamics(x3, u, p, c)
-        a3, b3 = analysis.dynamics_jacobian(x3, u, p, c)
+        k3 = dynamics(x3, u, p, c)
+        a3, b3 = jacobian(x3, u, p, c)
         x4 = x + h * k3
-        a4, b4 = analysis.dynamics_jacobian(x4, u, p, c)
-        k4 = analysis.dynamics(x4, u, p, c)
+        a4, b4 = jacobian(x4, u, p, c)
+        k4 = dynamics(x4, u, p, c)
         # stage derivatives with respect to the stage's start state (s) and the input (i)
         s1, i1 = a1, b1
         s2, i2 = a2 @ (eye + h / 2 * s1), a2 @ (h / 2 * i1) + b2
@@ -233,28 +236,50 @@ def _rk4_jacobian(analysis: SphereModel, nz: int, n_plant: int, n_bias: int, h: 
 def _linearised_jacobian(analysis: SphereModel, nz: int, n_plant: int, n_bias: int, h: float, substeps: int,
                          position: bool) -> ca.Function:
     """``(F, G)`` of the Runge-Kutta step of the model linearised at each substep's start (module
-    docstring, ``"linearised"``): one model Jacobian a substep."""
-    z, u, p = ca.MX.sym("z", nz), ca.MX.sym("u", 2), ca.MX.sym("p", len(PARAM_NAMES))
-    c = ca.MX(0, 1)
+    docstring, ``"linearised"``): one model Jacobian a substep, an SX graph (a pure SX filter step
+    expands it into straight-line code). The Taylor polynomial of ``F`` is evaluated with ``(hA)^2``
+    computed once (Paterson and Stockmeyer's scheme), ``F = I + hA + (hA)^2 (I/2 + hA/6 + (hA)^2/24)``:
+    two matrix products instead of four, the same polynomial."""
+    z, u, p = ca.SX.sym("z", nz), ca.SX.sym("u", 2), ca.SX.sym("p", len(PARAM_NAMES))
+    c = ca.SX(0, 1)
+    dynamics = _heading_free(analysis.dynamics, position)
+    jacobian = _heading_free(analysis.dynamics_jacobian, position)
     x = z[:12] if position else ca.vertcat(0, 0, z[:10])
-    eye = ca.MX.eye(12)
-    jx = ca.MX.eye(12) if position else ca.vertcat(ca.MX.zeros(2, 10), ca.MX.eye(10))
-    ju = ca.MX.zeros(12, 2)
+    eye = ca.SX.eye(12)
+    jx = ca.SX.eye(12) if position else ca.vertcat(ca.SX(2, 10), ca.SX.eye(10))
+    ju = ca.SX(12, 2)
     for k in range(substeps):
-        a, b = analysis.dynamics_jacobian(x, u, p, c)
+        a, b = jacobian(x, u, p, c)
         ha = h * a
         ha2 = ha @ ha
-        ha3 = ha2 @ ha
-        step_x = eye + ha + ha2 / 2 + ha3 / 6 + ha3 @ ha / 24
-        step_u = h * ((eye + ha / 2 + ha2 / 6 + ha3 / 24) @ b)
+        step_x = eye + ha + ha2 @ (eye / 2 + ha / 6 + ha2 / 24)
+        step_u = h * ((eye + ha / 2 + ha2 @ (eye / 6 + ha / 24)) @ b)
         jx, ju = step_x @ jx, step_x @ ju + step_u
         if k + 1 < substeps:  # the next substep's start: the nonlinear Runge-Kutta step
-            k1 = analysis.dynamics(x, u, p, c)
-            k2 = analysis.dynamics(x + h / 2 * k1, u, p, c)
-            k3 = analysis.dynamics(x + h / 2 * k2, u, p, c)
-            k4 = analysis.dynamics(x + h * k3, u, p, c)
+            k1 = dynamics(x, u, p, c)
+            k2 = dynamics(x + h / 2 * k1, u, p, c)
+            k3 = dynamics(x + h / 2 * k2, u, p, c)
+            k4 = dynamics(x + h * k3, u, p, c)
             x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     rows = slice(0, 12) if position else slice(2, 12)
-    F = ca.diagcat(jx[rows, :], ca.MX.eye(n_bias))
-    G = ca.vertcat(ju[rows, :], ca.MX.zeros(n_bias, 2))
-    return ca.Function("estimator_step_jacobian", [z, u, p], [F, G], ["z", "u", "p"], ["F", "G"])
+    F = ca.diagcat(jx[rows, :], ca.SX.eye(n_bias))
+    G = ca.vertcat(ju[rows, :], ca.SX(n_bias, 2))
+    return ca.Function("estimator_step_jacobian", [z, u, p], ca.cse([F, G]), ["z", "u", "p"], ["F", "G"])
+
+
+def _heading_free(fn: ca.Function, position: bool):
+    """*fn* ``(x, u, p, c)`` of the analysis chart called with the heading set to 0 when the position is
+    not estimated. Flat horizontal ground, vertical gravity and isotropic loads make a rotation about the
+    vertical a symmetry of the robot: its dynamics (all but the position's rates, which the estimator
+    without position drops), the Jacobians of those rows and the sensors (body-frame rates and specific
+    force, joint angles) do not depend on the heading, for every parameter vector. The model's
+    expressions hold the heading all the same, their derivative in it cancelling to zero; left out,
+    the dynamics Jacobian costs a quarter fewer operations (``tests/test_estimation_jacobian.py``
+    checks the Functions against the model's own at random headings)."""
+    if position:
+        return fn
+
+    def call(x, *args):
+        return fn(ca.vertcat(x[:2], 0, x[3:]), *args)
+
+    return call

@@ -98,7 +98,7 @@ def ldl_solve(a, b):
     """Solve ``a x = b`` for a symmetric positive definite *a* by a symbolic ``L D L^T``
     factorisation without pivoting.
 
-    Kane's generalized mass matrix is symmetric positive definite (it is the kinetic energy's
+    *b* may have several columns. Kane's generalized mass matrix is symmetric positive definite (it is the kinetic energy's
     Hessian in the speeds), so no pivoting is needed. Only the lower triangle of *a* is read,
     so the upper one is never evaluated; the expression is about a fifth shorter than CasADi's
     general symbolic QR.
@@ -111,8 +111,8 @@ def ldl_solve(a, b):
         for i in range(j + 1, n):
             lower[i][j] = (a[i, j] - sum((lower[i][k] * lower[j][k] * diag[k] for k in range(j)), ca.SX(0))) / diag[j]
     y = [None] * n
-    for i in range(n):
-        y[i] = b[i] - sum((lower[i][k] * y[k] for k in range(i)), ca.SX(0))
+    for i in range(n):  # b[i, :]: a right-hand side of several columns is solved column by column
+        y[i] = b[i, :] - sum((lower[i][k] * y[k] for k in range(i)), ca.SX(0))
     x = [None] * n
     for i in reversed(range(n)):
         x[i] = y[i] / diag[i] - sum((lower[k][i] * x[k] for k in range(i + 1, n)), ca.SX(0))
