@@ -10,7 +10,8 @@ import scipy.linalg
 
 import spherectl as sc
 from spherectl.estimation.config import SensorConfig
-from spherectl.estimation.filters import ExtendedKalmanFilter, SteadyStateFilter, ekf_functions, kalman_gain
+from spherectl.estimation.filters import (ExtendedKalmanFilter, SteadyStateFilter, ekf_functions, joseph_covariance,
+                                         kalman_gain)
 from spherectl.estimation.model import estimator_model
 
 P = sc.preset()
@@ -82,6 +83,30 @@ def test_ekf_step_is_the_hand_kalman_step_on_a_linear_model():
     ekf.predict(u)
     np.testing.assert_allclose(ekf.z, A @ z1 + B @ u, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(ekf.P, A @ P1 @ A.T + Q, rtol=1e-10, atol=1e-12)
+
+
+def test_the_multiplied_out_joseph_form_is_josephs_product_for_any_gain():
+    # the update's covariance algebra P - K U - (U' - K S) K' against the product form computed in numpy, for the
+    # optimal gain and for gains off it (where the short form P - K H P is wrong at first order)
+    rng = np.random.default_rng(4)
+    n, m = 7, 3
+    X = rng.normal(size=(n, n))
+    P0 = X @ X.T + n * np.eye(n)
+    H = rng.normal(size=(m, n))
+    H[:, 2] = 0.0  # a state no sensor sees
+    R = np.diag([0.3, 0.1, 0.7])
+    S = H @ P0 @ H.T + R
+    K_opt = P0 @ H.T @ np.linalg.inv(S)
+    for K in (K_opt, K_opt + 0.05 * rng.normal(size=(n, m)), rng.normal(size=(n, m))):
+        IKH = np.eye(n) - K @ H
+        joseph = IKH @ P0 @ IKH.T + K @ R @ K.T
+        got = np.asarray(joseph_covariance(ca.DM(P0), ca.DM(K), ca.DM(H @ P0), ca.DM(S)))
+        np.testing.assert_allclose(got, joseph, rtol=1e-12, atol=1e-12 * np.abs(joseph).max())
+        assert np.array_equal(got, got.T)
+    K = K_opt + 0.05 * rng.normal(size=(n, m))
+    short = (np.eye(n) - K @ H) @ P0
+    IKH = np.eye(n) - K @ H
+    assert np.abs(short - (IKH @ P0 @ IKH.T + K @ R @ K.T)).max() > 1e-3  # the check above can tell them apart
 
 
 def test_steady_state_gain_of_the_robot_equals_dlqe():

@@ -44,8 +44,8 @@ import scipy.stats
 from ..model.codegen import compile_functions
 from ..model.mechanics import ldl_solve
 
-__all__ = ["ekf_functions", "ExtendedKalmanFilter", "SteadyStateFilter", "kalman_gain", "compile_filter",
-           "BufferedEkfStep"]
+__all__ = ["ekf_functions", "joseph_covariance", "ExtendedKalmanFilter", "SteadyStateFilter", "kalman_gain",
+           "compile_filter", "BufferedEkfStep"]
 
 
 def ekf_functions(step: ca.Function, step_jacobian: ca.Function, measure: ca.Function,
@@ -94,8 +94,7 @@ def ekf_functions(step: ca.Function, step_jacobian: ca.Function, measure: ca.Fun
     U = H @ P
     S = _lower_mirrored(U @ H.T + R)
     K = (ldl_solve(S, U) if sym is ca.SX else ca.solve(S, U, "qr")).T  # "qr": CasADi's sparse QR, generates C
-    # Joseph's (I - K H) P (I - K H)' + K R K' = P - K U - (U' - K S) K' for any K (class docstring)
-    P_post = _lower_mirrored(P - K @ U - (U.T - K @ S) @ K.T)
+    P_post = joseph_covariance(P, K, U, S)
     outs = [ca.densify(o) for o in (z + K @ innovation, P_post, innovation, S)]
     update = ca.Function("ekf_update", [z, P, y, u, p, R], ca.cse(outs) if sym is ca.SX else outs,
                          ["z", "covariance", "y", "u", "p", "R"], ["z_post", "covariance_post", "innovation", "S"])
@@ -120,6 +119,13 @@ def ekf_functions(step: ca.Function, step_jacobian: ca.Function, measure: ca.Fun
                                 ["z", "covariance", "y", "u_prev", "u", "p", "Q", "R"],
                                 ["z_next", "covariance_next", "z_post", "covariance_post", "innovation", "S"]),
     }
+
+
+def joseph_covariance(P, K, U, S):
+    """Joseph's posterior covariance ``(I - K H) P (I - K H)' + K R K'`` of the prior *P* and any gain *K*,
+    from ``U = H P`` and ``S = H P H' + R``, multiplied out (:func:`ekf_functions`): ``P - K U - (U' - K S)
+    K'``, its lower triangle mirrored. CasADi matrices (``DM``, ``SX``, ``MX``) in, the same kind out."""
+    return _lower_mirrored(P - K @ U - (U.T - K @ S) @ K.T)
 
 
 def _lower_mirrored(X):
