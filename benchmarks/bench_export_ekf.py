@@ -10,7 +10,8 @@
    harness (``benchmarks/export_ekf_harness.c``, ``clock_gettime`` around each call),
    ``--repetitions`` times, and checks its estimates against the Python filter's; replays them
    through the Python filter (``update`` + ``predict``, timed) on the VM Functions and on the
-   compiled Functions (``compile_filter``: CasADi's C of the same Functions, called from Python).
+   compiled Functions (``build_filter``'s route, as the output-feedback runs use it: ``compile_filter``,
+   CasADi's C of the same Functions, called from Python on buffers).
 4. ``size`` of the EKF's objects, host and (with ``arm-none-eabi-gcc``) Cortex-M4F, single and double.
 5. The Cortex-M4F step time at 168 MHz, an ESTIMATE (``benchmarks/m4f.py``): the operations of
    ``ekf_update`` and ``ekf_predict`` counted on the same Functions built as SX graphs, times the
@@ -35,14 +36,13 @@ import tempfile
 import time
 from pathlib import Path
 
-import casadi as ca
 import numpy as np
 
 import spherectl as sc
 from spherectl.control.verification import run_scenario_named
 from spherectl.data import builtin_path
 from spherectl.estimation.design import build_filter, output_feedback
-from spherectl.estimation.filters import compile_filter, ekf_functions
+from spherectl.estimation.filters import ekf_functions
 from spherectl.export import CORTEX_M4F_FLAGS, build_library, export_c, object_sizes
 from spherectl.fileio import atomic_write_json
 from m4f import M4F_CLOCK_HZ, M4F_CYCLES, OPERATION_CLASSES, cycles, sx_operation_counts  # noqa: E402 -- benchmarks/ is the script's folder
@@ -162,17 +162,17 @@ def ekf_row(params, tmp: Path, *, repetitions: int = 20, duration: float = 5.0, 
            "c": {**_stats(times.ravel()), "per_step_minimum": _stats(times.min(axis=0)),
                  "build": "make (gcc -O2), double", "api": f"{prefix}_ekf_step (update + predict)",
                  "max_estimate_difference_to_python": float(np.max(np.abs(est - np.array([s[3] for s in steps]))))}}
-    vm, _ = build_filter(params, config.estimator, export.controller.sample_time, speeds=config.speeds)
+    vm, _ = build_filter(params, config.estimator, export.controller.sample_time, speeds=config.speeds,
+                         compiled=False)
     py = np.array([_time_python(vm, z0, P0, steps) for _ in range(2)])
     row["python_vm"] = {**_stats(py.ravel()), "per_step_minimum": _stats(py.min(axis=0)),
-                        "route": "ExtendedKalmanFilter.update + predict, CasADi VM Functions (as the design runs it)"}
+                        "route": "ExtendedKalmanFilter.update + predict, CasADi VM Functions"}
     if compiled:
-        fns = compile_filter(ekf_functions(em.step, em.step_jacobian, em.measure, em.measure_jacobian),
-                             name="bench_export_ekf")
-        cf, _ = build_filter(params, config.estimator, export.controller.sample_time, functions=fns)
+        cf, _ = build_filter(params, config.estimator, export.controller.sample_time, speeds=config.speeds)
         pc = np.array([_time_python(cf, z0, P0, steps) for _ in range(2)])
         row["python_compiled"] = {**_stats(pc.ravel()), "per_step_minimum": _stats(pc.min(axis=0)),
-                                  "route": "ExtendedKalmanFilter on compile_filter Functions (CasADi C via Python)"}
+                                  "route": "ExtendedKalmanFilter on the compile_filter Functions (CasADi's C called "
+                                           "from Python on buffers), as the output-feedback runs use it"}
     for key in ("python_vm", "python_compiled"):
         if key in row:
             row[f"median_speedup_c_vs_{key}"] = row[key]["median_s"] / row["c"]["median_s"]
@@ -193,8 +193,10 @@ def ekf_row(params, tmp: Path, *, repetitions: int = 20, duration: float = 5.0, 
 def m4f_estimate(em) -> dict:
     """The Cortex-M4F ESTIMATE of one EKF step (update + predict) of the estimator model *em*
     (module docstring, item 5)."""
-    step_jacobian = em.step_jacobian.expand()  # MX calls of SX Functions: expands
-    fns = ekf_functions(em.step, step_jacobian, em.measure, em.measure_jacobian, symbolic=ca.SX)
+    # the linearised F is an SX Function already (the compiled graphs are these); the exact one, MX calls of
+    # SX Functions, is expanded to count it
+    step_jacobian = em.step_jacobian if em.step_jacobian.is_a("SXFunction") else em.step_jacobian.expand()
+    fns = ekf_functions(em.step, step_jacobian, em.measure, em.measure_jacobian)
     parts = {name: sx_operation_counts(fns[name]) for name in ("ekf_update", "ekf_predict")}
     total = {k: sum(p[k] for p in parts.values()) for k in OPERATION_CLASSES}
     est = {"ESTIMATE": True, "clock_hz": M4F_CLOCK_HZ, "transition_jacobian": em.jacobian,

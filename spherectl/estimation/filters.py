@@ -50,7 +50,7 @@ __all__ = ["ekf_functions", "joseph_covariance", "ExtendedKalmanFilter", "Steady
 
 def ekf_functions(step: ca.Function, step_jacobian: ca.Function, measure: ca.Function,
                   measure_jacobian: ca.Function) -> dict[str, ca.Function]:
-    """The Functions ``ekf_update(z, P, y, u, p, R) -> (z, P, nu, S)``, ``ekf_predict(z, P, u, p,
+    """The Functions ``ekf_update(z, P, y, u, p, R) -> (z, P, nu, S, nis)``, ``ekf_predict(z, P, u, p,
     Q) -> (z, P)`` and ``ekf_step(z, P, y, u_prev, u, p, Q, R) -> (z, P, z_post, P_post, nu, S)``
     (the two in a row) of the model Functions (module docstring). (CasADi compares I/O names without
     case, so the covariance ``P`` is named ``covariance`` beside the parameters ``p``.)
@@ -93,11 +93,14 @@ def ekf_functions(step: ca.Function, step_jacobian: ca.Function, measure: ca.Fun
     innovation = y - measure(z, u, p)
     U = H @ P
     S = _lower_mirrored(U @ H.T + R)
-    K = (ldl_solve(S, U) if sym is ca.SX else ca.solve(S, U, "qr")).T  # "qr": CasADi's sparse QR, generates C
+    solve = ldl_solve if sym is ca.SX else (lambda A, b: ca.solve(A, b, "qr"))  # "qr": CasADi's sparse QR, generates C
+    K = solve(S, U).T
     P_post = joseph_covariance(P, K, U, S)
-    outs = [ca.densify(o) for o in (z + K @ innovation, P_post, innovation, S)]
+    nis = innovation.T @ solve(S, innovation)
+    outs = [ca.densify(o) for o in (z + K @ innovation, P_post, innovation, S, nis)]
     update = ca.Function("ekf_update", [z, P, y, u, p, R], ca.cse(outs) if sym is ca.SX else outs,
-                         ["z", "covariance", "y", "u", "p", "R"], ["z_post", "covariance_post", "innovation", "S"])
+                         ["z", "covariance", "y", "u", "p", "R"],
+                         ["z_post", "covariance_post", "innovation", "S", "nis"])
 
     sym = graph(step, step_jacobian)
     z, P, u, p, Q = sym.sym("z", nz), sym.sym("P", nz, nz), sym.sym("u", nu_), sym.sym("p", npar), sym.sym("Q", nz, nz)
@@ -109,7 +112,7 @@ def ekf_functions(step: ca.Function, step_jacobian: ca.Function, measure: ca.Fun
     z, P, y = ca.MX.sym("z", nz), ca.MX.sym("P", nz, nz), ca.MX.sym("y", ny)
     u_prev, u, p = ca.MX.sym("u_prev", nu_), ca.MX.sym("u", nu_), ca.MX.sym("p", npar)
     Q, R = ca.MX.sym("Q", nz, nz), ca.MX.sym("R", ny, ny)
-    z_post, P_post, innovation, S = update(z, P, y, u_prev, p, R)
+    z_post, P_post, innovation, S, _ = update(z, P, y, u_prev, p, R)
     z_next, P_next = predict(z_post, P_post, u, p, Q)
     return {
         "ekf_update": update,
@@ -206,6 +209,7 @@ class ExtendedKalmanFilter:
         self.P = np.eye(self.Q.shape[0])
         self.innovation = np.zeros(self.R.shape[0])
         self.S = np.array(self.R)
+        self._nis = 0.0
         self.threshold = (math.inf if inflation_quantile is None
                           else float(scipy.stats.chi2.ppf(inflation_quantile, self.R.shape[0])))
         self.inflations = 0
@@ -229,14 +233,14 @@ class ExtendedKalmanFilter:
         z, P, y_in, u_in, p, R = up.args
         z[:], P[:], y_in[:], u_in[:], p[:], R[:] = self.z, self.P, np.ravel(y), np.ravel(u_prev), self.p, self.R
         up()
-        innovation, S = up.res[2], up.res[3]
-        nis = float(innovation @ np.linalg.solve(S, innovation))
+        nis = float(up.res[4][0])
         if nis > self.threshold:
             self.inflations += 1
-            P[:] = self.P + (nis / innovation.size - 1.0) * (self._select @ self.P @ self._select)
+            P[:] = self.P + (nis / self.R.shape[0] - 1.0) * (self._select @ self.P @ self._select)
             up()
         self.z, self.P = up.res[0].copy(), up.res[1].copy()
         self.innovation, self.S = up.res[2].copy(), up.res[3].copy()
+        self._nis = float(up.res[4][0])
 
     def predict(self, u) -> None:
         """Propagate one sample with the torques *u*."""
@@ -247,8 +251,9 @@ class ExtendedKalmanFilter:
         self.z, self.P = pr.res[0].copy(), pr.res[1].copy()
 
     def nis(self) -> float:
-        """Normalised innovation squared of the last update."""
-        return float(self.innovation @ np.linalg.solve(self.S, self.innovation))
+        """Normalised innovation squared ``nu' S^-1 nu`` of the last update (the update Function's own, the
+        number the manoeuvre detection compares, in Python as in the exported C)."""
+        return self._nis
 
 
 def kalman_gain(F, H, Q, R, *, keep=None) -> tuple[np.ndarray, np.ndarray]:

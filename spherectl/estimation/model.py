@@ -200,7 +200,7 @@ def _rk4_jacobian(analysis: SphereModel, nz: int, n_plant: int, n_bias: int, h: 
     z, u, p = ca.MX.sym("z", nz), ca.MX.sym("u", 2), ca.MX.sym("p", len(PARAM_NAMES))
     c = ca.MX(0, 1)
     dynamics = _heading_free(analysis.dynamics, position)
-    jacobian = _heading_free(analysis.dynamics_jacobian, position)
+    jacobian = _heading_free_jacobian(analysis, position)
     x = z[:12] if position else ca.vertcat(0, 0, z[:10])
     eye = ca.MX.eye(12)
     # d x / d z_plant: the analysis state's position rows are constant without position
@@ -243,7 +243,7 @@ def _linearised_jacobian(analysis: SphereModel, nz: int, n_plant: int, n_bias: i
     z, u, p = ca.SX.sym("z", nz), ca.SX.sym("u", 2), ca.SX.sym("p", len(PARAM_NAMES))
     c = ca.SX(0, 1)
     dynamics = _heading_free(analysis.dynamics, position)
-    jacobian = _heading_free(analysis.dynamics_jacobian, position)
+    jacobian = _heading_free_jacobian(analysis, position)
     x = z[:12] if position else ca.vertcat(0, 0, z[:10])
     eye = ca.SX.eye(12)
     jx = ca.SX.eye(12) if position else ca.vertcat(ca.SX(2, 10), ca.SX.eye(10))
@@ -265,6 +265,18 @@ def _linearised_jacobian(analysis: SphereModel, nz: int, n_plant: int, n_bias: i
     F = ca.diagcat(jx[rows, :], ca.SX.eye(n_bias))
     G = ca.vertcat(ju[rows, :], ca.SX(n_bias, 2))
     return ca.Function("estimator_step_jacobian", [z, u, p], ca.cse([F, G]), ["z", "u", "p"], ["F", "G"])
+
+
+def _heading_free_jacobian(analysis: SphereModel, position: bool):
+    """The model's ``(A, B)`` of :func:`_heading_free` dynamics, differentiated as such: the heading's column
+    of ``A`` is a structural zero, not an expression that evaluates to zero."""
+    if position:
+        return analysis.dynamics_jacobian
+    x, u = ca.SX.sym("x", analysis.nx), ca.SX.sym("u", len(analysis.inputs))
+    p, c = ca.SX.sym("p", len(PARAM_NAMES)), ca.SX.sym("c", len(analysis.constants))
+    xdot = _heading_free(analysis.dynamics, position)(x, u, p, c)
+    return ca.Function("dynamics_jacobian_heading_free", [x, u, p, c], ca.cse([ca.jacobian(xdot, x), ca.jacobian(xdot, u)]),
+                       ["x", "u", "p", "c"], ["A", "B"])
 
 
 def _heading_free(fn: ca.Function, position: bool):

@@ -22,7 +22,7 @@ static casadi_int work_iw[SZ_IW + 1];
 static casadi_real work_w[SZ_W + 1];
 /* results of a step before they are accepted */
 static @PREFIX@_real z_tmp[NZ], P_tmp[NZ * NZ], z_post[NZ], P_post[NZ * NZ], P_prior[NZ * NZ];
-static @PREFIX@_real nu_tmp[NY], S_tmp[NY * NY];
+static @PREFIX@_real nu_tmp[NY], S_tmp[NY * NY], nis_tmp;
 
 static const @PREFIX@_real THRESHOLD = @THRESHOLD_C@;  /* NIS above it: a manoeuvre (when DETECT) */
 static const int DETECT = @DETECT@;
@@ -33,7 +33,8 @@ static const unsigned char INFLATE[NZ] = {@INFLATE@};
 
 @FILTER_COMMON@
 
-/* nu' S^-1 nu by the Cholesky factor of S (column-major); -1 when S is not positive definite */
+/* nu' S^-1 nu by the Cholesky factor of S (column-major); -1 when S is not positive definite (the check of
+ * S; the NIS the filter uses is the update Function's own, the very number the Python filter gets) */
 static int nis_of(const @PREFIX@_real *S, const @PREFIX@_real *nu, @PREFIX@_real *out)
 {
     @PREFIX@_real L[NY * NY], v[NY], acc;
@@ -66,7 +67,7 @@ static int run_update(const @PREFIX@_real *z, const @PREFIX@_real *P, const @PRE
 {
     work_arg[0] = z; work_arg[1] = P; work_arg[2] = y; work_arg[3] = u_prev;
     work_arg[4] = @PREFIX@_ekf_params; work_arg[5] = @PREFIX@_ekf_R;
-    work_res[0] = z_post; work_res[1] = P_post; work_res[2] = nu_tmp; work_res[3] = S_tmp;
+    work_res[0] = z_post; work_res[1] = P_post; work_res[2] = nu_tmp; work_res[3] = S_tmp; work_res[4] = &nis_tmp;
     return @PREFIX@_cs_update(work_arg, work_res, work_iw, work_w, 0);
 }
 
@@ -85,6 +86,7 @@ static int detect(@PREFIX@_ekf_state *s, const @PREFIX@_real *y, const @PREFIX@_
     int i, j;
     *inflated = 0;
     if (nis_of(S_tmp, nu_tmp, nis)) return @UPREFIX@_EKF_ERROR_NUMERIC;
+    *nis = nis_tmp;
     if (DETECT && *nis > THRESHOLD) {
         const @PREFIX@_real c = *nis / NY - 1;
         for (j = 0; j < NZ; ++j)
@@ -92,6 +94,7 @@ static int detect(@PREFIX@_ekf_state *s, const @PREFIX@_real *y, const @PREFIX@_
                 P_prior[i + NZ * j] = s->P[i + NZ * j] + ((INFLATE[i] && INFLATE[j]) ? c * s->P[i + NZ * j] : 0);
         if (run_update(s->z, P_prior, y, u_prev)) return @UPREFIX@_EKF_ERROR_NUMERIC;
         if (nis_of(S_tmp, nu_tmp, nis)) return @UPREFIX@_EKF_ERROR_NUMERIC;
+        *nis = nis_tmp;
         *inflated = 1;
     }
     if (!finite_all(z_post, NZ) || !finite_all(P_post, NZ * NZ)) return @UPREFIX@_EKF_ERROR_NUMERIC;
