@@ -10,7 +10,7 @@ import scipy.linalg
 
 import spherectl as sc
 from spherectl.estimation.config import EstimatorConfig, SensorConfig
-from spherectl.estimation.model import estimator_model
+from spherectl.estimation.model import estimator_model, spin_is_cyclic
 from spherectl.estimation.sensors import sensor_function, sensor_jacobian
 from spherectl.exceptions import ParameterError
 
@@ -102,22 +102,25 @@ def test_transition_jacobian_is_a_checked_estimator_field():
 
 
 @pytest.mark.parametrize("jacobian", ["exact", "linearised"])
-def test_the_estimator_functions_leave_out_the_heading_exactly_by_the_vertical_symmetry(jacobian):
-    # The estimator's Functions evaluate the model with the heading set to 0 (a rotation about the vertical is
-    # a symmetry of the robot on flat ground). Checked against the model's own Functions at the true heading,
-    # on a shell that is NOT axisymmetric (the symmetry does not need it): the Runge-Kutta step, the
-    # measurement and its Jacobian, and the linearised F, all to rounding.
-    params = P.replace(shell_inertia=(0.31, 0.15, 0.22))
+@pytest.mark.parametrize("shell", ["asymmetric", "axisymmetric"])
+def test_the_estimator_functions_leave_out_the_cyclic_coordinates_exactly(jacobian, shell):
+    # The estimator's Functions evaluate the model with the heading set to 0 (a rotation about the vertical is a
+    # symmetry of the robot on flat ground) and, for an axisymmetric shell (spin_is_cyclic), the spin in the
+    # dynamics too. Checked against the model's own Functions at the true heading and spin -- the Runge-Kutta
+    # step, the measurement (a shell IMU, which turns with the spin) and its Jacobian, the linearised F -- to
+    # rounding; on a shell that is not axisymmetric the spin must stay (and the heading still goes).
+    params = P.replace(shell_inertia=(0.31, 0.15, 0.22)) if shell == "asymmetric" else P
+    cyclic_spin = spin_is_cyclic(params)
+    assert cyclic_spin == (shell == "axisymmetric")
     pv = params.to_vector()
     sensors = SensorConfig(imu_body="shell", imu_position=(0.05, -0.02, 0.1))
-    em = estimator_model(sensors, TS, jacobian=jacobian)
+    em = estimator_model(sensors, TS, jacobian=jacobian, cyclic_spin=cyclic_spin)
     rng = np.random.default_rng(11)
     c = np.zeros(0)
     dyn = lambda x, u: np.asarray(em.analysis.dynamics(x, u, pv, c)).ravel()  # noqa: E731
-    meas = sensor_function(em.analysis, sensors)
-    for heading in (0.9, -2.4):
+    for heading, spin in ((0.9, 2.2), (-2.4, -0.7)):
         z = np.concatenate([0.4 * rng.standard_normal(10), 0.01 * rng.standard_normal(3)])
-        z[em.index("heading")] = heading
+        z[em.index("heading")], z[em.index("spin")] = heading, spin
         u = rng.standard_normal(2)
         x = np.concatenate([[0.0, 0.0], z[:10]])
         k1 = dyn(x, u)
@@ -126,13 +129,15 @@ def test_the_estimator_functions_leave_out_the_heading_exactly_by_the_vertical_s
         k4 = dyn(x + TS * k3, u)
         step = x + TS / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         np.testing.assert_allclose(np.asarray(em.step(z, u, pv)).ravel()[:10], step[2:], rtol=1e-13, atol=1e-13)
-        y = np.asarray(meas(x, u, pv, c)[0]).ravel() + np.concatenate([z[10:13], np.zeros(5)])
+        y = np.asarray(sensor_function(em.analysis, sensors)(x, u, pv, c)[0]).ravel()
+        y += np.concatenate([z[10:13], np.zeros(5)])
         np.testing.assert_allclose(np.asarray(em.measure(z, u, pv)).ravel(), y, rtol=1e-13, atol=1e-13)
         C = np.asarray(sensor_jacobian(em.analysis, sensors)(x, u, pv, c)[0])
         H = np.asarray(em.measure_jacobian(z, u, pv))
         np.testing.assert_allclose(H[:, :10], C[:, 2:], rtol=1e-12, atol=1e-12)
-        assert not H[:, em.index("heading")].any() and np.abs(H[:, :10]).max() > 1.0
-        if jacobian == "linearised":  # F = the Taylor polynomial of exp(hA) of the model's own A at the true heading
-            A = np.asarray(em.analysis.dynamics_jacobian(x, u, pv, c)[0])[2:, 2:] * TS
+        assert not H[:, em.index("heading")].any() and np.abs(H[:, em.index("spin")]).max() > 0.1
+        A = np.asarray(em.analysis.dynamics_jacobian(x, u, pv, c)[0])[2:, 2:] * TS
+        assert (np.abs(A[:, em.index("spin")]).max() > 1e-6) == (shell == "asymmetric")
+        if jacobian == "linearised":  # F = the Taylor polynomial of exp(hA) of the model's own A at the true state
             F = np.eye(10) + A + A @ A / 2 + A @ A @ A / 6 + A @ A @ A @ A / 24
             np.testing.assert_allclose(np.asarray(em.step_jacobian(z, u, pv)[0])[:10, :10], F, rtol=1e-12, atol=1e-13)

@@ -21,7 +21,7 @@ from ..stability.steady import straight_rolling
 from .config import EstimatorConfig
 from .filters import ExtendedKalmanFilter, SteadyStateFilter, compile_filter, ekf_functions, kalman_gain
 from .loop import OutputFeedback
-from .model import RATE_STATES, EstimatorModel, estimator_model
+from .model import RATE_STATES, EstimatorModel, estimator_model, spin_is_cyclic
 
 __all__ = ["build_filter", "steady_gain_table", "output_feedback", "forward_speed_of"]
 
@@ -59,8 +59,11 @@ def build_filter(params: RobotParams, config: EstimatorConfig, sample_time: floa
     """``(filter, estimator_model)`` for *config* at *sample_time* [s] (module docstring); *speeds* is the
     grid of the constant-gain table. With *compiled* the EKF's update and predict run as generated C
     (:func:`~spherectl.estimation.filters.compile_filter`, cached; the same Functions, about ten times
-    faster than CasADi's virtual machine), falling back to the virtual machine without a C compiler."""
-    model = estimator_model(config.sensors, float(sample_time), jacobian=config.transition_jacobian)
+    faster than CasADi's virtual machine), falling back to the virtual machine without a C compiler. The
+    model leaves the spin out of its dynamics when *params* make it cyclic (an axisymmetric shell,
+    :func:`~spherectl.estimation.model.spin_is_cyclic`): the same filter at a third fewer operations."""
+    model = estimator_model(config.sensors, float(sample_time), jacobian=config.transition_jacobian,
+                            cyclic_spin=spin_is_cyclic(params))
     if config.kind == "ekf":
         fns = ekf_functions(model.step, model.step_jacobian, model.measure, model.measure_jacobian)
         if compiled:

@@ -47,9 +47,9 @@ import numpy as np
 from ..model.params import PARAM_NAMES
 from ..model.sphere import ModelSpec, SphereModel, build_model
 from .config import TRANSITION_JACOBIAN_KINDS, EstimatorConfig, SensorConfig
-from .sensors import measurement_names, sensor_function
+from .sensors import measurement_names, measurement_vector, sensor_expressions
 
-__all__ = ["EstimatorModel", "estimator_model", "PLANT_STATES", "ANGLE_STATES", "RATE_STATES",
+__all__ = ["EstimatorModel", "estimator_model", "spin_is_cyclic", "PLANT_STATES", "ANGLE_STATES", "RATE_STATES",
            "TRANSITION_JACOBIANS"]
 
 ANGLE_STATES: tuple[str, ...] = ("heading", "lean", "spin", "pendulum_pitch", "tilt")
@@ -75,6 +75,7 @@ class EstimatorModel:
     position: bool = False
     accel_bias: bool = False
     jacobian: str = "exact"
+    cyclic_spin: bool = False
 
     @property
     def nz(self) -> int:
@@ -140,9 +141,11 @@ class EstimatorModel:
 
 @functools.lru_cache(maxsize=16)
 def estimator_model(sensors: SensorConfig, sample_time: float, *, substeps: int = 1, position: bool = False,
-                    accel_bias: bool = False, jacobian: str = "exact") -> EstimatorModel:
+                    accel_bias: bool = False, jacobian: str = "exact", cyclic_spin: bool = False) -> EstimatorModel:
     """Build the :class:`EstimatorModel` (module docstring) for a torque drive and tilt (cached);
-    *jacobian* is the kind of ``step_jacobian``, one of :data:`TRANSITION_JACOBIANS`.
+    *jacobian* is the kind of ``step_jacobian``, one of :data:`TRANSITION_JACOBIANS`. *cyclic_spin*:
+    evaluate the dynamics with the spin angle set to 0 too, valid only for parameters under which the
+    spin is cyclic (an axisymmetric shell: :func:`spin_is_cyclic`; :func:`_without`).
 
     The robot parameters stay a symbolic input ``p`` of every Function
     (:meth:`~spherectl.model.params.RobotParams.to_vector`)."""
@@ -163,7 +166,8 @@ def estimator_model(sensors: SensorConfig, sample_time: float, *, substeps: int 
     n_bias = len(names) - n_plant
     full = z[:12] if position else ca.vertcat(0, 0, z[:10])
     h = sample_time / substeps
-    dynamics = _heading_free(analysis.dynamics, position)
+    cyclic = _cyclic(analysis, position, cyclic_spin)
+    dynamics = _without(analysis.dynamics, cyclic)
     xk = full
     for _ in range(substeps):
         k1 = dynamics(xk, u, p, c)
@@ -173,7 +177,7 @@ def estimator_model(sensors: SensorConfig, sample_time: float, *, substeps: int 
         xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     plant_next = xk if position else xk[2:]
     z_next = ca.cse(ca.vertcat(plant_next, z[n_plant:]))
-    y = _heading_free(sensor_function(analysis, sensors), position)(full, u, p, c)[0]
+    y = _measure_function(analysis, sensors, cyclic)(full, u, p, c)
     bias = ca.vertcat(z[n_plant:n_plant + 3], z[n_plant + 3:n_plant + 6] if accel_bias else ca.SX.zeros(3),
                       ca.SX.zeros(y.numel() - 6))
     y = ca.cse(y + bias)
@@ -183,24 +187,24 @@ def estimator_model(sensors: SensorConfig, sample_time: float, *, substeps: int 
         analysis=analysis, sensors=sensors, sample_time=float(sample_time), state_names=names,
         measurement_names=measurement_names(sensors), step=step,
         step_jacobian=(_rk4_jacobian if jacobian == "exact" else _linearised_jacobian)(
-            analysis, len(names), n_plant, n_bias, h, substeps, position),
+            analysis, len(names), n_plant, n_bias, h, substeps, position, cyclic),
         measure=ca.Function("estimator_measure", [z, u, p], [y], names_in, ["y"]),
         measure_jacobian=ca.Function("estimator_measure_jacobian", [z, u, p],
                                      [ca.cse(ca.densify(ca.jacobian(y, z)))], names_in, ["H"]),
-        position=position, accel_bias=accel_bias, jacobian=jacobian,
+        position=position, accel_bias=accel_bias, jacobian=jacobian, cyclic_spin=cyclic_spin,
     )
 
 
 def _rk4_jacobian(analysis: SphereModel, nz: int, n_plant: int, n_bias: int, h: float, substeps: int,
-                  position: bool) -> ca.Function:
+                  position: bool, cyclic: tuple[int, ...]) -> ca.Function:
     """``(F, G)`` of the Runge-Kutta step by the chain rule through its four stages, each with the
     model's exact ``dynamics_jacobian`` ``(A, B)``: ``J2 = A(x2) (I + h/2 J1)``, ... -- the same
     derivative as differentiating the whole step, at a fraction of the expression size (the
     differentiated step is 160 000 instructions, too large to compile quickly)."""
     z, u, p = ca.MX.sym("z", nz), ca.MX.sym("u", 2), ca.MX.sym("p", len(PARAM_NAMES))
     c = ca.MX(0, 1)
-    dynamics = _heading_free(analysis.dynamics, position)
-    jacobian = _heading_free_jacobian(analysis, position)
+    dynamics = _without(analysis.dynamics, cyclic)
+    jacobian = _jacobian_without(analysis, cyclic)
     x = z[:12] if position else ca.vertcat(0, 0, z[:10])
     eye = ca.MX.eye(12)
     # d x / d z_plant: the analysis state's position rows are constant without position
@@ -234,7 +238,7 @@ def _rk4_jacobian(analysis: SphereModel, nz: int, n_plant: int, n_bias: int, h: 
 
 
 def _linearised_jacobian(analysis: SphereModel, nz: int, n_plant: int, n_bias: int, h: float, substeps: int,
-                         position: bool) -> ca.Function:
+                         position: bool, cyclic: tuple[int, ...]) -> ca.Function:
     """``(F, G)`` of the Runge-Kutta step of the model linearised at each substep's start (module
     docstring, ``"linearised"``): one model Jacobian a substep, an SX graph (a pure SX filter step
     expands it into straight-line code). The Taylor polynomial of ``F`` is evaluated with ``(hA)^2``
@@ -242,8 +246,8 @@ def _linearised_jacobian(analysis: SphereModel, nz: int, n_plant: int, n_bias: i
     two matrix products instead of four, the same polynomial."""
     z, u, p = ca.SX.sym("z", nz), ca.SX.sym("u", 2), ca.SX.sym("p", len(PARAM_NAMES))
     c = ca.SX(0, 1)
-    dynamics = _heading_free(analysis.dynamics, position)
-    jacobian = _heading_free_jacobian(analysis, position)
+    dynamics = _without(analysis.dynamics, cyclic)
+    jacobian = _jacobian_without(analysis, cyclic)
     x = z[:12] if position else ca.vertcat(0, 0, z[:10])
     eye = ca.SX.eye(12)
     jx = ca.SX.eye(12) if position else ca.vertcat(ca.SX(2, 10), ca.SX.eye(10))
@@ -267,31 +271,76 @@ def _linearised_jacobian(analysis: SphereModel, nz: int, n_plant: int, n_bias: i
     return ca.Function("estimator_step_jacobian", [z, u, p], ca.cse([F, G]), ["z", "u", "p"], ["F", "G"])
 
 
-def _heading_free_jacobian(analysis: SphereModel, position: bool):
-    """The model's ``(A, B)`` of :func:`_heading_free` dynamics, differentiated as such: the heading's column
-    of ``A`` is a structural zero, not an expression that evaluates to zero."""
-    if position:
-        return analysis.dynamics_jacobian
-    x, u = ca.SX.sym("x", analysis.nx), ca.SX.sym("u", len(analysis.inputs))
-    p, c = ca.SX.sym("p", len(PARAM_NAMES)), ca.SX.sym("c", len(analysis.constants))
-    xdot = _heading_free(analysis.dynamics, position)(x, u, p, c)
-    return ca.Function("dynamics_jacobian_heading_free", [x, u, p, c], ca.cse([ca.jacobian(xdot, x), ca.jacobian(xdot, u)]),
-                       ["x", "u", "p", "c"], ["A", "B"])
+def spin_is_cyclic(params) -> bool:
+    """Whether the analysis chart's dynamics do not depend on the spin angle under *params* (a
+    :class:`~spherectl.model.params.RobotParams`): true for an axisymmetric shell (``Ixx = Izz`` about the
+    axle, centre of mass at the centre, as the thesis's), false otherwise. Decided by the model itself: the
+    spin's column of its Jacobian ``A`` at three seeded random states, zero to 1e-12 of ``A``'s size."""
+    analysis = build_model(ModelSpec(chart="analysis", drive="torque", tilt="torque"))
+    rng = np.random.default_rng(20261223)
+    pv, spin = params.to_vector(), analysis.index("spin")
+    for _ in range(3):
+        A = np.asarray(analysis.dynamics_jacobian(rng.uniform(-1, 1, analysis.nx), rng.uniform(-1, 1, 2), pv,
+                                                  np.zeros(len(analysis.constants)))[0])
+        if np.abs(A[:, spin]).max() > 1e-12 * np.abs(A).max():
+            return False
+    return True
 
 
-def _heading_free(fn: ca.Function, position: bool):
-    """*fn* ``(x, u, p, c)`` of the analysis chart called with the heading set to 0 when the position is
-    not estimated. Flat horizontal ground, vertical gravity and isotropic loads make a rotation about the
-    vertical a symmetry of the robot: its dynamics (all but the position's rates, which the estimator
-    without position drops), the Jacobians of those rows and the sensors (body-frame rates and specific
-    force, joint angles) do not depend on the heading, for every parameter vector. The model's
-    expressions hold the heading all the same, their derivative in it cancelling to zero; left out,
-    the dynamics Jacobian costs a quarter fewer operations (``tests/test_estimation_jacobian.py``
-    checks the Functions against the model's own at random headings)."""
-    if position:
+def _cyclic(analysis: SphereModel, position: bool, cyclic_spin: bool) -> tuple[int, ...]:
+    """The analysis-state indices the model calls set to 0: the heading when the position is not estimated,
+    the spin with *cyclic_spin* (:func:`_without`)."""
+    names = ([] if position else ["heading"]) + (["spin"] if cyclic_spin else [])
+    return tuple(analysis.index(name) for name in names)
+
+
+def _without(fn: ca.Function, cyclic: tuple[int, ...]):
+    """*fn* ``(x, u, p, c)`` of the analysis chart called with the coordinates *cyclic* set to 0.
+
+    **Heading** (always, when the position is not estimated): flat horizontal ground, vertical gravity and
+    isotropic loads make a rotation about the vertical a symmetry of the robot, so its dynamics (all but
+    the position's rates, which the estimator without position drops), their Jacobian and the sensors
+    (body-frame rates and specific force, joint angles) do not depend on the heading, for every parameter
+    vector. **Spin** (``cyclic_spin``): the dynamics do not depend on the spin angle when the shell is
+    axisymmetric (:func:`spin_is_cyclic`); the sensors do (the drive encoder reads ``pendulum_pitch -
+    spin``, a shell IMU turns with the shell), so :func:`_measure_function` keeps it there. The model's
+    expressions hold these coordinates all the same, their derivatives cancelling to zero; left out, the
+    filter step costs a third fewer operations (``tests/test_estimation_jacobian.py`` checks the
+    Functions against the model's own at random headings and spins)."""
+    if not cyclic:
         return fn
 
     def call(x, *args):
-        return fn(ca.vertcat(x[:2], 0, x[3:]), *args)
+        return fn(_zeroed(x, cyclic), *args)
 
     return call
+
+
+def _zeroed(x, cyclic):
+    return ca.vertcat(*[0 if i in cyclic else x[i] for i in range(x.shape[0])])
+
+
+def _jacobian_without(analysis: SphereModel, cyclic: tuple[int, ...]):
+    """The model's ``(A, B)`` of the :func:`_without` dynamics, differentiated as such: the columns of the
+    coordinates left out are structural zeros, not expressions that evaluate to zero."""
+    if not cyclic:
+        return analysis.dynamics_jacobian
+    x, u = ca.SX.sym("x", analysis.nx), ca.SX.sym("u", len(analysis.inputs))
+    p, c = ca.SX.sym("p", len(PARAM_NAMES)), ca.SX.sym("c", len(analysis.constants))
+    xdot = _without(analysis.dynamics, cyclic)(x, u, p, c)
+    return ca.Function("dynamics_jacobian_reduced", [x, u, p, c], ca.cse([ca.jacobian(xdot, x), ca.jacobian(xdot, u)]),
+                       ["x", "u", "p", "c"], ["A", "B"])
+
+
+def _measure_function(analysis: SphereModel, sensors: SensorConfig, cyclic: tuple[int, ...]) -> ca.Function:
+    """``y(x, u, p, c)`` of :func:`~spherectl.estimation.sensors.sensor_expressions`, called with the heading
+    set to 0 (every measurement is in body axes or a joint angle), its acceleration from the dynamics
+    without the spin when that is cyclic. (Not without the heading inside: the position's rates turn with
+    it, and the acceleration is their derivative along the motion, heading rate included.)"""
+    x, u = ca.SX.sym("x", analysis.nx), ca.SX.sym("u", len(analysis.inputs))
+    p, c = ca.SX.sym("p", len(PARAM_NAMES)), ca.SX.sym("c", len(analysis.constants))
+    heading = tuple(i for i in cyclic if i == analysis.index("heading"))
+    xdot = _without(analysis.dynamics, tuple(i for i in cyclic if i not in heading))(x, u, p, c)
+    y = measurement_vector(sensor_expressions(analysis, sensors, x, u, p, c, xdot=xdot))
+    fn = ca.Function("estimator_sensors", [x, u, p, c], [ca.cse(y)], ["x", "u", "p", "c"], ["y"])
+    return _without(fn, heading)

@@ -37,7 +37,7 @@ from ..model.params import PARAM_NAMES
 from ..model.sphere import SphereModel
 from .config import SensorConfig
 
-__all__ = ["measurement_names", "sensor_function", "sensor_jacobian", "sensor_expressions"]
+__all__ = ["measurement_names", "sensor_function", "sensor_jacobian", "sensor_expressions", "measurement_vector"]
 
 _G = PARAM_NAMES.index("gravity")
 
@@ -50,11 +50,16 @@ def measurement_names(config: SensorConfig) -> list[str]:
     return names
 
 
-def sensor_expressions(model: SphereModel, config: SensorConfig, x, u, p, c) -> dict:
-    """The noise-free measurements as CasADi expressions of the symbols ``x, u, p, c`` of *model*."""
+def sensor_expressions(model: SphereModel, config: SensorConfig, x, u, p, c, *, xdot=None) -> dict:
+    """The noise-free measurements as CasADi expressions of the symbols ``x, u, p, c`` of *model*.
+
+    *xdot*: the state's rate as an expression of those symbols, the model's ``dynamics`` by default (the
+    estimator passes the same dynamics evaluated without its cyclic coordinates,
+    :mod:`spherectl.estimation.model`)."""
     geo = model.geometry(x=x, p=p, c=c)
     kin = model.kinematics(x=x, p=p, c=c)
-    xdot = model.dynamics(x=x, u=u, p=p, c=c)["xdot"]
+    if xdot is None:
+        xdot = model.dynamics(x=x, u=u, p=p, c=c)["xdot"]
     if config.imu_body == "shell":
         rot, omega = geo["shell_rotation"], kin["shell_omega"]
     else:
@@ -81,7 +86,7 @@ def sensor_function(model: SphereModel, config: SensorConfig) -> ca.Function:
     (module docstring); cached per model and config."""
     x, u, p, c = _symbols(model)
     e = sensor_expressions(model, config, x, u, p, c)
-    y = ca.cse(ca.vertcat(e["gyro"], e["accel"], e["encoders"], e["current"]))
+    y = ca.cse(measurement_vector(e))
     return ca.Function("sensors", [x, u, p, c], [y, e["gyro"], e["accel"], e["encoders"], e["current"]],
                        ["x", "u", "p", "c"], ["y", "gyro", "accel", "encoders", "current"])
 
@@ -94,6 +99,12 @@ def sensor_jacobian(model: SphereModel, config: SensorConfig) -> ca.Function:
     return ca.Function("sensors_jacobian", [x, u, p, c],
                        [ca.cse(ca.densify(ca.jacobian(y, x))), ca.cse(ca.densify(ca.jacobian(y, u)))],
                        ["x", "u", "p", "c"], ["C", "D"])
+
+
+def measurement_vector(expressions: dict):
+    """``y`` (:func:`measurement_names` order) of the dict of :func:`sensor_expressions`."""
+    e = expressions
+    return ca.vertcat(e["gyro"], e["accel"], e["encoders"], e["current"])
 
 
 def _symbols(model: SphereModel):
