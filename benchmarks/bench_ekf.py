@@ -3,14 +3,15 @@
     python benchmarks/bench_ekf.py [--out benchmarks/results] [--steps 300]
 
 Both filters run the same model and the same Jacobians: the estimator model of
-``controllers/lqr_cruise_imu.toml`` (13 states: the analysis chart without the position, three gyro
+``controllers/lqr_cruise_imu.toml`` as ``build_filter`` makes it (13 states: the analysis chart without the position, three gyro
 biases; 8 measurements), its Runge-Kutta step ``f``, the exact ``F = df/dz``, the measurement ``h`` and
 ``H = dh/dz`` -- compiled to C once (:func:`spherectl.model.codegen.compile_functions`), so filterpy calls
 compiled model Functions too and the comparison is of the filter around them:
 
 * ``spherectl compiled``: ``ekf_step`` (update with the Joseph form, then predict) as *one* generated C
-  Function (:func:`spherectl.estimation.filters.compile_filter`), one call per step on preallocated
-  buffers (:class:`spherectl.estimation.filters.BufferedEkfStep`);
+  Function (:func:`spherectl.estimation.filters.compile_filter`: the update and the prediction as
+  straight-line SX code, :func:`spherectl.estimation.filters.ekf_functions`), one call per step on
+  preallocated buffers (:class:`spherectl.estimation.filters.BufferedEkfStep`);
 * ``spherectl compiled, plain call``: the same Function called with numpy arguments (each call converts
   the eight inputs);
 * ``filterpy``: ``ExtendedKalmanFilter`` (Joseph-form update as well) with ``predict_x`` overridden to the
@@ -37,7 +38,7 @@ from filterpy.kalman import ExtendedKalmanFilter
 
 import spherectl as sc
 from spherectl.estimation.filters import BufferedEkfStep, compile_filter, ekf_functions
-from spherectl.estimation.model import estimator_model
+from spherectl.estimation.model import estimator_model, spin_is_cyclic
 from spherectl.fileio import atomic_write_json
 from spherectl.model.codegen import compile_functions
 
@@ -66,7 +67,9 @@ def _time(fn, n: int) -> np.ndarray:
 
 def _measure(config, params, jacobian: str, steps: int) -> dict:
     """Both filters on the estimator model whose transition Jacobian is *jacobian*; the timings."""
-    model = estimator_model(config.estimator.sensors, config.sample_time, jacobian=jacobian)
+    # the model build_filter gives the design (the spin left out of the dynamics: the thesis shell is axisymmetric)
+    model = estimator_model(config.estimator.sensors, config.sample_time, jacobian=jacobian,
+                            cyclic_spin=spin_is_cyclic(params))
     fns = ekf_functions(model.step, model.step_jacobian, model.measure, model.measure_jacobian)
     t0 = time.perf_counter()
     compiled = compile_filter({"ekf_step": fns["ekf_step"]}, name=f"bench_ekf_{jacobian}")
