@@ -32,7 +32,7 @@ class RecordingFilter:
     """The Python filter, every call and the state after it recorded."""
 
     def __init__(self, inner):
-        self.inner, self.calls = inner, []
+        self.inner, self.calls, self.detections = inner, [], []
 
     def __getattr__(self, name):
         return getattr(self.inner, name)
@@ -45,8 +45,10 @@ class RecordingFilter:
         self.calls.append(("reset", (np.array(z0), np.array(P0)), self.inner.z.copy(), self._P()))
 
     def update(self, y, u_prev):
+        before = getattr(self.inner, "inflations", 0)
         self.inner.update(y, u_prev)
         self.calls.append(("update", (np.array(y), np.array(u_prev)), self.inner.z.copy(), self._P()))
+        self.detections.append(getattr(self.inner, "inflations", 0) > before)
 
     def predict(self, u):
         self.inner.predict(u)
@@ -199,7 +201,17 @@ def test_of_step_in_c_returns_the_python_output_feedback_torques(exported):
     updates = [c for c in calls if c[0] == "update"]
     u_c = np.array([of.step(r.t, upd[1][0], r.reference) for r, upd in zip(rec.records, updates)])
     u_py = np.array([r.torque for r in rec.records])
-    assert np.max(np.abs(u_c - u_py)) < 1e-9, np.max(np.abs(u_c - u_py))
+    # 1e-9 N m at every step, but for the few after a detected push: there the inflated update trusts the
+    # accelerometer, which sees the torque just sent, so the output-feedback loop has a gain of about 20 a step
+    # (torque -> estimate -> LQR -> torque) and the ~1e-13 N m by which the Python and C LQR-on-estimate
+    # paths round apart grows to ~1e-9 N m in three steps (the two filters are bitwise equal on equal inputs:
+    # test_c_ekf_equals_the_python_ekf_over_a_logged_cruise_run). There: 1e-9 of the torque.
+    detected = np.array(loop.filter.detections, dtype=float)
+    near_push = np.convolve(detected, np.ones(6), mode="full")[:detected.size] > 0  # a detection in the last 6
+    tol = np.where(near_push, 1e-9 * np.maximum(1.0, np.abs(u_py).max(axis=1)), 1e-9)
+    err = np.abs(u_c - u_py).max(axis=1)
+    assert np.all(err < tol), (err.max(), err[~near_push].max())
+    assert near_push.sum() < 0.1 * near_push.size and err[~near_push].max() < 1e-9
     assert np.max(np.abs(u_py[:, 0])) > 1.0  # the push made the controller work
     assert loop.filter.inner.inflations >= 1  # and the filter detected it: the inflation path ran in C too
     assert np.max(np.abs(of.ekf.z - loop.filter.inner.z)) < 1e-9  # and the filter ended where Python's did
