@@ -11,8 +11,8 @@ still. Every figure made from them is an estimate, and says so.
 ``bench_export.py`` counts the hand-written LQR/MPC step by running it compiled as C++ with a counting
 number type (``export_opcount.hpp``). The EKF's step is CasADi's generated code of the filter Functions
 (:func:`spherectl.estimation.filters.ekf_functions`); its operations are counted statically instead, on
-the same Functions built as SX graphs (``symbolic=casadi.SX``): every instruction of the straight-line
-code is one operation, so the count per call is exact for that graph (no branches; the manoeuvre
+the very SX graphs that are generated (the exact transition Jacobian's MX prediction expanded to SX
+for the count): every instruction of the straight-line code is one operation, so the count per call is exact for that graph (no branches; the manoeuvre
 detection's rare second update and the array copies around the calls are not counted).
 """
 
