@@ -72,7 +72,7 @@ def ekf_functions(step: ca.Function, step_jacobian: ca.Function, measure: ca.Fun
       chosen for: the error of a gain ``K + dK`` enters ``P+`` only at second order (the factor ``U'
       - K S`` is the residual of the gain's equation, zero to rounding at the computed ``K``, and is
       kept, not dropped as the short form ``P - K U`` drops it), symmetry by construction. It needs
-      no ``nz x nz x nz`` product: about a quarter of the operations of the product form;
+      no ``nz x nz x nz`` product: about a third of the multiplications of the product form;
     * the symmetric results ``S``, ``P+`` and ``F P F' + Q`` are computed on their **lower
       triangle** and mirrored (in an SX graph the upper triangle is never evaluated).
 
