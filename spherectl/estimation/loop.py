@@ -118,6 +118,8 @@ class OutputFeedback(Controller):
                               if plant_process_noise > 0.0 else None)
         self._pv = params.to_vector()
         self._drive = plant.index("drive_angle")
+        self._plant_physical = plant.physical_reader(params)  # to_physical on buffers: the same numbers
+        self._estimate_physical = estimator_model.analysis.physical_reader(params)
         self.reset()
 
     def reset(self) -> None:
@@ -136,7 +138,7 @@ class OutputFeedback(Controller):
     # ------------------------------------------------------------------ conversions
     def true_estimator_state(self, x) -> np.ndarray:
         """The estimator state of the true plant state *x* with the stream's true biases."""
-        s = self.plant.to_physical(x, self.params)
+        s = self._plant_physical(x)
         xa = self.em.analysis.from_physical(s, self.params)
         z = self.em.from_analysis(xa, np.concatenate([self.stream.gyro_bias, self.stream.accel_bias])
                                   [:self.em.nz - (12 if self.em.position else 10)])
@@ -146,7 +148,7 @@ class OutputFeedback(Controller):
 
     def simulation_state(self, z) -> np.ndarray:
         """The simulation-chart state of the estimate *z*."""
-        s = self.em.analysis.to_physical(self.em.to_analysis(z), self.params)
+        s = self._estimate_physical(self.em.to_analysis(z))
         return self.plant.from_physical(s, self.params)
 
     # ------------------------------------------------------------------ the loop

@@ -33,6 +33,7 @@ from __future__ import annotations
 import math
 from collections import deque
 
+import casadi as ca
 import numpy as np
 
 from ..exceptions import ParameterError
@@ -66,6 +67,15 @@ class SensorStream:
         self._fn = sensor_function(model, sensors)
         self._p = params.to_vector()
         self._c = np.zeros(len(model.constants))
+        # the sensor Function on bound arrays (a plain call converts its four arguments each sample)
+        ins = self._fn.mx_in()
+        dense = ca.Function("sensors_dense", ins, [ca.densify(self._fn.call(ins)[0])])
+        self._x, self._u = np.zeros(model.nx), np.zeros(len(model.inputs))
+        self._y = np.zeros(dense.size1_out(0))
+        self._buf, self._eval = dense.buffer()
+        for i, arr in enumerate((self._x, self._u, self._p, self._c)):
+            self._buf.set_arg(i, memoryview(arr))
+        self._buf.set_res(0, memoryview(self._y))
         self.sample_time = float(sample_time)
         self.decimation, self.delay = sample_schedule(sensors, self.sample_time)
         self.seed = int(seed)
@@ -89,7 +99,10 @@ class SensorStream:
 
     def true_measurement(self, x, u_prev) -> np.ndarray:
         """The noise-free measurement of state *x* with torques *u_prev* held."""
-        return np.asarray(self._fn(x, u_prev, self._p, self._c)[0]).ravel()
+        self._x[:] = np.asarray(x, dtype=float).ravel()
+        self._u[:] = np.asarray(u_prev, dtype=float).ravel()
+        self._eval()
+        return self._y.copy()
 
     def sample(self, k: int, x, u_prev) -> tuple[int, np.ndarray] | None:
         """Called at controller sample *k* with the true state *x* and the held torques *u_prev*:
@@ -140,6 +153,7 @@ class ProcessNoise:
         if not (math.isfinite(density) and density >= 0.0):
             raise ParameterError(f"process noise density = {density!r} rad/s^2/sqrt(Hz) must be a finite number >= 0")
         self.plant, self.analysis, self.params = plant, analysis, params
+        self._plant_physical, self._analysis_physical = plant.physical_reader(params), analysis.physical_reader(params)
         self.density, self.sample_time, self.seed = float(density), float(sample_time), int(seed)
         self._speeds = [analysis.state_names.index(name) for name in speeds]
         n_speeds = len(self.SPEEDS)
@@ -155,9 +169,9 @@ class ProcessNoise:
         """*x* with its speeds jumped by one sample's noise (its configuration unchanged)."""
         x = np.asarray(x, dtype=float).ravel()
         w = self.density * math.sqrt(self.sample_time) * self.rng.standard_normal(len(self._speeds))
-        xa = self.analysis.from_physical(self.plant.to_physical(x, self.params), self.params)
+        xa = self.analysis.from_physical(self._plant_physical(x), self.params)
         xa[self._speeds] += w
-        jumped = self.plant.from_physical(self.analysis.to_physical(xa, self.params), self.params)
+        jumped = self.plant.from_physical(self._analysis_physical(xa), self.params)
         out = x.copy()
         out[self._plant_speeds] = jumped[self._plant_speeds]
         return out

@@ -19,7 +19,7 @@ __getattr__, __dir__, __all__ = _lazy.attach(
         'params': ['RobotParams', 'PRESETS', 'PARAM_NAMES', 'PARAM_UNITS', 'EXTENSION_DEFAULTS', 'preset', 'load_params', 'save_params', 'parse_assignment', 'apply_assignments', 'robot_from_sources'],
         'physics': ['joint_friction', 'tilt_stop_penetrations', 'SymbolicParams', 'Kinematics', 'derive_kinematics', 'gravity_vector', 'time_derivative', 'E_Z'],
         'rotations': ['rot_x', 'rot_y', 'rot_z', 'skew', 'vee', 'quat_to_matrix', 'quat_multiply', 'np_rot_x', 'np_rot_y', 'np_rot_z', 'np_quat_to_matrix', 'np_matrix_to_quat', 'np_euler_zyx', 'np_euler_zxy'],
-        'sphere': ['ModelSpec', 'SphereModel', 'build_model', 'simulation_model', 'JOINT_MODES', 'ERRATA'],
+        'sphere': ['ModelSpec', 'SphereModel', 'PhysicalReader', 'build_model', 'simulation_model', 'JOINT_MODES', 'ERRATA'],
         'urdf': ['DEFAULT_MAPPING', 'UrdfImport', 'import_urdf', 'parse_mapping', 'to_urdf'],
     },
 )

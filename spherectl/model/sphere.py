@@ -61,7 +61,7 @@ from .mechanics import Body, kane_equations, lagrange_equations, ldl_solve
 from .params import PARAM_NAMES, RobotParams
 from .physics import SymbolicParams, derive_kinematics, gravity_vector
 
-__all__ = ["ModelSpec", "SphereModel", "build_model", "simulation_model", "JOINT_MODES", "ERRATA"]
+__all__ = ["ModelSpec", "SphereModel", "PhysicalReader", "build_model", "simulation_model", "JOINT_MODES", "ERRATA"]
 
 JointMode = Literal["torque", "passive", "servo", "locked"]
 JOINT_MODES: tuple[str, ...] = ("torque", "passive", "servo", "locked")
@@ -233,6 +233,23 @@ class SphereModel:
     def from_physical(self, state: PhysicalState, params: RobotParams) -> np.ndarray:
         """The state vector of this chart for a chart-free :class:`PhysicalState`."""
         return self._from_physical(state, params)
+
+    @functools.cached_property
+    def physical_function(self) -> ca.Function:
+        """``physical(x, p, c) -> (centre, shell_rotation, shell_omega, drive_angle, tilt, drive_rate,
+        tilt_rate)``: the outputs of :attr:`geometry` and :attr:`kinematics` that :meth:`to_physical`
+        reads, as one Function (:class:`PhysicalReader` evaluates it on buffers)."""
+        sym = ca.SX if self.kinematics.is_a("SXFunction") and self.geometry.is_a("SXFunction") else ca.MX
+        x, p, c = (sym.sym(n, self.kinematics.size1_in(i)) for i, n in enumerate(("x", "p", "c")))
+        kin, geo = self.kinematics(x=x, p=p, c=c), self.geometry(x=x, p=p, c=c)
+        names = ("centre", "shell_rotation", "shell_omega", "drive_angle", "tilt", "drive_rate", "tilt_rate")
+        return ca.Function("physical", [x, p, c], [ca.densify(geo[n] if n in geo else kin[n]) for n in names], ["x", "p", "c"],
+                           list(names))
+
+    def physical_reader(self, params: RobotParams, c=None) -> PhysicalReader:
+        """:meth:`to_physical` for one parameter set and joint constants, without CasADi's argument
+        conversion per call (:class:`PhysicalReader`; the same numbers)."""
+        return PhysicalReader(self, params, c)
 
     def to_physical(self, x, params: RobotParams, c=None) -> PhysicalState:
         """The chart-free state of a state vector of this model."""
@@ -506,3 +523,46 @@ def build_model(spec: ModelSpec = ModelSpec()) -> SphereModel:
         build_seconds=time.perf_counter() - start,
         _from_physical=from_physical,
     )
+
+
+class PhysicalReader:
+    """``model.to_physical(x, params, c)`` for fixed *params* and *c*: :attr:`SphereModel.physical_function`
+    evaluated through CasADi's buffer interface, the arrays bound once (a plain call of the two
+    Functions converts every argument and result: about 0.25 ms against some microseconds here)."""
+
+    def __init__(self, model: SphereModel, params: RobotParams, c=None):
+        _, _, c = model.check_vectors(np.zeros(model.nx), np.zeros(len(model.inputs)), c)
+        self.model, self._p, self._c = model, params.to_vector(), c.copy()
+        names = model.state_names
+        self._gimbal = (names.index("gimbal_angle") if "gimbal_angle" in names else None,
+                        names.index("gimbal_rate") if "gimbal_rate" in names else None,
+                        float(c[model.constant_names.index("gimbal_lock_angle")])
+                        if "gimbal_lock_angle" in model.constant_names else 0.0)
+        self._spins = tuple(names.index(n) if n in names else None for n in ("flywheel_1_spin", "flywheel_2_spin"))
+        self._bind()
+
+    def _bind(self) -> None:
+        fn = self.model.physical_function
+        self._x = np.zeros(self.model.nx)
+        self._out = [np.zeros(fn.size_out(i), order="F") for i in range(fn.n_out())]
+        self._buf, self._eval = fn.buffer()
+        for i, arr in enumerate((self._x, self._p, self._c)):
+            self._buf.set_arg(i, memoryview(arr))
+        for i, arr in enumerate(self._out):
+            self._buf.set_res(i, memoryview(arr.reshape(-1, order="F")))
+
+    def __call__(self, x) -> PhysicalState:
+        """The chart-free state of the state vector *x* (checked as :meth:`SphereModel.check_vectors` does)."""
+        x = np.asarray(x, dtype=float).ravel()
+        if x.size != self._x.size:
+            self.model.check_vectors(x, np.zeros(len(self.model.inputs)), self._c)  # raises, naming x
+        self._x[:] = x
+        self._eval()
+        centre, rotation, omega, alpha, beta, alpha_dot, beta_dot = self._out
+        ig, igr, lock = self._gimbal
+        return PhysicalState(centre=centre.ravel()[:2].copy(), shell_rotation=rotation.copy(),
+                             shell_omega=omega.ravel().copy(), alpha=float(alpha[0, 0]), beta=float(beta[0, 0]),
+                             alpha_dot=float(alpha_dot[0, 0]), beta_dot=float(beta_dot[0, 0]),
+                             gimbal_angle=float(x[ig]) if ig is not None else lock,
+                             gimbal_rate=float(x[igr]) if igr is not None else 0.0,
+                             flywheel_spin=tuple(float(x[i]) if i is not None else 0.0 for i in self._spins))
