@@ -16,6 +16,16 @@ measurement of :func:`~spherectl.estimation.sensors.sensor_function` and
 
 Everything random comes from one ``numpy.random.Generator`` seeded at construction, so a run is
 reproducible.
+
+:class:`ProcessNoise` is the plant's side of the filter's process model: a white angular
+acceleration of density ``q`` [rad/s^2/sqrt(Hz)] on each of the five speeds of the analysis chart
+(``lean_rate, axle_rate, normal_rate, pendulum_pitch_rate, tilt_rate``), applied as a jump of the
+speeds by ``q sqrt(Ts) w`` (``w`` standard normal, independent per speed) between samples -- exactly
+the speed block ``q^2 Ts`` of the filter's ``Q``
+(:meth:`~spherectl.estimation.model.EstimatorModel.process_covariance`). It is what a Monte Carlo
+consistency check needs (the truth moving by the filter's own noise model, the textbook check): the
+simulated plant is otherwise deterministic, and a filter that assumes process noise the truth does not
+have is pessimistic (docs/guide/estimation.md, "Consistency, measured").
 """
 
 from __future__ import annotations
@@ -23,6 +33,7 @@ from __future__ import annotations
 import math
 from collections import deque
 
+import casadi as ca
 import numpy as np
 
 from ..exceptions import ParameterError
@@ -31,7 +42,7 @@ from ..model.sphere import SphereModel
 from .config import SensorConfig
 from .sensors import sensor_function
 
-__all__ = ["SensorStream", "sample_schedule"]
+__all__ = ["SensorStream", "ProcessNoise", "sample_schedule"]
 
 
 def sample_schedule(sensors: SensorConfig, controller_sample_time: float) -> tuple[int, int]:
@@ -56,6 +67,15 @@ class SensorStream:
         self._fn = sensor_function(model, sensors)
         self._p = params.to_vector()
         self._c = np.zeros(len(model.constants))
+        # the sensor Function on bound arrays (a plain call converts its four arguments each sample)
+        ins = self._fn.mx_in()
+        dense = ca.Function("sensors_dense", ins, [ca.densify(self._fn.call(ins)[0])])
+        self._x, self._u = np.zeros(model.nx), np.zeros(len(model.inputs))
+        self._y = np.zeros(dense.size1_out(0))
+        self._buf, self._eval = dense.buffer()
+        for i, arr in enumerate((self._x, self._u, self._p, self._c)):
+            self._buf.set_arg(i, memoryview(arr))
+        self._buf.set_res(0, memoryview(self._y))
         self.sample_time = float(sample_time)
         self.decimation, self.delay = sample_schedule(sensors, self.sample_time)
         self.seed = int(seed)
@@ -79,7 +99,10 @@ class SensorStream:
 
     def true_measurement(self, x, u_prev) -> np.ndarray:
         """The noise-free measurement of state *x* with torques *u_prev* held."""
-        return np.asarray(self._fn(x, u_prev, self._p, self._c)[0]).ravel()
+        self._x[:] = np.asarray(x, dtype=float).ravel()
+        self._u[:] = np.asarray(u_prev, dtype=float).ravel()
+        self._eval()
+        return self._y.copy()
 
     def sample(self, k: int, x, u_prev) -> tuple[int, np.ndarray] | None:
         """Called at controller sample *k* with the true state *x* and the held torques *u_prev*:
@@ -100,3 +123,55 @@ class SensorStream:
         if self._buffer and self._buffer[0][0] + self.delay <= k:
             return self._buffer.popleft()
         return None
+
+
+class ProcessNoise:
+    """Random jumps of the analysis-chart speeds of the *plant* (simulation chart) state (module docstring).
+
+    Parameters
+    ----------
+    plant : SphereModel
+        The simulation-chart model whose states are jumped.
+    analysis : SphereModel
+        The analysis-chart model (same joints) whose speeds carry the noise.
+    params : RobotParams
+        The plant's parameters (the charts' conversions need the shell radius).
+    density : float
+        [rad/s^2/sqrt(Hz)] ``q``, >= 0 (0: no jumps).
+    sample_time : float
+        [s] the interval between jumps, ``Ts``.
+    seed : int
+        Seeds the generator (restarted by :meth:`reset`).
+    speeds : sequence of str
+        The analysis-chart speeds that are jumped (default all five).
+    """
+
+    SPEEDS: tuple[str, ...] = ("lean_rate", "axle_rate", "normal_rate", "pendulum_pitch_rate", "tilt_rate")
+
+    def __init__(self, plant: SphereModel, analysis: SphereModel, params: RobotParams, density: float,
+                 sample_time: float, *, seed: int = 0, speeds=SPEEDS):
+        if not (math.isfinite(density) and density >= 0.0):
+            raise ParameterError(f"process noise density = {density!r} rad/s^2/sqrt(Hz) must be a finite number >= 0")
+        self.plant, self.analysis, self.params = plant, analysis, params
+        self._plant_physical, self._analysis_physical = plant.physical_reader(params), analysis.physical_reader(params)
+        self.density, self.sample_time, self.seed = float(density), float(sample_time), int(seed)
+        self._speeds = [analysis.state_names.index(name) for name in speeds]
+        n_speeds = len(self.SPEEDS)
+        # the simulation chart's speeds (omega, joint rates) are its last entries, as the analysis chart's
+        self._plant_speeds = slice(len(plant.state_names) - n_speeds, None)
+        self.reset()
+
+    def reset(self) -> None:
+        """Restart the generator from the seed."""
+        self.rng = np.random.default_rng(self.seed)
+
+    def __call__(self, x) -> np.ndarray:
+        """*x* with its speeds jumped by one sample's noise (its configuration unchanged)."""
+        x = np.asarray(x, dtype=float).ravel()
+        w = self.density * math.sqrt(self.sample_time) * self.rng.standard_normal(len(self._speeds))
+        xa = self.analysis.from_physical(self._plant_physical(x), self.params)
+        xa[self._speeds] += w
+        jumped = self.plant.from_physical(self._analysis_physical(xa), self.params)
+        out = x.copy()
+        out[self._plant_speeds] = jumped[self._plant_speeds]
+        return out
