@@ -55,7 +55,7 @@ BENCHMARKS: dict[str, tuple[list[str], list[str], str | None, float]] = {
     "study": (["--light", "100", "--heavy", "16", "--out", "{out}/study.json"], ["--out", "{out}/study.json"],
               "study.json", 240),
     "report_page": ([], [], None, 240),
-    "report": (["--quick", "--modes", "serial,scenarios2", "--out", "{out}/report.json"], ["--out", "{out}/report.json"],
+    "report": (["--quick", "--modes", "serial,default", "--out", "{out}/report.json"], ["--out", "{out}/report.json"],
                "report.json", 480),
 }
 
