@@ -55,6 +55,9 @@ BENCHMARKS: dict[str, tuple[list[str], list[str], str | None, float]] = {
     "study": (["--light", "100", "--heavy", "16", "--out", "{out}/study.json"], ["--out", "{out}/study.json"],
               "study.json", 240),
     "report_page": ([], [], None, 240),
+    "estimation_stage": (["--no-warm-up", "--out", "{out}"], ["--out", "{out}"], "estimation_stage.json", 600),
+    "report_stage": (["checks", "--repeat", "1", "--out", "{out}/report_stage.json"],
+                     ["checks", "--out", "{out}/report_stage.json"], "report_stage.json", 300),
     "report": (["--quick", "--modes", "serial,default", "--out", "{out}/report.json"], ["--out", "{out}/report.json"],
                "report.json", 480),
 }
