@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import pickle
+
 import numpy as np
 import pytest
 
 import spherectl as sc
+import spherectl.simulation.trajectory as traj
 from spherectl.simulation.animation import frame_states
 
 
@@ -27,6 +30,34 @@ def test_signals_are_documented_and_complete(trajectory):
         trajectory.signal("laen")
     assert np.all(np.isnan(trajectory.signal("tilt_torque")))  # locked tilt: no motor torque
     np.testing.assert_array_equal(trajectory.signal("drive_torque"), -10.0)
+
+
+def test_costly_signals_wait_for_their_first_access_and_are_the_models_own(monkeypatch):
+    """The energy, its balance residual and the contact speed are computed once, together, when one of
+    them is first read (a verification scenario reads none of them), and they are the model's energy
+    and constraint Functions at each sample."""
+    p = sc.preset("thesis")
+    model = sc.build_model(sc.ModelSpec(chart="simulation", tilt="locked"))
+    sim = sc.Simulator(model, p, {"tilt_lock_angle": 0.0})
+    run = sim.run(sc.InitialCondition(speed=1.0, lean_deg=2.0).state(model, p), 0.5, inputs=[-2.0])
+    calls = []
+    real = traj._costly_signals
+    monkeypatch.setattr(traj, "_costly_signals", lambda *a: calls.append(1) or real(*a))
+    fresh = pickle.loads(pickle.dumps(run))  # a worker's copy computes its own signals
+    for t in (run, fresh):
+        calls.clear()
+        s = t.signals
+        assert [s[n].shape for n in ("lean", "heading", "forward_speed")] == [t.t.shape] * 3
+        assert calls == [], "a cheap signal computed the costly ones"
+        energy = s["energy"]
+        assert calls == [1] and s["constraint_residual"].shape == t.t.shape and calls == [1]
+        k = len(t.t) // 2
+        c = np.array([0.0])
+        assert energy[k] == pytest.approx(float(model.energy(x=t.x[k], p=p.to_vector(), c=c)["energy"]), rel=1e-12)
+        contact = np.asarray(model.constraint(x=t.x[k], p=p.to_vector(), c=c)["contact_velocity"]).ravel()
+        assert s["constraint_residual"][k] == pytest.approx(np.linalg.norm(contact), abs=1e-15)
+        assert np.max(np.abs(s["power_balance_residual"])) < 1e-6  # exact dynamics: the energy balance holds
+        assert list(s) == list(sc.SIGNALS) and len(s) == len(sc.SIGNALS)
 
 
 @pytest.mark.parametrize("suffix", [".csv", ".npz"])

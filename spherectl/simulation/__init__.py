@@ -17,6 +17,6 @@ __getattr__, __dir__, __all__ = _lazy.attach(
         'scene': ['Scene', 'frame_states', 'scene_frames', 'shell_curves'],
         'simulator': ['SimulationOptions', 'Simulator', 'METHODS', 'COMPILE_FLAGS'],
         'thesis_checks': ['CheckResult', 'undamped', 'pendulum_period', 'energy_conservation', 'small_oscillations', 'chart_agreement', 'errata_effects', 'pitch_wobble_frequency', 'rocking_frequency', 'linearise_at_rest', 'run_checks', 'plot_pendulum_period', 'plot_energy'],
-        'trajectory': ['Event', 'Trajectory', 'SIGNALS', 'load_trajectory', 'STATUSES'],
+        'trajectory': ['Event', 'Trajectory', 'SIGNALS', 'Signals', 'COSTLY_SIGNALS', 'load_trajectory', 'STATUSES'],
     },
 )

@@ -17,6 +17,7 @@ import io
 import json
 import math
 import platform
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -31,7 +32,7 @@ from ..fileio import JSON_CONVENTIONS, atomic_write_bytes, to_json, to_jsonable
 from ..model.params import PARAM_NAMES, RobotParams
 from ..model.sphere import ModelSpec, build_model
 
-__all__ = ["Event", "Trajectory", "SIGNALS", "load_trajectory", "STATUSES"]
+__all__ = ["Event", "Trajectory", "SIGNALS", "Signals", "COSTLY_SIGNALS", "load_trajectory", "STATUSES"]
 
 STATUSES: tuple[str, ...] = ("completed", "event", "failed")
 
@@ -144,8 +145,9 @@ class Trajectory:
         return self.status != "failed"
 
     @functools.cached_property
-    def signals(self) -> dict[str, np.ndarray]:
-        """Every signal of :data:`SIGNALS`, as arrays over the samples."""
+    def signals(self) -> Signals:
+        """Every signal of :data:`SIGNALS`, as arrays over the samples (a read-only mapping,
+        :class:`Signals`)."""
         return compute_signals(self.spec, self.params, self.constants, self.t, self.x, self.u)
 
     def signal(self, name: str) -> np.ndarray:
@@ -262,16 +264,48 @@ class Trajectory:
 
 
 # ---------------------------------------------------------------------- signals
-def compute_signals(spec: ModelSpec, params: RobotParams, constants, t, x, u) -> dict[str, np.ndarray]:
-    """The :data:`SIGNALS` of states *x* (n, nx) and inputs *u* (n, nu) at times *t*."""
+COSTLY_SIGNALS: tuple[str, ...] = ("energy", "power_balance_residual", "constraint_residual")
+"""The signals :class:`Signals` computes on first access: the model's energy, its balance residual (the
+full dynamics at every sample) and the contact speed -- four fifths of the cost of all signals of a
+run, and read only by the energy and constraint checks (a verification scenario reads none)."""
+
+
+class Signals(Mapping):
+    """The :data:`SIGNALS` of a run, name -> array over the samples, in :data:`SIGNALS`' order: a
+    read-only mapping whose :data:`COSTLY_SIGNALS` are computed together on the first access to one
+    of them (the same numbers as computed at once)."""
+
+    def __init__(self, data: dict[str, np.ndarray], costly=None):
+        self._data, self._costly = data, costly
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name not in self._data and self._costly is not None and name in COSTLY_SIGNALS:
+            self._data.update(self._costly())
+            self._costly = None
+        return self._data[name]
+
+    def __iter__(self):
+        return iter(SIGNALS)
+
+    def __len__(self) -> int:
+        return len(SIGNALS)
+
+    def __repr__(self) -> str:
+        pending = "" if self._costly is None else f", {len(COSTLY_SIGNALS)} on first access"
+        return f"Signals({len(SIGNALS)} signals{pending})"
+
+
+def compute_signals(spec: ModelSpec, params: RobotParams, constants, t, x, u) -> Signals:
+    """The :data:`SIGNALS` of states *x* (n, nx) and inputs *u* (n, nu) at times *t*
+    (:data:`COSTLY_SIGNALS` on first access)."""
     model = build_model(spec)
     n = len(t)
     out: dict[str, np.ndarray] = {"time": np.asarray(t, dtype=float)}
     if n == 0:
-        return {name: np.zeros(0) for name in SIGNALS}
+        return Signals({name: np.zeros(0) for name in SIGNALS})
     pv = np.tile(params.to_vector()[:, None], n)
     cv = np.tile(np.asarray(constants, dtype=float).reshape(-1, 1), n)
-    xt, ut = x.T, u.T
+    xt = x.T
     geo = model.geometry.map(n)(x=xt, p=pv, c=cv)
     kin = model.kinematics.map(n)(x=xt, p=pv, c=cv)
     rot = np.asarray(geo["shell_rotation"]).T.reshape(n, 3, 3).transpose(0, 2, 1)
@@ -289,9 +323,6 @@ def compute_signals(spec: ModelSpec, params: RobotParams, constants, t, x, u) ->
     forward = vel[:, 0] * np.cos(heading) + vel[:, 1] * np.sin(heading)
     with np.errstate(divide="ignore", invalid="ignore"):
         radius = np.where(np.abs(yaw_rate) < 1e-9, np.nan, forward / yaw_rate)
-    energy = np.asarray(model.energy.map(n)(x=xt, p=pv, c=cv)["energy"]).ravel()
-    residual = np.asarray(_energy_rate_residual(spec).map(n)(xt, ut, pv, cv)).ravel()
-    contact = np.asarray(model.constraint.map(n)(x=xt, p=pv, c=cv)["contact_velocity"]).T
     q = x[:, model.index("quat_w"):model.index("quat_w") + 4]
     out.update(
         x=x[:, 0].copy(), y=x[:, 1].copy(), heading=heading, lean=lean, shell_pitch=pitch, spin=spin,
@@ -299,12 +330,24 @@ def compute_signals(spec: ModelSpec, params: RobotParams, constants, t, x, u) ->
         turn_radius=radius,
         drive_torque=_joint_torque(model, "drive", u, constants, alpha, np.asarray(kin["drive_rate"]).ravel()),
         tilt_torque=_joint_torque(model, "tilt", u, constants, beta, np.asarray(kin["tilt_rate"]).ravel()),
-        energy=energy, power_balance_residual=residual,
-        constraint_residual=np.linalg.norm(contact, axis=1),
         quaternion_norm_drift=np.linalg.norm(q, axis=1) - 1.0,
         pendulum_swing=np.arccos(np.clip(rot_p[:, 2, 2], -1.0, 1.0)),
     )
-    return {name: out[name] for name in SIGNALS}
+    return Signals({name: out[name] for name in SIGNALS if name not in COSTLY_SIGNALS},
+                   functools.partial(_costly_signals, spec, params, constants, x, u))
+
+
+def _costly_signals(spec: ModelSpec, params: RobotParams, constants, x, u) -> dict[str, np.ndarray]:
+    """The :data:`COSTLY_SIGNALS` of states *x* (n, nx) and inputs *u* (n, nu)."""
+    model = build_model(spec)
+    n = len(x)
+    pv = np.tile(params.to_vector()[:, None], n)
+    cv = np.tile(np.asarray(constants, dtype=float).reshape(-1, 1), n)
+    xt, ut = x.T, u.T
+    contact = np.asarray(model.constraint.map(n)(x=xt, p=pv, c=cv)["contact_velocity"]).T
+    return {"energy": np.asarray(model.energy.map(n)(x=xt, p=pv, c=cv)["energy"]).ravel(),
+            "power_balance_residual": np.asarray(_energy_rate_residual(spec).map(n)(xt, ut, pv, cv)).ravel(),
+            "constraint_residual": np.linalg.norm(contact, axis=1)}
 
 
 def _joint_torque(model, joint: str, u, constants, angle, rate) -> np.ndarray:
