@@ -142,14 +142,10 @@ def _ldp_data_route(self, values):
         [y[:self.ns] / self.sqrt_h_slack, solve_lower(mats["chol"], y[self.ns:], transpose=True)]))
 
 
-def mpc_steps(repeat: int, duration: float) -> dict:
-    """Per-step solve times of the linear MPC at horizons 30 and 60, four routes alternating run by run:
-    ``new`` (today's: one BLAS thread, the whole-array structured step, ldp_step.py), ``main`` (the
-    structured step before it: ``ldp_model`` on the sparse problem's parameter values), ``before``
-    (issue 19's filing: dense, the stage recursion, OpenBLAS's default threads) and
-    ``before_one_thread`` (the same on one BLAS thread: the baseline without the threads' waiting,
-    which a loaded machine inflates); ``new_cached`` is ``new`` with ``model_quantum`` 0.01 (the model's
-    part kept per 0.01 m/s: not the same QP, so left out of the torque comparison)."""
+def _cruise_case(duration: float):
+    """The linear MPC's benchmark case: ``controllers/mpc_cruise.toml`` designed on the thesis
+    parameters, 3 m/s with a 5 deg lean, a 90 degree heading step halfway through *duration* (the
+    tilt limit binds); ``(cfg, schedule, model, x0, ref, sim)``."""
     params = sc.preset()
     cfg = sc.load_mpc_config(ROOT / "controllers" / "mpc_cruise.toml")
     schedule, _ = sc.design_mpc(params, cfg)
@@ -159,7 +155,18 @@ def mpc_steps(repeat: int, duration: float) -> dict:
     def ref(t):
         return sc.Reference(3.0, math.radians(90.0) if t >= duration / 2 else 0.0)
 
-    sim = sc.Simulator(model, params)
+    return cfg, schedule, model, x0, ref, sc.Simulator(model, params)
+
+
+def mpc_steps(repeat: int, duration: float) -> dict:
+    """Per-step solve times of the linear MPC at horizons 30 and 60, four routes alternating run by run:
+    ``new`` (today's: one BLAS thread, the whole-array structured step, ldp_step.py), ``main`` (the
+    structured step before it: ``ldp_model`` on the sparse problem's parameter values), ``before``
+    (issue 19's filing: dense, the stage recursion, OpenBLAS's default threads) and
+    ``before_one_thread`` (the same on one BLAS thread: the baseline without the threads' waiting,
+    which a loaded machine inflates); ``new_cached`` is ``new`` with ``model_quantum`` 0.01 (the model's
+    part kept per 0.01 m/s: not the same QP, so left out of the torque comparison)."""
+    cfg, schedule, model, x0, ref, sim = _cruise_case(duration)
     original, init = CondensedQp._matrices, CondensedQp.__init__
     step_route, by_step = LinearMpc._step_values, CondensedQp._solve_values_by_step
     dense = lambda self, *a, **kw: init(self, *a, **kw, structured=False)  # noqa: E731 - the stage recursion
@@ -231,16 +238,7 @@ def mpc_structured(repeat: int, duration: float, horizons=(10, 20, 30, 60)) -> d
     LDP form: spherectl/control/mpc/structured.py) against today's route before it (``2 R' R`` and
     DAQP's own factoring, ``CondensedQp(structured=False)``), horizon by horizon, the two alternating
     run by run on the cruise case with the heading step (the tilt limit binds)."""
-    params = sc.preset()
-    cfg = sc.load_mpc_config(ROOT / "controllers" / "mpc_cruise.toml")
-    schedule, _ = sc.design_mpc(params, cfg)
-    model = sc.build_model(sc.ModelSpec(chart="simulation"))
-    x0 = sc.InitialCondition(speed=3.0, lean_deg=5.0).state(model, params)
-
-    def ref(t):
-        return sc.Reference(3.0, math.radians(90.0) if t >= duration / 2 else 0.0)
-
-    sim = sc.Simulator(model, params)
+    cfg, schedule, model, x0, ref, sim = _cruise_case(duration)
     original = CondensedQp.__init__
     variants = {"structured": True, "today": False}
     solve = {(h, k): [] for h in horizons for k in variants}

@@ -40,6 +40,7 @@ from ..exceptions import ParameterError
 from ..model.params import RobotParams
 from ..model.sphere import SphereModel
 from .config import SensorConfig
+from .filters import _Buffered
 from .sensors import sensor_function
 
 __all__ = ["SensorStream", "ProcessNoise", "sample_schedule"]
@@ -69,13 +70,8 @@ class SensorStream:
         self._c = np.zeros(len(model.constants))
         # the sensor Function on bound arrays (a plain call converts its four arguments each sample)
         ins = self._fn.mx_in()
-        dense = ca.Function("sensors_dense", ins, [ca.densify(self._fn.call(ins)[0])])
-        self._x, self._u = np.zeros(model.nx), np.zeros(len(model.inputs))
-        self._y = np.zeros(dense.size1_out(0))
-        self._buf, self._eval = dense.buffer()
-        for i, arr in enumerate((self._x, self._u, self._p, self._c)):
-            self._buf.set_arg(i, memoryview(arr))
-        self._buf.set_res(0, memoryview(self._y))
+        self._sensor = _Buffered(ca.Function("sensors_dense", ins, [ca.densify(self._fn.call(ins)[0])]))
+        self._sensor.args[2][:], self._sensor.args[3][:] = self._p, self._c
         self.sample_time = float(sample_time)
         self.decimation, self.delay = sample_schedule(sensors, self.sample_time)
         self.seed = int(seed)
@@ -99,10 +95,11 @@ class SensorStream:
 
     def true_measurement(self, x, u_prev) -> np.ndarray:
         """The noise-free measurement of state *x* with torques *u_prev* held."""
-        self._x[:] = np.asarray(x, dtype=float).ravel()
-        self._u[:] = np.asarray(u_prev, dtype=float).ravel()
-        self._eval()
-        return self._y.copy()
+        args = self._sensor.args
+        args[0][:] = np.asarray(x, dtype=float).ravel()
+        args[1][:] = np.asarray(u_prev, dtype=float).ravel()
+        self._sensor()
+        return self._sensor.res[0].copy()
 
     def sample(self, k: int, x, u_prev) -> tuple[int, np.ndarray] | None:
         """Called at controller sample *k* with the true state *x* and the held torques *u_prev*:
