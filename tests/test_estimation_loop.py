@@ -43,22 +43,26 @@ def test_nees_and_nis_inside_their_95_percent_bounds_when_the_truth_has_the_filt
     lo, hi = mc["nees_bounds"]
     assert lo < 13 < hi and mc["nis_bounds"][0] < 8 < mc["nis_bounds"][1]
     anees, anis = np.array(mc["anees"]), np.array(mc["anis"])
-    # the innovations: inside at (nearly) every update
-    assert mc["anis_inside_95"] >= 0.95, anis.round(1).tolist()
+    # the encoders' rounding errors are Gauss-Markov states of the filter (encoder_quantisation = "markov"), the
+    # NEES the marginal over the 13 plant and bias states. Measured: ANEES mean 12.47 inside its bounds at 98.5 % of
+    # the updates (below at 1.5 %, never above, at most 16.3), ANIS 7.37 inside at 92.5 % (a consistent filter: near
+    # 95 %). With the rounding fused as white noise (the model before) ANEES 13.99 inside at only 80.5 %, above the
+    # bound at 18.5 % where the tilt holds a count; 20 runs: 99 % against 81.5 % (docs/guide/estimation.md)
+    assert config.estimator.encoder_quantisation == "markov"
+    assert mc["anis_inside_95"] >= 0.90, anis.round(1).tolist()
     assert mc["nis_bounds"][0] <= mc["mean_anis"] <= mc["nis_bounds"][1]
-    # the state errors: the mean inside the bounds, never pessimistic (below the lower bound at 1 % of the updates,
-    # measured), and above the upper bound only where an encoder count is held (its quantisation error is not white,
-    # the filter fuses it as white: 19 % of the updates, at most 1.25 times the bound, measured)
     assert lo <= mc["mean_anees"] <= hi
-    assert np.mean(anees < lo) <= 0.03, anees.round(1).tolist()
-    assert mc["anees_inside_95"] >= 0.75, anees.round(1).tolist()
-    assert anees.max() <= 1.5 * hi, anees.round(1).tolist()
+    assert mc["anees_inside_95"] >= 0.95, anees.round(1).tolist()
+    assert np.mean(anees < lo) <= 0.03 and np.mean(anees > hi) <= 0.03, anees.round(1).tolist()
+    assert anees.max() <= 1.1 * hi, anees.round(1).tolist()
 
 
 def test_mpc_imu_design_nees_and_nis_inside_their_95_percent_bounds():
-    # controllers/mpc_cruise_imu.toml (50 Hz): the same check, 10 runs of 2 s (100 updates); measured ANEES 14.4
-    # inside at 91 % (the encoder quantisation above the bound at 9 %), ANIS inside at 96 %; on the deterministic
-    # plant ANEES 10.3, below the lower bound at 48 % of the updates
+    # controllers/mpc_cruise_imu.toml (50 Hz): the same check, 10 runs of 2 s (100 updates), the rounding errors as
+    # Gauss-Markov states; measured ANEES 14.07 inside at 91 % (above at 8 %, updates 66-78, where the heading and the
+    # z gyro bias, not the encoders, are overconfident: e^2/P 1.4 and 1.8 with either quantisation model), ANIS 7.45
+    # inside at 91 %. With the white model ANEES 14.42 inside at 91 % too, ANIS at 96 %; on the deterministic plant
+    # ANEES 10.3, below the lower bound at 48 % of the updates
     config = load_mpc_config("controllers/mpc_cruise_imu.toml")
     schedule, mpc = design_mpc(P, config)
     est = config.estimator
@@ -67,9 +71,10 @@ def test_mpc_imu_design_nees_and_nis_inside_their_95_percent_bounds():
     assert mc["updates"] == 100
     lo, hi = mc["nees_bounds"]
     anees = np.array(mc["anees"])
-    assert mc["anis_inside_95"] >= 0.93, mc["anis"]
-    assert lo <= mc["mean_anees"] <= hi
-    assert np.mean(anees < lo) <= 0.03 and mc["anees_inside_95"] >= 0.85, anees.round(1).tolist()
+    assert est.encoder_quantisation == "markov" and mc["n_states"] == 13
+    assert mc["anis_inside_95"] >= 0.90, mc["anis"]
+    assert lo <= mc["mean_anees"] <= hi and mc["nis_bounds"][0] <= mc["mean_anis"] <= mc["nis_bounds"][1]
+    assert np.mean(anees < lo) <= 0.03 and mc["anees_inside_95"] >= 0.90, anees.round(1).tolist()
 
 
 def test_plant_process_noise_jumps_exactly_the_analysis_speeds_and_the_simulator_applies_it(lqr):

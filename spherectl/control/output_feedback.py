@@ -111,7 +111,7 @@ def verify_output_feedback(controller: Controller, params: RobotParams, estimato
     outputs, cons = [], {}
     for name in scenarios:
         outputs.append(run_scenario_named(name, loop, params))
-        cons[name] = consistency(loop.log, loop.em.nz, loop.em.ny)
+        cons[name] = consistency(loop.log, len(loop.em.nees_indices), loop.em.ny)
     return OutputFeedbackReport(description or type(controller).__name__, estimator.to_dict(), full, outputs, cons)
 
 
@@ -130,7 +130,7 @@ def monte_carlo_consistency(controller: Controller, params: RobotParams, estimat
         a = loop.log.arrays()
         nees.append(a["nees"])
         nis.append(a["nis"])
-        n, m = loop.em.nz, loop.em.ny
+        n, m = len(loop.em.nees_indices), loop.em.ny
     k = min(len(x) for x in nees)
     anees = np.mean([x[:k] for x in nees], axis=0)
     anis = np.mean([x[:k] for x in nis], axis=0)

@@ -32,6 +32,9 @@ encoders, figures and sources in docs/guide/estimation.md)::
     transition_jacobian = "exact"    # "exact" or "linearised": F of the EKF's covariance prediction
                                      # (spherectl.estimation.model: "linearised" is a quarter of the cost,
                                      # equal at steady motions, 0.1-0.2 % of F - I off them)
+    encoder_quantisation = "white"   # "white" or "markov": the encoders' rounding error fused as white noise
+                                     # of variance q^2 / 12, or carried as one Gauss-Markov state per encoder
+                                     # (spherectl.estimation.model, "Encoder quantisation")
 
 The noise figures become the discrete covariances by the convention of the IEEE 952 / Kalibr
 IMU model: a white noise of density ``N`` sampled at ``fs`` has the standard deviation ``N
@@ -49,11 +52,12 @@ from ..exceptions import ParameterError
 from ..schema import boolean, check_table, integer, number, number_list, string
 
 __all__ = ["SensorConfig", "EstimatorConfig", "SENSOR_SCHEMA", "ESTIMATOR_SCHEMA", "ESTIMATOR_KINDS", "IMU_BODIES",
-           "TRANSITION_JACOBIAN_KINDS"]
+           "TRANSITION_JACOBIAN_KINDS", "QUANTISATION_MODELS"]
 
 IMU_BODIES: tuple[str, ...] = ("shell", "pendulum")
 ESTIMATOR_KINDS: tuple[str, ...] = ("ekf", "steady")
 TRANSITION_JACOBIAN_KINDS: tuple[str, ...] = ("exact", "linearised")
+QUANTISATION_MODELS: tuple[str, ...] = ("white", "markov")
 
 SENSOR_SCHEMA = {
     "imu_body": string(IMU_BODIES),
@@ -82,6 +86,7 @@ ESTIMATOR_SCHEMA = {
     "initial_rate_sigma_deg_s": number("deg/s", 0.0, 1e3, low_open=True),
     "inflation_quantile": number("", 0.5, 1.0, low_open=True, high_open=True),
     "transition_jacobian": string(TRANSITION_JACOBIAN_KINDS),
+    "encoder_quantisation": string(QUANTISATION_MODELS),
 }
 """The ``[estimator]`` table (:mod:`spherectl.schema`)."""
 
@@ -187,6 +192,7 @@ class EstimatorConfig:
     initial_rate_sigma_deg_s: float = 5.0
     inflation_quantile: float | None = 0.999
     transition_jacobian: str = "exact"
+    encoder_quantisation: str = "white"
     sensors: SensorConfig = field(default_factory=SensorConfig)
 
     def __post_init__(self) -> None:
@@ -195,6 +201,9 @@ class EstimatorConfig:
         if self.transition_jacobian not in TRANSITION_JACOBIAN_KINDS:
             raise ParameterError(f"[estimator] transition_jacobian = {self.transition_jacobian!r} is not one of "
                                  f"{', '.join(TRANSITION_JACOBIAN_KINDS)}")
+        if self.encoder_quantisation not in QUANTISATION_MODELS:
+            raise ParameterError(f"[estimator] encoder_quantisation = {self.encoder_quantisation!r} is not one of "
+                                 f"{', '.join(QUANTISATION_MODELS)}")
         for name in ("process_noise", "initial_angle_sigma_deg", "initial_rate_sigma_deg_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
@@ -206,7 +215,8 @@ class EstimatorConfig:
     def to_dict(self) -> dict:
         """Plain dict: the ``[estimator]`` table with the ``sensors`` table inside."""
         d = {k: getattr(self, k) for k in ("kind", "process_noise", "initial_angle_sigma_deg",
-                                           "initial_rate_sigma_deg_s", "transition_jacobian")}
+                                           "initial_rate_sigma_deg_s", "transition_jacobian",
+                                           "encoder_quantisation")}
         if self.inflation_quantile is not None:
             d["inflation_quantile"] = self.inflation_quantile
         d["sensors"] = self.sensors.to_dict()

@@ -41,14 +41,19 @@ def steady_gain_table(model: EstimatorModel, params: RobotParams, config: Estima
     (:func:`~spherectl.estimation.filters.kalman_gain`) at straight rolling at every speed [m/s]."""
     pv = params.to_vector()
     Q, R = model.process_covariance(config.process_noise), model.measurement_covariance()
-    keep = [i for i, name in enumerate(model.state_names) if name not in ("x", "y", "heading")]
+    quantised = model.quantisation_indices
+    keep = [i for i, name in enumerate(model.state_names) if name not in ("x", "y", "heading")
+            and i not in quantised]
     gains, covs = [], []
     for v in speeds:
         x, u, _ = straight_rolling(params, float(v)).vectors("torque")
         z = model.from_analysis(x)
         F = np.asarray(model.step_jacobian(z, u, pv)[0])
         H = np.asarray(model.measure_jacobian(z, u, pv))
-        K, P = kalman_gain(F, H, Q, R, keep=keep)
+        # the rounding errors left out of the constant gain: fused as white, their stationary variance in R
+        Hq = H[:, quantised]
+        K, P = kalman_gain(F, H, Q, R + Hq @ model.initial_covariance(config)[np.ix_(quantised, quantised)] @ Hq.T,
+                           keep=keep)
         gains.append(K)
         covs.append(P)
     return np.asarray(speeds, dtype=float), np.array(gains), np.array(covs)
@@ -63,9 +68,9 @@ def build_filter(params: RobotParams, config: EstimatorConfig, sample_time: floa
     model leaves the spin out of its dynamics when *params* make it cyclic (an axisymmetric shell,
     :func:`~spherectl.estimation.model.spin_is_cyclic`): the same filter at a third fewer operations."""
     model = estimator_model(config.sensors, float(sample_time), jacobian=config.transition_jacobian,
-                            cyclic_spin=spin_is_cyclic(params))
+                            cyclic_spin=spin_is_cyclic(params), quantisation=config.encoder_quantisation)
     if config.kind == "ekf":
-        fns = ekf_functions(model.step, model.step_jacobian, model.measure, model.measure_jacobian)
+        fns = ekf_functions(model.step, model.step_jacobian, model.measure, model.measure_jacobian, model.step_noise)
         if compiled:
             try:
                 fns = compile_filter({k: fns[k] for k in ("ekf_update", "ekf_predict")}, name="ekf_loop")

@@ -49,11 +49,13 @@ __all__ = ["ekf_functions", "joseph_covariance", "ExtendedKalmanFilter", "Steady
 
 
 def ekf_functions(step: ca.Function, step_jacobian: ca.Function, measure: ca.Function,
-                  measure_jacobian: ca.Function) -> dict[str, ca.Function]:
+                  measure_jacobian: ca.Function, step_noise: ca.Function | None = None) -> dict[str, ca.Function]:
     """The Functions ``ekf_update(z, P, y, u, p, R) -> (z, P, nu, S, nis)``, ``ekf_predict(z, P, u, p,
     Q) -> (z, P)`` and ``ekf_step(z, P, y, u_prev, u, p, Q, R) -> (z, P, z_post, P_post, nu, S)``
     (the two in a row) of the model Functions (module docstring). (CasADi compares I/O names without
-    case, so the covariance ``P`` is named ``covariance`` beside the parameters ``p``.)
+    case, so the covariance ``P`` is named ``covariance`` beside the parameters ``p``.) *step_noise*
+    ``(z, u, p) -> Qz``: a process noise that depends on the state, added to ``Q`` in the prediction
+    (the encoders' quantisation states, :mod:`spherectl.estimation.model`).
 
     How they are evaluated (the same mathematics as the module docstring's, to rounding):
 
@@ -102,10 +104,11 @@ def ekf_functions(step: ca.Function, step_jacobian: ca.Function, measure: ca.Fun
                          ["z", "covariance", "y", "u", "p", "R"],
                          ["z_post", "covariance_post", "innovation", "S", "nis"])
 
-    sym = graph(step, step_jacobian)
+    sym = graph(step, step_jacobian, *([] if step_noise is None else [step_noise]))
     z, P, u, p, Q = sym.sym("z", nz), sym.sym("P", nz, nz), sym.sym("u", nu_), sym.sym("p", npar), sym.sym("Q", nz, nz)
     F = step_jacobian(z, u, p)[0]
-    outs = [ca.densify(o) for o in (step(z, u, p), _lower_mirrored(F @ P @ F.T + Q))]
+    Qz = Q if step_noise is None else Q + step_noise(z, u, p)
+    outs = [ca.densify(o) for o in (step(z, u, p), _lower_mirrored(F @ P @ F.T + Qz))]
     predict = ca.Function("ekf_predict", [z, P, u, p, Q], ca.cse(outs) if sym is ca.SX else outs,
                           ["z", "covariance", "u", "p", "Q"], ["z_next", "covariance_next"])
 

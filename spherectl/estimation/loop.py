@@ -32,7 +32,11 @@ moves exactly as the filter's model says (the speed block of ``Q``), which is wh
 consistency check runs on; the default plant is deterministic.
 
 The loop keeps a log (:attr:`OutputFeedback.log`) of every update: time, estimate, true state,
-covariance diagonal, NEES and NIS.
+covariance diagonal, NEES and NIS. The true state includes the encoders' rounding errors when the
+estimator carries them (the stream's :attr:`~spherectl.estimation.noise.SensorStream.quantisation_error`);
+the NEES is the marginal ``e_m' P_mm^-1 e_m`` over
+:attr:`~spherectl.estimation.model.EstimatorModel.nees_indices` (the plant states and biases, the
+quantisation states left out: :mod:`spherectl.estimation.model`).
 """
 
 from __future__ import annotations
@@ -140,8 +144,8 @@ class OutputFeedback(Controller):
         """The estimator state of the true plant state *x* with the stream's true biases."""
         s = self._plant_physical(x)
         xa = self.em.analysis.from_physical(s, self.params)
-        z = self.em.from_analysis(xa, np.concatenate([self.stream.gyro_bias, self.stream.accel_bias])
-                                  [:self.em.nz - (12 if self.em.position else 10)])
+        n_bias = self.em.nz - self.em.n_plant - len(self.em.quantisation_indices)
+        z = self.em.from_analysis(xa, np.concatenate([self.stream.gyro_bias, self.stream.accel_bias])[:n_bias])
         # the multi-turn drive angle: spin = pendulum_pitch - alpha, as the encoder counts it
         z[self.em.index("spin")] = z[self.em.index("pendulum_pitch")] - float(np.asarray(x)[self._drive])
         return z
@@ -170,7 +174,7 @@ class OutputFeedback(Controller):
             ih = self.em.index("heading")
             p0[ih, ih] = HEADING_START_VARIANCE
             z0 = truth + np.sqrt(np.diag(p0)) * self._rng.standard_normal(truth.size)
-            z0[self.em.nz - 3 - (3 if self.em.accel_bias else 0):] = 0.0
+            z0[self.em.n_plant:] = 0.0  # the biases and the rounding errors: their mean
             self.filter.reset(z0, p0)
         arrived = self.stream.sample(k, x, u_prev)
         if arrived is not None:
@@ -191,6 +195,10 @@ class OutputFeedback(Controller):
 
     def _record(self, s: int, truth: np.ndarray) -> None:
         z = self.filter.z
+        iq = self.em.quantisation_indices
+        if iq:
+            truth = truth.copy()
+            truth[iq] = self.stream.quantisation_error[s]
         e = wrap_errors(z - truth, self.em.state_names)
         log = self.log
         log.t.append(s * self.sample_time)
@@ -199,7 +207,8 @@ class OutputFeedback(Controller):
         if hasattr(self.filter, "P"):
             P = self.filter.P
             log.sigma.append(np.sqrt(np.maximum(np.diag(P), 0.0)))
-            log.nees.append(float(e @ np.linalg.solve(P, e)))
+            m = self.em.nees_indices
+            log.nees.append(float(e[m] @ np.linalg.solve(P[np.ix_(m, m)], e[m])))
             log.nis.append(self.filter.nis())
         else:
             log.sigma.append(np.full(z.size, np.nan))

@@ -29,11 +29,44 @@ kinds, :data:`TRANSITION_JACOBIANS`:
 on the analysis chart plus the bias states on the gyro (and accelerometer) rows. The torques are
 those held up to the sample, since the accelerometer sees the acceleration they cause.
 
+**Encoder quantisation** (``quantisation``, the ``[estimator] encoder_quantisation`` field,
+:data:`QUANTISATION_MODELS`). An encoder reads ``y = round(theta / q) q = theta + e`` (``q = 2 pi /
+counts``). ``"white"``: ``e`` is fused as white noise of variance ``q^2 / 12``. That is right only
+when the travel between samples is uncertain by many counts (Widrow's condition); a joint that
+holds a count reads a constant error, up to ``q / 2``, that a white model averages down as if every
+sample brought new information, and a joint that travels a steady ``n + f`` counts a sample reads an
+error that drifts by ``f`` of a count a sample (aliasing). ``"markov"``: ``e`` is a state per encoder
+(``drive_quantisation``, ``tilt_quantisation`` [rad], after the biases) on that encoder's
+measurement row, a first-order Gauss-Markov process
+
+    ``e[k+1] = a e[k] + w``,  ``a = 1 - 6 f (1 - f)``,  ``var(w) = (1 - a^2) q^2 / 12``,
+
+``f = d / q - floor(d / q)`` the fraction of a count in the encoder's travel ``d = theta(z_next) -
+theta(z)`` over the sample, predicted by the model (the same Runge-Kutta step). ``a`` is the exact
+correlation of two successive rounding errors of a steady travel from a uniformly distributed phase:
+``e[k+1] = wrap(e[k] - d)`` and ``E[e[k] e[k+1]] = q^2/12 (1 - 6 f + 6 f^2)`` (the autocorrelation of a
+sawtooth); the process is the AR(1) fit of that lag-1 correlation (Yule-Walker). Its stationary
+variance is ``q^2 / 12`` at every ``a`` (``a^2 q^2/12 + (1 - a^2) q^2/12``, the uniform rounding
+error's). Limits: ``a = 1`` holding a count (``d = 0``: a random constant) and at whole counts a sample
+(aliasing: the same error every sample); ``a = -1/2`` at half a count; averaged over a travel spread
+evenly over a count, ``a`` is 0 (the white model, Widrow's limit: ``integral_0^1 (1 - 6 f (1 - f)) df =
+0``). ``a`` is a coefficient of the noise model scheduled on the estimate (a linear time-varying
+process in ``e``), not a dynamics: ``F``'s block of ``e`` is ``diag(a)`` and ``a`` is not
+differentiated (``e da/dz`` jumps at every whole count and means nothing); the state-dependent
+``var(w)`` is :attr:`EstimatorModel.step_noise`, added to ``F P F' + Q`` by the filter. The encoder
+rows of ``R`` keep :data:`ENCODER_NOISE_FRACTION` of ``q^2 / 12``: what the AR(1) state does not carry
+(the jump of a whole count at a crossing is not Gaussian, and an AR(1) has the lag-1 correlation of the
+sawtooth but not its higher lags), a figure chosen by measurement (docs/guide/estimation.md). The NEES
+of the consistency checks (:attr:`EstimatorModel.nees_indices`) is the marginal ``e_m' P_mm^-1 e_m`` over
+the plant states and biases: the same 13 degrees of freedom as the white model's, so the bounds and
+the figures stay comparable, and the rounding error, a uniform (not Gaussian) variable, is left out of
+it (the log keeps its truth and estimate).
+
 **Noise covariances** from the sensor figures (:class:`~spherectl.estimation.config.SensorConfig`):
 ``R`` = :meth:`~spherectl.estimation.config.SensorConfig.measurement_variances`; ``Q`` per step:
 the speeds ``q^2 Ts`` (``q`` = ``process_noise``, a white angular acceleration standing for
 everything the model leaves out), the angles ``q^2 Ts^3 / 3`` (its integral), the biases
-``Nb^2 Ts``.
+``Nb^2 Ts``, the quantisation states 0 (their noise is ``step_noise``'s).
 """
 
 from __future__ import annotations
@@ -46,17 +79,22 @@ import numpy as np
 
 from ..model.params import PARAM_NAMES
 from ..model.sphere import ModelSpec, SphereModel, build_model
-from .config import TRANSITION_JACOBIAN_KINDS, EstimatorConfig, SensorConfig
+from .config import QUANTISATION_MODELS, TRANSITION_JACOBIAN_KINDS, EstimatorConfig, SensorConfig
 from .sensors import measurement_names, measurement_vector, sensor_expressions
 
 __all__ = ["EstimatorModel", "estimator_model", "spin_is_cyclic", "PLANT_STATES", "ANGLE_STATES", "RATE_STATES",
-           "TRANSITION_JACOBIANS"]
+           "TRANSITION_JACOBIANS", "QUANTISATION_STATES", "QUANTISATION_MODELS",
+           "ENCODER_NOISE_FRACTION"]
 
 ANGLE_STATES: tuple[str, ...] = ("heading", "lean", "spin", "pendulum_pitch", "tilt")
 RATE_STATES: tuple[str, ...] = ("lean_rate", "axle_rate", "normal_rate", "pendulum_pitch_rate", "tilt_rate")
 PLANT_STATES: tuple[str, ...] = ANGLE_STATES + RATE_STATES
 TRANSITION_JACOBIANS: tuple[str, ...] = TRANSITION_JACOBIAN_KINDS
 """The kinds of ``F = df/dz`` (module docstring)."""
+QUANTISATION_STATES: tuple[str, ...] = ("drive_quantisation", "tilt_quantisation")
+"""[rad] the encoders' rounding errors, states of the ``"markov"`` quantisation model (module docstring)."""
+ENCODER_NOISE_FRACTION = 0.2
+"""The encoder rows of ``R`` under the ``"markov"`` model, as a fraction of ``q^2 / 12`` (module docstring)."""
 
 
 @dataclass(eq=False)
@@ -76,6 +114,9 @@ class EstimatorModel:
     accel_bias: bool = False
     jacobian: str = "exact"
     cyclic_spin: bool = False
+    quantisation: str = "white"
+    step_noise: ca.Function | None = None  # (z, u, p) -> Qe, the state-dependent process noise ("markov")
+    quantisation_coefficient: ca.Function | None = None  # (z, u, p) -> a, per encoder ("markov")
 
     @property
     def nz(self) -> int:
@@ -91,9 +132,29 @@ class EstimatorModel:
         """Position of the state *name*."""
         return self.state_names.index(name)
 
+    @property
+    def n_plant(self) -> int:
+        """Number of plant states (the position, when estimated, and the analysis chart's angles and rates)."""
+        return 12 if self.position else 10
+
+    @property
+    def quantisation_indices(self) -> list[int]:
+        """Positions of the quantisation states (empty for the ``"white"`` model)."""
+        return [i for i, name in enumerate(self.state_names) if name in QUANTISATION_STATES]
+
+    @property
+    def nees_indices(self) -> list[int]:
+        """The states of the NEES (module docstring): all but the quantisation states."""
+        return [i for i, name in enumerate(self.state_names) if name not in QUANTISATION_STATES]
+
     def measurement_covariance(self) -> np.ndarray:
-        """``R`` [SI^2] from the sensor figures (module docstring)."""
-        return np.diag(self.sensors.measurement_variances())
+        """``R`` [SI^2] from the sensor figures (module docstring; the ``"markov"`` model's encoder rows are
+        :data:`ENCODER_NOISE_FRACTION` of ``q^2 / 12``)."""
+        r = np.array(self.sensors.measurement_variances())
+        if self.quantisation == "markov":
+            enc = [self.measurement_names.index(n) for n in ("drive_encoder", "tilt_encoder")]
+            r[enc] = ENCODER_NOISE_FRACTION * self.sensors.encoder_quantum ** 2 / 12.0
+        return np.diag(r)
 
     def process_covariance(self, process_noise: float) -> np.ndarray:
         """``Q`` per step for the white angular-acceleration density *process_noise* (module docstring)."""
@@ -106,7 +167,7 @@ class EstimatorModel:
                 q[i] = process_noise ** 2 * ts ** 3 / 3.0
             elif name.startswith("gyro_bias"):
                 q[i] = s.gyro_bias_random_walk ** 2 * ts
-            else:
+            elif name.startswith("accel_bias"):
                 q[i] = s.accel_bias_random_walk ** 2 * ts
         return np.diag(q)
 
@@ -121,17 +182,22 @@ class EstimatorModel:
                 p[i] = angle ** 2
             elif name.startswith("gyro_bias"):
                 p[i] = max(self.sensors.gyro_initial_bias, 1e-6) ** 2
-            else:
+            elif name.startswith("accel_bias"):
                 p[i] = max(self.sensors.accel_initial_bias, 1e-4) ** 2
+            else:  # a rounding error: its stationary variance
+                p[i] = self.sensors.encoder_quantum ** 2 / 12.0
         return np.diag(p)
 
-    def from_analysis(self, x_analysis, biases=None) -> np.ndarray:
-        """The estimator state of an analysis-chart state (12 entries) and bias values (zero by default)."""
+    def from_analysis(self, x_analysis, biases=None, quantisation=None) -> np.ndarray:
+        """The estimator state of an analysis-chart state (12 entries), bias values and rounding errors (zero
+        by default)."""
         x = np.asarray(x_analysis, dtype=float).ravel()
         plant = x if self.position else x[2:]
-        nb = self.nz - plant.size
+        nq = len(self.quantisation_indices)
+        nb = self.nz - plant.size - nq
         b = np.zeros(nb) if biases is None else np.asarray(biases, dtype=float).ravel()
-        return np.concatenate([plant, b])
+        e = np.zeros(nq) if quantisation is None else np.asarray(quantisation, dtype=float).ravel()
+        return np.concatenate([plant, b, e])
 
     def to_analysis(self, z) -> np.ndarray:
         """The analysis-chart state (12 entries; position zero unless estimated) of *z*."""
@@ -141,9 +207,11 @@ class EstimatorModel:
 
 @functools.lru_cache(maxsize=16)
 def estimator_model(sensors: SensorConfig, sample_time: float, *, substeps: int = 1, position: bool = False,
-                    accel_bias: bool = False, jacobian: str = "exact", cyclic_spin: bool = False) -> EstimatorModel:
+                    accel_bias: bool = False, jacobian: str = "exact", cyclic_spin: bool = False,
+                    quantisation: str = "white") -> EstimatorModel:
     """Build the :class:`EstimatorModel` (module docstring) for a torque drive and tilt (cached);
-    *jacobian* is the kind of ``step_jacobian``, one of :data:`TRANSITION_JACOBIANS`. *cyclic_spin*:
+    *jacobian* is the kind of ``step_jacobian``, one of :data:`TRANSITION_JACOBIANS`; *quantisation* the
+    encoders' rounding-error model, one of :data:`QUANTISATION_MODELS`. *cyclic_spin*:
     evaluate the dynamics with the spin angle set to 0 too, valid only for parameters under which the
     spin is cyclic (an axisymmetric shell: :func:`spin_is_cyclic`; :func:`_without`).
 
@@ -153,17 +221,23 @@ def estimator_model(sensors: SensorConfig, sample_time: float, *, substeps: int 
         raise ValueError(f"sample_time = {sample_time!r} s must be a finite number > 0")
     if jacobian not in TRANSITION_JACOBIANS:
         raise ValueError(f"jacobian = {jacobian!r} is not one of {', '.join(TRANSITION_JACOBIANS)}")
+    if quantisation not in QUANTISATION_MODELS:
+        raise ValueError(f"quantisation = {quantisation!r} is not one of {', '.join(QUANTISATION_MODELS)}")
     analysis = build_model(ModelSpec(chart="analysis", drive="torque", tilt="torque"))
     n_plant = 12 if position else 10
     names = (["x", "y"] if position else []) + list(PLANT_STATES)
     names += ["gyro_bias_x", "gyro_bias_y", "gyro_bias_z"]
     if accel_bias:
         names += ["accel_bias_x", "accel_bias_y", "accel_bias_z"]
+    n_bias = len(names) - n_plant
+    markov = quantisation == "markov"
+    if markov:
+        names += list(QUANTISATION_STATES)
+    nq = len(names) - n_plant - n_bias
     z = ca.SX.sym("z", len(names))
     u = ca.SX.sym("u", 2)
     p = ca.SX.sym("p", len(PARAM_NAMES))
     c = ca.SX(0, 1)
-    n_bias = len(names) - n_plant
     full = z[:12] if position else ca.vertcat(0, 0, z[:10])
     h = sample_time / substeps
     cyclic = _cyclic(analysis, position, cyclic_spin)
@@ -176,27 +250,48 @@ def estimator_model(sensors: SensorConfig, sample_time: float, *, substeps: int 
         k4 = dynamics(xk + h * k3, u, p, c)
         xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     plant_next = xk if position else xk[2:]
-    z_next = ca.cse(ca.vertcat(plant_next, z[n_plant:]))
-    y = _measure_function(analysis, sensors, cyclic)(full, u, p, c)
-    bias = ca.vertcat(z[n_plant:n_plant + 3], z[n_plant + 3:n_plant + 6] if accel_bias else ca.SX.zeros(3),
-                      ca.SX.zeros(y.numel() - 6))
-    y = ca.cse(y + bias)
     names_in = ["z", "u", "p"]
+    e = z[n_plant + n_bias:]
+    coefficient = noise = None
+    if markov:  # a = 1 - 6 f (1 - f), f the fraction of a count of each encoder's travel over the sample
+        travel = _encoders(analysis, xk, p) - _encoders(analysis, full, p)
+        counts = travel / sensors.encoder_quantum
+        fraction = counts - ca.floor(counts)
+        a = ca.cse(1 - 6 * fraction * (1 - fraction))
+        coefficient = ca.Function("quantisation_coefficient", [z, u, p], [a], names_in, ["a"])
+        variance = (1 - a ** 2) * sensors.encoder_quantum ** 2 / 12.0
+        qe = ca.diagcat(ca.SX(n_plant + n_bias, n_plant + n_bias), ca.diag(variance))
+        noise = ca.Function("quantisation_noise", [z, u, p], [ca.cse(qe)], names_in, ["Qe"])
+        e = a * e
+    z_next = ca.cse(ca.vertcat(plant_next, z[n_plant:n_plant + n_bias], e))
+    y = _measure_function(analysis, sensors, cyclic)(full, u, p, c)
+    n_rest = y.numel() - 8
+    encoder_error = z[n_plant + n_bias:] if markov else ca.SX.zeros(2)
+    bias = ca.vertcat(z[n_plant:n_plant + 3], z[n_plant + 3:n_plant + 6] if accel_bias else ca.SX.zeros(3),
+                      encoder_error, ca.SX.zeros(n_rest))
+    y = ca.cse(y + bias)
     step = ca.Function("estimator_step", [z, u, p], [z_next], names_in, ["z_next"])
     return EstimatorModel(
         analysis=analysis, sensors=sensors, sample_time=float(sample_time), state_names=names,
         measurement_names=measurement_names(sensors), step=step,
         step_jacobian=(_rk4_jacobian if jacobian == "exact" else _linearised_jacobian)(
-            analysis, len(names), n_plant, n_bias, h, substeps, position, cyclic),
+            analysis, len(names), n_plant, n_bias, h, substeps, position, cyclic, coefficient),
         measure=ca.Function("estimator_measure", [z, u, p], [y], names_in, ["y"]),
         measure_jacobian=ca.Function("estimator_measure_jacobian", [z, u, p],
                                      [ca.cse(ca.densify(ca.jacobian(y, z)))], names_in, ["H"]),
         position=position, accel_bias=accel_bias, jacobian=jacobian, cyclic_spin=cyclic_spin,
+        quantisation=quantisation, step_noise=noise, quantisation_coefficient=coefficient,
     )
 
 
+def _encoders(analysis: SphereModel, x, p):
+    """The drive and tilt encoders' angles [rad] (``drive_angle``, ``tilt``) of the analysis state *x*."""
+    kin = analysis.kinematics(x=x, p=p, c=ca.SX(0, 1))
+    return ca.vertcat(kin["drive_angle"], kin["tilt"])
+
+
 def _rk4_jacobian(analysis: SphereModel, nz: int, n_plant: int, n_bias: int, h: float, substeps: int,
-                  position: bool, cyclic: tuple[int, ...]) -> ca.Function:
+                  position: bool, cyclic: tuple[int, ...], coefficient: ca.Function | None = None) -> ca.Function:
     """``(F, G)`` of the Runge-Kutta step by the chain rule through its four stages, each with the
     model's exact ``dynamics_jacobian`` ``(A, B)``: ``J2 = A(x2) (I + h/2 J1)``, ... -- the same
     derivative as differentiating the whole step, at a fraction of the expression size (the
@@ -232,13 +327,18 @@ def _rk4_jacobian(analysis: SphereModel, nz: int, n_plant: int, n_bias: int, h: 
         jx, ju = step_x @ jx, step_x @ ju + step_u
         x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     rows = slice(0, 12) if position else slice(2, 12)
-    F = ca.diagcat(jx[rows, :], ca.MX.eye(n_bias))
-    G = ca.vertcat(ju[rows, :], ca.MX.zeros(n_bias, 2))
+    F = ca.diagcat(jx[rows, :], ca.MX.eye(n_bias), *_coefficient_block(coefficient, z, u, p))
+    G = ca.vertcat(ju[rows, :], ca.MX.zeros(nz - n_plant, 2))
     return ca.Function("estimator_step_jacobian", [z, u, p], [F, G], ["z", "u", "p"], ["F", "G"])
 
 
+def _coefficient_block(coefficient: ca.Function | None, z, u, p) -> list:
+    """``[diag(a)]``, the quantisation states' block of ``F`` (the coefficient held: module docstring), or ``[]``."""
+    return [] if coefficient is None else [ca.diag(coefficient(z, u, p))]
+
+
 def _linearised_jacobian(analysis: SphereModel, nz: int, n_plant: int, n_bias: int, h: float, substeps: int,
-                         position: bool, cyclic: tuple[int, ...]) -> ca.Function:
+                         position: bool, cyclic: tuple[int, ...], coefficient: ca.Function | None = None) -> ca.Function:
     """``(F, G)`` of the Runge-Kutta step of the model linearised at each substep's start (module
     docstring, ``"linearised"``): one model Jacobian a substep, an SX graph (a pure SX filter step
     expands it into straight-line code). The Taylor polynomial of ``F`` is evaluated with ``(hA)^2``
@@ -266,8 +366,8 @@ def _linearised_jacobian(analysis: SphereModel, nz: int, n_plant: int, n_bias: i
             k4 = dynamics(x + h * k3, u, p, c)
             x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     rows = slice(0, 12) if position else slice(2, 12)
-    F = ca.diagcat(jx[rows, :], ca.SX.eye(n_bias))
-    G = ca.vertcat(ju[rows, :], ca.SX(n_bias, 2))
+    F = ca.diagcat(jx[rows, :], ca.SX.eye(n_bias), *_coefficient_block(coefficient, z, u, p))
+    G = ca.vertcat(ju[rows, :], ca.SX(nz - n_plant, 2))
     return ca.Function("estimator_step_jacobian", [z, u, p], ca.cse([F, G]), ["z", "u", "p"], ["F", "G"])
 
 

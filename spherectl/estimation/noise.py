@@ -10,7 +10,9 @@ measurement of :func:`~spherectl.estimation.sensors.sensor_function` and
    sensor sample (``w`` standard normal);
 2. adds white noise of standard deviation ``N sqrt(fs)`` (IMU) or ``current_noise`` (currents);
 3. quantises: the IMU to its ``*_lsb`` and each encoder to ``2 pi / counts`` (``round``, the
-   reading of a counter zeroed at a count boundary shifted by half a count);
+   reading of a counter zeroed at a count boundary shifted by half a count); the encoders' rounding
+   errors (reading minus angle) are kept per sample in :attr:`SensorStream.quantisation_error`, the
+   truth of the estimator's quantisation states (:mod:`spherectl.estimation.model`);
 4. delivers it ``delay = ceil(latency / Ts)`` controller samples later (the latency rounded up to
    whole controller samples: the sample is used at the first controller tick after it arrives).
 
@@ -92,6 +94,7 @@ class SensorStream:
         self.accel_bias = self.rng.normal(0.0, s.accel_initial_bias, 3)
         self._buffer: deque = deque()
         self.bias_history: list[tuple[int, np.ndarray, np.ndarray]] = []
+        self.quantisation_error: dict[int, np.ndarray] = {}  # sample -> (drive, tilt) reading minus angle [rad]
 
     def true_measurement(self, x, u_prev) -> np.ndarray:
         """The noise-free measurement of state *x* with torques *u_prev* held."""
@@ -112,7 +115,9 @@ class SensorStream:
             self.bias_history.append((k, self.gyro_bias.copy(), self.accel_bias.copy()))
             y += self._sigma * self.rng.standard_normal(y.size)
             q = self._lsb > 0
+            exact = y[6:8].copy()
             y[q] = np.round(y[q] / self._lsb[q]) * self._lsb[q]
+            self.quantisation_error[k] = y[6:8] - exact
             self._buffer.append((k, y))
             dt = s.sample_time
             self.gyro_bias = self.gyro_bias + s.gyro_bias_random_walk * math.sqrt(dt) * self.rng.standard_normal(3)

@@ -94,7 +94,7 @@ def _output_feedback_job(item):
     name, controller, params, estimator, speeds, seed = item
     loop = output_feedback(controller, params, estimator, speeds=speeds, seed=seed)
     outcome = run_scenario_named(name, loop, params)
-    return outcome, consistency(loop.log, loop.em.nz, loop.em.ny), error_record(loop)
+    return outcome, consistency(loop.log, len(loop.em.nees_indices), loop.em.ny), error_record(loop)
 
 
 def error_record(loop) -> dict:
