@@ -3,8 +3,8 @@
     python benchmarks/bench_ekf.py [--out benchmarks/results] [--steps 300]
 
 Both filters run the same model and the same Jacobians: the estimator model of
-``controllers/lqr_cruise_imu.toml`` as ``build_filter`` makes it (13 states: the analysis chart without the position, three gyro
-biases; 8 measurements), its Runge-Kutta step ``f``, the exact ``F = df/dz``, the measurement ``h`` and
+``controllers/lqr_cruise_imu.toml`` as ``build_filter`` makes it (15 states: the analysis chart without the position, three gyro
+biases, the two encoders' rounding errors; 8 measurements), its Runge-Kutta step ``f``, the exact ``F = df/dz``, the measurement ``h`` and
 ``H = dh/dz`` -- compiled to C once (:func:`spherectl.model.codegen.compile_functions`), so filterpy calls
 compiled model Functions too and the comparison is of the filter around them:
 
@@ -46,13 +46,16 @@ from spherectl.model.codegen import compile_functions
 class _ModelEkf(ExtendedKalmanFilter):
     """filterpy's EKF with the model's nonlinear step as its prediction (filterpy's documented way)."""
 
-    def __init__(self, step, step_jacobian, p, dim_x, dim_z):
+    def __init__(self, step, step_jacobian, p, dim_x, dim_z, step_noise=None, Q=None):
         super().__init__(dim_x, dim_z)
         self._step, self._jac, self._p = step, step_jacobian, p
+        self._noise, self._Q = step_noise, Q
         self.u = np.zeros(2)
 
     def predict_x(self, u=0):
         self.F = np.asarray(self._jac(self.x.ravel(), self.u, self._p)[0])
+        if self._noise is not None:  # the rounding-error states' noise depends on the state (filterpy adds self.Q)
+            self.Q = self._Q + np.asarray(self._noise(self.x.ravel(), self.u, self._p))
         self.x = np.asarray(self._step(self.x.ravel(), self.u, self._p)).reshape(-1, 1)
 
 
@@ -69,12 +72,13 @@ def _measure(config, params, jacobian: str, steps: int) -> dict:
     """Both filters on the estimator model whose transition Jacobian is *jacobian*; the timings."""
     # the model build_filter gives the design (the spin left out of the dynamics: the thesis shell is axisymmetric)
     model = estimator_model(config.estimator.sensors, config.sample_time, jacobian=jacobian,
-                            cyclic_spin=spin_is_cyclic(params))
-    fns = ekf_functions(model.step, model.step_jacobian, model.measure, model.measure_jacobian)
+                            cyclic_spin=spin_is_cyclic(params), quantisation=config.estimator.encoder_quantisation)
+    fns = ekf_functions(model.step, model.step_jacobian, model.measure, model.measure_jacobian, model.step_noise)
     t0 = time.perf_counter()
-    compiled = compile_filter({"ekf_step": fns["ekf_step"]}, name=f"bench_ekf_{jacobian}")
-    parts, _, _ = compile_functions([model.step, model.step_jacobian, model.measure, model.measure_jacobian],
-                                    name=f"bench_ekf_model_{jacobian}", flags=("-O2",))
+    compiled = compile_filter({"ekf_step": fns["ekf_step"]}, name=f"bench_ekf_{jacobian}_{model.quantisation}")
+    noise = [] if model.step_noise is None else [model.step_noise]
+    parts, _, _ = compile_functions([model.step, model.step_jacobian, model.measure, model.measure_jacobian] + noise,
+                                    name=f"bench_ekf_model_{jacobian}_{model.quantisation}", flags=("-O2",))
     compile_s = time.perf_counter() - t0
     pv = params.to_vector()
     Q, R = model.process_covariance(config.estimator.process_noise), model.measurement_covariance()
@@ -93,7 +97,8 @@ def _measure(config, params, jacobian: str, steps: int) -> dict:
     if not (np.allclose(check.z_next, ours[0].ravel(), rtol=1e-12, atol=0)
             and np.allclose(check.P_next, ours[1], rtol=1e-12, atol=1e-300)):
         raise SystemExit("the buffered step differs from the plain call")
-    fp = _ModelEkf(parts["estimator_step"], parts["estimator_step_jacobian"], pv, model.nz, model.ny)
+    fp = _ModelEkf(parts["estimator_step"], parts["estimator_step_jacobian"], pv, model.nz, model.ny,
+                   parts.get("quantisation_noise"), Q)
     fp.x, fp.P, fp.Q, fp.R, fp.u = z0.reshape(-1, 1).copy(), P0.copy(), Q, R, u
     hj = parts["estimator_measure_jacobian"]
     hx = parts["estimator_measure"]
@@ -145,7 +150,7 @@ def _measure(config, params, jacobian: str, steps: int) -> dict:
             "goals": {"ratio_at_least": 20.0, "compiled_median_under_us": 50.0,
                       "ratio_met": ratio >= 20.0, "time_met": results["spherectl_compiled"]["median_us"] < 50.0},
             "one_step_agreement": {"state": agree_z, "covariance": agree_P}, "compile_seconds": compile_s,
-            "states": model.nz, "measurements": model.ny,
+            "states": model.nz, "measurements": model.ny, "encoder_quantisation": model.quantisation,
             "load_average": {"before": list(load_before), "after": list(os.getloadavg())}}
 
 

@@ -196,7 +196,7 @@ def m4f_estimate(em) -> dict:
     # the linearised F is an SX Function already (the compiled graphs are these); the exact one, MX calls of
     # SX Functions, is expanded to count it
     step_jacobian = em.step_jacobian if em.step_jacobian.is_a("SXFunction") else em.step_jacobian.expand()
-    fns = ekf_functions(em.step, step_jacobian, em.measure, em.measure_jacobian)
+    fns = ekf_functions(em.step, step_jacobian, em.measure, em.measure_jacobian, em.step_noise)
     parts = {name: sx_operation_counts(fns[name]) for name in ("ekf_update", "ekf_predict")}
     total = {k: sum(p[k] for p in parts.values()) for k in OPERATION_CLASSES}
     est = {"ESTIMATE": True, "clock_hz": M4F_CLOCK_HZ, "transition_jacobian": em.jacobian,

@@ -190,5 +190,11 @@ def test_report_stage_shows_observability_error_band_and_both_modes():
     assert names == ["observability", "LQR + EKF cruise_lean"]
     assert all(c["passed"] for c in out.criteria), out.criteria
     assert out.data["observability"]["2 m/s"]["unobservable"] == "heading, x, y"
+    # the encoders' rounding-error states (encoder_quantisation = "markov"): observable through the dynamics while
+    # the robot moves; standing still, where both counts hold, the spin and the lean/tilt split only to a count
+    assert out.data["observability"]["2 m/s"]["rank"] == "17 of 20"
+    assert out.data["observability"]["0 m/s"]["rank"] == "15 of 20"
+    assert (out.data["observability"]["0 m/s"]["unobservable"]
+            == "heading, lean+tilt+tilt_quantisation, spin+drive_quantisation, x, y")
     row = out.data["full_state_vs_output_feedback"]["cruise_lean"]
     assert row["full_state"] == "pass" and row["output_feedback"] == "pass" and " -> " in row["peak_lean_deg"]

@@ -88,11 +88,11 @@ def test_export_writes_the_estimator_into_the_library(exported):
     assert {"lqr_cruise_imu_ekf.h", "lqr_cruise_imu_ekf.c", "lqr_cruise_imu_estimator.c"} <= names
     manifest = json.loads((result.folder / "export.json").read_text())
     assert manifest["modules"] == ["lqr", "estimator", "ekf"]
-    assert manifest["estimator"]["n_states"] == 13 and len(manifest["estimator"]["measurements"]) == 8
+    assert manifest["estimator"]["n_states"] == 15 and len(manifest["estimator"]["measurements"]) == 8
     source = (result.folder / "src" / "lqr_cruise_imu_ekf.c").read_text()
     generated = (result.folder / "src" / "lqr_cruise_imu_estimator.c").read_text()
     assert "malloc" not in source + generated and "static casadi_real work_w[SZ_W + 1];" in source
-    assert "const lqr_cruise_imu_real lqr_cruise_imu_ekf_Q[169]" in source
+    assert "const lqr_cruise_imu_real lqr_cruise_imu_ekf_Q[225]" in source
     assert lib.is_file()
 
 

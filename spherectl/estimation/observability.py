@@ -13,6 +13,13 @@ number is ``sqrt(lambda_max / lambda_min)``, and ``1 / sqrt(lambda_min)`` is the
 deviation with which the **weakest** observable direction (named like the others) can be known from
 that horizon: a large value means a direction observable only through small model couplings.
 
+With the encoders' rounding errors as states (``quantisation="markov"``, 20 states) they are observable
+only through the dynamics (each shares its encoder's row with the joint angle): on the thesis robot at
+200 Hz, rank 17 of 20 at every moving speed of the grid (unobservable: ``x``, ``y``, ``heading``), and
+at standstill, where both counts hold (``a = 1``), rank 15: also ``spin + drive_quantisation`` and
+``lean + tilt + tilt_quantisation`` (a held count's error is then a constant that the spin's zero, or the
+split of the pendulum's roll into lean and tilt, absorbs: known to a count).
+
 What the directions mean for the controller (:data:`MEANING`): without a compass the heading is
 unobservable (every sensor and the dynamics are invariant to a rotation about the vertical), so
 the estimate dead-reckons and a heading reference holds only relative to the start, with an error
@@ -38,6 +45,10 @@ MEANING: dict[str, str] = {
     "y": "position: never measured; no controller here uses it",
     "heading": "heading: no compass; it dead-reckons, a heading reference holds relative to the start",
     "spin": "shell spin angle: the controllers use it only through the pendulum pitch",
+    "drive_quantisation": "the drive encoder's rounding error: held at standstill, a constant that the spin's zero "
+                          "absorbs (known to a count); moving, it is told apart through the dynamics",
+    "tilt_quantisation": "the tilt encoder's rounding error: while the tilt holds a count at standstill, lean and tilt "
+                         "are told apart only to that count (the accelerometer sees their sum)",
 }
 
 
@@ -121,11 +132,13 @@ def observability(F, H, state_names, *, R=None, sample_time: float = 1.0, horizo
 
 
 def observability_table(params: RobotParams, sensors: SensorConfig, speeds, sample_time: float, *,
-                        accel_bias: bool = True, position: bool = True) -> list[ObservabilityRow]:
+                        accel_bias: bool = True, position: bool = True,
+                        quantisation: str = "white") -> list[ObservabilityRow]:
     """:func:`observability` of the estimator model at straight rolling at every speed of *speeds*
     [m/s] (a design's grid), with the position and the accelerometer biases in the state unless
-    told otherwise."""
-    model: EstimatorModel = estimator_model(sensors, float(sample_time), position=position, accel_bias=accel_bias)
+    told otherwise; *quantisation* ``"markov"`` adds the encoders' rounding-error states (module docstring)."""
+    model: EstimatorModel = estimator_model(sensors, float(sample_time), position=position, accel_bias=accel_bias,
+                                            quantisation=quantisation)
     pv = params.to_vector()
     rows = []
     for v in speeds:

@@ -176,7 +176,8 @@ def estimator_modules(config: EstimatorConfig, params: RobotParams, sample_time:
     if steady:
         cs = [_renamed(model.measure, f"{prefix}_cs_measure"), _renamed(model.step, f"{prefix}_cs_f")]
     else:
-        functions = ekf_functions(model.step, model.step_jacobian, model.measure, model.measure_jacobian)
+        functions = ekf_functions(model.step, model.step_jacobian, model.measure, model.measure_jacobian,
+                                  model.step_noise)
         cs = [_renamed(functions[name], f"{prefix}_cs_{name[4:]}") for name in EKF_FUNCTIONS]
         if delay and output_feedback:  # the latency compensation predicts the estimate alone
             cs.append(_renamed(model.step, f"{prefix}_cs_f"))

@@ -50,7 +50,7 @@ def estimation_stage(params: RobotParams, settings, progress) -> StageOutput:
     extra = [] if plotted in scenarios else [plotted]
     progress.total(2 + 2 * len(scenarios) + len(extra))
     speeds = [v for v in config.speeds if float(v).is_integer()]
-    rows = observability_table(params, est.sensors, speeds, config.sample_time)
+    rows = observability_table(params, est.sensors, speeds, config.sample_time, quantisation=est.encoder_quantisation)
     progress.step("observability")
     controller = ScheduledLqr(design_schedule(params, config).table(), simulation_model())
     # the full-state runs: the LQR stage's own when it ran in this process with the same gains (the run's memo)
@@ -67,8 +67,14 @@ def estimation_stage(params: RobotParams, settings, progress) -> StageOutput:
                     figure_bytes(plot_estimation_error(record)))]
     progress.step("estimation error")
     expected = [["heading"], ["x"], ["y"]]
-    criteria = [{"name": "observability", "criterion": "at every grid speed only the position and the heading (no "
-                 "compass) are unobservable", "passed": all(r.unobservable == expected for r in rows)}]
+    # standing still, the encoders' held counts (rounding-error states, encoder_quantisation = "markov") add the
+    # spin and the lean/tilt split, each known to a count (spherectl.estimation.observability)
+    held = sorted(expected + ([["lean", "tilt", "tilt_quantisation"], ["spin", "drive_quantisation"]]
+                              if est.encoder_quantisation == "markov" else []))
+    criteria = [{"name": "observability", "criterion": "at every moving grid speed only the position and the heading "
+                 "(no compass) are unobservable" + (", at standstill also the spin and the lean/tilt split to a "
+                                                     "held count" if held != expected else ""),
+                 "passed": all(r.unobservable == (expected if r.speed > 0 else held) for r in rows)}]
     side = report.side_by_side()
     for row in side:
         criteria.append({"name": f"LQR + EKF {row['scenario']}",
