@@ -211,7 +211,10 @@ def test_of_step_in_c_returns_the_python_output_feedback_torques(exported):
     tol = np.where(near_push, 1e-9 * np.maximum(1.0, np.abs(u_py).max(axis=1)), 1e-9)
     err = np.abs(u_c - u_py).max(axis=1)
     assert np.all(err < tol), (err.max(), err[~near_push].max())
-    assert near_push.sum() < 0.1 * near_push.size and err[~near_push].max() < 1e-9
+    # (the design carries the encoders' rounding errors as states: a tilt count crossed while the count was held is
+    # then an innovation of a whole count against a small predicted spread, and a few of those pass the detection
+    # threshold too: 22 detections in this run, 16 % of the samples within 6 of one; 8 with the white model)
+    assert near_push.sum() < 0.25 * near_push.size and err[~near_push].max() < 1e-9
     assert np.max(np.abs(u_py[:, 0])) > 1.0  # the push made the controller work
     assert loop.filter.inner.inflations >= 1  # and the filter detected it: the inflation path ran in C too
     assert np.max(np.abs(of.ekf.z - loop.filter.inner.z)) < 1e-9  # and the filter ended where Python's did
