@@ -3,9 +3,10 @@
     python benchmarks/bench_ekf.py [--out benchmarks/results] [--steps 300]
 
 Both filters run the same model and the same Jacobians: the estimator model of
-``controllers/lqr_cruise_imu.toml`` as ``build_filter`` makes it (15 states: the analysis chart without the position, three gyro
-biases, the two encoders' rounding errors; 8 measurements), its Runge-Kutta step ``f``, the exact ``F = df/dz``, the measurement ``h`` and
-``H = dh/dz`` -- compiled to C once (:func:`spherectl.model.codegen.compile_functions`), so filterpy calls
+``controllers/lqr_cruise_imu.toml`` as ``build_filter`` makes it (15 states: the analysis chart without
+the position, three gyro biases, the two encoders' rounding errors; 8 measurements), its Runge-Kutta
+step ``f``, the exact ``F = df/dz``, the state-dependent noise of the rounding-error states (given to
+filterpy's ``Q`` at each prediction), the measurement ``h`` and ``H = dh/dz`` -- compiled to C once (:func:`spherectl.model.codegen.compile_functions`), so filterpy calls
 compiled model Functions too and the comparison is of the filter around them:
 
 * ``spherectl compiled``: ``ekf_step`` (update with the Joseph form, then predict) as *one* generated C
