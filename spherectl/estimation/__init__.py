@@ -9,11 +9,11 @@ __getattr__, __dir__, __all__ = _lazy.attach(
     __name__,
     submodules=['config', 'design', 'filters', 'loop', 'model', 'noise', 'observability', 'sensors'],
     submod_attrs={
-        'config': ['SensorConfig', 'EstimatorConfig', 'SENSOR_SCHEMA', 'ESTIMATOR_SCHEMA', 'ESTIMATOR_KINDS', 'IMU_BODIES', 'TRANSITION_JACOBIAN_KINDS'],
+        'config': ['SensorConfig', 'EstimatorConfig', 'SENSOR_SCHEMA', 'ESTIMATOR_SCHEMA', 'ESTIMATOR_KINDS', 'IMU_BODIES', 'TRANSITION_JACOBIAN_KINDS', 'QUANTISATION_MODELS'],
         'design': ['build_filter', 'steady_gain_table', 'output_feedback', 'forward_speed_of'],
         'filters': ['ekf_functions', 'joseph_covariance', 'ExtendedKalmanFilter', 'SteadyStateFilter', 'kalman_gain', 'compile_filter', 'BufferedEkfStep'],
         'loop': ['OutputFeedback', 'EstimationLog', 'wrap_errors', 'HEADING_START_VARIANCE'],
-        'model': ['EstimatorModel', 'estimator_model', 'spin_is_cyclic', 'PLANT_STATES', 'ANGLE_STATES', 'RATE_STATES', 'TRANSITION_JACOBIANS'],
+        'model': ['EstimatorModel', 'estimator_model', 'spin_is_cyclic', 'PLANT_STATES', 'ANGLE_STATES', 'RATE_STATES', 'TRANSITION_JACOBIANS', 'QUANTISATION_STATES', 'QUANTISATION_MODELS', 'ENCODER_NOISE_FRACTION'],
         'noise': ['SensorStream', 'ProcessNoise', 'sample_schedule'],
         'observability': ['ObservabilityRow', 'observable_subspace', 'observability', 'observability_table', 'MEANING'],
         'sensors': ['measurement_names', 'sensor_function', 'sensor_jacobian', 'sensor_expressions', 'measurement_vector'],
