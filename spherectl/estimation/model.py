@@ -83,7 +83,7 @@ from .config import QUANTISATION_MODELS, TRANSITION_JACOBIAN_KINDS, EstimatorCon
 from .sensors import measurement_names, measurement_vector, sensor_expressions
 
 __all__ = ["EstimatorModel", "estimator_model", "spin_is_cyclic", "PLANT_STATES", "ANGLE_STATES", "RATE_STATES",
-           "TRANSITION_JACOBIANS", "QUANTISATION_STATES", "QUANTISATION_MODELS",
+           "TRANSITION_JACOBIANS", "QUANTISATION_STATES",
            "ENCODER_NOISE_FRACTION"]
 
 ANGLE_STATES: tuple[str, ...] = ("heading", "lean", "spin", "pendulum_pitch", "tilt")
