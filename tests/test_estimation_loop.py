@@ -60,7 +60,7 @@ def test_nees_and_nis_inside_their_95_percent_bounds_when_the_truth_has_the_filt
 def test_mpc_imu_design_nees_and_nis_inside_their_95_percent_bounds():
     # controllers/mpc_cruise_imu.toml (50 Hz): the same check, 10 runs of 2 s (100 updates), the rounding errors as
     # Gauss-Markov states; measured ANEES 14.07 inside at 91 % (above at 8 %, updates 66-78, where the heading and the
-    # z gyro bias, not the encoders, are overconfident: e^2/P 1.4 and 1.8 with either quantisation model), ANIS 7.45
+    # z gyro bias, not the encoders, are overconfident: e^2/P 1.4-1.6 and 1.8 with either quantisation model), ANIS 7.45
     # inside at 91 %. With the white model ANEES 14.42 inside at 91 % too, ANIS at 96 %; on the deterministic plant
     # ANEES 10.3, below the lower bound at 48 % of the updates
     config = load_mpc_config("controllers/mpc_cruise_imu.toml")
