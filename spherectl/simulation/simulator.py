@@ -221,8 +221,9 @@ class Simulator:
         start = time.perf_counter()
         bar = progress_bar(float(duration), desc="simulate", unit="s simulated", delay=2.0, disable=not progress,
                            bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s simulated [{elapsed}]")
+        self._events, self._g_at = self._event_functions(), (None, ())
         try:
-            active = [name for name, g in self._event_functions() if g(x0) >= 0.0]
+            active = [name for (name, _), g in zip(self._events, self._event_values(x0)) if g >= 0.0]
             if active:
                 raise SimulationError(f"the initial state is already past the event {active[0]!r}: "
                                       f"{self._event_text(active[0])}")
@@ -380,11 +381,12 @@ class Simulator:
         """Check the step ``x -> xn`` over ``h`` (ending at ``t_next``) for a non-finite state and for events, record
         what is valid; False when the run ends here."""
         t = run.t[-1]
-        if not np.all(np.isfinite(xn)):
+        # x.x is finite for a finite x unless it overflows (then the element-wise check decides)
+        if not math.isfinite(xn.dot(xn)) and not np.isfinite(xn).all():
             run.status, run.reason = "failed", f"non-finite state after t = {t:.6g} s"
             return False
-        for name, g in self._event_functions():
-            if g(x) < 0.0 <= g(xn):
+        for (name, g), before, after in zip(self._events, self._event_values(x), self._event_values(xn)):
+            if before < 0.0 <= after:
                 te, xe = self._locate(single, x, u, h, g)
                 run.events.append(Event(name, t + te, self._event_text(name)))
                 if self.options.stop_at_events:
@@ -394,6 +396,14 @@ class Simulator:
                     return False
         self._record(run, t_next, xn, u)
         return True
+
+    def _event_values(self, x) -> tuple:
+        """``g(x)`` of every event function of the run (``self._events``), memoised for the last state by its
+        bytes (the state a step ends at is the next step's start: each state's values are computed once)."""
+        key = x.tobytes()
+        if key != self._g_at[0]:
+            self._g_at = (key, tuple(g(x) for _, g in self._events))
+        return self._g_at[1]
 
     def _locate(self, single, x, u, h, g) -> tuple[float, np.ndarray]:
         """Bisection for the first root of ``g`` in ``(0, h]`` along the trajectory from x."""
@@ -444,10 +454,10 @@ class Simulator:
     def _pendulum_down(self, x) -> float:
         """Cosine of the pendulum's swing from hanging straight down."""
         q = x[self._quat:self._quat + 4]
-        w, a, b, c = q / np.linalg.norm(q)
+        w, a, b, c = (q / math.sqrt(q.dot(q))).tolist()  # np.linalg.norm's sqrt(q.q), the same numbers
+        alpha = float(x[self._drive] if self._drive is not None else self._drive_lock)
+        beta = float(x[self._tilt] if self._tilt is not None else self._tilt_lock)
         r20, r21, r22 = 2 * (a * c - w * b), 2 * (b * c + w * a), 1 - 2 * (a * a + b * b)
-        alpha = x[self._drive] if self._drive is not None else self._drive_lock
-        beta = x[self._tilt] if self._tilt is not None else self._tilt_lock
         return float(r20 * math.sin(alpha) * math.cos(beta) - r21 * math.sin(beta)
                      + r22 * math.cos(alpha) * math.cos(beta))
 
@@ -502,7 +512,8 @@ def _short(exc: Exception) -> str:
 
 def _axle_z(q) -> float:
     """World Z component of the shell's y axis (sine of the lean) for quaternion q."""
-    w, a, b, c = q / np.linalg.norm(q)
+    q = np.asarray(q, dtype=float)
+    w, a, b, c = (q / math.sqrt(q.dot(q))).tolist()  # np.linalg.norm's sqrt(q.q), the same numbers
     return 2.0 * (b * c + w * a)
 
 
