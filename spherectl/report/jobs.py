@@ -14,7 +14,11 @@ outcomes (``progress.memo``, a dict; :func:`spherectl.report.run_report` makes o
 scenario whose :func:`scenario_key` -- scenario, parameters, the controller as pickled after its
 reset -- is already there is taken from it instead of being run again. So the ``estimation`` stage's
 full-state runs (``controllers/lqr_cruise_imu.toml`` has the gains of ``lqr_cruise.toml``) are the
-``lqr`` stage's when both run here. A stage computed on the stage pool has a memo of its own.
+``lqr`` stage's. The stages computed at once on the stage pool share one too (:class:`SharedMemo`, a
+folder of pickled outcomes): before it runs a scenario a stage *claims* its key there; a scenario
+another stage has claimed is taken up after the stage's own runs, waiting for the other's outcome (and
+run here after all if that stage failed or its process is gone). So each run is made once per report,
+on whichever worker gets to it first.
 
 **Steps of the stages on the pool.** :class:`StepRelay` (the command's side) and :class:`RemoteBar`
 (a worker's) carry each stage's progress steps from its worker process to its bar, so that a stage
@@ -29,14 +33,17 @@ import os
 import pickle
 import queue
 import threading
+import time
 from multiprocessing.connection import Client, Listener
+from pathlib import Path
 
 from ..backends import make_backend
 from ..control.verification import run_scenario_named
+from ..fileio import atomic_write_bytes
 from ..model.params import RobotParams
 from .plots import solve_time_histogram
 
-__all__ = ["run_jobs", "run_scenarios", "scenario_key"]
+__all__ = ["run_jobs", "run_scenarios", "scenario_key", "SharedMemo"]
 
 
 def _scenario_job(item):
@@ -98,21 +105,127 @@ def _indexed(item):
 def run_scenarios(controller, params: RobotParams, names, progress) -> list:
     """``[(outcome, statistics, histogram)]`` of the scenarios *names* in their order (module docstring):
     in turn here, or on ``progress.scenario_workers`` worker processes when that is > 1. A scenario
-    already in the run's memo (``progress.memo``, keyed by :func:`scenario_key`) is taken from it."""
+    already in the run's memo (``progress.memo``, keyed by :func:`scenario_key`: a dict, or the
+    :class:`SharedMemo` of the stages on the pool) is taken from it; with a shared memo, a scenario
+    another stage has claimed is taken from it once that stage has run it (after this stage's own)."""
     names = list(names)
     memo = getattr(progress, "memo", None)
     # every key before any run: the controller as it came, fresh (it pickles otherwise once it has run)
     keys = [scenario_key(n, controller, params) if memo is not None else None for n in names]
-    todo = [i for i, k in enumerate(keys) if k is None or k not in memo]
+    results, later = {}, []
+
+    def reused(i, result):
+        results[i] = result
+        progress.step(f"{names[i]} (the same run as an earlier stage's)")
+
+    def compute(indices):
+        done = run_jobs(_scenario_job, [(names[i], controller, params) for i in indices],
+                        [names[i] for i in indices], progress)
+        for i, r in zip(indices, done):
+            results[i] = r
+            if keys[i] is not None:
+                memo[keys[i]] = r
+
+    mine = []
     for i, k in enumerate(keys):
-        if i not in todo:
-            progress.step(f"{names[i]} (the same run as an earlier stage's)")
-    done = run_jobs(_scenario_job, [(names[i], controller, params) for i in todo], [names[i] for i in todo], progress)
-    results = {i: r for i, r in zip(todo, done)}
-    for i in todo:
-        if keys[i] is not None:
-            memo[keys[i]] = results[i]
-    return [results[i] if i in results else memo[keys[i]] for i in range(len(names))]
+        if k is not None and k in memo:
+            reused(i, memo[k])
+        elif k is None or _claim(memo, k):
+            mine.append(i)
+        else:
+            later.append(i)  # another stage of this run is making it
+    try:
+        if int(getattr(progress, "scenario_workers", 1) or 1) > 1:
+            compute(mine)
+        else:  # one at a time, so that a stage waiting on the other's runs finds more of them done
+            for i in mine:
+                compute([i])
+    except BaseException:  # the claims this stage cannot keep: a stage waiting for them runs them
+        for i in mine:
+            if i not in results and keys[i] is not None:
+                _release(memo, keys[i])
+        raise
+    for i in later:
+        result = memo.wait(keys[i])
+        if result is None:  # that stage failed, or its process is gone: run here
+            compute([i])
+        else:
+            reused(i, result)
+    return [results[i] for i in range(len(names))]
+
+
+def _claim(memo, key: str) -> bool:
+    return memo.claim(key) if isinstance(memo, SharedMemo) else True
+
+
+def _release(memo, key: str) -> None:
+    if isinstance(memo, SharedMemo):
+        memo.release(key)
+
+
+class SharedMemo:
+    """The run's memo of verification outcomes shared by the stages computed at once on the stage pool
+    (module docstring): one file per key in *folder* (made and removed by
+    :func:`spherectl.report.run_report`). ``key in memo``, ``memo[key]`` and ``memo[key] = result``
+    as a dict's (the outcome pickled, written atomically); :meth:`claim` before running a key,
+    :meth:`release` when that run failed, :meth:`wait` for a key another process claimed."""
+
+    def __init__(self, folder, *, poll: float = 0.05):
+        self.folder, self.poll = Path(folder), float(poll)
+
+    def _file(self, key: str, kind: str) -> Path:
+        return self.folder / f"{key}.{kind}"
+
+    def __contains__(self, key: str) -> bool:
+        return self._file(key, "outcome").exists()
+
+    def __getitem__(self, key: str):
+        try:
+            return pickle.loads(self._file(key, "outcome").read_bytes())
+        except FileNotFoundError:
+            raise KeyError(key) from None
+
+    def __setitem__(self, key: str, result) -> None:
+        atomic_write_bytes(self._file(key, "outcome"), pickle.dumps(result, protocol=pickle.HIGHEST_PROTOCOL))
+
+    def claim(self, key: str) -> bool:
+        """True when this process may run *key* (no other has claimed it); the claim names this process."""
+        try:
+            fd = os.open(self._file(key, "claim"), os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:
+            return False
+        with os.fdopen(fd, "w") as f:
+            f.write(str(os.getpid()))
+        return True
+
+    def release(self, key: str) -> None:
+        """Give up the claim of *key* (its run failed here): a process waiting for it runs it itself."""
+        atomic_write_bytes(self._file(key, "released"), b"")
+
+    def wait(self, key: str):
+        """The result of *key*, claimed by another process, once it is there; None when that process
+        released it or is gone (then the caller runs it)."""
+        while True:
+            if key in self:
+                return self[key]
+            if self._file(key, "released").exists() or not self._claimant_alive(key):
+                return self[key] if key in self else None
+            time.sleep(self.poll)
+
+    def _claimant_alive(self, key: str) -> bool:
+        try:
+            pid = int(self._file(key, "claim").read_text() or 0)
+        except (OSError, ValueError):
+            return True  # being written: the claim was just made
+        if pid <= 0:
+            return True
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        except PermissionError:
+            return True
+        return True
 
 
 # ---------------------------------------------------------------------- the steps of stages on the pool

@@ -46,6 +46,7 @@ import functools
 import hashlib
 import json
 import os
+import tempfile
 import time
 import traceback
 from dataclasses import dataclass
@@ -60,7 +61,7 @@ from ..model.params import RobotParams
 from . import stages as s
 from .estimation import estimation_stage
 from .html import render_html
-from .jobs import RemoteBar, StepRelay
+from .jobs import RemoteBar, SharedMemo, StepRelay
 from .records import Image, ReportDisplay, Stage, StageOutput, StageRecord
 from .settings import DEFAULT_LQR_DESIGN, DEFAULT_MPC_DESIGN, ReportSettings
 
@@ -255,8 +256,10 @@ def run_report(params: RobotParams, out: str | Path, settings: ReportSettings | 
         # the longest stages first, so that no core idles at the end (longest-processing-time order)
         jobs.sort(key=lambda j: -_EXPECTED_SECONDS.get(j.stage.name, max(_EXPECTED_SECONDS.values())))
         backend = make_backend("processes", workers=pool, window=len(jobs))
-        with StepRelay(bars if progress else None) as relay, backend:
-            jobs = [dataclasses.replace(job, steps=relay.address) for job in jobs]
+        # the stages on the pool share the run's memo through a folder (spherectl.report.jobs.SharedMemo)
+        with StepRelay(bars if progress else None) as relay, backend, \
+                tempfile.TemporaryDirectory(prefix="spherectl-memo-") as shared:
+            jobs = [dataclasses.replace(job, steps=relay.address, memo=shared) for job in jobs]
             for job, record, error in backend.map_unordered(_run_stage_job, jobs):
                 if error is not None:  # the machinery failed (a worker died): the stage failed, the others go on
                     record = StageRecord(job.stage.name, job.stage.title, "failed",
@@ -325,6 +328,7 @@ class _StageJob:
     settings: ReportSettings
     key: str
     steps: tuple | None = None  # on the pool with progress shown: (address, authkey) of the parent's StepRelay
+    memo: str | None = None  # on the pool: the folder of the run's SharedMemo
 
 
 _EXPECTED_SECONDS = {"estimation": 94.0, "mpc": 42.7, "lqr": 23.5, "checks": 11.6, "sweep": 2.8, "scenarios": 2.4,
@@ -341,7 +345,9 @@ def _run_stage_job(job: _StageJob, progress: _Progress | None = None) -> StageRe
     stage, t0 = job.stage, time.perf_counter()
     remote = None if progress is not None or job.steps is None else RemoteBar(job.steps, job.index)
     try:
-        output = stage.run(job.params, job.settings, progress if progress is not None else _Progress(remote))
+        if progress is None:
+            progress = _Progress(remote, memo=None if job.memo is None else SharedMemo(job.memo))
+        output = stage.run(job.params, job.settings, progress)
         return StageRecord(stage.name, stage.title, "completed", "", job.key, time.perf_counter() - t0, False, output)
     except Exception as exc:  # a failed stage is reported, and the others still run
         reason = f"{type(exc).__name__}: {exc}"
@@ -357,11 +363,11 @@ class _Progress:
     """The handle a stage reports its progress through (in a worker process: through a
     :class:`RemoteBar` when the parent shows progress, else nowhere)."""
 
-    def __init__(self, bar, scenario_workers: int = 1, memo: dict | None = None):
+    def __init__(self, bar, scenario_workers: int = 1, memo: dict | SharedMemo | None = None):
         self._bar = bar
         self.scenario_workers = scenario_workers  # read by spherectl.report.stages.run_jobs
         # the run's verification outcomes by spherectl.report.stages.scenario_key: the stages computed here
-        # share one (the estimation stage's full-state runs are the LQR stage's), a stage on the pool its own
+        # share one (the estimation stage's full-state runs are the LQR stage's), the stages on the pool a SharedMemo
         self.memo = {} if memo is None else memo
 
     def total(self, n: int) -> None:
