@@ -204,3 +204,52 @@ def test_stages_on_the_pool_show_their_steps(tmp_path, monkeypatch, capsys):
     assert re.search(r"model     model summary: parameters and derived quantities: done 1/1 step", err), err
     run_report(sc.preset(), tmp_path / "quiet", ReportSettings.quick(), stages=chosen, workers=2, progress=False)
     assert capsys.readouterr().err == ""
+
+
+def test_the_shared_memo_claims_each_key_once_and_hands_over_released_or_orphaned_keys(tmp_path):
+    """SharedMemo (the memo of the stages on the pool): one claim per key, the outcome read back equal,
+    wait() returns it; a released claim or a claim of a process that is gone gives None (the waiter
+    runs it itself) instead of waiting for ever."""
+    import subprocess
+    import sys
+    memo = jobs.SharedMemo(tmp_path, poll=0.01)
+    assert "a" not in memo and memo.claim("a") and not memo.claim("a")
+    memo["a"] = ({"x": np.arange(3.0)}, None, None)
+    assert "a" in memo and np.array_equal(memo.wait("a")[0]["x"], [0.0, 1.0, 2.0])
+    assert memo.claim("b")
+    memo.release("b")
+    assert memo.wait("b") is None
+    gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    (tmp_path / "c.claim").write_text(gone.stdout.strip())
+    assert not memo.claim("c") and memo.wait("c") is None
+    with pytest.raises(KeyError):
+        memo["c"]
+
+
+def test_a_scenario_claimed_by_another_stage_is_waited_for_not_run_again(tmp_path, monkeypatch):
+    """run_scenarios on a SharedMemo: a key another (live) process has claimed is taken from its outcome
+    once it is written (here by a thread, late), after this stage's own runs; nothing is run twice."""
+    import threading
+    params = sc.preset()
+    controller = ScheduledLqr(design_schedule(params, ReportSettings().lqr_design).table(), simulation_model())
+    memo = jobs.SharedMemo(tmp_path, poll=0.01)
+    key = jobs.scenario_key("push", controller, params)
+    assert memo.claim(key)  # "another stage" (this process, alive) claims push
+    ran = []
+    monkeypatch.setattr(jobs, "_scenario_job", lambda item: ran.append(item[0]) or (f"outcome {item[0]}", None, None))
+    threading.Timer(0.2, memo.__setitem__, (key, ("outcome of the other stage", None, None))).start()
+    progress = _Steps(1)
+    progress.memo = memo
+    out = jobs.run_scenarios(controller, params, ["push", "cruise_lean"], progress)
+    assert ran == ["cruise_lean"]  # push was not run here
+    assert [o for o, _, _ in out] == ["outcome of the other stage", "outcome cruise_lean"]
+    assert progress.steps == ["cruise_lean", "push (the same run as an earlier stage's)"]
+    assert jobs.scenario_key("cruise_lean", controller, params) in memo  # stored for the stages after it
+
+    def fails(item):
+        raise RuntimeError("boom")
+
+    monkeypatch.setattr(jobs, "_scenario_job", fails)
+    with pytest.raises(RuntimeError):
+        jobs.run_scenarios(controller, params, ["heading_step"], progress)
+    assert memo.wait(jobs.scenario_key("heading_step", controller, params)) is None  # released: a waiter runs it
