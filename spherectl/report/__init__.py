@@ -11,7 +11,7 @@ __getattr__, __dir__, __all__ = _lazy.attach(
         'compare': ['compare_reports', 'render_comparison', 'write_comparison'],
         'estimation': ['DEFAULT_IMU_DESIGN', 'estimation_stage', 'plot_estimation_error', 'error_record'],
         'html': ['render_html', 'format_value'],
-        'jobs': ['run_jobs', 'run_scenarios', 'scenario_key'],
+        'jobs': ['run_jobs', 'run_scenarios', 'scenario_key', 'SharedMemo'],
         'nmpc': ['nonlinear_mpc_run', 'same_schedule'],
         'notebook': ['show', 'show_replay', 'Replay'],
         'plots': ['PANEL_OF_SIGNAL', 'sweep_spec', 'run_series', 'verification_spec', 'solve_time_histogram', 'solve_time_spec', 'mpc_solve_time_spec', 'plot_stability_scan', 'plot_mode_shape'],
