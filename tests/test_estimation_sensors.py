@@ -6,11 +6,16 @@ import numpy as np
 import pytest
 
 import spherectl as sc
+from spherectl.control.lqr_config import load_lqr_config
+from spherectl.control.schedule import design_schedule
+from spherectl.control.scheduled_lqr import ScheduledLqr
+from spherectl.control.verification import run_scenario_named
 from spherectl.estimation.config import EstimatorConfig, SensorConfig
 from spherectl.estimation.noise import SensorStream, sample_schedule
 from spherectl.estimation.sensors import measurement_names, sensor_function, sensor_jacobian
 from spherectl.exceptions import ParameterError
 from spherectl.model.sphere import ModelSpec, build_model, simulation_model
+from spherectl.report.estimation import DEFAULT_IMU_DESIGN
 
 P = sc.preset()
 PV = P.to_vector()
@@ -148,3 +153,26 @@ def test_bad_sensor_and_estimator_tables_name_the_field():
     assert EstimatorConfig.from_tables(None, None) is None
     with pytest.raises(ParameterError, match=r"sample_rate = 70 Hz"):
         sample_schedule(SensorConfig(sample_rate=70.0), 0.005)
+
+
+def test_the_streams_compiled_measurement_is_the_virtual_machines_bit_for_bit():
+    """SensorStream evaluates the noise-free measurement as generated C (-O2): on the states of a
+    closed-loop run (a push and its recovery, the torques the LQR applied and random ones) every
+    entry equals the virtual machine's to the last bit -- the encoders and the quantisation round
+    these values, so a last-bit change could move a count (the report's numbers would change)."""
+    config = load_lqr_config(DEFAULT_IMU_DESIGN)
+    model = simulation_model()
+    sensors = config.estimator.sensors
+    fast = SensorStream(model, P, sensors, config.sample_time)
+    plain = SensorStream(model, P, sensors, config.sample_time, compiled=False)
+    assert "sensors" in str(plain._fn) and fast._fn is not plain._fn  # two evaluations, one Function
+    outcome = run_scenario_named("push", ScheduledLqr(design_schedule(P, config).table(), model), P)
+    traj = next(iter(outcome.trajectories.values()))
+    rng = np.random.default_rng(3)
+    compared = 0
+    for x, u in zip(traj.x, traj.u):
+        for torque in (u, rng.normal(0.0, 2.0, u.size)):
+            a, b = fast.true_measurement(x, torque), plain.true_measurement(x, torque)
+            assert a.tobytes() == b.tobytes(), (x, torque, a - b)
+            compared += 1
+    assert compared > 5000 and np.ptp(traj.x[:, model.index("omega_x")]) > 0.1  # the push moved it

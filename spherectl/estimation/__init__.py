@@ -14,7 +14,7 @@ __getattr__, __dir__, __all__ = _lazy.attach(
         'filters': ['ekf_functions', 'joseph_covariance', 'ExtendedKalmanFilter', 'SteadyStateFilter', 'kalman_gain', 'compile_filter', 'BufferedEkfStep'],
         'loop': ['OutputFeedback', 'EstimationLog', 'wrap_errors', 'HEADING_START_VARIANCE'],
         'model': ['EstimatorModel', 'estimator_model', 'spin_is_cyclic', 'PLANT_STATES', 'ANGLE_STATES', 'RATE_STATES', 'TRANSITION_JACOBIANS'],
-        'noise': ['SensorStream', 'ProcessNoise', 'sample_schedule'],
+        'noise': ['SensorStream', 'ProcessNoise', 'sample_schedule', 'compiled_sensor_function'],
         'observability': ['ObservabilityRow', 'observable_subspace', 'observability', 'observability_table', 'MEANING'],
         'sensors': ['measurement_names', 'sensor_function', 'sensor_jacobian', 'sensor_expressions', 'measurement_vector'],
     },

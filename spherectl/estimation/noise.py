@@ -15,7 +15,10 @@ measurement of :func:`~spherectl.estimation.sensors.sensor_function` and
    whole controller samples: the sample is used at the first controller tick after it arrives).
 
 Everything random comes from one ``numpy.random.Generator`` seeded at construction, so a run is
-reproducible.
+reproducible. The noise-free measurement runs as generated C (``-O2``, cached; the virtual machine
+without a C compiler): the same numbers bit for bit as CasADi's virtual machine (the same operations in
+the same order, no FMA contraction at ``-O2`` on x86-64; ``tests/test_estimation_noise.py`` compares
+them on closed-loop states), about ten times faster.
 
 :class:`ProcessNoise` is the plant's side of the filter's process model: a white angular
 acceleration of density ``q`` [rad/s^2/sqrt(Hz)] on each of the five speeds of the analysis chart
@@ -30,6 +33,7 @@ have is pessimistic (docs/guide/estimation.md, "Consistency, measured").
 
 from __future__ import annotations
 
+import functools
 import math
 from collections import deque
 
@@ -37,13 +41,14 @@ import casadi as ca
 import numpy as np
 
 from ..exceptions import ParameterError
+from ..model.codegen import CompilerNotFoundError, compile_functions
 from ..model.params import RobotParams
 from ..model.sphere import SphereModel
 from .config import SensorConfig
 from .filters import _Buffered
 from .sensors import sensor_function
 
-__all__ = ["SensorStream", "ProcessNoise", "sample_schedule"]
+__all__ = ["SensorStream", "ProcessNoise", "sample_schedule", "compiled_sensor_function"]
 
 
 def sample_schedule(sensors: SensorConfig, controller_sample_time: float) -> tuple[int, int]:
@@ -63,9 +68,9 @@ class SensorStream:
     """The sensors of the plant *model* (simulation chart) on a controller at *sample_time* [s]."""
 
     def __init__(self, model: SphereModel, params: RobotParams, sensors: SensorConfig, sample_time: float, *,
-                 seed: int = 0):
+                 seed: int = 0, compiled: bool = True):
         self.model, self.sensors = model, sensors
-        self._fn = sensor_function(model, sensors)
+        self._fn = compiled_sensor_function(model, sensors) if compiled else sensor_function(model, sensors)
         self._p = params.to_vector()
         self._c = np.zeros(len(model.constants))
         # the sensor Function on bound arrays (a plain call converts its four arguments each sample)
@@ -120,6 +125,18 @@ class SensorStream:
         if self._buffer and self._buffer[0][0] + self.delay <= k:
             return self._buffer.popleft()
         return None
+
+
+@functools.lru_cache(maxsize=32)
+def compiled_sensor_function(model: SphereModel, sensors: SensorConfig):
+    """:func:`~spherectl.estimation.sensors.sensor_function` as generated C (module docstring), loaded once
+    per process; the virtual machine's Function without a C compiler."""
+    fn = sensor_function(model, sensors)
+    try:
+        loaded, _, _ = compile_functions([fn], name="sensor_stream", flags=("-O2",))
+    except (CompilerNotFoundError, RuntimeError):
+        return fn
+    return loaded[fn.name()]
 
 
 class ProcessNoise:
