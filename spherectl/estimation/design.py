@@ -9,6 +9,7 @@ with the heading left out of the Riccati equation (it is not detectable: no comp
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -65,12 +66,8 @@ def build_filter(params: RobotParams, config: EstimatorConfig, sample_time: floa
     model = estimator_model(config.sensors, float(sample_time), jacobian=config.transition_jacobian,
                             cyclic_spin=spin_is_cyclic(params))
     if config.kind == "ekf":
-        fns = ekf_functions(model.step, model.step_jacobian, model.measure, model.measure_jacobian)
-        if compiled:
-            try:
-                fns = compile_filter({k: fns[k] for k in ("ekf_update", "ekf_predict")}, name="ekf_loop")
-            except (CompilerNotFoundError, RuntimeError):
-                pass
+        fns = dict(_ekf_loop_functions(config.sensors, float(sample_time), config.transition_jacobian,
+                                       spin_is_cyclic(params), compiled))
         flt = ExtendedKalmanFilter(fns, params.to_vector(), model.process_covariance(config.process_noise),
                                    model.measurement_covariance(), inflation_quantile=config.inflation_quantile,
                                    inflate=[model.index(name) for name in RATE_STATES])
@@ -79,6 +76,21 @@ def build_filter(params: RobotParams, config: EstimatorConfig, sample_time: floa
         flt = SteadyStateFilter(model.step, model.measure, params.to_vector(), grid, gains,
                                 forward_speed_of(model, params.shell_radius))
     return flt, model
+
+
+@functools.lru_cache(maxsize=8)
+def _ekf_loop_functions(sensors, sample_time: float, jacobian: str, cyclic_spin: bool, compiled: bool) -> dict:
+    """The EKF's Functions of :func:`build_filter` for one estimator model (built once per process: the
+    symbolic graphs, their common subexpressions and, compiled, the C source hashed to find the cached
+    library take about half a second; each filter binds its own buffers to them)."""
+    model = estimator_model(sensors, sample_time, jacobian=jacobian, cyclic_spin=cyclic_spin)
+    fns = ekf_functions(model.step, model.step_jacobian, model.measure, model.measure_jacobian)
+    if compiled:
+        try:
+            fns = compile_filter({k: fns[k] for k in ("ekf_update", "ekf_predict")}, name="ekf_loop")
+        except (CompilerNotFoundError, RuntimeError):
+            pass
+    return fns
 
 
 def output_feedback(controller: Controller, params: RobotParams, config: EstimatorConfig, *,

@@ -120,6 +120,8 @@ class OutputFeedback(Controller):
         self._drive = plant.index("drive_angle")
         self._plant_physical = plant.physical_reader(params)  # to_physical on buffers: the same numbers
         self._estimate_physical = estimator_model.analysis.physical_reader(params)
+        self._angles = np.array([i for i, name in enumerate(estimator_model.state_names) if name in ANGLE_STATES],
+                                dtype=int)  # the entries wrap_errors wraps
         self.reset()
 
     def reset(self) -> None:
@@ -191,7 +193,8 @@ class OutputFeedback(Controller):
 
     def _record(self, s: int, truth: np.ndarray) -> None:
         z = self.filter.z
-        e = wrap_errors(z - truth, self.em.state_names)
+        e, a = z - truth, self._angles  # wrap_errors on its angle entries at once (the same operations)
+        e[a] = (e[a] + math.pi) % (2 * math.pi) - math.pi
         log = self.log
         log.t.append(s * self.sample_time)
         log.estimate.append(z.copy())
