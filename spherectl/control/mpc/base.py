@@ -236,15 +236,18 @@ class _MpcBase(Controller):
         else:
             h0 = stages[0].heading
         n = self.horizon
-        xref, uref, c = np.zeros((N_STATES, n + 1)), np.zeros((N_INPUTS, n)), np.zeros((N_STATES, n))
         trims = {(stages[0].speed, stages[0].yaw_rate): (x0, u0)}  # stages mostly repeat a reference
+        keys = [(r.speed, r.yaw_rate) for r in stages]
+        for key in keys:
+            if key not in trims:
+                trims[key] = tab.trim(*key)
+        # whole arrays, the same element-wise differences as stage by stage
+        xref = np.ascontiguousarray(np.array([trims[key][0] for key in keys]).T) - x0[:, None]
+        uref = np.ascontiguousarray(np.array([trims[key][1] for key in keys[:n]]).reshape(n, N_INPUTS).T) - u0[:, None]
+        c = np.zeros((N_STATES, n))
+        heading = []
         h_prev, h_acc = h0, 0.0
         for k, r in enumerate(stages):
-            key = (r.speed, r.yaw_rate)
-            if key not in trims:
-                trims[key] = tab.trim(r.speed, r.yaw_rate)
-            xk, uk = trims[key]
-            xref[:, k] = xk - x0
             hk = h_prev if r.heading is None else r.heading
             h_acc += wrap_angle(hk - h_prev)
             h_prev = hk
@@ -252,12 +255,10 @@ class _MpcBase(Controller):
             # a turn at its yaw rate: after k stages that turn alone has advanced the heading by
             # yaw_rate k Ts, which the target must not ask for a second time (it did: the
             # figure-eight's RMS heading error was 6.8 deg against the LQR's 2.4)
-            xref[STATE_INDEX["heading_error"], k] = h_acc - (stages[0].yaw_rate * k * self.sample_time
-                                                    if self._heading_about_turn else 0.0)
-            xref[STATE_INDEX["speed_error_integral"], k] = 0.0
-            if k < n:
-                uref[:, k] = uk - u0
-                c[STATE_INDEX["speed_error_integral"], k] = self.sample_time * (stages[0].speed - r.speed)
+            heading.append(h_acc - (stages[0].yaw_rate * k * self.sample_time if self._heading_about_turn else 0.0))
+        xref[STATE_INDEX["heading_error"]] = heading
+        xref[STATE_INDEX["speed_error_integral"]] = 0.0
+        c[STATE_INDEX["speed_error_integral"]] = [self.sample_time * (stages[0].speed - r.speed) for r in stages[:n]]
         return x0, u0, xref, uref, c, h0
 
     # ------------------------------------------------------------------ the step
