@@ -148,14 +148,25 @@ def figure_bytes(fig, *, fmt: str = "png", dpi: int = 100, tight: bool = True, p
     if tight:
         fig.tight_layout()
     buf = io.BytesIO()
-    fig.savefig(buf, format=fmt, dpi=dpi)
     if palette is None or fmt != "png":
+        fig.savefig(buf, format=fmt, dpi=dpi)
         return buf.getvalue()
     from PIL import Image  # heavy (Pillow): only where a page's PNG is compacted
 
-    buf.seek(0)
+    # the rendered pixels themselves (Agg's RGBA buffer, which a PNG would hold losslessly): no PNG
+    # written and read back before the quantisation, the same bytes out
+    fig.savefig(buf, format="rgba", dpi=dpi)
+    width, height = (int(v) for v in fig.get_size_inches() * dpi)  # Agg's canvas: the size truncated
+    raw = buf.getvalue()
+    if len(raw) == 4 * width * height:
+        image = Image.frombuffer("RGBA", (width, height), raw, "raw", "RGBA", 0, 1)
+    else:  # not the canvas size expected: through a PNG
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=dpi)
+        buf.seek(0)
+        image = Image.open(buf)
     out = io.BytesIO()
-    Image.open(buf).convert("RGB").quantize(colors=int(palette), method=Image.Quantize.MEDIANCUT).save(
+    image.convert("RGB").quantize(colors=int(palette), method=Image.Quantize.MEDIANCUT).save(
         out, format="PNG", optimize=True)
     return out.getvalue()
 

@@ -3,14 +3,17 @@ limits from the design's limits, each limit labelled once (spherectl.report.plot
 
 from __future__ import annotations
 
+import io
 import pickle
 
 import numpy as np
 import pytest
+from matplotlib.figure import Figure
+from PIL import Image
 
 import spherectl as sc
 from spherectl.control.verification import plot_outcome, run_scenario_named
-from spherectl.figures import new_figure
+from spherectl.figures import figure_bytes, new_figure
 from spherectl.report.plots import run_series, verification_spec
 from spherectl.simulation.controller import Controller
 
@@ -111,3 +114,31 @@ def test_the_reference_is_drawn_from_the_run_itself(outcomes):
     # the reference is kept as samples, so an outcome still crosses a process pool's pipe
     back = pickle.loads(pickle.dumps(outcomes["heading_step"]))
     assert run_series(back)["reference_heading_deg"] == s["reference_heading_deg"]
+
+
+@pytest.mark.parametrize("size, dpi", [((8.0, 5.0), 100), ((6.3, 4.1), 90), ((7.77, 3.33), 100)])
+def test_page_png_is_the_quantised_png_bytes_from_the_rendered_pixels(size, dpi):
+    """figure_bytes(palette=...) quantises Agg's RGBA buffer directly instead of a PNG written and read
+    back: the same bytes as that route, also for a size whose canvas is truncated to whole pixels."""
+    def figure():
+        fig = Figure(figsize=size)
+        ax = fig.subplots()
+        t = np.linspace(0.0, 10.0, 1500)
+        for k in range(1, 5):
+            ax.plot(t, np.sin(k * t), label=f"sin {k}t")
+        ax.fill_between(t, -0.5, 0.5, alpha=0.2)
+        ax.legend()
+        ax.set_title("a figure of the page")
+        return fig
+
+    fig = figure()
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    buf.seek(0)
+    out = io.BytesIO()
+    image = Image.open(buf)
+    image.convert("RGB").quantize(colors=128, method=Image.Quantize.MEDIANCUT).save(out, format="PNG", optimize=True)
+    ours = figure_bytes(figure(), dpi=dpi, palette=128)
+    assert ours == out.getvalue()
+    assert Image.open(io.BytesIO(ours)).size == image.size
