@@ -120,6 +120,8 @@ class OutputFeedback(Controller):
         self._drive = plant.index("drive_angle")
         self._plant_physical = plant.physical_reader(params)  # to_physical on buffers: the same numbers
         self._estimate_physical = estimator_model.analysis.physical_reader(params)
+        self._spin, self._pitch = estimator_model.index("spin"), estimator_model.index("pendulum_pitch")
+        self._n_bias = estimator_model.nz - (12 if estimator_model.position else 10)
         self._angles = np.array([i for i, name in enumerate(estimator_model.state_names) if name in ANGLE_STATES],
                                 dtype=int)  # the entries wrap_errors wraps
         self.reset()
@@ -142,10 +144,9 @@ class OutputFeedback(Controller):
         """The estimator state of the true plant state *x* with the stream's true biases."""
         s = self._plant_physical(x)
         xa = self.em.analysis.from_physical(s, self.params)
-        z = self.em.from_analysis(xa, np.concatenate([self.stream.gyro_bias, self.stream.accel_bias])
-                                  [:self.em.nz - (12 if self.em.position else 10)])
+        z = self.em.from_analysis(xa, np.concatenate([self.stream.gyro_bias, self.stream.accel_bias])[:self._n_bias])
         # the multi-turn drive angle: spin = pendulum_pitch - alpha, as the encoder counts it
-        z[self.em.index("spin")] = z[self.em.index("pendulum_pitch")] - float(np.asarray(x)[self._drive])
+        z[self._spin] = z[self._pitch] - float(np.asarray(x)[self._drive])
         return z
 
     def simulation_state(self, z) -> np.ndarray:

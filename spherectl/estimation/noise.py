@@ -87,6 +87,10 @@ class SensorStream:
         self._sigma = np.array(sigma[:n])
         lsb = [sensors.gyro_lsb] * 3 + [sensors.accel_lsb] * 3 + [sensors.encoder_quantum] * 2 + [0.0] * (n - 8)
         self._lsb = np.array(lsb)
+        self._quantised = np.flatnonzero(self._lsb > 0)  # the entries quantised, and their steps
+        self._steps = self._lsb[self._quantised]
+        root = math.sqrt(sensors.sample_time)
+        self._walk = (sensors.gyro_bias_random_walk * root, sensors.accel_bias_random_walk * root)
         self.reset()
 
     def reset(self) -> None:
@@ -110,18 +114,17 @@ class SensorStream:
         """Called at controller sample *k* with the true state *x* and the held torques *u_prev*:
         returns ``(sample_index, y)`` of the measurement that arrives now, or ``None``."""
         if k % self.decimation == 0:
-            s = self.sensors
             y = self.true_measurement(x, u_prev)
             y[0:3] += self.gyro_bias
             y[3:6] += self.accel_bias
             self.bias_history.append((k, self.gyro_bias.copy(), self.accel_bias.copy()))
             y += self._sigma * self.rng.standard_normal(y.size)
-            q = self._lsb > 0
-            y[q] = np.round(y[q] / self._lsb[q]) * self._lsb[q]
+            q, step = self._quantised, self._steps
+            y[q] = np.round(y[q] / step) * step
             self._buffer.append((k, y))
-            dt = s.sample_time
-            self.gyro_bias = self.gyro_bias + s.gyro_bias_random_walk * math.sqrt(dt) * self.rng.standard_normal(3)
-            self.accel_bias = self.accel_bias + s.accel_bias_random_walk * math.sqrt(dt) * self.rng.standard_normal(3)
+            gyro_walk, accel_walk = self._walk  # Nb sqrt(Ts), as the module docstring's random walk
+            self.gyro_bias = self.gyro_bias + gyro_walk * self.rng.standard_normal(3)
+            self.accel_bias = self.accel_bias + accel_walk * self.rng.standard_normal(3)
         if self._buffer and self._buffer[0][0] + self.delay <= k:
             return self._buffer.popleft()
         return None
