@@ -124,6 +124,10 @@ class OutputFeedback(Controller):
         self._drive = plant.index("drive_angle")
         self._plant_physical = plant.physical_reader(params)  # to_physical on buffers: the same numbers
         self._estimate_physical = estimator_model.analysis.physical_reader(params)
+        self._spin, self._pitch = estimator_model.index("spin"), estimator_model.index("pendulum_pitch")
+        self._n_bias = estimator_model.nz - estimator_model.n_plant - len(estimator_model.quantisation_indices)
+        self._angles = np.array([i for i, name in enumerate(estimator_model.state_names) if name in ANGLE_STATES],
+                                dtype=int)  # the entries wrap_errors wraps
         self.reset()
 
     def reset(self) -> None:
@@ -144,10 +148,9 @@ class OutputFeedback(Controller):
         """The estimator state of the true plant state *x* with the stream's true biases."""
         s = self._plant_physical(x)
         xa = self.em.analysis.from_physical(s, self.params)
-        n_bias = self.em.nz - self.em.n_plant - len(self.em.quantisation_indices)
-        z = self.em.from_analysis(xa, np.concatenate([self.stream.gyro_bias, self.stream.accel_bias])[:n_bias])
+        z = self.em.from_analysis(xa, np.concatenate([self.stream.gyro_bias, self.stream.accel_bias])[:self._n_bias])
         # the multi-turn drive angle: spin = pendulum_pitch - alpha, as the encoder counts it
-        z[self.em.index("spin")] = z[self.em.index("pendulum_pitch")] - float(np.asarray(x)[self._drive])
+        z[self._spin] = z[self._pitch] - float(np.asarray(x)[self._drive])
         return z
 
     def simulation_state(self, z) -> np.ndarray:
@@ -199,7 +202,8 @@ class OutputFeedback(Controller):
         if iq:
             truth = truth.copy()
             truth[iq] = self.stream.quantisation_error[s]
-        e = wrap_errors(z - truth, self.em.state_names)
+        e, a = z - truth, self._angles  # wrap_errors on its angle entries at once (the same operations)
+        e[a] = (e[a] + math.pi) % (2 * math.pi) - math.pi
         log = self.log
         log.t.append(s * self.sample_time)
         log.estimate.append(z.copy())
