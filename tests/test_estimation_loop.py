@@ -72,6 +72,52 @@ def test_mpc_imu_design_nees_and_nis_inside_their_95_percent_bounds():
     assert np.mean(anees < lo) <= 0.03 and mc["anees_inside_95"] >= 0.85, anees.round(1).tolist()
 
 
+def _push_consistency(controller, est, speeds, **options):
+    """The Monte Carlo NEES/NIS check of the push scenario shortened to pushes at 0.5 and 1.5 s of 2.5 s, the truth
+    driven by the filter's process noise; with the ANEES (ANIS) of the push updates and the five after each."""
+    mc = monte_carlo_consistency(controller, P, est, scenario="push", runs=10, speeds=speeds, times=(0.5, 1.5),
+                                 duration=2.5, plant_process_noise=est.process_noise, **options)
+    k = [round(t * est.sensors.sample_rate) for t in (0.5, 1.5)]
+    window = np.concatenate([np.arange(i, i + 6) for i in k])
+    return mc, np.array(mc["anees"]), np.array(mc["anis"]), window
+
+
+def test_push_nees_and_nis_inside_their_95_percent_bounds(lqr):
+    # the push scenario's two 4 N s sideways impulses, 10 seeds. A detected push is modelled as what it is, an unknown
+    # impulse at the shell centre (the prior gets B Sigma_J B', spherectl.estimation.jump), so the filter stays
+    # consistent through it: the ANEES of the push update and of the five after it inside the bounds (within a
+    # quarter above the upper one: a consistent filter has 5 % of its updates outside, 12 at once are not all inside
+    # every time). Measured: the
+    # mean ANEES 15.7 (bounds 10.0-16.4), inside at 70 % of the updates, ANIS 7.9, inside at 95 %; the updates above
+    # the bound are those where an encoder's quantisation error is not white (a count held by the upright tilt
+    # before the first push, the drive encoder advancing a near-whole number of counts a sample before the second:
+    # 30 % of the updates above, the cruise test's 19 %), which the next check takes out. The former NIS/m scaling
+    # of the rates' prior (3.9 for a 30-sigma error): ANEES 994 and 1380 at the pushes, mean 29.8, inside at 41 %
+    controller, config = lqr
+    est = config.estimator
+    mc, anees, anis, window = _push_consistency(controller, est, config.speeds)
+    assert mc["updates"] == 500 and mc["n_states"] == 13
+    lo, hi = mc["nees_bounds"]
+    assert np.all((anees[window] >= lo) & (anees[window] <= 1.25 * hi)), anees[window].round(1).tolist()
+    assert lo <= anees[window].mean() <= hi and np.all(anis[window] <= 1.25 * mc["nis_bounds"][1]), \
+        (anees[window].round(1).tolist(), anis[window].round(1).tolist())
+    assert lo <= mc["mean_anees"] <= hi and mc["nis_bounds"][0] <= mc["mean_anis"] <= mc["nis_bounds"][1]
+    assert mc["anis_inside_95"] >= 0.93, anis.round(1).tolist()
+    assert mc["anees_inside_95"] >= 0.65 and np.mean(anees < lo) <= 0.02 and anees.max() <= 2.5 * hi, \
+        anees.round(1).tolist()
+    # the encoders' quantisation made white (2^20 counts a revolution): the push model alone, inside at nearly every
+    # update (measured: ANEES inside at 95 %, mean 13.9, max 18.0 -- 16.6 the highest after a push --; ANIS inside at
+    # 96 %). The former NIS/m scaling:
+    # inside at 94 % too -- the pushes are 6 of 500 updates -- but ANEES 7822 and 9059 at the pushes, mean 47.8
+    fine = dataclasses.replace(est, sensors=dataclasses.replace(est.sensors, encoder_counts=2 ** 20))
+    mc, anees, anis, window = _push_consistency(controller, fine, config.speeds)
+    lo, hi = mc["nees_bounds"]
+    assert np.all(anees[window] <= 1.25 * hi) and lo <= anees[window].mean() <= hi, anees[window].round(1).tolist()
+    assert np.all(anis[window] <= 1.25 * mc["nis_bounds"][1]), anis[window].round(1).tolist()
+    assert lo <= mc["mean_anees"] <= hi and mc["nis_bounds"][0] <= mc["mean_anis"] <= mc["nis_bounds"][1]
+    assert mc["anees_inside_95"] >= 0.9 and mc["anis_inside_95"] >= 0.93, (anees.round(1).tolist(), anis.round(1).tolist())
+
+
 def test_plant_process_noise_jumps_exactly_the_analysis_speeds_and_the_simulator_applies_it(lqr):
     controller, config = lqr
     q = 0.3

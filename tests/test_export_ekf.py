@@ -14,7 +14,10 @@ import pytest
 import spherectl as sc
 from spherectl.control.verification import run_scenario_named
 from spherectl.data import builtin_path
-from spherectl.estimation.design import output_feedback
+from spherectl.estimation.design import impulse_covariance, output_feedback
+from spherectl.estimation.filters import ekf_functions
+from spherectl.estimation.jump import impulse_jacobian
+from spherectl.estimation.model import RATE_STATES
 from spherectl.estimation.loop import OutputFeedback
 from spherectl.control.mpc.design import load_mpc_config
 from spherectl.export import (ExportedEkf, ExportedLqr, ExportedMpc, ExportedOutputFeedback, RecordingController,
@@ -113,8 +116,9 @@ def test_c_ekf_equals_the_python_ekf_over_a_logged_cruise_run(exported, logged):
 
 
 def test_a_push_inflates_the_rates_in_c_as_in_python(exported, logged):
-    # a measurement far off (every gyro axis 0.5 rad/s high): the NIS passes the 0.999 quantile and both
-    # filters inflate the rates' prior covariance and redo the update
+    # a measurement far off (every gyro axis 0.5 rad/s high): the NIS passes the 0.999 quantile and both filters
+    # take it for a push -- the prior gets the unknown impulse's covariance P + B Sigma_J B' (the generated ekf_jump,
+    # <prefix>_cs_jump in C) -- and redo the update
     result, lib = exported
     loop, _ = logged
     reset = next(c for c in loop.filter.calls if c[0] == "reset")
@@ -130,12 +134,26 @@ def test_a_push_inflates_the_rates_in_c_as_in_python(exported, logged):
     assert py.inflations == before + 1  # detected (the NIS reported is that of the redone update)
     assert np.max(np.abs(c.z - py.z)) < 1e-9 and np.max(np.abs(c.P - py.P)) < 1e-9
     assert abs(c.nis() - py.nis()) < 1e-9 * py.nis()
-    # without the inflation the update would differ: the check above can tell
-    plain = dataclasses.replace(sc.load_lqr_config(DESIGN).estimator, inflation_quantile=None)
+    # the jump itself: both equal the plain update of the prior P + B Sigma_J B', B = dz+/dJ of the estimator model
+    # (spherectl.estimation.jump), Sigma_J = impulse_sigma^2 I
+    em, (z0, P0) = result.estimator_model, reset[1]
+    config = sc.load_lqr_config(DESIGN).estimator
+    B = np.asarray(impulse_jacobian(em)(z0, py.p))
+    fns = ekf_functions(em.step, em.step_jacobian, em.measure, em.measure_jacobian)
+    jumped = fns["ekf_update"](z0, P0 + B @ impulse_covariance(config) @ B.T, y_push, u_prev, py.p, py.R)
+    assert np.max(np.abs(c.z - np.asarray(jumped[0]).ravel())) < 1e-9
+    assert np.max(np.abs(c.P - np.asarray(jumped[1]))) < 1e-9
+    # which a filter without the detection, or with the former NIS/m scaling of the rates' prior, would miss
+    plain = dataclasses.replace(config, inflation_quantile=None)
     other = output_feedback(result.controller, P, plain).filter
     other.reset(*reset[1])
     other.update(y_push, u_prev)
     assert np.max(np.abs(other.z - py.z)) > 1e-3
+    rates = np.zeros((em.nz, em.nz))
+    rates[[em.index(n) for n in RATE_STATES], [em.index(n) for n in RATE_STATES]] = 1.0
+    first = fns["ekf_update"](z0, P0, y_push, u_prev, py.p, py.R)
+    scaled = P0 + (float(first[4]) / em.ny - 1.0) * rates @ P0 @ rates
+    assert np.max(np.abs(np.asarray(fns["ekf_update"](z0, scaled, y_push, u_prev, py.p, py.R)[0]).ravel() - c.z)) > 1e-3
 
 
 def test_fused_step_equals_update_then_predict(exported, logged):

@@ -7,11 +7,12 @@ import lazy_loader as _lazy
 
 __getattr__, __dir__, __all__ = _lazy.attach(
     __name__,
-    submodules=['config', 'design', 'filters', 'loop', 'model', 'noise', 'observability', 'sensors'],
+    submodules=['config', 'design', 'filters', 'jump', 'loop', 'model', 'noise', 'observability', 'sensors'],
     submod_attrs={
         'config': ['SensorConfig', 'EstimatorConfig', 'SENSOR_SCHEMA', 'ESTIMATOR_SCHEMA', 'ESTIMATOR_KINDS', 'IMU_BODIES', 'TRANSITION_JACOBIAN_KINDS'],
-        'design': ['build_filter', 'steady_gain_table', 'output_feedback', 'forward_speed_of'],
+        'design': ['build_filter', 'steady_gain_table', 'output_feedback', 'forward_speed_of', 'impulse_covariance'],
         'filters': ['ekf_functions', 'joseph_covariance', 'ExtendedKalmanFilter', 'SteadyStateFilter', 'kalman_gain', 'compile_filter', 'BufferedEkfStep'],
+        'jump': ['impulse_jump', 'impulse_jacobian', 'IMPULSE_SPEEDS'],
         'loop': ['OutputFeedback', 'EstimationLog', 'wrap_errors', 'HEADING_START_VARIANCE'],
         'model': ['EstimatorModel', 'estimator_model', 'spin_is_cyclic', 'PLANT_STATES', 'ANGLE_STATES', 'RATE_STATES', 'TRANSITION_JACOBIANS'],
         'noise': ['SensorStream', 'ProcessNoise', 'sample_schedule'],

@@ -26,7 +26,8 @@ encoders, figures and sources in docs/guide/estimation.md)::
     [estimator]
     kind = "ekf"                     # "ekf" (extended Kalman filter) or "steady" (scheduled constant gain)
     process_noise = 0.005            # [rad/s^2/sqrt(Hz)] white angular-acceleration noise on every speed
-    inflation_quantile = 0.999       # EKF: inflate the covariance on an innovation beyond this chi-square quantile
+    inflation_quantile = 0.999       # EKF: a push detected on an innovation beyond this chi-square quantile
+    impulse_sigma = 10.0             # [N s] EKF: one sigma of the unknown horizontal impulse of a detected push
     initial_angle_sigma_deg = 0.5    # one sigma of the initial angle errors (docs/guide/estimation.md: why not 2)
     initial_rate_sigma_deg_s = 5.0   # one sigma of the initial rate errors
     transition_jacobian = "exact"    # "exact" or "linearised": F of the EKF's covariance prediction
@@ -81,6 +82,7 @@ ESTIMATOR_SCHEMA = {
     "initial_angle_sigma_deg": number("deg", 0.0, 90.0, low_open=True),
     "initial_rate_sigma_deg_s": number("deg/s", 0.0, 1e3, low_open=True),
     "inflation_quantile": number("", 0.5, 1.0, low_open=True, high_open=True),
+    "impulse_sigma": number("N s", 0.0, 1e3, low_open=True),
     "transition_jacobian": string(TRANSITION_JACOBIAN_KINDS),
 }
 """The ``[estimator]`` table (:mod:`spherectl.schema`)."""
@@ -187,6 +189,7 @@ class EstimatorConfig:
     initial_rate_sigma_deg_s: float = 5.0
     inflation_quantile: float | None = 0.999
     transition_jacobian: str = "exact"
+    impulse_sigma: float = 10.0
     sensors: SensorConfig = field(default_factory=SensorConfig)
 
     def __post_init__(self) -> None:
@@ -195,7 +198,7 @@ class EstimatorConfig:
         if self.transition_jacobian not in TRANSITION_JACOBIAN_KINDS:
             raise ParameterError(f"[estimator] transition_jacobian = {self.transition_jacobian!r} is not one of "
                                  f"{', '.join(TRANSITION_JACOBIAN_KINDS)}")
-        for name in ("process_noise", "initial_angle_sigma_deg", "initial_rate_sigma_deg_s"):
+        for name in ("process_noise", "initial_angle_sigma_deg", "initial_rate_sigma_deg_s", "impulse_sigma"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ParameterError(f"[estimator] {name} = {value!r} must be a finite number > 0")
@@ -206,7 +209,7 @@ class EstimatorConfig:
     def to_dict(self) -> dict:
         """Plain dict: the ``[estimator]`` table with the ``sensors`` table inside."""
         d = {k: getattr(self, k) for k in ("kind", "process_noise", "initial_angle_sigma_deg",
-                                           "initial_rate_sigma_deg_s", "transition_jacobian")}
+                                           "initial_rate_sigma_deg_s", "transition_jacobian", "impulse_sigma")}
         if self.inflation_quantile is not None:
             d["inflation_quantile"] = self.inflation_quantile
         d["sensors"] = self.sensors.to_dict()

@@ -20,10 +20,11 @@ from ..simulation.controller import Controller
 from ..stability.steady import straight_rolling
 from .config import EstimatorConfig
 from .filters import ExtendedKalmanFilter, SteadyStateFilter, compile_filter, ekf_functions, kalman_gain
+from .jump import impulse_jacobian
 from .loop import OutputFeedback
-from .model import RATE_STATES, EstimatorModel, estimator_model, spin_is_cyclic
+from .model import EstimatorModel, estimator_model, spin_is_cyclic
 
-__all__ = ["build_filter", "steady_gain_table", "output_feedback", "forward_speed_of"]
+__all__ = ["build_filter", "steady_gain_table", "output_feedback", "forward_speed_of", "impulse_covariance"]
 
 
 def forward_speed_of(model: EstimatorModel, radius: float):
@@ -65,20 +66,27 @@ def build_filter(params: RobotParams, config: EstimatorConfig, sample_time: floa
     model = estimator_model(config.sensors, float(sample_time), jacobian=config.transition_jacobian,
                             cyclic_spin=spin_is_cyclic(params))
     if config.kind == "ekf":
-        fns = ekf_functions(model.step, model.step_jacobian, model.measure, model.measure_jacobian)
+        fns = ekf_functions(model.step, model.step_jacobian, model.measure, model.measure_jacobian,
+                            impulse_jacobian(model))
         if compiled:
             try:
-                fns = compile_filter({k: fns[k] for k in ("ekf_update", "ekf_predict")}, name="ekf_loop")
+                fns = compile_filter({k: fns[k] for k in ("ekf_update", "ekf_predict", "ekf_jump")}, name="ekf_loop")
             except (CompilerNotFoundError, RuntimeError):
                 pass
         flt = ExtendedKalmanFilter(fns, params.to_vector(), model.process_covariance(config.process_noise),
                                    model.measurement_covariance(), inflation_quantile=config.inflation_quantile,
-                                   inflate=[model.index(name) for name in RATE_STATES])
+                                   impulse_covariance=impulse_covariance(config))
     else:
         grid, gains, _ = steady_gain_table(model, params, config, speeds)
         flt = SteadyStateFilter(model.step, model.measure, params.to_vector(), grid, gains,
                                 forward_speed_of(model, params.shell_radius))
     return flt, model
+
+
+def impulse_covariance(config: EstimatorConfig) -> np.ndarray:
+    """``Sigma_J = impulse_sigma^2 I_2`` [N^2 s^2]: the horizontal impulse of a detected push, isotropic
+    (:mod:`~spherectl.estimation.jump`)."""
+    return config.impulse_sigma ** 2 * np.eye(2)
 
 
 def output_feedback(controller: Controller, params: RobotParams, config: EstimatorConfig, *,

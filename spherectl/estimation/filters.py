@@ -12,13 +12,18 @@ filter is tested against python-control's ``dlqe``).
   (I - K H)' + K R K'``, which keeps ``P`` symmetric and positive definite for any gain;
 * predict with the torques ``u[k]``: ``z = f(z, u)``, ``P = F P F' + Q``.
 
-**Manoeuvre detection** (``inflation_quantile``, e.g. 0.999; ``None`` switches it off): an innovation
-whose NIS exceeds that chi-square quantile is a disturbance the model does not know (a push, a
-bump). The prior covariance of the states it can jump (``inflate``: the speeds, which an impulse
-changes) is then scaled by ``NIS / m`` before the update, ``P += (NIS / m - 1) S P S'`` with ``S``
-selecting them (the covariance inflation of a detected manoeuvre, Bar-Shalom, Li and Kirubarajan, *Estimation with Applications to
-Tracking and Navigation*, 2001, ch. 11), so the filter trusts the measurements again instead of
-folding the disturbance into the bias states.
+**Push detection** (``inflation_quantile``, e.g. 0.999; ``None`` switches it off): an innovation whose
+NIS exceeds that chi-square quantile means an impulse the model does not know hit the robot (a push, a
+bump) since the last sample. The filter models it as what it is: the prior gets the covariance of an
+unknown impulse ``J`` (zero mean, covariance ``Sigma_J``) entering through the jump's Jacobian ``B =
+dz+/dJ`` (:func:`~spherectl.estimation.jump.impulse_jacobian`: ``M^-1 V'`` on the speeds, zero on the
+angles and biases), ``P += B Sigma_J B'`` (the ``ekf_jump`` Function), and the update is redone. With a
+``Sigma_J`` large against what one update resolves this is the generalized-likelihood-ratio estimate of
+the jump (Willsky and Jones, *IEEE Trans. Automatic Control* 21(1), 1976): the update estimates ``J``
+from the innovation and leaves its covariance in ``P``, so the speeds and their variance follow the push
+instead of folding it into the bias states. Each update is tested on its own (a second push at the
+next sample is detected again; at the 0.999 quantile 0.1 % of the updates of an undisturbed robot are
+false alarms, and the jump covariance they add is measured away by that same update).
 
 The update and the predict are each one CasADi Function (``ekf_update``, ``ekf_predict``), and
 ``ekf_step`` is both in one, which :func:`compile_filter` turns into C.
@@ -49,11 +54,13 @@ __all__ = ["ekf_functions", "joseph_covariance", "ExtendedKalmanFilter", "Steady
 
 
 def ekf_functions(step: ca.Function, step_jacobian: ca.Function, measure: ca.Function,
-                  measure_jacobian: ca.Function) -> dict[str, ca.Function]:
+                  measure_jacobian: ca.Function, jump_jacobian: ca.Function | None = None) -> dict[str, ca.Function]:
     """The Functions ``ekf_update(z, P, y, u, p, R) -> (z, P, nu, S, nis)``, ``ekf_predict(z, P, u, p,
     Q) -> (z, P)`` and ``ekf_step(z, P, y, u_prev, u, p, Q, R) -> (z, P, z_post, P_post, nu, S)``
-    (the two in a row) of the model Functions (module docstring). (CasADi compares I/O names without
-    case, so the covariance ``P`` is named ``covariance`` beside the parameters ``p``.)
+    (the two in a row) of the model Functions (module docstring); with *jump_jacobian* ``(z, p) -> B``
+    also ``ekf_jump(z, P, p, Sigma_J) -> P + B Sigma_J B'``, the prior of a detected push. (CasADi
+    compares I/O names without case, so the covariance ``P`` is named ``covariance`` beside the
+    parameters ``p``.)
 
     How they are evaluated (the same mathematics as the module docstring's, to rounding):
 
@@ -114,7 +121,7 @@ def ekf_functions(step: ca.Function, step_jacobian: ca.Function, measure: ca.Fun
     Q, R = ca.MX.sym("Q", nz, nz), ca.MX.sym("R", ny, ny)
     z_post, P_post, innovation, S, _ = update(z, P, y, u_prev, p, R)
     z_next, P_next = predict(z_post, P_post, u, p, Q)
-    return {
+    functions = {
         "ekf_update": update,
         "ekf_predict": predict,
         "ekf_step": ca.Function("ekf_step", [z, P, y, u_prev, u, p, Q, R],
@@ -122,6 +129,20 @@ def ekf_functions(step: ca.Function, step_jacobian: ca.Function, measure: ca.Fun
                                 ["z", "covariance", "y", "u_prev", "u", "p", "Q", "R"],
                                 ["z_next", "covariance_next", "z_post", "covariance_post", "innovation", "S"]),
     }
+    if jump_jacobian is not None:
+        functions["ekf_jump"] = _jump_function(jump_jacobian, nz)
+    return functions
+
+
+def _jump_function(jump_jacobian: ca.Function, nz: int) -> ca.Function:
+    """``ekf_jump(z, P, p, Sigma_J) -> P + B Sigma_J B'`` with ``B = jump_jacobian(z, p)`` (nz x nj)."""
+    sym = ca.SX if jump_jacobian.is_a("SXFunction") else ca.MX
+    nj, npar = jump_jacobian.size2_out(0), jump_jacobian.size1_in(1)
+    z, P, p, sigma = sym.sym("z", nz), sym.sym("P", nz, nz), sym.sym("p", npar), sym.sym("Sigma_J", nj, nj)
+    B = jump_jacobian(z, p)
+    out = ca.densify(_lower_mirrored(P + B @ sigma @ B.T))
+    return ca.Function("ekf_jump", [z, P, p, sigma], [ca.cse(out) if sym is ca.SX else out],
+                       ["z", "covariance", "p", "Sigma_J"], ["covariance_jumped"])
 
 
 def joseph_covariance(P, K, U, S):
@@ -194,14 +215,14 @@ class ExtendedKalmanFilter:
     Q, R : array
         Process (per step) and measurement covariances.
     inflation_quantile : float or None
-        Manoeuvre detection (module docstring); ``None``: off.
-    inflate : sequence of int, optional
-        The states whose covariance a detection inflates (default all). Leave out states no sensor
-        sees (the heading): their inflated variance would never come down again.
+        Push detection (module docstring); ``None``: off.
+    impulse_covariance : array, optional
+        ``Sigma_J`` (nj x nj) of the unknown impulse of a detected push; needed with detection, and then
+        *functions* must hold ``ekf_jump`` (:func:`ekf_functions` with a ``jump_jacobian``).
     """
 
     def __init__(self, functions: dict[str, ca.Function], params, Q, R, *, inflation_quantile: float | None = None,
-                 inflate=None):
+                 impulse_covariance=None):
         self.p = np.asarray(params, dtype=float).ravel()
         self.Q = np.asarray(Q, dtype=float)
         self.R = np.asarray(R, dtype=float)
@@ -213,10 +234,13 @@ class ExtendedKalmanFilter:
         self.threshold = (math.inf if inflation_quantile is None
                           else float(scipy.stats.chi2.ppf(inflation_quantile, self.R.shape[0])))
         self.inflations = 0
-        n = self.Q.shape[0]
-        self._select = np.zeros((n, n))
-        idx = list(range(n)) if inflate is None else list(inflate)
-        self._select[idx, idx] = 1.0
+        self._jump = None
+        if inflation_quantile is not None:
+            if "ekf_jump" not in functions or impulse_covariance is None:
+                raise ValueError("push detection (inflation_quantile) needs the ekf_jump Function and an "
+                                 "impulse_covariance (ekf_functions with a jump_jacobian)")
+            self._jump = _Buffered(functions["ekf_jump"])
+            self.impulse_covariance = np.asarray(impulse_covariance, dtype=float)
         # each Function called on preallocated arrays (Function.buffer): a plain call with numpy arguments
         # converts every argument and result, about 250 us per call, more than the compiled step itself
         self._update = _Buffered(functions["ekf_update"])
@@ -234,9 +258,13 @@ class ExtendedKalmanFilter:
         z[:], P[:], y_in[:], u_in[:], p[:], R[:] = self.z, self.P, np.ravel(y), np.ravel(u_prev), self.p, self.R
         up()
         nis = float(up.res[4][0])
-        if nis > self.threshold:
+        if nis > self.threshold:  # a push: the prior gets the unknown impulse's covariance B Sigma_J B'
             self.inflations += 1
-            P[:] = self.P + (nis / self.R.shape[0] - 1.0) * (self._select @ self.P @ self._select)
+            jump = self._jump
+            jz, jP, jp, js = jump.args
+            jz[:], jP[:], jp[:], js[:] = self.z, self.P, self.p, self.impulse_covariance
+            jump()
+            P[:] = jump.res[0]
             up()
         self.z, self.P = up.res[0].copy(), up.res[1].copy()
         self.innovation, self.S = up.res[2].copy(), up.res[3].copy()

@@ -34,9 +34,9 @@ import numpy as np
 
 from .._version import __version__
 from ..estimation.config import EstimatorConfig
-from ..estimation.design import build_filter
+from ..estimation.design import build_filter, impulse_covariance
 from ..estimation.filters import ekf_functions
-from ..estimation.model import RATE_STATES
+from ..estimation.jump import impulse_jacobian
 from ..estimation.noise import sample_schedule
 from ..control import Reference
 from ..model.params import RobotParams
@@ -45,7 +45,8 @@ from .ccode import CModule, c_array, c_identifier, c_number, casadi_module, rend
 __all__ = ["estimator_modules", "ExportedEkf", "ExportedOutputFeedback", "EKF_FUNCTIONS"]
 
 EKF_FUNCTIONS: tuple[str, ...] = ("ekf_update", "ekf_predict")
-"""The filter Functions generated as C (``<prefix>_cs_update``, ``<prefix>_cs_predict``). The C
+"""The filter Functions generated as C (``<prefix>_cs_update``, ``<prefix>_cs_predict``; with push
+detection also ``ekf_jump`` as ``<prefix>_cs_jump``). The C
 ``<prefix>_ekf_step`` is the two in a row: the fused ``ekf_step`` Function computes the same, but
 generated beside them it doubled the code (about 600 kB more on the host) for no time saved, and
 the output-feedback loop needs the update and the prediction apart (the torques come between)."""
@@ -69,8 +70,9 @@ EKF_WHAT = """ * WHAT IT COMPUTES: exactly spherectl.estimation.filters.Extended
  *   update with y[k] (taken with the torques u[k-1] held):  nu = y - h(z, u[k-1]),
  *       S = H P H' + R,  K = P H' S^-1,  z += K nu,
  *       P = (I - K H) P (I - K H)' + K R K'                     (Joseph form)
- *     manoeuvre detection: if NIS = nu' S^-1 nu > @THRESHOLD@ (chi-square @QUANTILE@ quantile,
- *     @NY@ dof) the prior covariance of the rates is scaled by NIS/@NY@ and the update redone;
+ *     push detection: if NIS = nu' S^-1 nu > @THRESHOLD@ (chi-square @QUANTILE@ quantile, @NY@ dof)
+ *     an unknown horizontal impulse J at the shell centre is assumed: P += B Sigma_J B' (B = dz+/dJ,
+ *     Sigma_J = (@IMPULSE_SIGMA@ N s)^2 I) and the update redone;
  *   predict with the torques u[k]:  z = f(z, u[k]),  P = F P F' + Q   (RK4 over @SAMPLE_TIME@ s).
  *
 """
@@ -176,8 +178,10 @@ def estimator_modules(config: EstimatorConfig, params: RobotParams, sample_time:
     if steady:
         cs = [_renamed(model.measure, f"{prefix}_cs_measure"), _renamed(model.step, f"{prefix}_cs_f")]
     else:
-        functions = ekf_functions(model.step, model.step_jacobian, model.measure, model.measure_jacobian)
-        cs = [_renamed(functions[name], f"{prefix}_cs_{name[4:]}") for name in EKF_FUNCTIONS]
+        functions = ekf_functions(model.step, model.step_jacobian, model.measure, model.measure_jacobian,
+                                  impulse_jacobian(model))
+        detect = EKF_FUNCTIONS + (("ekf_jump",) if config.inflation_quantile is not None else ())
+        cs = [_renamed(functions[name], f"{prefix}_cs_{name[4:]}") for name in detect]
         if delay and output_feedback:  # the latency compensation predicts the estimate alone
             cs.append(_renamed(model.step, f"{prefix}_cs_f"))
     sizes = [f.name() for f in cs]
@@ -188,7 +192,11 @@ def estimator_modules(config: EstimatorConfig, params: RobotParams, sample_time:
     real = f"{prefix}_real"
     Q = np.zeros((nz, nz)) if steady else flt.Q
     R = np.diag(config.sensors.measurement_variances()) if steady else flt.R
-    table = [] if not steady else [
+    quantile = None if steady else config.inflation_quantile
+    jump = [] if quantile is None else ["static " + c_array(
+        real, f"{prefix}_ekf_Sigma_J", impulse_covariance(config).reshape(-1, order="F"),
+        comment="[N^2 s^2] Sigma_J, the covariance of a detected push's horizontal impulse, column-major")]
+    table = jump if not steady else [
         c_array(real, f"{prefix}_ekf_speeds", flt.speeds, comment="[m/s] gain-table speeds"),
         c_array(real, f"{prefix}_ekf_gain", flt.gains, comment="K [speed][state][measurement]")]
     data = "\n".join(table + [
@@ -198,8 +206,6 @@ def estimator_modules(config: EstimatorConfig, params: RobotParams, sample_time:
         c_array(real, f"{prefix}_ekf_z0", z0, comment="initial estimate: upright at rest, zero biases"),
         c_array(real, f"{prefix}_ekf_P0", P0.reshape(-1, order="F"), comment="initial covariance, column-major"),
     ])
-    quantile = None if steady else config.inflation_quantile
-    inflate = [1 if name in RATE_STATES else 0 for name in model.state_names]
     values = {"PREFIX": prefix, "UPREFIX": prefix.upper(), "VERSION": __version__, "DESIGN": design,
               "SOURCE": source or "(in Python)", "SAMPLE_TIME": c_number(sample_time), "NZ": nz, "NY": ny,
               "NP": flt.p.size, "STATES": ", ".join(model.state_names),
@@ -211,7 +217,7 @@ def estimator_modules(config: EstimatorConfig, params: RobotParams, sample_time:
               "NG": len(flt.speeds) if steady else 0, "RADIUS": c_number(params.shell_radius),
               "I_AXLE": model.index("axle_rate"), "I_LEAN": model.index("lean"), "I_NORMAL": model.index("normal_rate"),
               "GRID": ", ".join(f"{v:g}" for v in getattr(flt, "speeds", ())),
-              "DETECT": 0 if quantile is None else 1, "INFLATE": ", ".join(map(str, inflate)), "DATA": data,
+              "DETECT": 0 if quantile is None else 1, "IMPULSE_SIGMA": f"{config.impulse_sigma:g}", "DATA": data,
               "DELAY": delay, "LATENCY": c_number(config.sensors.latency)}
     for what in ("ARG", "RES", "IW", "W"):  # the work arrays: the largest need of the generated Functions
         expr = f"{sizes[0]}_SZ_{what}"
@@ -220,7 +226,7 @@ def estimator_modules(config: EstimatorConfig, params: RobotParams, sample_time:
         values[f"SZ_{what}"] = expr
     values["WHAT"] = (STEADY_WHAT if steady else EKF_WHAT).replace("@PREFIX@", prefix).replace(
         "@SAMPLE_TIME@", values["SAMPLE_TIME"]).replace("@GRID@", values["GRID"])
-    for key in ("THRESHOLD", "QUANTILE", "NY"):
+    for key in ("THRESHOLD", "QUANTILE", "NY", "IMPULSE_SIGMA"):
         values["WHAT"] = values["WHAT"].replace(f"@{key}@", str(values[key]))
     if output_feedback not in (None, "lqr", "mpc"):
         raise ValueError(f"output_feedback = {output_feedback!r} is not one of None, 'lqr', 'mpc'")

@@ -54,7 +54,7 @@ typedef struct {
     @PREFIX@_real pending[@UPREFIX@_EKF_DELAY + 1][2]; /* [N m] torques sent since the filter's time (of_step) */
     unsigned int n_pending;         /* how many */
     unsigned long updates;          /* updates since reset */
-    unsigned long inflations;       /* updates with a detected manoeuvre */
+    unsigned long inflations;       /* updates with a detected push (prior P + B Sigma_J B') */
 } @PREFIX@_ekf_state;
 
 /* the design's constants (const data in @PREFIX@_ekf.c) */
