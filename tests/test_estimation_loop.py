@@ -118,6 +118,22 @@ def test_push_nees_and_nis_inside_their_95_percent_bounds(lqr):
     assert mc["anees_inside_95"] >= 0.9 and mc["anis_inside_95"] >= 0.93, (anees.round(1).tolist(), anis.round(1).tolist())
 
 
+def test_mpc_imu_design_push_nees_and_nis_inside_their_95_percent_bounds():
+    # controllers/mpc_cruise_imu.toml (50 Hz, 125 updates), the same push check. Measured: ANEES mean 14.2, inside at
+    # 92 %, 13.7-15.8 at the pushes and the five updates after; ANIS 7.9 inside at 98 %. The former NIS/m scaling:
+    # ANEES 205 and 348 at the pushes, 31-76 five updates later, mean 23.8, inside at 58 %
+    config = load_mpc_config("controllers/mpc_cruise_imu.toml")
+    schedule, mpc = design_mpc(P, config)
+    mc, anees, anis, window = _push_consistency(mpc, config.estimator, tuple(schedule.speeds))
+    assert mc["updates"] == 125
+    lo, hi = mc["nees_bounds"]
+    assert np.all((anees[window] >= lo) & (anees[window] <= 1.25 * hi)), anees[window].round(1).tolist()
+    assert lo <= anees[window].mean() <= hi and np.all(anis[window] <= 1.25 * mc["nis_bounds"][1])
+    assert lo <= mc["mean_anees"] <= hi and mc["nis_bounds"][0] <= mc["mean_anis"] <= mc["nis_bounds"][1]
+    assert mc["anees_inside_95"] >= 0.88 and np.mean(anees < lo) <= 0.02, anees.round(1).tolist()
+    assert mc["anis_inside_95"] >= 0.93, anis.round(1).tolist()
+
+
 def test_plant_process_noise_jumps_exactly_the_analysis_speeds_and_the_simulator_applies_it(lqr):
     controller, config = lqr
     q = 0.3
