@@ -153,7 +153,7 @@ def test_the_filter_on_a_detected_push_updates_from_the_jumped_prior():
     P0 = 0.01 * em.initial_covariance(config)
     flt.reset(z, P0)
     flt.update(y, u)
-    assert flt.inflations == 1
+    assert (flt.inflations, flt.rejected) == (1, 0)
     np.testing.assert_allclose(impulse_covariance(config), 100.0 * np.eye(2))
     fns = ekf_functions(em.step, em.step_jacobian, em.measure, em.measure_jacobian)
     z_ref = np.asarray(fns["ekf_update"](z, P0 + B @ impulse_covariance(config) @ B.T, y, u, P.to_vector(),
@@ -166,6 +166,33 @@ def test_the_filter_on_a_detected_push_updates_from_the_jumped_prior():
     sigma = np.sqrt(np.diag(flt.P))
     assert np.all(np.abs(flt.z - truth)[rates] < 3 * sigma[rates]), ((flt.z - truth)[rates], sigma[rates])
     assert np.max(np.abs(truth - z)[rates] / sigma[rates]) > 10
+
+
+def test_a_detection_no_impulse_explains_is_not_taken_for_a_push():
+    # the drive and tilt encoders 20 counts off: an impulse moves no angle in an instant, so the jumped prior leaves
+    # the NIS almost as high (its fall below the chi-square 0.999 quantile of 2 dof, the generalized likelihood
+    # ratio of the jump): rejected, and the update is the one of the rates' prior scaled by NIS/m (a model error)
+    config = EstimatorConfig()
+    flt, em = build_filter(P, config, 0.005, compiled=False)
+    z = em.from_analysis(_analysis(STATES[0][0].state(SIM, P)))
+    u, pv = np.zeros(2), P.to_vector()
+    y = np.asarray(em.measure(z, u, pv)).ravel()
+    y[6:8] += 20 * config.sensors.encoder_quantum
+    P0 = 0.01 * em.initial_covariance(config)
+    flt.reset(z, P0)
+    flt.update(y, u)
+    assert (flt.inflations, flt.rejected) == (0, 1)
+    fns = ekf_functions(em.step, em.step_jacobian, em.measure, em.measure_jacobian, impulse_jacobian(em))
+    plain = fns["ekf_update"](z, P0, y, u, pv, flt.R)
+    jumped = fns["ekf_update"](z, fns["ekf_jump"](z, P0, pv, impulse_covariance(config)), y, u, pv, flt.R)
+    nis0, nis_jumped = float(plain[4]), float(jumped[4])
+    assert nis0 > flt.threshold and nis0 - nis_jumped < flt.jump_threshold
+    rates = [em.index(n) for n in RATE_STATES]
+    scaled = P0.copy()
+    scaled[np.ix_(rates, rates)] *= nis0 / em.ny
+    np.testing.assert_allclose(flt.z, np.asarray(fns["ekf_update"](z, scaled, y, u, pv, flt.R)[0]).ravel(),
+                               rtol=0, atol=1e-12)
+    assert np.max(np.abs(flt.z - np.asarray(jumped[0]).ravel())) > 1e-3  # the jumped update would differ
 
 
 def test_detection_without_a_jump_model_is_refused():

@@ -17,7 +17,7 @@ from spherectl.estimation.design import output_feedback
 from spherectl.exceptions import ParameterError
 from spherectl.model.sphere import simulation_model
 from spherectl.simulation.controller import Controller
-from spherectl.report.estimation import estimation_stage
+from spherectl.report.estimation import estimation_stage, push_consistency
 
 P = sc.preset()
 
@@ -87,12 +87,12 @@ def test_push_nees_and_nis_inside_their_95_percent_bounds(lqr):
     # impulse at the shell centre (the prior gets B Sigma_J B', spherectl.estimation.jump), so the filter stays
     # consistent through it: the ANEES of the push update and of the five after it inside the bounds (within a
     # quarter above the upper one: a consistent filter has 5 % of its updates outside, 12 at once are not all inside
-    # every time). Measured: the
-    # mean ANEES 15.7 (bounds 10.0-16.4), inside at 70 % of the updates, ANIS 7.9, inside at 95 %; the updates above
-    # the bound are those where an encoder's quantisation error is not white (a count held by the upright tilt
-    # before the first push, the drive encoder advancing a near-whole number of counts a sample before the second:
-    # 30 % of the updates above, the cruise test's 19 %), which the next check takes out. The former NIS/m scaling
-    # of the rates' prior (3.9 for a 30-sigma error): ANEES 994 and 1380 at the pushes, mean 29.8, inside at 41 %
+    # every time). Measured: the mean ANEES 15.9 (bounds 10.0-16.4), inside at 70 % of the updates, 12.9-14.1 at and
+    # after the pushes; ANIS 7.9, inside at 95 %. The updates above the bound are those where an encoder's
+    # quantisation error is not white (a count held by the upright tilt before the first push, the drive encoder
+    # advancing a near-whole number of counts a sample before the second: 30 % of the updates above, the cruise
+    # test's 19 %), which the next check takes out. The former NIS/m scaling of the rates' prior (3.9 for a 30-sigma
+    # error): ANEES 994 and 1380 at the pushes, mean 29.8, inside at 41 %
     controller, config = lqr
     est = config.estimator
     mc, anees, anis, window = _push_consistency(controller, est, config.speeds)
@@ -249,3 +249,23 @@ def test_report_stage_shows_observability_error_band_and_both_modes():
     assert out.data["observability"]["2 m/s"]["unobservable"] == "heading, x, y"
     row = out.data["full_state_vs_output_feedback"]["cruise_lean"]
     assert row["full_state"] == "pass" and row["output_feedback"] == "pass" and " -> " in row["peak_lean_deg"]
+
+
+def test_the_report_push_consistency_is_the_monte_carlo_check_and_can_fail(lqr):
+    # the estimation stage's push check (its runs as jobs) gives monte_carlo_consistency's numbers; 2 seeds here
+    # (the stage runs 10). Without push detection the ANEES at the pushes is far above its bound: the criterion fails
+    class _Progress:
+        def step(self, text):
+            pass
+
+    controller, config = lqr
+    est = config.estimator
+    data, criterion = push_consistency(controller, P, est, config.speeds, _Progress(), runs=2)
+    mc = monte_carlo_consistency(controller, P, est, scenario="push", runs=2, speeds=config.speeds, times=(0.5, 1.5),
+                                 duration=2.5, plant_process_noise=est.process_noise)
+    assert data["ANEES mean"] == mc["mean_anees"] and data["ANIS inside"] == mc["anis_inside_95"]
+    assert data["ANEES at the pushes"] == [mc["anees"][100], mc["anees"][300]] and data["updates"] == 500
+    assert criterion["passed"], criterion
+    blind = dataclasses.replace(est, inflation_quantile=None)
+    data, criterion = push_consistency(controller, P, blind, config.speeds, _Progress(), runs=2)
+    assert not criterion["passed"] and data["ANEES max after a push (6 updates)"] > 10 * data["ANEES 95 % bounds"][1]

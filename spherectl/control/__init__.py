@@ -12,7 +12,7 @@ __getattr__, __dir__, __all__ = _lazy.attach(
         'lqr_config': ['ANTI_WINDUP_MODES', 'LQR_DESIGN_SCHEMA', 'LqrConfig', 'load_lqr_config'],
         'lqr_design': ['LqrDesignRun', 'run_lqr_design', 'plot_eigenvalues'],
         'lqr_step': ['CompiledLqrLaw'],
-        'output_feedback': ['OutputFeedbackReport', 'verify_output_feedback', 'consistency', 'monte_carlo_consistency', 'latency_sweep'],
+        'output_feedback': ['OutputFeedbackReport', 'verify_output_feedback', 'consistency', 'monte_carlo_consistency', 'consistency_run', 'monte_carlo_summary', 'latency_sweep'],
         'schedule': ['ScheduleTable', 'FrozenCheck', 'GainSchedule', 'design_schedule', 'load_schedule'],
         'scheduled_lqr': ['Reference', 'ScheduledLqr', 'measure', 'state_indices', 'measure_state', 'wrap_angle'],
         'verification': ['plot_outcome', 'SCENARIOS', 'ScenarioOutcome', 'VerificationReport', 'verify', 'run_scenario_named', 'push_state', 'mismatch_corners', 'loop_margins', 'settling_time', 'step_metrics'],

@@ -32,7 +32,7 @@ from ..simulation.controller import Controller
 from .verification import SCENARIOS, ScenarioOutcome, run_scenario_named
 
 __all__ = ["OutputFeedbackReport", "verify_output_feedback", "consistency", "monte_carlo_consistency",
-           "latency_sweep"]
+           "consistency_run", "monte_carlo_summary", "latency_sweep"]
 
 
 @dataclass
@@ -121,22 +121,37 @@ def monte_carlo_consistency(controller: Controller, params: RobotParams, estimat
     """The Monte Carlo NEES/NIS test of the module docstring over *runs* seeds of *scenario*
     (keyword *options* shorten it, e.g. ``duration=3``). *plant_process_noise* [rad/s^2/sqrt(Hz)]
     jumps the plant's speeds between samples (:class:`~spherectl.estimation.noise.ProcessNoise`): at
-    the estimator's own ``process_noise`` the truth follows the filter's model, the textbook check."""
-    nees, nis, n, m = [], [], 0, 0
-    for seed in range(runs):
-        loop = output_feedback(controller, params, estimator, speeds=speeds, seed=1000 + seed,
-                               plant_process_noise=plant_process_noise)
-        run_scenario_named(scenario, loop, params, **options)
-        a = loop.log.arrays()
-        nees.append(a["nees"])
-        nis.append(a["nis"])
-        n, m = loop.em.nz, loop.em.ny
+    the estimator's own ``process_noise`` the truth follows the filter's model, the textbook check.
+    The same as :func:`monte_carlo_summary` of :func:`consistency_run` for the seeds 1000, 1001, ...
+    (which the report's estimation stage runs on its pool)."""
+    return monte_carlo_summary([consistency_run(controller, params, estimator, scenario=scenario, seed=1000 + seed,
+                                                speeds=speeds, plant_process_noise=plant_process_noise, **options)
+                                for seed in range(runs)], scenario=scenario, plant_process_noise=plant_process_noise)
+
+
+def consistency_run(controller: Controller, params: RobotParams, estimator: EstimatorConfig, *, scenario: str,
+                    seed: int, speeds=(0.0, 1.0, 2.0, 3.0), plant_process_noise: float = 0.0, **options) -> dict:
+    """One seeded run of :func:`monte_carlo_consistency`: the NEES and NIS of every update (arrays) and the
+    numbers of states and measurements."""
+    loop = output_feedback(controller, params, estimator, speeds=speeds, seed=seed,
+                           plant_process_noise=plant_process_noise)
+    run_scenario_named(scenario, loop, params, **options)
+    a = loop.log.arrays()
+    return {"nees": a["nees"], "nis": a["nis"], "n_states": loop.em.nz, "n_measurements": loop.em.ny}
+
+
+def monte_carlo_summary(runs: list[dict], *, scenario: str, plant_process_noise: float = 0.0) -> dict:
+    """The Monte Carlo test of the module docstring on the :func:`consistency_run` results *runs*: the
+    ANEES and ANIS per update (over the updates all runs have), their 95 % bounds, means and the fractions
+    of updates inside."""
+    nees, nis = [r["nees"] for r in runs], [r["nis"] for r in runs]
+    n, m, count = runs[-1]["n_states"], runs[-1]["n_measurements"], len(runs)
     k = min(len(x) for x in nees)
     anees = np.mean([x[:k] for x in nees], axis=0)
     anis = np.mean([x[:k] for x in nis], axis=0)
-    lo_n, hi_n = scipy.stats.chi2.ppf([0.025, 0.975], runs * n) / runs
-    lo_m, hi_m = scipy.stats.chi2.ppf([0.025, 0.975], runs * m) / runs
-    return {"scenario": scenario, "runs": runs, "updates": k, "n_states": n, "n_measurements": m,
+    lo_n, hi_n = scipy.stats.chi2.ppf([0.025, 0.975], count * n) / count
+    lo_m, hi_m = scipy.stats.chi2.ppf([0.025, 0.975], count * m) / count
+    return {"scenario": scenario, "runs": count, "updates": k, "n_states": n, "n_measurements": m,
             "plant_process_noise": float(plant_process_noise),
             "nees_bounds": [float(lo_n), float(hi_n)], "nis_bounds": [float(lo_m), float(hi_m)],
             "mean_anees": float(anees.mean()), "mean_anis": float(anis.mean()),

@@ -22,7 +22,7 @@ from .config import EstimatorConfig
 from .filters import ExtendedKalmanFilter, SteadyStateFilter, compile_filter, ekf_functions, kalman_gain
 from .jump import impulse_jacobian
 from .loop import OutputFeedback
-from .model import EstimatorModel, estimator_model, spin_is_cyclic
+from .model import RATE_STATES, EstimatorModel, estimator_model, spin_is_cyclic
 
 __all__ = ["build_filter", "steady_gain_table", "output_feedback", "forward_speed_of", "impulse_covariance"]
 
@@ -75,7 +75,8 @@ def build_filter(params: RobotParams, config: EstimatorConfig, sample_time: floa
                 pass
         flt = ExtendedKalmanFilter(fns, params.to_vector(), model.process_covariance(config.process_noise),
                                    model.measurement_covariance(), inflation_quantile=config.inflation_quantile,
-                                   impulse_covariance=impulse_covariance(config))
+                                   impulse_covariance=impulse_covariance(config),
+                                   inflate=[model.index(name) for name in RATE_STATES])
     else:
         grid, gains, _ = steady_gain_table(model, params, config, speeds)
         flt = SteadyStateFilter(model.step, model.measure, params.to_vector(), grid, gains,

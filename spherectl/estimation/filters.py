@@ -21,9 +21,15 @@ angles and biases), ``P += B Sigma_J B'`` (the ``ekf_jump`` Function), and the u
 ``Sigma_J`` large against what one update resolves this is the generalized-likelihood-ratio estimate of
 the jump (Willsky and Jones, *IEEE Trans. Automatic Control* 21(1), 1976): the update estimates ``J``
 from the innovation and leaves its covariance in ``P``, so the speeds and their variance follow the push
-instead of folding it into the bias states. Each update is tested on its own (a second push at the
-next sample is detected again; at the 0.999 quantile 0.1 % of the updates of an undisturbed robot are
-false alarms, and the jump covariance they add is measured away by that same update).
+instead of folding it into the bias states. The jump is kept when the impulse explains the innovation:
+the NIS of the jumped update must fall below the first by more than the same quantile of chi-square with
+``nj`` = 2 degrees of freedom (the generalized likelihood ratio of a jump along ``B``, asymptotically
+chi-square with ``nj`` dof when there is none). A detection that no impulse explains -- a wrong model, as
+in the mismatch scenario, or a sensor glitch -- is the manoeuvre of Bar-Shalom, Li and Kirubarajan
+(*Estimation with Applications to Tracking and Navigation*, 2001, ch. 11): the prior covariance of the
+rates (``inflate``) is scaled by ``NIS / m`` instead and the update redone (``rejected`` counts them,
+``inflations`` the pushes). Each update is tested on its own (a second push at the next sample is
+detected again; at the 0.999 quantile 0.1 % of the updates of an undisturbed robot pass the first test).
 
 The update and the predict are each one CasADi Function (``ekf_update``, ``ekf_predict``), and
 ``ekf_step`` is both in one, which :func:`compile_filter` turns into C.
@@ -219,10 +225,14 @@ class ExtendedKalmanFilter:
     impulse_covariance : array, optional
         ``Sigma_J`` (nj x nj) of the unknown impulse of a detected push; needed with detection, and then
         *functions* must hold ``ekf_jump`` (:func:`ekf_functions` with a ``jump_jacobian``).
+    inflate : sequence of int, optional
+        The states whose prior covariance a detection that is not a push scales by NIS/m (default all; the
+        robot's: the rates). Leave out states no sensor sees (the heading): their inflated variance would
+        never come down again.
     """
 
     def __init__(self, functions: dict[str, ca.Function], params, Q, R, *, inflation_quantile: float | None = None,
-                 impulse_covariance=None):
+                 impulse_covariance=None, inflate=None):
         self.p = np.asarray(params, dtype=float).ravel()
         self.Q = np.asarray(Q, dtype=float)
         self.R = np.asarray(R, dtype=float)
@@ -234,6 +244,11 @@ class ExtendedKalmanFilter:
         self.threshold = (math.inf if inflation_quantile is None
                           else float(scipy.stats.chi2.ppf(inflation_quantile, self.R.shape[0])))
         self.inflations = 0
+        self.rejected = 0
+        n = self.Q.shape[0]
+        self._select = np.zeros((n, n))
+        idx = list(range(n)) if inflate is None else list(inflate)
+        self._select[idx, idx] = 1.0
         self._jump = None
         if inflation_quantile is not None:
             if "ekf_jump" not in functions or impulse_covariance is None:
@@ -241,6 +256,7 @@ class ExtendedKalmanFilter:
                                  "impulse_covariance (ekf_functions with a jump_jacobian)")
             self._jump = _Buffered(functions["ekf_jump"])
             self.impulse_covariance = np.asarray(impulse_covariance, dtype=float)
+            self.jump_threshold = float(scipy.stats.chi2.ppf(inflation_quantile, self.impulse_covariance.shape[0]))
         # each Function called on preallocated arrays (Function.buffer): a plain call with numpy arguments
         # converts every argument and result, about 250 us per call, more than the compiled step itself
         self._update = _Buffered(functions["ekf_update"])
@@ -258,14 +274,19 @@ class ExtendedKalmanFilter:
         z[:], P[:], y_in[:], u_in[:], p[:], R[:] = self.z, self.P, np.ravel(y), np.ravel(u_prev), self.p, self.R
         up()
         nis = float(up.res[4][0])
-        if nis > self.threshold:  # a push: the prior gets the unknown impulse's covariance B Sigma_J B'
-            self.inflations += 1
+        if nis > self.threshold:  # a push? the prior gets the unknown impulse's covariance B Sigma_J B'
             jump = self._jump
             jz, jP, jp, js = jump.args
             jz[:], jP[:], jp[:], js[:] = self.z, self.P, self.p, self.impulse_covariance
             jump()
             P[:] = jump.res[0]
             up()
+            if nis - float(up.res[4][0]) > self.jump_threshold:  # the impulse explains the innovation: a push
+                self.inflations += 1
+            else:  # it does not: a model error the filter does not know, its rates' prior scaled by NIS/m
+                self.rejected += 1
+                P[:] = self.P + (nis / self.R.shape[0] - 1.0) * (self._select @ self.P @ self._select)
+                up()
         self.z, self.P = up.res[0].copy(), up.res[1].copy()
         self.innovation, self.S = up.res[2].copy(), up.res[3].copy()
         self._nis = float(up.res[4][0])

@@ -37,6 +37,7 @@ from ..estimation.config import EstimatorConfig
 from ..estimation.design import build_filter, impulse_covariance
 from ..estimation.filters import ekf_functions
 from ..estimation.jump import impulse_jacobian
+from ..estimation.model import RATE_STATES
 from ..estimation.noise import sample_schedule
 from ..control import Reference
 from ..model.params import RobotParams
@@ -72,7 +73,9 @@ EKF_WHAT = """ * WHAT IT COMPUTES: exactly spherectl.estimation.filters.Extended
  *       P = (I - K H) P (I - K H)' + K R K'                     (Joseph form)
  *     push detection: if NIS = nu' S^-1 nu > @THRESHOLD@ (chi-square @QUANTILE@ quantile, @NY@ dof)
  *     an unknown horizontal impulse J at the shell centre is assumed: P += B Sigma_J B' (B = dz+/dJ,
- *     Sigma_J = (@IMPULSE_SIGMA@ N s)^2 I) and the update redone;
+ *     Sigma_J = (@IMPULSE_SIGMA@ N s)^2 I) and the update redone; kept when the impulse explains the
+ *     innovation (the NIS falls by more than the chi-square @QUANTILE@ quantile of 2 dof), else the
+ *     update is redone with the rates' prior covariance scaled by NIS/@NY@ (a model error);
  *   predict with the torques u[k]:  z = f(z, u[k]),  P = F P F' + Q   (RK4 over @SAMPLE_TIME@ s).
  *
 """
@@ -218,6 +221,8 @@ def estimator_modules(config: EstimatorConfig, params: RobotParams, sample_time:
               "I_AXLE": model.index("axle_rate"), "I_LEAN": model.index("lean"), "I_NORMAL": model.index("normal_rate"),
               "GRID": ", ".join(f"{v:g}" for v in getattr(flt, "speeds", ())),
               "DETECT": 0 if quantile is None else 1, "IMPULSE_SIGMA": f"{config.impulse_sigma:g}", "DATA": data,
+              "JUMP_THRESHOLD_C": c_number(getattr(flt, "jump_threshold", 0.0)),
+              "INFLATE": ", ".join("1" if name in RATE_STATES else "0" for name in model.state_names),
               "DELAY": delay, "LATENCY": c_number(config.sensors.latency)}
     for what in ("ARG", "RES", "IW", "W"):  # the work arrays: the largest need of the generated Functions
         expr = f"{sizes[0]}_SZ_{what}"

@@ -9,7 +9,7 @@ __getattr__, __dir__, __all__ = _lazy.attach(
     submodules=['compare', 'estimation', 'html', 'jobs', 'nmpc', 'notebook', 'plots', 'records', 'runner', 'settings', 'stages'],
     submod_attrs={
         'compare': ['compare_reports', 'render_comparison', 'write_comparison'],
-        'estimation': ['DEFAULT_IMU_DESIGN', 'estimation_stage', 'plot_estimation_error', 'error_record'],
+        'estimation': ['DEFAULT_IMU_DESIGN', 'estimation_stage', 'plot_estimation_error', 'error_record', 'push_consistency', 'PUSH_MONTE_CARLO'],
         'html': ['render_html', 'format_value'],
         'jobs': ['run_jobs', 'run_scenarios', 'scenario_key'],
         'nmpc': ['nonlinear_mpc_run', 'same_schedule'],

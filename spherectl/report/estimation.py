@@ -9,7 +9,12 @@ and computes, with the same public functions as ``spherectl design lqr`` on that
 * the estimation error of the EKF in the ``cruise_lean`` scenario with its 3-sigma band (figure);
 * the verification scenarios of the report in both modes, side by side
   (:func:`spherectl.control.output_feedback.verify_output_feedback`), with the filter's NEES/NIS;
-  criteria: each scenario passes with the estimator in the loop.
+  criteria: each scenario passes with the estimator in the loop;
+* with ``push`` among the scenarios, the Monte Carlo NEES/NIS check through the pushes
+  (:func:`push_consistency`: 10 seeded runs of the push scenario shortened to pushes at 0.5 and 1.5 s of
+  2.5 s, the plant driven by the filter's process noise, each run a job on the report's pool); criterion:
+  the ANEES and ANIS means inside their 95 % bounds and the ANEES of each push update and the five after it
+  within a quarter above the upper bound (docs/guide/estimation.md, "Consistency, measured").
 
 Kept in its own module so that the page's layout (:mod:`spherectl.report.html`) stays untouched: the
 page shows the stage's data with its generic table and its images.
@@ -19,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..control.output_feedback import OutputFeedbackReport, consistency
+from ..control.output_feedback import OutputFeedbackReport, consistency, consistency_run, monte_carlo_summary
 from ..control.lqr_config import load_lqr_config
 from ..control.schedule import design_schedule
 from ..control.scheduled_lqr import ScheduledLqr
@@ -33,10 +38,14 @@ from ..model.sphere import simulation_model
 from .records import Image, StageOutput
 from .jobs import run_jobs, run_scenarios
 
-__all__ = ["DEFAULT_IMU_DESIGN", "estimation_stage", "plot_estimation_error", "error_record"]
+__all__ = ["DEFAULT_IMU_DESIGN", "estimation_stage", "plot_estimation_error", "error_record", "push_consistency",
+           "PUSH_MONTE_CARLO"]
 
 DEFAULT_IMU_DESIGN = builtin_path("controllers", "lqr_cruise_imu")
 """The output-feedback LQR design file the stage reads."""
+
+PUSH_MONTE_CARLO = {"runs": 10, "times": (0.5, 1.5), "duration": 2.5}
+"""The push scenario's Monte Carlo consistency check of the stage (:func:`push_consistency`)."""
 
 _BAND_STATES = ("lean", "pendulum_pitch", "tilt", "axle_rate", "normal_rate", "gyro_bias_z")
 
@@ -48,7 +57,8 @@ def estimation_stage(params: RobotParams, settings, progress) -> StageOutput:
     scenarios = list(settings.scenarios)
     plotted = "cruise_lean"  # its estimation error is the figure; run once more only when not verified
     extra = [] if plotted in scenarios else [plotted]
-    progress.total(2 + 2 * len(scenarios) + len(extra))
+    push = "push" in scenarios
+    progress.total(2 + 2 * len(scenarios) + len(extra) + (PUSH_MONTE_CARLO["runs"] if push else 0))
     speeds = [v for v in config.speeds if float(v).is_integer()]
     rows = observability_table(params, est.sensors, speeds, config.sample_time)
     progress.step("observability")
@@ -84,7 +94,48 @@ def estimation_stage(params: RobotParams, settings, progress) -> StageOutput:
                                                "condition": r.condition} for r in rows},
         "full_state_vs_output_feedback": {row["scenario"]: _compact(row) for row in side},
     }
+    if push:
+        summary, criterion = push_consistency(controller, params, est, config.speeds, progress)
+        data["push_consistency"] = summary
+        criteria.append(criterion)
     return StageOutput(data, images, criteria)
+
+
+def push_consistency(controller, params: RobotParams, estimator, speeds, progress, **check) -> tuple[dict, dict]:
+    """``(data, criterion)`` of the Monte Carlo NEES/NIS check through the pushes (module docstring;
+    :data:`PUSH_MONTE_CARLO`, whose entries *check* overrides): the runs as jobs on the report's pool,
+    the same numbers as :func:`~spherectl.control.output_feedback.monte_carlo_consistency`."""
+    options = {**PUSH_MONTE_CARLO, **check}
+    runs, times = int(options.pop("runs")), tuple(options["times"])
+    seeds = [1000 + i for i in range(runs)]
+    jobs = [(controller, params, estimator, tuple(speeds), seed, options) for seed in seeds]
+    results = run_jobs(_push_run_job, jobs, [f"push NEES/NIS, seed {seed}" for seed in seeds], progress)
+    mc = monte_carlo_summary(results, scenario="push", plant_process_noise=estimator.process_noise)
+    anees, anis = np.array(mc["anees"]), np.array(mc["anis"])
+    (lo, hi), (lo_m, hi_m) = mc["nees_bounds"], mc["nis_bounds"]
+    at = [round(t * estimator.sensors.sample_rate) for t in times]
+    window = np.concatenate([np.arange(k, min(k + 6, anees.size)) for k in at])
+    passed = bool(lo <= mc["mean_anees"] <= hi and lo_m <= mc["mean_anis"] <= hi_m
+                  and np.all(anees[window] <= 1.25 * hi) and np.all(anees[window] >= lo))
+    data = {"runs": runs, "updates": mc["updates"], "pushes_s": list(times),
+            "ANEES mean": mc["mean_anees"], "ANEES 95 % bounds": mc["nees_bounds"],
+            "ANEES inside": mc["anees_inside_95"], "ANEES at the pushes": [float(anees[k]) for k in at],
+            "ANEES max after a push (6 updates)": float(anees[window].max()),
+            "ANIS mean": mc["mean_anis"], "ANIS 95 % bounds": mc["nis_bounds"], "ANIS inside": mc["anis_inside_95"]}
+    criterion = {"name": "EKF push NEES/NIS", "criterion": (
+        f"{runs} seeded runs of the push scenario (pushes at {', '.join(f'{t:g}' for t in times)} s of "
+        f"{options['duration']:g} s, the plant with the filter's process noise): ANEES and ANIS means inside "
+        f"their 95 % bounds, the ANEES at each push and the 5 updates after it inside [{lo:.3g}, 1.25 x {hi:.3g}] "
+        f"(ANEES {mc['mean_anees']:.2f}, inside at {100 * mc['anees_inside_95']:.0f} % of the updates; ANIS "
+        f"{mc['mean_anis']:.2f}, inside at {100 * mc['anis_inside_95']:.0f} %)"), "passed": passed}
+    return data, criterion
+
+
+def _push_run_job(item):
+    """One seeded push run of :func:`push_consistency` (in a worker or here)."""
+    controller, params, estimator, speeds, seed, options = item
+    return consistency_run(controller, params, estimator, scenario="push", seed=seed, speeds=speeds,
+                           plant_process_noise=estimator.process_noise, **options)
 
 
 def _output_feedback_job(item):

@@ -28,6 +28,11 @@ static @PREFIX@_real nu_tmp[NY], S_tmp[NY * NY], nis_tmp;
 #define DETECT @DETECT@
 #if DETECT
 static const @PREFIX@_real THRESHOLD = @THRESHOLD_C@;
+/* a detection is a push when the impulse explains the innovation: NIS - NIS(jumped prior) above this
+   (chi-square, 2 dof: the generalized likelihood ratio of the jump); else the rates' prior is scaled by NIS/NY */
+static const @PREFIX@_real JUMP_THRESHOLD = @JUMP_THRESHOLD_C@;
+/* 1: the state's prior variance is scaled on a detection that is not a push (the rates) */
+static const unsigned char INFLATE[NZ] = {@INFLATE@};
 #endif
 
 @DATA@
@@ -101,11 +106,24 @@ static int detect(@PREFIX@_ekf_state *s, const @PREFIX@_real *y, const @PREFIX@_
     *nis = nis_tmp;
 #if DETECT
     if (*nis > THRESHOLD) {
+        const @PREFIX@_real nis0 = *nis;
         if (run_jump(s->z, s->P)) return @UPREFIX@_EKF_ERROR_NUMERIC;
         if (run_update(s->z, P_prior, y, u_prev)) return @UPREFIX@_EKF_ERROR_NUMERIC;
         if (nis_of(S_tmp, nu_tmp, nis)) return @UPREFIX@_EKF_ERROR_NUMERIC;
         *nis = nis_tmp;
-        *inflated = 1;
+        if (nis0 - *nis > JUMP_THRESHOLD) {
+            *inflated = 1;
+        } else {  /* not a push: a model error, the rates' prior scaled by NIS/NY */
+            const @PREFIX@_real c = nis0 / NY - 1;
+            int i, j;
+            for (j = 0; j < NZ; ++j)
+                for (i = 0; i < NZ; ++i)
+                    P_prior[i + NZ * j] = s->P[i + NZ * j] + ((INFLATE[i] && INFLATE[j]) ? c * s->P[i + NZ * j] : 0);
+            if (run_update(s->z, P_prior, y, u_prev)) return @UPREFIX@_EKF_ERROR_NUMERIC;
+            if (nis_of(S_tmp, nu_tmp, nis)) return @UPREFIX@_EKF_ERROR_NUMERIC;
+            *nis = nis_tmp;
+            *inflated = 2;
+        }
     }
 #else
     (void)s; (void)y; (void)u_prev;
@@ -122,7 +140,8 @@ static void accept_update(@PREFIX@_ekf_state *s, int inflated, @PREFIX@_real nis
     memcpy(s->S, S_tmp, sizeof s->S);
     s->nis = nis;
     s->updates += 1;
-    s->inflations += (unsigned long)inflated;
+    s->inflations += (unsigned long)(inflated == 1);
+    s->rejected += (unsigned long)(inflated == 2);
 }
 
 int @PREFIX@_ekf_update(@PREFIX@_ekf_state *s, const @PREFIX@_real y[NY], const @PREFIX@_real u_prev[2])

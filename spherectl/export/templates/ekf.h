@@ -55,6 +55,7 @@ typedef struct {
     unsigned int n_pending;         /* how many */
     unsigned long updates;          /* updates since reset */
     unsigned long inflations;       /* updates with a detected push (prior P + B Sigma_J B') */
+    unsigned long rejected;         /* detections that were no push (the rates' prior scaled by NIS/m) */
 } @PREFIX@_ekf_state;
 
 /* the design's constants (const data in @PREFIX@_ekf.c) */

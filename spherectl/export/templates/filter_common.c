@@ -15,6 +15,7 @@ void @PREFIX@_ekf_reset(@PREFIX@_ekf_state *s, const @PREFIX@_real z0[NZ], const
     s->n_pending = 0;
     s->updates = 0;
     s->inflations = 0;
+    s->rejected = 0;
 }
 
 void @PREFIX@_ekf_init(@PREFIX@_ekf_state *s) { @PREFIX@_ekf_reset(s, NULL, NULL); }
