@@ -156,6 +156,33 @@ def test_a_push_inflates_the_rates_in_c_as_in_python(exported, logged):
     assert np.max(np.abs(np.asarray(fns["ekf_update"](z0, scaled, y_push, u_prev, py.p, py.R)[0]).ravel() - c.z)) > 1e-3
 
 
+def test_a_detection_that_is_no_push_scales_the_rates_in_c_as_in_python(exported, logged):
+    # the encoders 20 counts off: detected, but no impulse explains it (an impulse moves no angle in an instant), so
+    # both filters reject the jump and redo the update with the rates' prior scaled by NIS/m
+    result, lib = exported
+    loop, _ = logged
+    reset = next(c for c in loop.filter.calls if c[0] == "reset")
+    update = next(c for c in loop.filter.calls if c[0] == "update")
+    y, u_prev = update[1]
+    y_bad = y.copy()
+    y_bad[6:8] += 20 * 2 * np.pi / 4096
+    py = loop.filter.inner
+    pushes, rejected = py.inflations, py.rejected
+    for flt in (py, c := _c_filter(result, lib)):
+        flt.reset(*reset[1])
+        flt.update(y_bad, u_prev)
+    assert (py.inflations, py.rejected) == (pushes, rejected + 1)
+    assert np.max(np.abs(c.z - py.z)) < 1e-9 and np.max(np.abs(c.P - py.P)) < 1e-9
+    assert abs(c.nis() - py.nis()) < 1e-9 * py.nis()
+    em, (z0, P0) = result.estimator_model, reset[1]
+    fns = ekf_functions(em.step, em.step_jacobian, em.measure, em.measure_jacobian)
+    first = fns["ekf_update"](z0, P0, y_bad, u_prev, py.p, py.R)
+    rates = [em.index(n) for n in RATE_STATES]
+    scaled = np.array(P0)
+    scaled[np.ix_(rates, rates)] *= float(first[4]) / em.ny
+    assert np.max(np.abs(np.asarray(fns["ekf_update"](z0, scaled, y_bad, u_prev, py.p, py.R)[0]).ravel() - c.z)) < 1e-9
+
+
 def test_fused_step_equals_update_then_predict(exported, logged):
     result, lib = exported
     loop, _ = logged
