@@ -301,7 +301,7 @@ class ExtendedKalmanFilter:
 
     def nis(self) -> float:
         """Normalised innovation squared ``nu' S^-1 nu`` of the last update (the update Function's own, the
-        number the manoeuvre detection compares, in Python as in the exported C)."""
+        number the push detection compares, in Python as in the exported C)."""
         return self._nis
 
 

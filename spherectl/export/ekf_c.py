@@ -11,9 +11,11 @@ writes two modules of the exported library:
 * ``ekf``: ``<prefix>_ekf.h`` (the documented API: ``init``, ``reset``, ``update``, ``predict``,
   ``step``) and ``<prefix>_ekf.c``: the noise covariances, the parameters and the initial state
   and covariance as ``const`` arrays, static work arrays sized from the Functions' ``sz_arg``,
-  ``sz_res``, ``sz_iw``, ``sz_w`` (nothing is allocated), and the manoeuvre detection of
-  :class:`~spherectl.estimation.filters.ExtendedKalmanFilter` (NIS against its chi-square quantile,
-  the rates' prior covariance inflated and the update redone).
+  ``sz_res``, ``sz_iw``, ``sz_w`` (nothing is allocated), and the push detection of
+  :class:`~spherectl.estimation.filters.ExtendedKalmanFilter` (NIS against its chi-square quantile; on a
+  detection the prior gets the unknown impulse's covariance ``P + B Sigma_J B'`` from the generated
+  ``ekf_jump`` Function, ``<prefix>_cs_jump``, called only then, and the update is redone, kept when the
+  impulse explains the innovation, else redone with the rates' prior scaled by NIS/m).
 
 The constant-gain filter (``kind = "steady"``, :class:`~spherectl.estimation.filters.SteadyStateFilter`)
 is exported with the same API: CasADi's code of the measurement and prediction Functions
