@@ -21,7 +21,10 @@ The EKF's push model (:class:`~spherectl.estimation.filters.ExtendedKalmanFilter
 the prior gets the covariance of the unknown impulse, ``P += B Sigma_J B'``, ``Sigma_J = sigma_J^2
 I_2`` (``[estimator] impulse_sigma``). Isotropic, so heading-invariant: ``B`` at heading ``psi`` is
 ``B(0) R(psi)'`` and ``B R' Sigma_J R B' = sigma_J^2 B B'`` (the estimator's heading is a dead
-reckoning; the jump's covariance does not depend on it).
+reckoning; the jump's covariance does not depend on it). **Timing**: the model takes the whole impulse as
+arriving after the last sample and before this sample's measurement (the verification's pushes land exactly
+on samples); a push between samples differs by the motion over the rest of that sample, second order in
+``Ts``, which the process noise covers.
 """
 
 from __future__ import annotations
