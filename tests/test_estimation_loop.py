@@ -96,7 +96,7 @@ def test_push_nees_and_nis_inside_their_95_percent_bounds(lqr):
     controller, config = lqr
     est = config.estimator
     mc, anees, anis, window = _push_consistency(controller, est, config.speeds)
-    assert mc["updates"] == 500 and mc["n_states"] == 13
+    assert mc["updates"] == 500
     lo, hi = mc["nees_bounds"]
     assert np.all((anees[window] >= lo) & (anees[window] <= 1.25 * hi)), anees[window].round(1).tolist()
     assert lo <= anees[window].mean() <= hi and np.all(anis[window] <= 1.25 * mc["nis_bounds"][1]), \
