@@ -24,7 +24,8 @@ SIM = simulation_model()
 ANALYSIS = build_model(ModelSpec(chart="analysis", drive="torque", tilt="torque"))
 EM = estimator_model(SensorConfig(), 0.005)
 
-STATES = [  # (InitialCondition, impulse J [N s]): upright cruise, leaning and turning with the pendulum swung and tilted
+# (InitialCondition, impulse J [N s]): upright cruise; leaning and turning with the pendulum swung and tilted
+STATES = [
     (sc.InitialCondition(speed=2.0), (0.0, 4.0)),
     (sc.InitialCondition(speed=1.3, heading_deg=37.0, lean_deg=6.0, spin_deg=50.0, pendulum_pitch_deg=-12.0,
                          tilt_deg=9.0, lean_rate_deg_s=8.0, yaw_rate_deg_s=-15.0, pendulum_pitch_rate_deg_s=20.0,
@@ -126,7 +127,7 @@ def test_the_jump_covariance_is_heading_invariant_for_an_isotropic_impulse():
 
 
 def test_ekf_jump_adds_the_impulse_covariance_through_B():
-    fns = ekf_functions(EM.step, EM.step_jacobian, EM.measure, EM.measure_jacobian, impulse_jacobian(EM))
+    fns = ekf_functions(EM.step, EM.step_jacobian, EM.measure, EM.measure_jacobian, jump_jacobian=impulse_jacobian(EM))
     rng = np.random.default_rng(3)
     z = EM.from_analysis(_analysis(STATES[2][0].state(SIM, P)))
     A = rng.standard_normal((EM.nz, EM.nz))
@@ -182,7 +183,7 @@ def test_a_detection_no_impulse_explains_is_not_taken_for_a_push():
     flt.reset(z, P0)
     flt.update(y, u)
     assert (flt.inflations, flt.rejected) == (0, 1)
-    fns = ekf_functions(em.step, em.step_jacobian, em.measure, em.measure_jacobian, impulse_jacobian(em))
+    fns = ekf_functions(em.step, em.step_jacobian, em.measure, em.measure_jacobian, jump_jacobian=impulse_jacobian(em))
     plain = fns["ekf_update"](z, P0, y, u, pv, flt.R)
     jumped = fns["ekf_update"](z, fns["ekf_jump"](z, P0, pv, impulse_covariance(config)), y, u, pv, flt.R)
     nis0, nis_jumped = float(plain[4]), float(jumped[4])

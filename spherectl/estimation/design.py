@@ -67,7 +67,7 @@ def build_filter(params: RobotParams, config: EstimatorConfig, sample_time: floa
                             cyclic_spin=spin_is_cyclic(params))
     if config.kind == "ekf":
         fns = ekf_functions(model.step, model.step_jacobian, model.measure, model.measure_jacobian,
-                            impulse_jacobian(model))
+                            jump_jacobian=impulse_jacobian(model))
         if compiled:
             try:
                 fns = compile_filter({k: fns[k] for k in ("ekf_update", "ekf_predict", "ekf_jump")}, name="ekf_loop")

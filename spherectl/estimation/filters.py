@@ -60,7 +60,7 @@ __all__ = ["ekf_functions", "joseph_covariance", "ExtendedKalmanFilter", "Steady
 
 
 def ekf_functions(step: ca.Function, step_jacobian: ca.Function, measure: ca.Function,
-                  measure_jacobian: ca.Function, jump_jacobian: ca.Function | None = None) -> dict[str, ca.Function]:
+                  measure_jacobian: ca.Function, *, jump_jacobian: ca.Function | None = None) -> dict[str, ca.Function]:
     """The Functions ``ekf_update(z, P, y, u, p, R) -> (z, P, nu, S, nis)``, ``ekf_predict(z, P, u, p,
     Q) -> (z, P)`` and ``ekf_step(z, P, y, u_prev, u, p, Q, R) -> (z, P, z_post, P_post, nu, S)``
     (the two in a row) of the model Functions (module docstring); with *jump_jacobian* ``(z, p) -> B``

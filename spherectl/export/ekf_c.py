@@ -184,7 +184,7 @@ def estimator_modules(config: EstimatorConfig, params: RobotParams, sample_time:
         cs = [_renamed(model.measure, f"{prefix}_cs_measure"), _renamed(model.step, f"{prefix}_cs_f")]
     else:
         functions = ekf_functions(model.step, model.step_jacobian, model.measure, model.measure_jacobian,
-                                  impulse_jacobian(model))
+                                  jump_jacobian=impulse_jacobian(model))
         detect = EKF_FUNCTIONS + (("ekf_jump",) if config.inflation_quantile is not None else ())
         cs = [_renamed(functions[name], f"{prefix}_cs_{name[4:]}") for name in detect]
         if delay and output_feedback:  # the latency compensation predicts the estimate alone
