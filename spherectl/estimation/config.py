@@ -26,7 +26,8 @@ encoders, figures and sources in docs/guide/estimation.md)::
     [estimator]
     kind = "ekf"                     # "ekf" (extended Kalman filter) or "steady" (scheduled constant gain)
     process_noise = 0.005            # [rad/s^2/sqrt(Hz)] white angular-acceleration noise on every speed
-    inflation_quantile = 0.999       # EKF: inflate the covariance on an innovation beyond this chi-square quantile
+    inflation_quantile = 0.999       # EKF: a push detected on an innovation beyond this chi-square quantile
+    impulse_sigma = 10.0             # [N s] EKF: one sigma of the unknown horizontal impulse of a detected push
     initial_angle_sigma_deg = 0.5    # one sigma of the initial angle errors (docs/guide/estimation.md: why not 2)
     initial_rate_sigma_deg_s = 5.0   # one sigma of the initial rate errors
     transition_jacobian = "exact"    # "exact" or "linearised": F of the EKF's covariance prediction
@@ -85,6 +86,7 @@ ESTIMATOR_SCHEMA = {
     "initial_angle_sigma_deg": number("deg", 0.0, 90.0, low_open=True),
     "initial_rate_sigma_deg_s": number("deg/s", 0.0, 1e3, low_open=True),
     "inflation_quantile": number("", 0.5, 1.0, low_open=True, high_open=True),
+    "impulse_sigma": number("N s", 0.0, 1e3, low_open=True),
     "transition_jacobian": string(TRANSITION_JACOBIAN_KINDS),
     "encoder_quantisation": string(QUANTISATION_MODELS),
 }
@@ -193,6 +195,7 @@ class EstimatorConfig:
     inflation_quantile: float | None = 0.999
     transition_jacobian: str = "exact"
     encoder_quantisation: str = "white"
+    impulse_sigma: float = 10.0
     sensors: SensorConfig = field(default_factory=SensorConfig)
 
     def __post_init__(self) -> None:
@@ -204,7 +207,7 @@ class EstimatorConfig:
         if self.encoder_quantisation not in QUANTISATION_MODELS:
             raise ParameterError(f"[estimator] encoder_quantisation = {self.encoder_quantisation!r} is not one of "
                                  f"{', '.join(QUANTISATION_MODELS)}")
-        for name in ("process_noise", "initial_angle_sigma_deg", "initial_rate_sigma_deg_s"):
+        for name in ("process_noise", "initial_angle_sigma_deg", "initial_rate_sigma_deg_s", "impulse_sigma"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ParameterError(f"[estimator] {name} = {value!r} must be a finite number > 0")
@@ -216,7 +219,7 @@ class EstimatorConfig:
         """Plain dict: the ``[estimator]`` table with the ``sensors`` table inside."""
         d = {k: getattr(self, k) for k in ("kind", "process_noise", "initial_angle_sigma_deg",
                                            "initial_rate_sigma_deg_s", "transition_jacobian",
-                                           "encoder_quantisation")}
+                                           "encoder_quantisation", "impulse_sigma")}
         if self.inflation_quantile is not None:
             d["inflation_quantile"] = self.inflation_quantile
         d["sensors"] = self.sensors.to_dict()
