@@ -44,10 +44,10 @@ def test_nees_and_nis_inside_their_95_percent_bounds_when_the_truth_has_the_filt
     assert lo < 13 < hi and mc["nis_bounds"][0] < 8 < mc["nis_bounds"][1]
     anees, anis = np.array(mc["anees"]), np.array(mc["anis"])
     # the encoders' rounding errors are Gauss-Markov states of the filter (encoder_quantisation = "markov"), the
-    # NEES the marginal over the 13 plant and bias states. Measured: ANEES mean 12.47 inside its bounds at 98.5 % of
-    # the updates (below at 1.5 %, never above, at most 16.3), ANIS 7.37 inside at 92.5 % (a consistent filter: near
-    # 95 %). With the rounding fused as white noise (the model before) ANEES 13.99 inside at only 80.5 %, above the
-    # bound at 18.5 % where the tilt holds a count; 20 runs: 99 % against 81.5 % (docs/guide/estimation.md)
+    # NEES the marginal over the 13 plant and bias states. Measured: ANEES mean 12.70 inside its bounds at 97 % of
+    # the updates (below at 1 %), ANIS 7.62 inside at 92 % (a consistent filter: near 95 %). With the rounding fused as
+    # white noise (the model before) ANEES 13.99 inside at only 80.5 %, above the bound at 18.5 % where the tilt holds
+    # a count (docs/guide/estimation.md)
     assert config.estimator.encoder_quantisation == "markov"
     assert mc["anis_inside_95"] >= 0.90, anis.round(1).tolist()
     assert mc["nis_bounds"][0] <= mc["mean_anis"] <= mc["nis_bounds"][1]
@@ -59,10 +59,10 @@ def test_nees_and_nis_inside_their_95_percent_bounds_when_the_truth_has_the_filt
 
 def test_mpc_imu_design_nees_and_nis_inside_their_95_percent_bounds():
     # controllers/mpc_cruise_imu.toml (50 Hz): the same check, 10 runs of 2 s (100 updates), the rounding errors as
-    # Gauss-Markov states; measured ANEES 14.07 inside at 91 % (above at 8 %, updates 66-78, where the heading and the
-    # z gyro bias, not the encoders, are overconfident: e^2/P 1.4-1.6 and 1.8 with either quantisation model), ANIS 7.45
-    # inside at 91 %. With the white model ANEES 14.42 inside at 91 % too, ANIS at 96 %; on the deterministic plant
-    # ANEES 10.3, below the lower bound at 48 % of the updates
+    # Gauss-Markov states carrying 80 % of q^2/12, the white rest on R; measured ANEES 13.48 inside at 97 % (never
+    # below), ANIS 7.71 inside at 92 %. With the white model ANEES 14.42 inside at 91 % (above at updates 66-78), ANIS at
+    # 96 %; with the state carrying the whole q^2/12 and the white part on top, 91 % and 91 %; on the deterministic
+    # plant ANEES 10.3, below the lower bound at 48 % of the updates
     config = load_mpc_config("controllers/mpc_cruise_imu.toml")
     schedule, mpc = design_mpc(P, config)
     est = config.estimator
@@ -74,7 +74,7 @@ def test_mpc_imu_design_nees_and_nis_inside_their_95_percent_bounds():
     assert est.encoder_quantisation == "markov" and mc["n_states"] == 13
     assert mc["anis_inside_95"] >= 0.90, mc["anis"]
     assert lo <= mc["mean_anees"] <= hi and mc["nis_bounds"][0] <= mc["mean_anis"] <= mc["nis_bounds"][1]
-    assert np.mean(anees < lo) <= 0.03 and mc["anees_inside_95"] >= 0.90, anees.round(1).tolist()
+    assert np.mean(anees < lo) <= 0.03 and mc["anees_inside_95"] >= 0.93, anees.round(1).tolist()
 
 
 def _push_consistency(controller, est, speeds, **options):
@@ -107,10 +107,11 @@ def test_push_nees_and_nis_inside_their_95_percent_bounds(lqr):
     assert lo <= anees[window].mean() <= hi and np.all(anis[window] <= 1.25 * mc["nis_bounds"][1]), \
         (anees[window].round(1).tolist(), anis[window].round(1).tolist())
     assert lo <= mc["mean_anees"] <= hi and mc["nis_bounds"][0] <= mc["mean_anis"] <= mc["nis_bounds"][1]
-    # (merged with branch quant16's encoder rounding-error states, measured: ANEES 12.4, inside at 95 %, below the lower
-    # bound at 4.4 %; ANIS 7.5, inside at 90 %: the thresholds below hold for both)
+    # (the figures above are the white quantisation model's; with the encoder rounding-error states of the design,
+    # measured: ANEES 12.22, inside at 97 %, below the lower bound at 3 %; ANIS 7.88, inside at 88.8 %)
+    assert est.encoder_quantisation == "markov"
     assert mc["anis_inside_95"] >= 0.85, anis.round(1).tolist()
-    assert mc["anees_inside_95"] >= 0.65 and np.mean(anees < lo) <= 0.06 and anees.max() <= 2.5 * hi, \
+    assert mc["anees_inside_95"] >= 0.93 and np.mean(anees < lo) <= 0.06 and anees.max() <= 2.5 * hi, \
         anees.round(1).tolist()
     # the encoders' quantisation made white (2^20 counts a revolution): the push model alone, inside at nearly every
     # update (measured: ANEES inside at 95 %, mean 13.9, max 18.0 -- 16.6 the highest after a push --; ANIS inside at
@@ -127,8 +128,9 @@ def test_push_nees_and_nis_inside_their_95_percent_bounds(lqr):
 
 
 def test_mpc_imu_design_push_nees_and_nis_inside_their_95_percent_bounds():
-    # controllers/mpc_cruise_imu.toml (50 Hz, 125 updates), the same push check. Measured: ANEES mean 14.2, inside at
-    # 92 %, 13.7-15.8 at the pushes and the five updates after; ANIS 7.9 inside at 98 %. The former NIS/m scaling:
+    # controllers/mpc_cruise_imu.toml (50 Hz, 125 updates), the same push check. Measured with the white quantisation
+    # model: ANEES mean 14.2, inside at 92 %, 13.7-15.8 at the pushes and the five updates after; ANIS 7.9 inside at
+    # 98 %; with the design's rounding-error states ANEES 13.01 inside at 98.4 %, ANIS 7.84 at 88 %. The former NIS/m scaling:
     # ANEES 205 and 348 at the pushes, 31-76 five updates later, mean 23.8, inside at 58 %
     config = load_mpc_config("controllers/mpc_cruise_imu.toml")
     schedule, mpc = design_mpc(P, config)
@@ -138,8 +140,8 @@ def test_mpc_imu_design_push_nees_and_nis_inside_their_95_percent_bounds():
     assert np.all((anees[window] >= lo) & (anees[window] <= 1.25 * hi)), anees[window].round(1).tolist()
     assert lo <= anees[window].mean() <= hi and np.all(anis[window] <= 1.25 * mc["nis_bounds"][1])
     assert lo <= mc["mean_anees"] <= hi and mc["nis_bounds"][0] <= mc["mean_anis"] <= mc["nis_bounds"][1]
-    assert mc["anees_inside_95"] >= 0.88 and np.mean(anees < lo) <= 0.06, anees.round(1).tolist()
-    assert mc["anis_inside_95"] >= 0.85, anis.round(1).tolist()  # merged with quant16: ANIS inside at 90 %
+    assert mc["anees_inside_95"] >= 0.93 and np.mean(anees < lo) <= 0.06, anees.round(1).tolist()
+    assert mc["anis_inside_95"] >= 0.85, anis.round(1).tolist()
 
 
 def test_plant_process_noise_jumps_exactly_the_analysis_speeds_and_the_simulator_applies_it(lqr):

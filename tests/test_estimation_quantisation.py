@@ -1,6 +1,7 @@
 """The encoders' rounding errors as Gauss-Markov states (``[estimator] encoder_quantisation = "markov"``,
 spherectl.estimation.model): the coefficient is the lag-1 correlation of the actual rounding of a steady travel,
-the process keeps the stationary variance q^2/12, and a filter on a held count no longer averages the count's
+the process keeps the stationary variance of the rounding's correlated part (with the white rest on R, q^2/12 in
+all), and a filter on a held count no longer averages the count's
 constant error down as white noise."""
 
 import math
@@ -21,7 +22,8 @@ P = sc.preset()
 PV = P.to_vector()
 TS = 0.005
 Q = SensorConfig().encoder_quantum
-V0 = Q ** 2 / 12.0
+V0 = Q ** 2 / 12.0  # the uniform rounding error's variance
+VC = (1.0 - ENCODER_NOISE_FRACTION) * V0  # its correlated part, the state's (the rest is white, on R)
 
 
 def _model(jacobian="linearised"):
@@ -59,9 +61,9 @@ def test_the_state_is_the_documented_gauss_markov_process(jacobian):
         z_next = np.asarray(em.step(z, u, PV)).ravel()
         np.testing.assert_allclose(z_next[iq], a * z[iq], rtol=0, atol=1e-18)  # e[k+1] = a e[k]
         Qe = np.asarray(em.step_noise(z, u, PV))
-        np.testing.assert_allclose(np.diag(Qe)[iq], (1 - a ** 2) * V0, rtol=1e-12, atol=0)
+        np.testing.assert_allclose(np.diag(Qe)[iq], (1 - a ** 2) * VC, rtol=1e-12, atol=0)
         assert np.count_nonzero(np.delete(Qe, iq, axis=0)) == 0 and np.count_nonzero(np.delete(Qe, iq, axis=1)) == 0
-        np.testing.assert_allclose(a ** 2 * V0 + np.diag(Qe)[iq], V0, rtol=1e-12)  # stationary variance q^2/12
+        np.testing.assert_allclose(a ** 2 * VC + np.diag(Qe)[iq], VC, rtol=1e-12)  # stationary: the correlated part
         F = np.asarray(em.step_jacobian(z, u, PV)[0])
         np.testing.assert_array_equal(F[np.ix_(iq, iq)], np.diag(a))  # the coefficient held, not differentiated
         assert np.count_nonzero(F[iq][:, :13]) == 0 and np.count_nonzero(F[:13][:, iq]) == 0
@@ -73,9 +75,11 @@ def test_the_state_is_the_documented_gauss_markov_process(jacobian):
     z, u = _state(em, 0.0)
     np.testing.assert_array_equal(np.asarray(em.quantisation_coefficient(z, u, PV)).ravel(), [1.0, 1.0])
     assert np.count_nonzero(np.asarray(em.step_noise(z, u, PV))) == 0
-    np.testing.assert_allclose(np.diag(em.initial_covariance(EstimatorConfig()))[iq], V0, rtol=1e-15)
+    np.testing.assert_allclose(np.diag(em.initial_covariance(EstimatorConfig()))[iq], VC, rtol=1e-15)
     R = np.diag(em.measurement_covariance())
     np.testing.assert_allclose(R[6:8], ENCODER_NOISE_FRACTION * V0, rtol=1e-15)
+    # the reading's variance as the model sees it, state plus white part, is the rounding's q^2/12
+    np.testing.assert_allclose(np.diag(em.initial_covariance(EstimatorConfig()))[iq] + R[6:8], V0, rtol=1e-15)
 
 
 def test_the_coefficient_is_the_correlation_of_the_actual_rounding_and_white_when_the_travel_is_spread():
@@ -103,10 +107,11 @@ def test_the_coefficient_is_the_correlation_of_the_actual_rounding_and_white_whe
 
 
 @pytest.mark.parametrize("quantisation, held", [("white", False), ("markov", True)])
-def test_a_filter_on_a_held_count_no_longer_drives_the_tilts_variance_below_q2_12(quantisation, held):
+def test_a_filter_on_a_held_count_no_longer_averages_the_tilts_variance_away(quantisation, held):
     # standing still, noise-free measurements: both encoders hold their count for 2 s (400 samples). Fused as white
     # (today's model) the count's constant error is averaged down (measured 0.08 q^2/12); as a Gauss-Markov state
-    # with a = 1 it stays a random constant of variance q^2/12 that no number of held readings removes (1.01)
+    # with a = 1 its correlated part stays a random constant of variance (1 - phi) q^2/12 that no number of held
+    # readings removes (measured 0.82 q^2/12; phi = 0.2)
     cfg = EstimatorConfig(encoder_quantisation=quantisation, transition_jacobian="linearised")
     flt, em = build_filter(P, cfg, TS, compiled=False)
     z, u = _state(em, 0.0)
@@ -117,7 +122,7 @@ def test_a_filter_on_a_held_count_no_longer_drives_the_tilts_variance_below_q2_1
     it = em.index("tilt")
     ratio = flt.P[it, it] / V0
     if held:
-        assert ratio >= 1.0, ratio
+        assert ratio >= 1.0 - ENCODER_NOISE_FRACTION, ratio
         ie = em.index("tilt_quantisation")
         corr = flt.P[it, ie] / math.sqrt(flt.P[it, it] * flt.P[ie, ie])
         assert corr < -0.95, corr  # tilt + its rounding error known: the two individually only to the count

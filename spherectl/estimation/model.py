@@ -39,24 +39,26 @@ error that drifts by ``f`` of a count a sample (aliasing). ``"markov"``: ``e`` i
 (``drive_quantisation``, ``tilt_quantisation`` [rad], after the biases) on that encoder's
 measurement row, a first-order Gauss-Markov process
 
-    ``e[k+1] = a e[k] + w``,  ``a = 1 - 6 f (1 - f)``,  ``var(w) = (1 - a^2) q^2 / 12``,
+    ``e[k+1] = a e[k] + w``,  ``a = 1 - 6 f (1 - f)``,  ``var(w) = (1 - a^2) (1 - phi) q^2 / 12``,
 
 ``f = d / q - floor(d / q)`` the fraction of a count in the encoder's travel ``d = theta(z_next) -
 theta(z)`` over the sample, predicted by the model (the same Runge-Kutta step). ``a`` is the exact
 correlation of two successive rounding errors of a steady travel from a uniformly distributed phase:
 ``e[k+1] = wrap(e[k] - d)`` and ``E[e[k] e[k+1]] = q^2/12 (1 - 6 f + 6 f^2)`` (the autocorrelation of a
-sawtooth); the process is the AR(1) fit of that lag-1 correlation (Yule-Walker). Its stationary
-variance is ``q^2 / 12`` at every ``a`` (``a^2 q^2/12 + (1 - a^2) q^2/12``, the uniform rounding
-error's). Limits: ``a = 1`` holding a count (``d = 0``: a random constant) and at whole counts a sample
+sawtooth); the process is the AR(1) fit of that lag-1 correlation (Yule-Walker). Of the uniform
+rounding error's variance ``q^2 / 12`` the state carries the part ``(1 - phi) q^2 / 12`` (its stationary
+variance at every ``a``: ``a^2 V + (1 - a^2) V``) and the encoder's row of ``R`` the rest, ``phi q^2 /
+12`` as white noise (``phi`` = :data:`ENCODER_NOISE_FRACTION`), so the reading's variance is ``q^2 / 12``
+as the rounding's. Limits: ``a = 1`` holding a count (``d = 0``: a random constant) and at whole counts a sample
 (aliasing: the same error every sample); ``a = -1/2`` at half a count; averaged over a travel spread
 evenly over a count, ``a`` is 0 (the white model, Widrow's limit: ``integral_0^1 (1 - 6 f (1 - f)) df =
 0``). ``a`` is a coefficient of the noise model scheduled on the estimate (a linear time-varying
 process in ``e``), not a dynamics: ``F``'s block of ``e`` is ``diag(a)`` and ``a`` is not
 differentiated (``e da/dz`` jumps at every whole count and means nothing); the state-dependent
-``var(w)`` is :attr:`EstimatorModel.step_noise`, added to ``F P F' + Q`` by the filter. The encoder
-rows of ``R`` keep :data:`ENCODER_NOISE_FRACTION` of ``q^2 / 12``: what the AR(1) state does not carry
-(the jump of a whole count at a crossing is not Gaussian, and an AR(1) has the lag-1 correlation of the
-sawtooth but not its higher lags), a figure chosen by measurement (docs/guide/estimation.md). The NEES
+``var(w)`` is :attr:`EstimatorModel.step_noise`, added to ``F P F' + Q`` by the filter. The white part
+``phi`` is what the AR(1) state does not carry (the jump of a whole count at a crossing is not
+Gaussian, and an AR(1) has the lag-1 correlation of the sawtooth but not its higher lags), a figure
+chosen by measurement (docs/guide/estimation.md). The NEES
 of the consistency checks (:attr:`EstimatorModel.nees_indices`) is the marginal ``e_m' P_mm^-1 e_m`` over
 the plant states and biases: the same 13 degrees of freedom as the white model's, so the bounds and
 the figures stay comparable, and the rounding error, a uniform (not Gaussian) variable, is left out of
@@ -94,7 +96,8 @@ TRANSITION_JACOBIANS: tuple[str, ...] = TRANSITION_JACOBIAN_KINDS
 QUANTISATION_STATES: tuple[str, ...] = ("drive_quantisation", "tilt_quantisation")
 """[rad] the encoders' rounding errors, states of the ``"markov"`` quantisation model (module docstring)."""
 ENCODER_NOISE_FRACTION = 0.2
-"""The encoder rows of ``R`` under the ``"markov"`` model, as a fraction of ``q^2 / 12`` (module docstring)."""
+"""``phi``: the white part of an encoder's rounding variance ``q^2 / 12`` under the ``"markov"`` model (its row
+of ``R``); the rounding-error state carries the rest, ``1 - phi`` (module docstring)."""
 
 
 @dataclass(eq=False)
@@ -184,8 +187,8 @@ class EstimatorModel:
                 p[i] = max(self.sensors.gyro_initial_bias, 1e-6) ** 2
             elif name.startswith("accel_bias"):
                 p[i] = max(self.sensors.accel_initial_bias, 1e-4) ** 2
-            else:  # a rounding error: its stationary variance
-                p[i] = self.sensors.encoder_quantum ** 2 / 12.0
+            else:  # a rounding error: its stationary variance, the correlated part of q^2/12
+                p[i] = (1.0 - ENCODER_NOISE_FRACTION) * self.sensors.encoder_quantum ** 2 / 12.0
         return np.diag(p)
 
     def from_analysis(self, x_analysis, biases=None, quantisation=None) -> np.ndarray:
@@ -259,7 +262,7 @@ def estimator_model(sensors: SensorConfig, sample_time: float, *, substeps: int 
         fraction = counts - ca.floor(counts)
         a = ca.cse(1 - 6 * fraction * (1 - fraction))
         coefficient = ca.Function("quantisation_coefficient", [z, u, p], [a], names_in, ["a"])
-        variance = (1 - a ** 2) * sensors.encoder_quantum ** 2 / 12.0
+        variance = (1 - a ** 2) * (1.0 - ENCODER_NOISE_FRACTION) * sensors.encoder_quantum ** 2 / 12.0
         qe = ca.diagcat(ca.SX(n_plant + n_bias, n_plant + n_bias), ca.diag(variance))
         noise = ca.Function("quantisation_noise", [z, u, p], [ca.cse(qe)], names_in, ["Qe"])
         e = a * e
