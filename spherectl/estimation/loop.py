@@ -80,9 +80,8 @@ class EstimationLog:
 def wrap_errors(error: np.ndarray, state_names) -> np.ndarray:
     """*error* with its angle entries wrapped to [-pi, pi)."""
     e = np.array(error, dtype=float)
-    for i, name in enumerate(state_names):
-        if name in ANGLE_STATES:
-            e[..., i] = (e[..., i] + math.pi) % (2 * math.pi) - math.pi
+    a = [i for i, name in enumerate(state_names) if name in ANGLE_STATES]
+    e[..., a] = (e[..., a] + math.pi) % (2 * math.pi) - math.pi
     return e
 
 
@@ -126,8 +125,6 @@ class OutputFeedback(Controller):
         self._estimate_physical = estimator_model.analysis.physical_reader(params)
         self._spin, self._pitch = estimator_model.index("spin"), estimator_model.index("pendulum_pitch")
         self._n_bias = estimator_model.nz - estimator_model.n_plant - len(estimator_model.quantisation_indices)
-        self._angles = np.array([i for i, name in enumerate(estimator_model.state_names) if name in ANGLE_STATES],
-                                dtype=int)  # the entries wrap_errors wraps
         self.reset()
 
     def reset(self) -> None:
@@ -202,8 +199,7 @@ class OutputFeedback(Controller):
         if iq:
             truth = truth.copy()
             truth[iq] = self.stream.quantisation_error[s]
-        e, a = z - truth, self._angles  # wrap_errors on its angle entries at once (the same operations)
-        e[a] = (e[a] + math.pi) % (2 * math.pi) - math.pi
+        e = wrap_errors(z - truth, self.em.state_names)
         log = self.log
         log.t.append(s * self.sample_time)
         log.estimate.append(z.copy())
