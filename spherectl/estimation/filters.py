@@ -50,7 +50,6 @@ import math
 import casadi as ca
 import numpy as np
 import scipy.linalg
-import scipy.stats
 
 from ..model.codegen import compile_functions
 from ..model.mechanics import ldl_solve
@@ -245,7 +244,7 @@ class ExtendedKalmanFilter:
         self.S = np.array(self.R)
         self._nis = 0.0
         self.threshold = (math.inf if inflation_quantile is None
-                          else float(scipy.stats.chi2.ppf(inflation_quantile, self.R.shape[0])))
+                          else _chi2_ppf(inflation_quantile, self.R.shape[0]))
         self.inflations = 0
         self.rejected = 0
         n = self.Q.shape[0]
@@ -259,7 +258,7 @@ class ExtendedKalmanFilter:
                                  "impulse_covariance (ekf_functions with a jump_jacobian)")
             self._jump = _Buffered(functions["ekf_jump"])
             self.impulse_covariance = np.asarray(impulse_covariance, dtype=float)
-            self.jump_threshold = float(scipy.stats.chi2.ppf(inflation_quantile, self.impulse_covariance.shape[0]))
+            self.jump_threshold = _chi2_ppf(inflation_quantile, self.impulse_covariance.shape[0])
         # each Function called on preallocated arrays (Function.buffer): a plain call with numpy arguments
         # converts every argument and result, about 250 us per call, more than the compiled step itself
         self._update = _Buffered(functions["ekf_update"])
@@ -401,3 +400,9 @@ class _Buffered:
     def __call__(self) -> None:
         self._eval()
 
+
+def _chi2_ppf(q, df) -> float:
+    """``scipy.stats.chi2.ppf(q, df)`` as a float, scipy.stats imported on first use."""
+    import scipy.stats  # heavy (0.85 s to import): only for a filter with push detection
+
+    return float(scipy.stats.chi2.ppf(q, df))

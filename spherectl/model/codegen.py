@@ -68,6 +68,14 @@ def _cpu_tag() -> str:
     return platform.processor() or platform.machine()
 
 
+def cache_folder(cache_dir: str | Path | None = None) -> Path:
+    """The folder of spherectl's cached build products, made if missing: *cache_dir*, else
+    ``$SPHERECTL_CACHE``, else ``~/.cache/spherectl``."""
+    cache = Path(cache_dir or os.environ.get("SPHERECTL_CACHE") or Path.home() / ".cache" / "spherectl")
+    cache.mkdir(parents=True, exist_ok=True)
+    return cache
+
+
 def compile_functions(functions, *, name: str, flags: tuple[str, ...] = DEFAULT_FLAGS,
                       cache_dir: str | Path | None = None) -> tuple[dict[str, ca.Function], Path, bool]:
     """Generate C for *functions* (``casadi.Function``s), compile it into one shared library and
@@ -86,8 +94,7 @@ def compile_functions(functions, *, name: str, flags: tuple[str, ...] = DEFAULT_
         If the compiler fails (its message is included).
     """
     cc = _compiler()
-    cache = Path(cache_dir or os.environ.get("SPHERECTL_CACHE") or Path.home() / ".cache" / "spherectl")
-    cache.mkdir(parents=True, exist_ok=True)
+    cache = cache_folder(cache_dir)
     with tempfile.TemporaryDirectory() as tmp:
         gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
         for fn in functions:

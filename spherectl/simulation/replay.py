@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import base64
 import gzip
+import hashlib
 import json
 import math
 from pathlib import Path
@@ -28,6 +29,7 @@ import numpy as np
 
 from ..exceptions import SimulationError
 from ..fileio import atomic_write_bytes
+from ..model.codegen import cache_folder
 from .scene import scene_frames, shell_curves
 from .trajectory import Trajectory
 
@@ -175,13 +177,31 @@ def plotly_script() -> str:
     """plotly.js for a page's head, gzip-compressed and base64-encoded (1.9 MB instead of 4.8 MB),
     unpacked in the browser by ``DecompressionStream`` and run as an inline script (no network, no
     library); ``window.plotlyReady`` is the promise of it, which :func:`replay_html`'s figures await."""
-    packed = base64.b64encode(gzip.compress(plotly_js().encode("utf-8"), compresslevel=9, mtime=0)).decode("ascii")
+    packed = _packed_plotly_js()
     return (f'<script type="application/octet-stream" id="plotlyjs_gz">{packed}</script>'
             "<script>window.plotlyReady = (async () => {"
             "const raw = Uint8Array.from(atob(document.getElementById('plotlyjs_gz').textContent), c => c.charCodeAt(0));"
             "const code = await new Response(new Blob([raw]).stream().pipeThrough(new DecompressionStream('gzip'))).text();"
             "const s = document.createElement('script'); s.textContent = code; document.head.appendChild(s);"
             "return window.Plotly;})();</script>")
+
+
+def _packed_plotly_js() -> str:
+    """plotly.js gzip-compressed (level 9, no time stamp) and base64-encoded: the same bytes every time,
+    so kept under :func:`~spherectl.model.codegen.cache_folder` by the SHA-256 of plotly.js (compressing
+    it took 0.3 s of each report's page); computed again when the cached copy is missing or unreadable."""
+    js = plotly_js().encode("utf-8")
+    path = cache_folder() / f"plotly_{hashlib.sha256(js).hexdigest()[:24]}.js.gz.b64"
+    try:
+        return path.read_text(encoding="ascii")
+    except (OSError, UnicodeDecodeError):
+        pass
+    packed = base64.b64encode(gzip.compress(js, compresslevel=9, mtime=0)).decode("ascii")
+    try:
+        atomic_write_bytes(path, packed.encode("ascii"))
+    except OSError:  # a read-only cache: the page is the same, only slower
+        pass
+    return packed
 
 
 def replay_html(figure: dict | bytes, div_id: str, *, height: int = 600) -> str:

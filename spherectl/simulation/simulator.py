@@ -35,7 +35,6 @@ from typing import Callable
 
 import casadi as ca
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from ..exceptions import SimulationError, did_you_mean
 from ..model.codegen import CompilerNotFoundError, Evaluator, compile_functions
@@ -337,6 +336,8 @@ class Simulator:
         events = self._scipy_events()
         n = max(1, int(math.ceil(duration / self.options.output_step - 1e-9)))
         t_eval = np.linspace(0.0, duration, n + 1)
+        from scipy.integrate import solve_ivp  # heavy (0.3 s to import): only for inputs as functions of time
+
         sol = solve_ivp(lambda t, x: ev.xdot(x, u_at(t)), (0.0, duration), x0, method=_SCIPY_METHODS[method],
                         t_eval=t_eval, rtol=self.options.rtol, atol=self.options.atol,
                         jac=None if method == "dop853" else (lambda t, x: ev.jacobian(x, u_at(t))[0]),
