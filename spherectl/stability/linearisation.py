@@ -30,6 +30,7 @@ meaningless matrix (Floquet multipliers are the right tool there).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 from pathlib import Path
@@ -56,14 +57,18 @@ def reduced_indices(state_names) -> list[int]:
     return [i for i, name in enumerate(state_names) if name not in CYCLIC_STATES]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class LinearModel:
     """A linear model about a steady motion.
 
     Attributes
     ----------
-    system : control.StateSpace
-        ``dx/dt = A x + B u``, ``y = x``, with named states, inputs and outputs (deviations).
+    a, b : numpy.ndarray
+        ``dx/dt = A x + B u`` (deviations; rows and columns in :attr:`state_names`, columns of ``b``
+        in :attr:`input_names`).
+    states, inputs : tuple of str
+    name : str
+        The name of :attr:`system`.
     operating_point : OperatingPoint
     tilt_mode : str
     servo_kp, servo_kd : float or None
@@ -72,32 +77,47 @@ class LinearModel:
         The cyclic coordinates left out (see the module docstring).
     """
 
-    system: "control.StateSpace"
+    a: np.ndarray
+    b: np.ndarray
+    states: tuple[str, ...]
+    inputs: tuple[str, ...]
+    name: str
     operating_point: OperatingPoint
     tilt_mode: str
     servo_kp: float | None
     servo_kd: float | None
     dropped_states: tuple[str, ...] = CYCLIC_STATES
 
+    @functools.cached_property
+    def system(self) -> "control.StateSpace":
+        """The model as a python-control ``StateSpace``: ``dx/dt = A x + B u``, ``y = x``, with named
+        states, inputs and outputs; built on first use (python-control and scipy.signal take about a
+        second to import, which a design or report that only reads ``A`` and ``B`` never pays)."""
+        import control  # heavy (1 s with scipy.signal): only where the StateSpace is asked for
+
+        n, m = len(self.states), len(self.inputs)
+        return control.ss(self.a, self.b, np.eye(n), np.zeros((n, m)), states=list(self.states),
+                          inputs=list(self.inputs), outputs=list(self.states), name=self.name)
+
     @property
     def A(self) -> np.ndarray:
         """State matrix [1/s] (rows and columns in :attr:`state_names`)."""
-        return np.asarray(self.system.A)
+        return self.a.copy()
 
     @property
     def B(self) -> np.ndarray:
         """Input matrix (columns in :attr:`input_names`)."""
-        return np.asarray(self.system.B)
+        return self.b.copy()
 
     @property
     def state_names(self) -> list[str]:
         """Names of the (reduced, optionally navigation) states."""
-        return list(self.system.state_labels)
+        return list(self.states)
 
     @property
     def input_names(self) -> list[str]:
         """Names of the inputs (deviations from the operating values)."""
-        return list(self.system.input_labels)
+        return list(self.inputs)
 
     def eigenvalues(self) -> np.ndarray:
         """Eigenvalues of ``A`` [1/s], sorted by decreasing real part."""
@@ -178,15 +198,12 @@ def linearise(operating_point: OperatingPoint, tilt_mode: str = "locked", *, ser
     if navigation:
         a, b = _navigation(a_full, b_full, red, model, op, a, b)
         states = states + list(NAVIGATION_STATES)
-    inputs = model.input_names
-    import control  # heavy (0.7 s with scipy.signal): imported where the StateSpace is built
-
-    system = control.ss(a, b, np.eye(len(states)), np.zeros((len(states), len(inputs))),
-                        states=states, inputs=inputs, outputs=states,
-                        name=f"spherectl_{op.kind}_{tilt_mode}")
     kp = float(servo_kp) if tilt_mode == "servo" else None
     kd = float(servo_kd) if tilt_mode == "servo" else None
-    return LinearModel(system, op, tilt_mode, kp, kd)
+    a, b = np.array(a, dtype=float), np.array(b, dtype=float)
+    a.flags.writeable = b.flags.writeable = False  # A and B hand out copies; the model stays as linearised
+    return LinearModel(a, b, tuple(states), tuple(model.input_names), f"spherectl_{op.kind}_{tilt_mode}", op,
+                       tilt_mode, kp, kd)
 
 
 def _navigation(a_full, b_full, red, model, op, a, b):
