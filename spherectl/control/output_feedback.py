@@ -26,6 +26,7 @@ import numpy as np
 
 from ..estimation.config import EstimatorConfig
 from ..estimation.design import output_feedback
+from ..estimation.filters import chi2_quantile
 from ..model.params import RobotParams
 from ..simulation.controller import Controller
 from .verification import SCENARIOS, ScenarioOutcome, run_scenario_named
@@ -90,8 +91,8 @@ def consistency(log, n_states: int, n_measurements: int) -> dict:
     if nees.size == 0 or not np.all(np.isfinite(nees)):
         return {"updates": int(nees.size), "mean_nees_per_state": None, "mean_nis_per_measurement": None,
                 "nees_inside_95": None, "nis_inside_95": None}
-    lo_n, hi_n = _chi2_ppf([0.025, 0.975], n_states)
-    lo_m, hi_m = _chi2_ppf([0.025, 0.975], n_measurements)
+    lo_n, hi_n = chi2_quantile([0.025, 0.975], n_states)
+    lo_m, hi_m = chi2_quantile([0.025, 0.975], n_measurements)
     return {"updates": int(nees.size), "mean_nees_per_state": float(nees.mean() / n_states),
             "mean_nis_per_measurement": float(nis.mean() / n_measurements),
             "nees_inside_95": float(np.mean((nees >= lo_n) & (nees <= hi_n))),
@@ -148,8 +149,8 @@ def monte_carlo_summary(runs: list[dict], *, scenario: str, plant_process_noise:
     k = min(len(x) for x in nees)
     anees = np.mean([x[:k] for x in nees], axis=0)
     anis = np.mean([x[:k] for x in nis], axis=0)
-    lo_n, hi_n = _chi2_ppf([0.025, 0.975], count * n) / count
-    lo_m, hi_m = _chi2_ppf([0.025, 0.975], count * m) / count
+    lo_n, hi_n = chi2_quantile([0.025, 0.975], count * n) / count
+    lo_m, hi_m = chi2_quantile([0.025, 0.975], count * m) / count
     return {"scenario": scenario, "runs": count, "updates": k, "n_states": n, "n_measurements": m,
             "plant_process_noise": float(plant_process_noise),
             "nees_bounds": [float(lo_n), float(hi_n)], "nis_bounds": [float(lo_m), float(hi_m)],
@@ -189,9 +190,3 @@ def _finite(value):
     value = float(value)
     return value if math.isfinite(value) else None
 
-
-def _chi2_ppf(q, df):
-    """``scipy.stats.chi2.ppf(q, df)``, scipy.stats imported on first use."""
-    import scipy.stats  # heavy (0.85 s to import): only where a consistency bound is computed
-
-    return scipy.stats.chi2.ppf(q, df)

@@ -50,12 +50,13 @@ import math
 import casadi as ca
 import numpy as np
 import scipy.linalg
+import scipy.special
 
 from ..model.codegen import compile_functions
 from ..model.mechanics import ldl_solve
 
 __all__ = ["ekf_functions", "joseph_covariance", "ExtendedKalmanFilter", "SteadyStateFilter", "kalman_gain",
-           "compile_filter", "BufferedEkfStep"]
+           "compile_filter", "BufferedEkfStep", "chi2_quantile"]
 
 
 def ekf_functions(step: ca.Function, step_jacobian: ca.Function, measure: ca.Function,
@@ -244,7 +245,7 @@ class ExtendedKalmanFilter:
         self.S = np.array(self.R)
         self._nis = 0.0
         self.threshold = (math.inf if inflation_quantile is None
-                          else _chi2_ppf(inflation_quantile, self.R.shape[0]))
+                          else chi2_quantile(inflation_quantile, self.R.shape[0]))
         self.inflations = 0
         self.rejected = 0
         n = self.Q.shape[0]
@@ -258,7 +259,7 @@ class ExtendedKalmanFilter:
                                  "impulse_covariance (ekf_functions with a jump_jacobian)")
             self._jump = _Buffered(functions["ekf_jump"])
             self.impulse_covariance = np.asarray(impulse_covariance, dtype=float)
-            self.jump_threshold = _chi2_ppf(inflation_quantile, self.impulse_covariance.shape[0])
+            self.jump_threshold = chi2_quantile(inflation_quantile, self.impulse_covariance.shape[0])
         # each Function called on preallocated arrays (Function.buffer): a plain call with numpy arguments
         # converts every argument and result, about 250 us per call, more than the compiled step itself
         self._update = _Buffered(functions["ekf_update"])
@@ -401,8 +402,11 @@ class _Buffered:
         self._eval()
 
 
-def _chi2_ppf(q, df) -> float:
-    """``scipy.stats.chi2.ppf(q, df)`` as a float, scipy.stats imported on first use."""
-    import scipy.stats  # heavy (0.85 s to import): only for a filter with push detection
 
-    return float(scipy.stats.chi2.ppf(q, df))
+def chi2_quantile(q, df):
+    """The chi-square distribution's quantile function, ``scipy.stats.chi2.ppf(q, df)`` for ``0 <= q <= 1``
+    and ``df > 0``, as scipy.stats computes it (``2 gammaincinv(df / 2, q)``: the same numbers, checked
+    for 1 to 2600 degrees of freedom), without importing scipy.stats (0.85 s) into every process that
+    gates a filter's innovation or bounds a NEES. A float for scalar arguments, else an array."""
+    out = 2.0 * scipy.special.gammaincinv(np.asarray(df, dtype=float) / 2.0, np.asarray(q, dtype=float))
+    return float(out) if np.ndim(out) == 0 else out
