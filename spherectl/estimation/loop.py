@@ -59,22 +59,93 @@ HEADING_START_VARIANCE = 1e-8
 
 
 class EstimationLog:
-    """Per-update records of an output-feedback run (lists, one entry per fused measurement)."""
+    """Per-update records of an output-feedback run, one entry per fused measurement.
 
-    def __init__(self):
-        self.t: list[float] = []
-        self.estimate: list[np.ndarray] = []
-        self.truth: list[np.ndarray] = []
-        self.sigma: list[np.ndarray] = []
-        self.nees: list[float] = []
-        self.nis: list[float] = []
+    The loop stores what each update leaves (:meth:`append`: time, estimate, truth, the covariance, NIS);
+    the error's angle wrap, the one-sigma and the NEES are computed when the records are read
+    (:meth:`arrays`), all updates at once -- the same operations on the same numbers as per update (the
+    wrap and the square root element-wise, the NEES by one LAPACK ``gesv`` per update and a 1-D dot),
+    so the same bits. ``state_names`` names the estimate's entries (the angle entries are wrapped) and
+    ``nees_indices`` the states of the marginal NEES.
+    """
+
+    def __init__(self, state_names=(), nees_indices=None):
+        self.state_names = list(state_names)
+        self.nees_indices = list(range(len(self.state_names)) if nees_indices is None else nees_indices)
+        self._t: list[float] = []
+        self._z: list[np.ndarray] = []
+        self._truth: list[np.ndarray] = []
+        self._P: list[np.ndarray | None] = []
+        self._nis: list[float] = []
+        self._arrays: dict[str, np.ndarray] | None = None
+
+    def append(self, t: float, z: np.ndarray, truth: np.ndarray, P: np.ndarray | None, nis: float) -> None:
+        """Record one update: time [s], estimate *z*, true estimator state *truth* (arrays the log keeps:
+        pass copies), covariance *P* (``None`` for a constant-gain filter: sigma, NEES and NIS ``nan``)."""
+        self._t.append(t)
+        self._z.append(z)
+        self._truth.append(truth)
+        self._P.append(P)
+        self._nis.append(float("nan") if P is None else nis)
+        self._arrays = None
+
+    def __len__(self) -> int:
+        return len(self._t)
+
+    def _compute(self) -> dict[str, np.ndarray]:
+        est = np.array(self._z)
+        if not est.size:
+            empty = np.array([])
+            return {"t": empty, "estimate": est, "truth": np.array([]), "error": est, "sigma": np.array([]),
+                    "nees": empty.copy(), "nis": empty.copy()}
+        e = wrap_errors(est - np.array(self._truth), self.state_names)
+        tru = est - e  # the truth the log reports: the estimate minus the wrapped error
+        sigma = np.full(est.shape, np.nan)
+        nees = np.full(len(self._t), np.nan)
+        rows = [k for k, P in enumerate(self._P) if P is not None]
+        if rows:
+            P = np.array([self._P[k] for k in rows])
+            m = self.nees_indices
+            sigma[rows] = np.sqrt(np.maximum(np.diagonal(P, axis1=1, axis2=2), 0.0))
+            em = np.ascontiguousarray(e[rows][:, m])  # contiguous rows, as e[m] of one update
+            # gesv per update, as solve(P_mm, e_m); each solution a contiguous vector (the dot below is BLAS ddot
+            # on unit strides, as for one update: a strided dot sums in another order; e[:, m] alone is not C-ordered)
+            x = np.ascontiguousarray(np.linalg.solve(P[:, m][:, :, m], em[:, :, None])[:, :, 0])
+            nees[rows] = [float(em[j] @ x[j]) for j in range(len(rows))]  # the 1-D dot of each update
+        return {"t": np.array(self._t), "estimate": est, "truth": tru, "error": est - tru, "sigma": sigma,
+                "nees": nees, "nis": np.array(self._nis)}
 
     def arrays(self) -> dict[str, np.ndarray]:
-        """The records as arrays: ``t`` (K,), ``error`` and ``sigma`` (K, nz), ``nees``, ``nis`` (K,)."""
-        est, tru = np.array(self.estimate), np.array(self.truth)
-        return {"t": np.array(self.t), "estimate": est, "truth": tru,
-                "error": est - tru if est.size else est, "sigma": np.array(self.sigma),
-                "nees": np.array(self.nees), "nis": np.array(self.nis)}
+        """The records as arrays: ``t`` (K,), ``estimate``, ``truth``, ``error`` and ``sigma`` (K, nz),
+        ``nees``, ``nis`` (K,) (computed once per set of records; the arrays are the caller's copies)."""
+        if self._arrays is None:
+            self._arrays = self._compute()
+        return {k: v.copy() for k, v in self._arrays.items()}
+
+    @property
+    def t(self) -> list[float]:
+        """[s] the update times."""
+        return list(self._t)
+
+    @property
+    def estimate(self) -> list[np.ndarray]:
+        return list(self.arrays()["estimate"])
+
+    @property
+    def truth(self) -> list[np.ndarray]:
+        return list(self.arrays()["truth"])
+
+    @property
+    def sigma(self) -> list[np.ndarray]:
+        return list(self.arrays()["sigma"])
+
+    @property
+    def nees(self) -> list[float]:
+        return self.arrays()["nees"].tolist()
+
+    @property
+    def nis(self) -> list[float]:
+        return self.arrays()["nis"].tolist()
 
 
 def wrap_errors(error: np.ndarray, state_names) -> np.ndarray:
@@ -124,6 +195,7 @@ class OutputFeedback(Controller):
         self._plant_physical = plant.physical_reader(params)  # to_physical on buffers: the same numbers
         self._estimate_physical = estimator_model.analysis.physical_reader(params)
         self._spin, self._pitch = estimator_model.index("spin"), estimator_model.index("pendulum_pitch")
+        self._quantisation_indices = estimator_model.quantisation_indices
         self._n_bias = estimator_model.nz - estimator_model.n_plant - len(estimator_model.quantisation_indices)
         self.reset()
 
@@ -138,7 +210,7 @@ class OutputFeedback(Controller):
         self._tf = 0
         self._u: list[np.ndarray] = []
         self._truth: list[np.ndarray] = []
-        self.log = EstimationLog()
+        self.log = EstimationLog(self.em.state_names, self.em.nees_indices)
 
     # ------------------------------------------------------------------ conversions
     def true_estimator_state(self, x) -> np.ndarray:
@@ -194,23 +266,10 @@ class OutputFeedback(Controller):
         return u
 
     def _record(self, s: int, truth: np.ndarray) -> None:
-        z = self.filter.z
-        iq = self.em.quantisation_indices
+        iq = self._quantisation_indices
+        truth = truth.copy()
         if iq:
-            truth = truth.copy()
             truth[iq] = self.stream.quantisation_error[s]
-        e = wrap_errors(z - truth, self.em.state_names)
-        log = self.log
-        log.t.append(s * self.sample_time)
-        log.estimate.append(z.copy())
-        log.truth.append(z - e)
-        if hasattr(self.filter, "P"):
-            P = self.filter.P
-            log.sigma.append(np.sqrt(np.maximum(np.diag(P), 0.0)))
-            m = self.em.nees_indices
-            log.nees.append(float(e[m] @ np.linalg.solve(P[np.ix_(m, m)], e[m])))
-            log.nis.append(self.filter.nis())
-        else:
-            log.sigma.append(np.full(z.size, np.nan))
-            log.nees.append(float("nan"))
-            log.nis.append(float("nan"))
+        has_P = hasattr(self.filter, "P")
+        self.log.append(s * self.sample_time, self.filter.z.copy(), truth,
+                        self.filter.P.copy() if has_P else None, self.filter.nis() if has_P else float("nan"))
