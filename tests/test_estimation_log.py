@@ -4,8 +4,17 @@ per-update formulas, and the loop's fused chart conversions against the generic 
 import math
 
 import numpy as np
+import pytest
 
+import spherectl as sc
+from spherectl.control.verification import run_scenario_named
+from spherectl.estimation.design import output_feedback
 from spherectl.estimation.loop import EstimationLog, wrap_errors
+from spherectl.model.chart_maps import AnalysisToSimulation, SimulationToAnalysis
+from spherectl.model.rotations import _np_matrix_to_quat, np_matrix_to_quat, np_quat_to_matrix, np_rot_x, np_rot_y, np_rot_z
+from spherectl.model.sphere import ModelSpec, build_model, simulation_model
+
+P = sc.preset()
 
 NAMES = ["heading", "lean", "spin", "pendulum_pitch", "tilt", "lean_rate", "axle_rate", "normal_rate",
          "pendulum_pitch_rate", "tilt_rate", "gyro_bias_x", "gyro_bias_y", "gyro_bias_z", "drive_quantisation",
@@ -80,3 +89,91 @@ def test_the_log_of_a_constant_gain_filter_has_no_sigma_nees_or_nis_and_reads_ag
 def test_an_empty_log_reads_as_empty_arrays():
     a = EstimationLog(NAMES, MARGINAL).arrays()
     assert all(v.size == 0 for v in a.values())
+
+
+# ---------------------------------------------------------------------- the fused chart conversions
+def _rotation(rng):
+    q = rng.standard_normal(4)
+    return np_quat_to_matrix(q / np.linalg.norm(q))
+
+
+def test_the_quaternion_of_a_matrix_on_python_floats_has_the_bits_of_the_numpy_route():
+    rng = np.random.default_rng(3)
+    mats = [_rotation(rng) for _ in range(20000)]
+    # every branch of Shepperd's method: half turns about each axis and near them, with signed zeros
+    for axis in range(3):
+        for angle in (math.pi, math.pi - 1e-9, -math.pi + 1e-12, 0.0, 1e-300):
+            v = np.zeros(3)
+            v[axis] = angle
+            mats.append(np_rot_z(v[2]) @ np_rot_y(v[1]) @ np_rot_x(v[0]))
+    mats += [np.eye(3), -np.eye(3), np.diag([-0.0, 1.0, -0.0]), rng.standard_normal((3, 3)) * 10,
+             np.asfortranarray(_rotation(rng))]
+    mats += list(rng.standard_normal((2000, 3, 3)) * np.exp(rng.standard_normal((2000, 1, 1)) * 3))
+    branches = set()
+    for r in mats:
+        fast, ref = np_matrix_to_quat(r), _np_matrix_to_quat(r)
+        assert _bits(fast) == _bits(ref), r
+        branches.add(int(np.argmax([np.trace(r), r[0, 0], r[1, 1], r[2, 2]])))
+    assert branches == {0, 1, 2, 3}
+    with np.errstate(all="ignore"):
+        bad = np.array([[np.nan, 0, 0], [0, 1, 0], [0, 0, 1.0]])
+        assert _bits(np_matrix_to_quat(bad)) == _bits(_np_matrix_to_quat(bad))
+
+
+@pytest.fixture(scope="module")
+def models():
+    return simulation_model(), build_model(ModelSpec(chart="analysis", drive="torque", tilt="torque"))
+
+
+def _simulation_states(rng, k):
+    """Random simulation-chart states: unit and slightly denormalised quaternions, many-turn joint angles."""
+    x = rng.standard_normal((k, 13)) * np.array([5, 5, 1, 1, 1, 1, 20, 0.5, 3, 3, 3, 10, 2])
+    x[:, 2:6] /= np.linalg.norm(x[:, 2:6], axis=1, keepdims=True) * (1 + 1e-6 * rng.standard_normal((k, 1)))
+    x[: k // 10, 2:6] = [1.0, 0.0, 0.0, 0.0]  # upright at rest, as every scenario starts
+    x[: k // 20, 8:] = 0.0
+    return x
+
+
+def test_the_fused_conversions_have_the_bits_of_the_generic_chain(models):
+    plant, analysis = models
+    to_a, to_s = SimulationToAnalysis(plant, analysis, P), AnalysisToSimulation(plant, analysis, P)
+    assert to_a.fused and to_s.fused
+    read_s, read_a = plant.physical_reader(P), analysis.physical_reader(P)
+    rng = np.random.default_rng(5)
+    for x in _simulation_states(rng, 3000):
+        xa = analysis.from_physical(read_s(x), P)
+        assert _bits(to_a(x)) == _bits(xa), x
+        assert _bits(to_s(xa)) == _bits(plant.from_physical(read_a(xa), P)), xa
+        xa[0] = 0.0  # the estimator's analysis state (position not estimated) through the bound input
+        to_s.input[:] = xa
+        assert _bits(to_s.convert()) == _bits(plant.from_physical(read_a(xa), P))
+
+
+def test_the_conversions_of_other_models_take_the_generic_chain(models):
+    thesis, analysis = build_model(ModelSpec(chart="thesis")), models[1]
+    to_a, to_s = SimulationToAnalysis(thesis, analysis, P), AnalysisToSimulation(thesis, analysis, P)
+    assert not to_a.fused and not to_s.fused
+    x = np.array([0.3, 0.1, -0.2, 0.5, -0.4, 1.5, 0.2, 0.3, -0.1, 0.2, 0.7, -0.5, 1.0, 0.4])
+    xa = to_a(x)
+    assert _bits(xa) == _bits(analysis.from_physical(thesis.physical_reader(P)(x), P))
+    back = to_s(xa)
+    np.testing.assert_allclose(back[:5], x[:5], rtol=0, atol=1e-12)  # the same attitude and centre
+    assert _bits(back) == _bits(thesis.from_physical(analysis.physical_reader(P)(xa), P))
+
+
+def test_the_loop_converts_the_truth_and_the_estimate_as_the_estimator_model_does():
+    config = sc.load_lqr_config("controllers/lqr_cruise_imu.toml")
+    controller = sc.ScheduledLqr(sc.design_schedule(P, config).table(), simulation_model())
+    loop = output_feedback(controller, P, config.estimator, speeds=config.speeds, seed=2)
+    outcome = run_scenario_named("push", loop, P, duration=1.0, times=(0.3, 0.6))
+    em, plant = loop.em, loop.plant
+    read_s, read_a = plant.physical_reader(P), em.analysis.physical_reader(P)
+    biases = np.concatenate([loop.stream.gyro_bias, loop.stream.accel_bias])[:loop._n_bias]
+    states = outcome.trajectories["push"].x
+    assert len(states) > 100
+    for x in states:
+        z = em.from_analysis(em.analysis.from_physical(read_s(x), P), biases)
+        z[em.index("spin")] = z[em.index("pendulum_pitch")] - x[plant.index("drive_angle")]
+        assert _bits(loop.true_estimator_state(x)) == _bits(z)
+        z = z + 1e-3 * np.arange(z.size)  # an estimate off the truth
+        assert _bits(loop.simulation_state(z)) == _bits(plant.from_physical(read_a(em.to_analysis(z)), P))

@@ -45,6 +45,7 @@ import math
 
 import numpy as np
 
+from ..model.chart_maps import AnalysisToSimulation, SimulationToAnalysis
 from ..model.params import RobotParams
 from ..model.sphere import SphereModel
 from ..simulation.controller import Controller
@@ -192,10 +193,12 @@ class OutputFeedback(Controller):
                               if plant_process_noise > 0.0 else None)
         self._pv = params.to_vector()
         self._drive = plant.index("drive_angle")
-        self._plant_physical = plant.physical_reader(params)  # to_physical on buffers: the same numbers
-        self._estimate_physical = estimator_model.analysis.physical_reader(params)
+        # the charts' conversions fused on the physical readers' buffers: the same operations, the same numbers
+        self._to_analysis = SimulationToAnalysis(plant, estimator_model.analysis, params)
+        self._to_simulation = AnalysisToSimulation(plant, estimator_model.analysis, params)
         self._spin, self._pitch = estimator_model.index("spin"), estimator_model.index("pendulum_pitch")
         self._quantisation_indices = estimator_model.quantisation_indices
+        self._n_plant = estimator_model.n_plant
         self._n_bias = estimator_model.nz - estimator_model.n_plant - len(estimator_model.quantisation_indices)
         self.reset()
 
@@ -214,18 +217,29 @@ class OutputFeedback(Controller):
 
     # ------------------------------------------------------------------ conversions
     def true_estimator_state(self, x) -> np.ndarray:
-        """The estimator state of the true plant state *x* with the stream's true biases."""
-        s = self._plant_physical(x)
-        xa = self.em.analysis.from_physical(s, self.params)
-        z = self.em.from_analysis(xa, np.concatenate([self.stream.gyro_bias, self.stream.accel_bias])[:self._n_bias])
+        """The estimator state of the true plant state *x* with the stream's true biases (the rounding
+        errors zero): ``em.from_analysis`` of its analysis-chart state, the entries copied in place."""
+        xa = self._to_analysis(x)
+        z = np.zeros(self.em.nz)
+        n_plant, n_bias, stream = self._n_plant, self._n_bias, self.stream
+        z[:n_plant] = xa if self.em.position else xa[2:]
+        z[n_plant:n_plant + min(n_bias, 3)] = stream.gyro_bias[:n_bias]
+        if n_bias > 3:
+            z[n_plant + 3:n_plant + n_bias] = stream.accel_bias[:n_bias - 3]
         # the multi-turn drive angle: spin = pendulum_pitch - alpha, as the encoder counts it
-        z[self._spin] = z[self._pitch] - float(np.asarray(x)[self._drive])
+        z[self._spin] = z[self._pitch] - float(x[self._drive])
         return z
 
     def simulation_state(self, z) -> np.ndarray:
-        """The simulation-chart state of the estimate *z*."""
-        s = self._estimate_physical(self.em.to_analysis(z))
-        return self.plant.from_physical(s, self.params)
+        """The simulation-chart state of the estimate *z* (``em.to_analysis``'s entries written into the
+        conversion's input)."""
+        xa = self._to_simulation.input
+        if self.em.position:
+            xa[:] = z[:12]
+        else:
+            xa[:2] = 0.0
+            xa[2:] = z[:10]
+        return self._to_simulation.convert()
 
     # ------------------------------------------------------------------ the loop
     def plant_disturbance(self, t: float, x) -> np.ndarray | None:

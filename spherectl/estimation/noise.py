@@ -43,6 +43,7 @@ import casadi as ca
 import numpy as np
 
 from ..exceptions import ParameterError
+from ..model.chart_maps import AnalysisToSimulation, SimulationToAnalysis
 from ..model.codegen import CompilerNotFoundError, compile_functions
 from ..model.params import RobotParams
 from ..model.sphere import SphereModel
@@ -175,7 +176,9 @@ class ProcessNoise:
         if not (math.isfinite(density) and density >= 0.0):
             raise ParameterError(f"process noise density = {density!r} rad/s^2/sqrt(Hz) must be a finite number >= 0")
         self.plant, self.analysis, self.params = plant, analysis, params
-        self._plant_physical, self._analysis_physical = plant.physical_reader(params), analysis.physical_reader(params)
+        # the charts' conversions fused on the physical readers' buffers: the same operations, the same numbers
+        self._to_analysis = SimulationToAnalysis(plant, analysis, params)
+        self._to_simulation = AnalysisToSimulation(plant, analysis, params)
         self.density, self.sample_time, self.seed = float(density), float(sample_time), int(seed)
         self._speeds = [analysis.state_names.index(name) for name in speeds]
         n_speeds = len(self.SPEEDS)
@@ -191,9 +194,9 @@ class ProcessNoise:
         """*x* with its speeds jumped by one sample's noise (its configuration unchanged)."""
         x = np.asarray(x, dtype=float).ravel()
         w = self.density * math.sqrt(self.sample_time) * self.rng.standard_normal(len(self._speeds))
-        xa = self.analysis.from_physical(self._plant_physical(x), self.params)
+        xa = self._to_analysis(x)
         xa[self._speeds] += w
-        jumped = self.plant.from_physical(self._analysis_physical(xa), self.params)
+        jumped = self._to_simulation(xa)
         out = x.copy()
         out[self._plant_speeds] = jumped[self._plant_speeds]
         return out

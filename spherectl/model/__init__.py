@@ -6,8 +6,9 @@ import lazy_loader as _lazy
 
 __getattr__, __dir__, __all__ = _lazy.attach(
     __name__,
-    submodules=['charts', 'closed_forms', 'codegen', 'crosscheck', 'flywheels', 'incline', 'integrator', 'mechanics', 'params', 'physics', 'rotations', 'sphere', 'urdf'],
+    submodules=['chart_maps', 'charts', 'closed_forms', 'codegen', 'crosscheck', 'flywheels', 'incline', 'integrator', 'mechanics', 'params', 'physics', 'rotations', 'sphere', 'urdf'],
     submod_attrs={
+        'chart_maps': ['SimulationToAnalysis', 'AnalysisToSimulation', 'SIMULATION_STATES', 'ANALYSIS_STATES'],
         'charts': ['Variable', 'PhysicalState', 'ChartSymbols', 'CHARTS', 'QUATERNION_NORM_GAIN'],
         'closed_forms': ['check_axial_shell_com', 'stand_drive_inertia', 'stand_drive_frequency', 'stand_tilt_frequency', 'pitch_wobble_frequencies', 'pitch_wobble_frequency', 'rocking_frequency', 'fixed_pendulum_frequency', 'fixed_pendulum_inertia', 'gravity_moment'],
         'codegen': ['CompilerNotFoundError', 'CompiledFunctions', 'compile_functions', 'compile_model', 'Evaluator', 'DEFAULT_FLAGS'],

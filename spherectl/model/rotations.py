@@ -14,6 +14,8 @@ Conventions, fixed once for the whole package:
 
 from __future__ import annotations
 
+import math
+
 import casadi as ca
 import numpy as np
 
@@ -115,7 +117,40 @@ def np_quat_to_matrix(q) -> np.ndarray:
 
 
 def np_matrix_to_quat(r: np.ndarray) -> np.ndarray:
-    """Unit quaternion (w >= 0) of a rotation matrix (Shepperd's method, stable everywhere)."""
+    """Unit quaternion (w >= 0) of a rotation matrix (Shepperd's method, stable everywhere).
+
+    Computed on Python floats with the numpy route's operations in its order (the trace summed left to
+    right as ``numpy.trace`` does, the first largest candidate as ``numpy.argmax`` picks it, IEEE square
+    roots and quotients): the same bits, several times faster; a matrix with a non-finite trace, or one far
+    from a rotation (a negative square root), takes the numpy route (:func:`_np_matrix_to_quat`)."""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = np.asarray(r, dtype=float).tolist()
+    tr = r00 + r11 + r22
+    if not math.isfinite(tr):
+        return _np_matrix_to_quat(r)
+    try:
+        i, best = 0, tr
+        for j, c in ((1, r00), (2, r11), (3, r22)):
+            if c > best:
+                i, best = j, c
+        if i == 0:
+            w = 0.5 * math.sqrt(1.0 + tr)
+            q = [w, (r21 - r12) / (4 * w), (r02 - r20) / (4 * w), (r10 - r01) / (4 * w)]
+        elif i == 1:
+            x = 0.5 * math.sqrt(1.0 + 2 * r00 - tr)
+            q = [(r21 - r12) / (4 * x), x, (r01 + r10) / (4 * x), (r02 + r20) / (4 * x)]
+        elif i == 2:
+            y = 0.5 * math.sqrt(1.0 + 2 * r11 - tr)
+            q = [(r02 - r20) / (4 * y), (r01 + r10) / (4 * y), y, (r12 + r21) / (4 * y)]
+        else:
+            z = 0.5 * math.sqrt(1.0 + 2 * r22 - tr)
+            q = [(r10 - r01) / (4 * z), (r02 + r20) / (4 * z), (r12 + r21) / (4 * z), z]
+    except (ValueError, ZeroDivisionError):  # a negative square root or a zero one: far from a rotation
+        return _np_matrix_to_quat(r)
+    return np.array(q if q[0] >= 0 else [-v for v in q])
+
+
+def _np_matrix_to_quat(r: np.ndarray) -> np.ndarray:
+    """:func:`np_matrix_to_quat` on numpy scalars (the reference route; any input)."""
     r = np.asarray(r, dtype=float)
     tr = np.trace(r)
     cands = np.array([tr, r[0, 0], r[1, 1], r[2, 2]])

@@ -564,12 +564,24 @@ class PhysicalReader:
         for i, arr in enumerate(self._out):
             self._buf.set_res(i, memoryview(arr.reshape(-1, order="F")))
 
-    def __call__(self, x) -> PhysicalState:
-        """The chart-free state of the state vector *x* (checked as :meth:`SphereModel.check_vectors` does)."""
+    def load(self, x) -> np.ndarray:
+        """Write the state vector *x* into the bound input (checked as :meth:`SphereModel.check_vectors` does);
+        returns that input (write it in place and call :meth:`evaluate_loaded`)."""
         x = np.asarray(x, dtype=float).ravel()
         if x.size != self._x.size:
             self.model.check_vectors(x, np.zeros(len(self.model.inputs)), self._c)  # raises, naming x
         self._x[:] = x
+        return self._x
+
+    def evaluate_loaded(self) -> list[np.ndarray]:
+        """:attr:`SphereModel.physical_function`'s outputs of the loaded state, the bound column-major arrays
+        (overwritten by the next evaluation)."""
+        self._eval()
+        return self._out
+
+    def __call__(self, x) -> PhysicalState:
+        """The chart-free state of the state vector *x* (checked as :meth:`SphereModel.check_vectors` does)."""
+        self.load(x)
         self._eval()
         centre, rotation, omega, alpha, beta, alpha_dot, beta_dot = self._out
         ig, igr, lock = self._gimbal
