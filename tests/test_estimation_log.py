@@ -10,6 +10,7 @@ import spherectl as sc
 from spherectl.control.verification import run_scenario_named
 from spherectl.estimation.design import output_feedback
 from spherectl.estimation.loop import EstimationLog, wrap_errors
+from spherectl.estimation.noise import SensorStream
 from spherectl.model.chart_maps import AnalysisToSimulation, SimulationToAnalysis
 from spherectl.model.rotations import _np_matrix_to_quat, np_matrix_to_quat, np_quat_to_matrix, np_rot_x, np_rot_y, np_rot_z
 from spherectl.model.sphere import ModelSpec, build_model, simulation_model
@@ -177,3 +178,36 @@ def test_the_loop_converts_the_truth_and_the_estimate_as_the_estimator_model_doe
         assert _bits(loop.true_estimator_state(x)) == _bits(z)
         z = z + 1e-3 * np.arange(z.size)  # an estimate off the truth
         assert _bits(loop.simulation_state(z)) == _bits(plant.from_physical(read_a(em.to_analysis(z)), P))
+
+
+def test_the_sensor_stream_draws_and_quantises_as_the_per_step_formulas(models):
+    # one draw per sample (noise, then the gyro's and the accelerometer's walks) against the three draws of
+    # the module docstring, with the same seed: the same measurements, rounding errors and biases, bit for bit
+    config = sc.load_lqr_config("controllers/lqr_cruise_imu.toml")
+    sensors = config.estimator.sensors
+    stream = SensorStream(models[0], P, sensors, config.sample_time, seed=11)
+    rng = np.random.default_rng(11)
+    gyro, accel = rng.normal(0.0, sensors.gyro_initial_bias, 3), rng.normal(0.0, sensors.accel_initial_bias, 3)
+    assert _bits(stream.gyro_bias) == _bits(gyro) and _bits(stream.accel_bias) == _bits(accel)
+    lsb = np.array([sensors.gyro_lsb] * 3 + [sensors.accel_lsb] * 3 + [sensors.encoder_quantum] * 2)
+    sigma = np.array([sensors.gyro_sigma()] * 3 + [sensors.accel_sigma()] * 3 + [0.0, 0.0])
+    root = math.sqrt(sensors.sample_time)
+    states = _simulation_states(np.random.default_rng(1), 200)
+    for k in range(200 * stream.decimation):
+        x, u = states[k // stream.decimation], np.array([0.3, -0.1]) * math.sin(k)
+        got = stream.sample(k, x, u)
+        if k % stream.decimation:
+            continue
+        y = stream.true_measurement(x, u)
+        y[0:3] += gyro
+        y[3:6] += accel
+        y += sigma * rng.standard_normal(y.size)
+        exact = y[6:8].copy()
+        y = np.where(lsb > 0, np.round(y / np.where(lsb > 0, lsb, 1.0)) * lsb, y)
+        gyro = gyro + sensors.gyro_bias_random_walk * root * rng.standard_normal(3)
+        accel = accel + sensors.accel_bias_random_walk * root * rng.standard_normal(3)
+        if stream.delay == 0:
+            assert got[0] == k and _bits(got[1]) == _bits(y)
+        assert _bits(stream.quantisation_error[k]) == _bits(y[6:8] - exact)
+        assert _bits(stream.biases) == _bits(np.concatenate([gyro, accel]))
+    assert np.any(np.abs(stream.gyro_bias - stream.bias_history[0][1]) > 0)  # the biases walked

@@ -223,9 +223,7 @@ class OutputFeedback(Controller):
         z = np.zeros(self.em.nz)
         n_plant, n_bias, stream = self._n_plant, self._n_bias, self.stream
         z[:n_plant] = xa if self.em.position else xa[2:]
-        z[n_plant:n_plant + min(n_bias, 3)] = stream.gyro_bias[:n_bias]
-        if n_bias > 3:
-            z[n_plant + 3:n_plant + n_bias] = stream.accel_bias[:n_bias - 3]
+        z[n_plant:n_plant + n_bias] = stream.biases[:n_bias]  # the gyro's, then the accelerometer's
         # the multi-turn drive angle: spin = pendulum_pitch - alpha, as the encoder counts it
         z[self._spin] = z[self._pitch] - float(x[self._drive])
         return z

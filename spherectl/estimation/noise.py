@@ -93,15 +93,43 @@ class SensorStream:
         self._quantised = np.flatnonzero(self._lsb > 0)  # the entries quantised, and their steps
         self._steps = self._lsb[self._quantised]
         root = math.sqrt(sensors.sample_time)
-        self._walk = (sensors.gyro_bias_random_walk * root, sensors.accel_bias_random_walk * root)
+        # Nb sqrt(Ts) of each bias entry (gyro x, y, z, accel x, y, z), as the module docstring's random walk
+        self._walk = np.array([sensors.gyro_bias_random_walk * root] * 3 + [sensors.accel_bias_random_walk * root] * 3)
+        q = self._quantised
+        if q.size and np.array_equal(q, np.arange(q[0], q[-1] + 1)):  # one run of entries: a slice, not a gather
+            self._quantised = slice(int(q[0]), int(q[-1]) + 1)
         self.reset()
+
+    @property
+    def biases(self) -> np.ndarray:
+        """[rad/s, m/s^2] the current gyro (x, y, z) and accelerometer (x, y, z) biases in one vector (a new
+        array after every sensor sample: keep it, it stays what it was)."""
+        return self._bias
+
+    @property
+    def gyro_bias(self) -> np.ndarray:
+        """[rad/s] the current gyro bias (x, y, z)."""
+        return self._bias[:3]
+
+    @gyro_bias.setter
+    def gyro_bias(self, value) -> None:
+        self._bias = np.concatenate([np.asarray(value, dtype=float).ravel(), self._bias[3:]])
+
+    @property
+    def accel_bias(self) -> np.ndarray:
+        """[m/s^2] the current accelerometer bias (x, y, z)."""
+        return self._bias[3:]
+
+    @accel_bias.setter
+    def accel_bias(self, value) -> None:
+        self._bias = np.concatenate([self._bias[:3], np.asarray(value, dtype=float).ravel()])
 
     def reset(self) -> None:
         """Draw new turn-on biases and empty the latency buffer (the generator restarts from the seed)."""
         s = self.sensors
         self.rng = np.random.default_rng(self.seed)
-        self.gyro_bias = self.rng.normal(0.0, s.gyro_initial_bias, 3)
-        self.accel_bias = self.rng.normal(0.0, s.accel_initial_bias, 3)
+        gyro = self.rng.normal(0.0, s.gyro_initial_bias, 3)
+        self._bias = np.concatenate([gyro, self.rng.normal(0.0, s.accel_initial_bias, 3)])
         self._buffer: deque = deque()
         self.bias_history: list[tuple[int, np.ndarray, np.ndarray]] = []
         self.quantisation_error: dict[int, np.ndarray] = {}  # sample -> (drive, tilt) reading minus angle [rad]
@@ -119,18 +147,19 @@ class SensorStream:
         returns ``(sample_index, y)`` of the measurement that arrives now, or ``None``."""
         if k % self.decimation == 0:
             y = self.true_measurement(x, u_prev)
-            y[0:3] += self.gyro_bias
-            y[3:6] += self.accel_bias
-            self.bias_history.append((k, self.gyro_bias.copy(), self.accel_bias.copy()))
-            y += self._sigma * self.rng.standard_normal(y.size)
+            n = y.size
+            # the white noise, then the gyro's and the accelerometer's walks: one draw, the generator's order
+            w = self.rng.standard_normal(n + 6)
+            bias = self._bias
+            y[:6] += bias
+            self.bias_history.append((k, bias[:3].copy(), bias[3:].copy()))
+            y += self._sigma * w[:n]
             q, step = self._quantised, self._steps
             exact = y[6:8].copy()
             y[q] = np.round(y[q] / step) * step
             self.quantisation_error[k] = y[6:8] - exact
             self._buffer.append((k, y))
-            gyro_walk, accel_walk = self._walk  # Nb sqrt(Ts), as the module docstring's random walk
-            self.gyro_bias = self.gyro_bias + gyro_walk * self.rng.standard_normal(3)
-            self.accel_bias = self.accel_bias + accel_walk * self.rng.standard_normal(3)
+            self._bias = bias + self._walk * w[n:]
         if self._buffer and self._buffer[0][0] + self.delay <= k:
             return self._buffer.popleft()
         return None
