@@ -191,6 +191,27 @@ def test_controller_returning_nan_fails_with_the_partial_trajectory(thesis):
     assert len(traj.t) == 51
 
 
+def test_only_a_non_finite_torque_counts_as_a_broken_controller(thesis):
+    # the check is u.u finite, then element-wise when that overflows: a huge finite torque is the plant's
+    # problem (the integrator's), an infinite one the controller's
+    model = sc.build_model(sc.ModelSpec(chart="simulation"))
+
+    class Returning(sc.Controller):
+        sample_time = 0.01
+
+        def __init__(self, value):
+            self.value = value
+
+        def __call__(self, t, x, reference):
+            return [self.value, 0.0] if t >= 0.05 - 1e-9 else [0.0, 0.0]
+
+    x0 = sc.InitialCondition().state(model, thesis)
+    huge = sc.Simulator(model, thesis).run(x0, 0.2, inputs=Returning(1e200))
+    assert "controller returned" not in huge.reason
+    inf = sc.Simulator(model, thesis).run(x0, 0.2, inputs=Returning(-math.inf))
+    assert inf.status == "failed" and "controller returned [-inf, 0.0] at t = 0.05" in inf.reason
+
+
 def test_bad_options_and_constants_are_rejected(thesis):
     with pytest.raises(sc.SimulationError, match="method = 'adam' .*did you mean 'adams'"):
         sc.SimulationOptions(method="adam")

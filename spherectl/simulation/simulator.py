@@ -301,7 +301,8 @@ class Simulator:
                 if run.t:
                     run.x[-1] = x
             u = np.asarray(controller(t, x, ref), dtype=float).ravel()
-            if u.size != self._nu or not np.all(np.isfinite(u)):
+            # u.u is finite for a finite u unless it overflows (then the element-wise check decides), as for x
+            if u.size != self._nu or (not math.isfinite(u.dot(u)) and not np.isfinite(u).all()):
                 run.status, run.reason = "failed", (f"controller returned {u.tolist()} at t = {t:.6g} s: expected "
                                                     f"{self._nu} finite values {self.model.input_names}")
                 if not run.t:
