@@ -48,6 +48,8 @@ BENCHMARKS: dict[str, tuple[list[str], list[str], str | None, float]] = {
              "step.json", 180),
     "mpc": (["--duration", "1", "--out", "{out}"], ["--out", "{out}"], "mpc.json", 420),
     "ekf": (["--steps", "200", "--out", "{out}"], ["--out", "{out}"], "ekf.json", 120),
+    "ekf_loop": (["--pairs", "1", "--runs", "2", "--out", "{out}/ekf_loop.json"], ["--out", "{out}/ekf_loop.json"],
+                 "ekf_loop.json", 240),
     "export": (["--quick", "--no-ekf", "--out", "{out}"], ["--out", "{out}"], "export.json", 240),
     "export_ekf": (["--repetitions", "5", "--duration", "2", "--no-compiled", "--out", "{out}"], ["--out", "{out}"],
                    "export_ekf.json", 300),
