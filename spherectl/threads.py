@@ -11,7 +11,7 @@ that run many such steps side by side (the report's verification scenarios, a st
 each want one thread.
 
 - :func:`one_blas_thread`: a context in which the loaded BLAS libraries use one thread, restored
-  on exit (``threadpoolctl``; about 10 us on entry and exit with the cached controller).
+  on exit (``threadpoolctl``'s library controllers, only the count of each BLAS library read and, if not 1, set and restored).
 - :func:`prefer_one_blas_thread`: for the command line: sets ``OPENBLAS_NUM_THREADS`` and
   ``MKL_NUM_THREADS`` to 1 unless the user set them, read by the BLAS libraries loaded later and
   inherited by worker processes (the report's ``--workers``, a study's pool).
@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import os
 import sys
-from contextlib import contextmanager
 
 from threadpoolctl import ThreadpoolController
 
@@ -43,14 +42,41 @@ def _thread_controller() -> ThreadpoolController:
     return _controller["controller"]
 
 
-@contextmanager
-def one_blas_thread():
+def _blas_libraries() -> list:
+    """The BLAS libraries' controllers of :func:`_thread_controller` (made again with it)."""
+    controller = _thread_controller()
+    if _controller.get("blas_of") is not controller:
+        _controller["blas"] = [lib for lib in controller.lib_controllers if lib.user_api == "blas"]
+        _controller["blas_of"] = controller
+    return _controller["blas"]
+
+
+class _OneBlasThread:
+    """The context of :func:`one_blas_thread`: each BLAS library not on one thread already is set to
+    one on entry and back to its count on exit (threadpoolctl's limit and restore, without its scan of
+    every library's information: one such context a control step)."""
+
+    __slots__ = ("_changed",)
+
+    def __enter__(self):
+        changed = []
+        for lib in _blas_libraries():
+            count = lib.get_num_threads()
+            if count is not None and count != 1:
+                lib.set_num_threads(1)
+                changed.append((lib, count))
+        self._changed = changed
+        return self
+
+    def __exit__(self, *exc) -> bool:
+        for lib, count in self._changed:
+            lib.set_num_threads(count)
+        return False
+
+
+def one_blas_thread() -> _OneBlasThread:
     """Run the block with every loaded BLAS library on one thread (module docstring)."""
-    limiter = _thread_controller().limit(limits=1, user_api="blas")
-    try:
-        yield
-    finally:
-        limiter.restore_original_limits()
+    return _OneBlasThread()
 
 
 def prefer_one_blas_thread() -> None:

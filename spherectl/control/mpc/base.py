@@ -124,6 +124,8 @@ from .prediction import PreviewReference, model_table, sqrt_psd
 from .records import SolveLog, StepRecord
 from .sparse import DirectOsqp, SparseQp
 
+_HEADING, _INTEGRAL, _PITCH = STATE_INDEX["heading_error"], STATE_INDEX["speed_error_integral"], STATE_INDEX["pendulum_pitch"]
+
 __all__ = ["ROUTES", "SOLVERS", "ROUTE_SOLVERS", "check_route_solver", "MPC_ROUTES", "QP_SOLVERS", "LinearMpc"]
 
 ROUTES: tuple[str, ...] = ("cvxpy", "osqp_direct", "condensed", "cvxpy_rebuild")
@@ -208,6 +210,12 @@ class _MpcBase(Controller):
 
     # ------------------------------------------------------------------ references
     def _stage_references(self, t: float, reference) -> list[Reference]:
+        """The stage references ``0..N`` as :class:`Reference` objects (:meth:`_stages`)."""
+        return [Reference(*stage) for stage in self._stages(t, reference)]
+
+    def _stages(self, t: float, reference) -> list[tuple]:
+        """The stage references ``0..N`` as ``(speed, heading, yaw_rate)``, the speed held inside the
+        schedule's grid (tuples: the step makes ``N + 1`` of them)."""
         ref = Reference.parse(reference)
         tab = self.table
         lo, hi = tab.speeds[0], tab.speeds[-1]
@@ -215,72 +223,78 @@ class _MpcBase(Controller):
             raise ParameterError(f"reference speed {ref.speed!r} m/s is outside the schedule's grid [{lo:g}, {hi:g}] m/s")
         ts, n = self.sample_time, self.horizon
         if isinstance(ref, PreviewReference) and ref.preview is not None:
-            stages = [ref] + [ref.at(t + k * ts) for k in range(1, n + 1)]
-        else:
-            stages = [Reference(ref.speed, None if ref.heading is None else ref.heading + ref.yaw_rate * k * ts,
-                                ref.yaw_rate) for k in range(n + 1)]
-        out = []
-        for r in stages:
-            v = min(max(r.speed, lo), hi)
-            out.append(Reference(v, r.heading, r.yaw_rate))
-        return out
+            refs = [ref] + [ref.at(t + k * ts) for k in range(1, n + 1)]
+            return [(min(max(r.speed, lo), hi), r.heading, r.yaw_rate) for r in refs]
+        v, heading, yaw = min(max(ref.speed, lo), hi), ref.heading, ref.yaw_rate
+        if heading is None:
+            return [(v, None, yaw)] * (n + 1)
+        return [(v, heading + yaw * k * ts, yaw) for k in range(n + 1)]
 
-    def _targets(self, stages: list[Reference], heading_now: float):
-        """``(dev_offset_x0, u0, xref (10, N+1), uref (2, N), c (10, N), heading_ref0)``."""
+    def _targets(self, stages: list[tuple], heading_now: float):
+        """``(dev_offset_x0, u0, xref (10, N+1), uref (2, N), c (10, N), heading_ref0)`` for the stage
+        references *stages* (:meth:`_stages`)."""
         tab = self.table
-        x0, u0 = tab.trim(stages[0].speed, stages[0].yaw_rate)
-        if stages[0].heading is None:
+        v0, head0, yaw0 = stages[0]
+        x0, u0 = tab.trim(v0, yaw0)
+        if head0 is None:
             if self._held_heading is None:
                 self._held_heading = heading_now
             h0 = self._held_heading
         else:
-            h0 = stages[0].heading
+            h0 = head0
         n = self.horizon
-        trims = {(stages[0].speed, stages[0].yaw_rate): (x0, u0)}  # stages mostly repeat a reference
-        keys = [(r.speed, r.yaw_rate) for r in stages]
-        for key in keys:
-            if key not in trims:
-                trims[key] = tab.trim(*key)
-        # whole arrays, the same element-wise differences as stage by stage
-        xref = np.ascontiguousarray(np.array([trims[key][0] for key in keys]).T) - x0[:, None]
-        uref = np.ascontiguousarray(np.array([trims[key][1] for key in keys[:n]]).reshape(n, N_INPUTS).T) - u0[:, None]
+        keys = [(v, yaw) for v, _, yaw in stages]
         c = np.zeros((N_STATES, n))
+        if keys.count(keys[0]) == len(keys):
+            # one reference over the horizon: every stage target is x0 - x0, u0 - u0 (exactly zero: the
+            # trims are finite) and every offset Ts (v0 - v0) zero
+            xref, uref = np.zeros((N_STATES, n + 1)), np.zeros((N_INPUTS, n))
+        else:
+            trims = {keys[0]: (x0, u0)}  # stages mostly repeat a reference
+            for key in keys:
+                if key not in trims:
+                    trims[key] = tab.trim(*key)
+            # whole arrays, the same element-wise differences as stage by stage
+            xref = np.ascontiguousarray(np.array([trims[key][0] for key in keys]).T) - x0[:, None]
+            uref = np.ascontiguousarray(np.array([trims[key][1] for key in keys[:n]]).reshape(n, N_INPUTS).T) - u0[:, None]
+            c[_INTEGRAL] = [self.sample_time * (v0 - v) for v, _ in keys[:n]]
         heading = []
         h_prev, h_acc = h0, 0.0
-        for k, r in enumerate(stages):
-            hk = h_prev if r.heading is None else r.heading
-            h_acc += wrap_angle(hk - h_prev)
+        ts, pi, tau = self.sample_time, math.pi, 2.0 * math.pi
+        for k, (_, hk, _) in enumerate(stages):
+            if hk is None:
+                hk = h_prev
+            h_acc += float((hk - h_prev + pi) % tau - pi)  # wrap_angle(hk - h_prev)
             h_prev = hk
             # the linear model's heading deviation is taken about the first stage's operating point,
             # a turn at its yaw rate: after k stages that turn alone has advanced the heading by
             # yaw_rate k Ts, which the target must not ask for a second time (it did: the
             # figure-eight's RMS heading error was 6.8 deg against the LQR's 2.4)
-            heading.append(h_acc - (stages[0].yaw_rate * k * self.sample_time if self._heading_about_turn else 0.0))
-        xref[STATE_INDEX["heading_error"]] = heading
-        xref[STATE_INDEX["speed_error_integral"]] = 0.0
-        c[STATE_INDEX["speed_error_integral"]] = [self.sample_time * (stages[0].speed - r.speed) for r in stages[:n]]
+            heading.append(h_acc - (yaw0 * k * ts if self._heading_about_turn else 0.0))
+        xref[_HEADING] = heading
+        xref[_INTEGRAL] = 0.0
         return x0, u0, xref, uref, c, h0
 
     # ------------------------------------------------------------------ the step
     def __call__(self, t: float, x: np.ndarray, reference) -> np.ndarray:
         """Torques ``(drive_torque, tilt_torque)`` [N m] for the simulation-chart state *x*."""
-        stages = self._stage_references(t, reference)
+        stages = self._stages(t, reference)
         m = measure_state(np.asarray(x, dtype=float), self._idx, self.table.shell_radius)
         x0, u0, xref, uref, c, h0 = self._targets(stages, m["heading"])
         dev = np.array([m[s] if s in m else 0.0 for s in DESIGN_STATES]) - x0
-        dev[STATE_INDEX["pendulum_pitch"]] = wrap_angle(dev[STATE_INDEX["pendulum_pitch"]])
+        dev[_PITCH] = wrap_angle(dev[_PITCH])
         lim = self.table.heading_error_limit
-        dev[STATE_INDEX["heading_error"]] = float(np.clip(wrap_angle(m["heading"] - h0), -lim, lim))
+        dev_h = dev[_HEADING] = min(max(wrap_angle(m["heading"] - h0), -lim), lim)  # np.clip's min(max())
         # the LQR's heading-error limit holds along the horizon too: no stage target further than it
         # from the present heading (a previewed 90 deg heading step otherwise asks the prediction for
         # the whole step at once; the nonlinear MPC then turned hard enough to fall, measured)
-        row = xref[STATE_INDEX["heading_error"]]
-        xref[STATE_INDEX["heading_error"]] = dev[STATE_INDEX["heading_error"]] + np.clip(row - dev[STATE_INDEX["heading_error"]], -lim, lim)
-        dev[STATE_INDEX["speed_error_integral"]] = self.integral
+        xref[_HEADING] = dev_h + np.minimum(np.maximum(xref[_HEADING] - dev_h, -lim), lim)
+        dev[_INTEGRAL] = self.integral
         speed = m["forward_speed"]
         u_prev = u0.copy() if self._u_prev is None else self._u_prev
         start = time.perf_counter()
         self._last_slack = 0.0
+        self._gain_now = None
         try:
             with one_blas_thread():  # the condensing's products are small: threads only wait (spherectl.threads)
                 u, status, iterations, solver_seconds = self._solve(t, speed, m, dev, x0, u0, xref, uref, c, u_prev)
@@ -290,19 +304,21 @@ class _MpcBase(Controller):
             u, status, iterations, solver_seconds, ok = None, "error", 0, math.nan, False
             reason = f"solver error: {type(exc).__name__}: {exc}"[:300]
         elapsed = time.perf_counter() - start
-        k = self.table.gain(speed)
-        if ok:
-            u_abs = u
-        else:
-            u_abs = u0 - k @ dev
+        # the gain at the measured speed: the one the solve interpolated there, if it did (the same
+        # arithmetic as ScheduleTable.gain, LinearMpc._interpolated)
+        known = self._gain_now
+        k = known[1] if known is not None and known[0] == speed else self.table.gain(speed)
+        unconstrained = u0 - k @ dev
+        u_abs = u if ok else unconstrained
         # saturation: torque limits, and the rate limits about the input applied last (for the
         # fallback this is the saturated LQR; for a solution only the rounding of the solver's tolerance)
-        step_max = self.limits.torque_rate * self.sample_time
-        u_abs = np.clip(u_abs, u_prev - step_max, u_prev + step_max) if self._u_prev is not None else u_abs
-        u_abs = np.clip(u_abs, -self.limits.torque, self.limits.torque)
+        step_max, torque, tolerance = self._saturation()
+        if self._u_prev is not None:
+            u_abs = np.minimum(np.maximum(u_abs, u_prev - step_max), u_prev + step_max)  # np.clip's min(max())
+        u_abs = np.minimum(np.maximum(u_abs, -torque), torque)
         self.log.append(StepRecord(float(t), elapsed, float(solver_seconds), status, int(iterations), not ok, reason,
                                    float(self._last_slack) if ok else math.nan))
-        step = self.sample_time * (speed - stages[0].speed)
+        step = self.sample_time * (speed - stages[0][0])
         # conditional integration against the unconstrained law: no integrator step that asks a torque
         # for more in the direction a limit already holds it back. The unconstrained law is the LQR
         # with the present integrator, u0 - K x_dev, which the MPC reproduces while no limit binds
@@ -312,16 +328,26 @@ class _MpcBase(Controller):
         # the pitch limit: on the 1 -> 3 m/s step the pendulum sat at the 28.5 deg bound for 0.8 s,
         # the integrator gathered -0.6 m and the speed settled 0.034 m/s high, measured.) The
         # tolerance covers the solver's: OSQP at eps = 1e-4 leaves an active bound ~3e-4 N m inside it.
-        limits = np.asarray(self.limits.torque, dtype=float)
-        tolerance = 10.0 * float(getattr(self, "eps", 1e-6)) * np.maximum(1.0, limits)
-        shortfall = (u0 - k @ dev) - u_abs
-        push = -k[:, STATE_INDEX["speed_error_integral"]] * step
-        held = (np.abs(shortfall) > tolerance) & (np.sign(push) == np.sign(shortfall)) & (push != 0.0)
-        if np.any(held):
-            step = 0.0
+        # (Per input, in floats: |shortfall| > tolerance and the integrator's push of the same sign.)
+        for short, push_k, tol in zip((unconstrained - u_abs).tolist(), (-k[:, _INTEGRAL] * step).tolist(), tolerance):
+            if abs(short) > tol and ((push_k > 0.0 and short > 0.0) or (push_k < 0.0 and short < 0.0)):
+                step = 0.0
+                break
         self.integral += step
         self._u_prev = u_abs.copy()
         return u_abs
+
+    def _saturation(self) -> tuple:
+        """``(rate step Ts * rate limit, torque limit, the integrator's tolerance per input)`` for the
+        present limits and ``eps`` (made again when either changes)."""
+        eps = float(getattr(self, "eps", 1e-6))
+        kept = getattr(self, "_saturation_kept", None)
+        if kept is None or kept[0] is not self.limits or kept[1] != eps or kept[2] != self.sample_time:
+            limits = np.asarray(self.limits.torque, dtype=float)
+            kept = self._saturation_kept = (self.limits, eps, self.sample_time, (
+                self.limits.torque_rate * self.sample_time, self.limits.torque,
+                (10.0 * eps * np.maximum(1.0, limits)).tolist()))
+        return kept[3]
 
     def _solve(self, t, speed, m, dev, x0, u0, xref, uref, c, u_prev):  # pragma: no cover - abstract
         raise NotImplementedError
@@ -524,6 +550,8 @@ class LinearMpc(_MpcBase):
     def _solve(self, t, speed, m, dev, x0, u0, xref, uref, c, u_prev):
         if self.route == "condensed" and self._condensed_qp().structured:
             values = self._step_values(speed, dev, x0, u0, xref, uref, c, u_prev)
+            if values["model_key"] is None:  # K interpolated at the measured speed, as ScheduleTable.gain does
+                self._gain_now = (speed, values["K"])
             return self._condensed.solve(values, u0 - values["K"] @ dev)  # u[0] = u0 - K x[0] + v[0]
         values = self._parameter_values(speed, dev, x0, u0, xref, uref, c, u_prev)
         u_lqr = u0 - values["K"] @ dev  # u[0] = u0 - K x[0] + v[0]
