@@ -91,7 +91,7 @@ class ScheduleTable:
 
     def _weights(self, speed: float) -> tuple[int, float]:
         v = min(max(float(speed), self.speeds[0]), self.speeds[-1])
-        i = int(np.clip(np.searchsorted(self.speeds, v, side="right") - 1, 0, len(self.speeds) - 2))
+        i = min(max(int(np.searchsorted(self.speeds, v, side="right")) - 1, 0), len(self.speeds) - 2)  # np.clip's
         return i, (v - self.speeds[i]) / (self.speeds[i + 1] - self.speeds[i])
 
     def gain(self, speed: float, *, discrete: bool = True) -> np.ndarray:

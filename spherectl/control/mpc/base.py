@@ -202,6 +202,7 @@ class _MpcBase(Controller):
         self.integral = 0.0
         self._held_heading: float | None = None
         self._u_prev: np.ndarray | None = None
+        self._trims: dict = {}
         self.log.clear()
         self._reset_solver()
 
@@ -235,7 +236,7 @@ class _MpcBase(Controller):
         references *stages* (:meth:`_stages`)."""
         tab = self.table
         v0, head0, yaw0 = stages[0]
-        x0, u0 = tab.trim(v0, yaw0)
+        x0, u0 = self._trim(v0, yaw0)
         if head0 is None:
             if self._held_heading is None:
                 self._held_heading = heading_now
@@ -274,6 +275,19 @@ class _MpcBase(Controller):
         xref[_HEADING] = heading
         xref[_INTEGRAL] = 0.0
         return x0, u0, xref, uref, c, h0
+
+    def _trim(self, speed, yaw_rate) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`ScheduleTable.trim <spherectl.control.schedule.ScheduleTable.trim>` of the first stage's
+        reference, kept per ``(speed, yaw_rate)`` (a reference holds for many steps), read-only."""
+        cache = self._trims
+        trim = cache.get((speed, yaw_rate))
+        if trim is None:
+            if len(cache) >= 256:
+                cache.clear()
+            trim = cache[(speed, yaw_rate)] = self.table.trim(speed, yaw_rate)
+            for array in trim:
+                array.flags.writeable = False
+        return trim
 
     # ------------------------------------------------------------------ the step
     def __call__(self, t: float, x: np.ndarray, reference) -> np.ndarray:
@@ -498,6 +512,7 @@ class LinearMpc(_MpcBase):
             self._soft_bounds = np.array([self.limits.tightened(getattr(self.limits, f"{name}_deg"))
                                           for name, *_ in self._condensed.soft])
             self._soft_states = np.array([idx for _, idx, *_ in self._condensed.soft], dtype=int)
+            self._soft_names = [name for name, *_ in self._condensed.soft]
         return self._condensed
 
     def _step_model(self, speed):
@@ -540,7 +555,7 @@ class LinearMpc(_MpcBase):
         n = self.horizon
         lim = self.limits.torque
         base = x0[self._soft_states]  # absolute = first stage's operating point + deviation
-        names = [name for name, *_ in self._condensed.soft]
+        names = self._soft_names
         return StepValues(
             {"Acl": acl, "Bd": bd, "K": k, "P": p, "x_init": dev, "xref": xref[:, :n], "xref_end": xref[:, n],
              "uref": uref, "c": c, "heading_weight": w, "heading_target": w * xref[STATE_INDEX["heading_error"], :n],

@@ -35,6 +35,8 @@ route (``2 R' R``, ``A``, ``2 R' b`` of :class:`~spherectl.control.mpc.condensed
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from scipy.linalg.blas import dtrsm as _dtrsm
 from scipy.linalg.lapack import dpotrf as _dpotrf
@@ -56,7 +58,7 @@ def matrix_powers(a: np.ndarray, count: int, out: np.ndarray | None = None) -> n
     by the next one, ``a^(j+f) = a^j a^f`` for ``j < f``, so ``ceil(log2 count)`` matrix products."""
     n = a.shape[0]
     out = np.empty((count, n, n)) if out is None else out
-    out[0] = np.eye(n)
+    out[0] = _identity(n)
     if count > 1:
         out[1] = a
     stacked = out.reshape(count * n, n)  # the powers one under another: a round is one matrix product
@@ -66,6 +68,14 @@ def matrix_powers(a: np.ndarray, count: int, out: np.ndarray | None = None) -> n
         np.matmul(stacked[:step * n], out[filled - 1] @ a, out=stacked[filled * n:(filled + step) * n])
         filled += step
     return out
+
+
+@functools.lru_cache(maxsize=8)
+def _identity(n: int) -> np.ndarray:
+    """The ``n x n`` identity, read-only (made once a size)."""
+    eye = np.eye(n)
+    eye.flags.writeable = False
+    return eye
 
 
 def hessian_from_lyapunov(apow: np.ndarray, powers: np.ndarray, q: np.ndarray, p: np.ndarray, n: int) -> np.ndarray:
