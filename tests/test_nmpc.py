@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import pickle
 
 import numpy as np
 import pytest
@@ -116,3 +117,34 @@ def test_rti_honours_hard_limits_in_closed_loop(schedule, model):
     assert not rti.log.fallbacks
     with pytest.raises(sc.ParameterError, match=r"iterations = 0 must be an integer in \[1, 100\]"):
         NonlinearMpc(schedule, model, limits, horizon=5, solver="rti", iterations=0)
+
+
+def test_rti_rates_through_buffers_equal_the_mapped_call_bit_for_bit(schedule, model):
+    """``_rates`` evaluates the mapped dynamics and Jacobian through CasADi's buffer interface: the
+    same numbers, bit for bit, as calling the mapped Functions with numpy arguments (a wrong layout
+    of the column-major buffers -- a transposed block, the parameters not repeated on every node --
+    gives other numbers), also after a pickle round trip (the buffers are made again)."""
+    nmpc = NonlinearMpc(schedule, model, MpcLimits(10.0, 10.0), horizon=7, solver="rti", compiled=False)
+    n, nf, rows = nmpc.horizon, nmpc._n_full, nmpc._full_rows
+    rng = np.random.default_rng(3)
+
+    def by_call(zp, u):
+        full = np.zeros((nf, n))
+        full[rows] = zp
+        c = np.zeros((0, n))
+        xdot = np.asarray(nmpc._f_map(full, u, nmpc._pvec, c))[rows]
+        a, b = nmpc._j_map(full, u, nmpc._pvec, c)
+        a = np.asarray(a).reshape(nf, n, nf).transpose(1, 0, 2)[:, rows][:, :, rows]
+        b = np.asarray(b).reshape(nf, n, 2).transpose(1, 0, 2)[:, rows]
+        return xdot, a, b
+
+    copy = None
+    for trial in range(20):
+        zp, u = 0.3 * rng.normal(size=(len(rows), n)), rng.normal(size=(2, n))
+        expected = by_call(zp, u)
+        for got in (nmpc._rates(zp, u), copy._rates(zp, u) if copy is not None else nmpc._rates(zp, u)):
+            for e, g in zip(expected, got):
+                assert e.shape == g.shape
+                assert np.array_equal(e, g) and np.all(np.signbit(e) == np.signbit(g))
+        assert np.any(expected[1][1] != expected[1][0])  # the nodes differ: a node-mixing layout would show
+        copy = pickle.loads(pickle.dumps(nmpc))

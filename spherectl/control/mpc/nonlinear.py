@@ -311,6 +311,7 @@ class NonlinearMpc(_MpcBase):
                 pass
         n = self.horizon
         self._f_map, self._j_map = f.map(n), jac.map(n)
+        self.__dict__.pop("_rate_io", None)  # the buffers of the functions before
         self._full_rows = np.array([names.index(r) for r in _ANALYSIS_ROWS])  # analysis-state index of each row
         self._phys = np.array([STATE_INDEX["heading_error" if r == "heading" else r] for r in _ANALYSIS_ROWS])  # design index
         self._n_full = len(names)
@@ -319,17 +320,43 @@ class NonlinearMpc(_MpcBase):
         self._warm = None
 
     def _rates(self, zp: np.ndarray, u: np.ndarray):
-        """``(xdot (9, n), Jz (n, 9, 9), Ju (n, 9, 2))`` of the physical rows at the states *zp* (9, n)."""
-        n, nf = self.horizon, self._n_full
-        full = np.zeros((nf, n))
-        full[self._full_rows] = zp
-        c = np.zeros((0, n))
-        xdot = np.asarray(self._f_map(full, u, self._pvec, c))[self._full_rows]
-        a, b = self._j_map(full, u, self._pvec, c)
-        a = np.asarray(a).reshape(nf, n, nf).transpose(1, 0, 2)
-        b = np.asarray(b).reshape(nf, n, N_INPUTS).transpose(1, 0, 2)
+        """``(xdot (9, n), Jz (n, 9, 9), Ju (n, 9, 2))`` of the physical rows at the states *zp* (9, n).
+
+        The mapped ``dynamics`` and ``dynamics_jacobian`` are evaluated through CasADi's buffer
+        interface on arrays made once (:meth:`_rate_io`): the same functions on the same numbers as a
+        call with numpy arguments, without converting them to and from ``DM`` four times a step."""
+        io = self.__dict__.get("_rate_io") or self._rate_io()
+        io["x"][:, self._full_rows] = zp.T  # column-major (nf, n): row k is node k's state
+        io["u"][...] = u.T
+        io["f"]()
+        io["j"]()
         rows = self._full_rows
-        return xdot, a[:, rows][:, :, rows], b[:, rows]
+        a = io["A"].transpose(0, 2, 1)  # A (nf, n nf) column-major: [k, j, i] = A_k[i, j]
+        b = io["B"].transpose(0, 2, 1)
+        return io["xdot"].T[rows], a[:, rows][:, :, rows], b[:, rows]
+
+    def _rate_io(self) -> dict:
+        """The buffers of :meth:`_rates`: inputs and outputs as C arrays laid out as CasADi's column-major
+        matrices (the parameters repeated on every node, as the mapped call broadcasts them), bound to
+        the two functions' evaluation buffers (not pickled: made again on first use)."""
+        n, nf = self.horizon, self._n_full
+        io = {"x": np.zeros((n, nf)), "u": np.zeros((n, N_INPUTS)), "p": np.tile(self._pvec, (n, 1)),
+              "xdot": np.zeros((n, nf)), "A": np.zeros((n, nf, nf)), "B": np.zeros((n, N_INPUTS, nf))}
+        assert all(a.flags.c_contiguous for a in io.values())  # a buffer is read as its flat memory
+        for fn, key, outputs in ((self._f_map, "f", ("xdot",)), (self._j_map, "j", ("A", "B"))):
+            buf, evaluate = fn.buffer()
+            for name in ("x", "u", "p"):  # "c", the constants, is empty (no buffer to bind)
+                buf.set_arg(fn.index_in(name), memoryview(io[name].reshape(-1)))  # a flat view
+            for name in outputs:
+                buf.set_res(fn.index_out(name), memoryview(io[name].reshape(-1)))
+            io[key], io[f"{key}_buffer"] = evaluate, buf
+        self.__dict__["_rate_io"] = io
+        return io
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        state.pop("_rate_io", None)  # CasADi's evaluation buffers do not pickle (made again on first use)
+        return state
 
     def _step_linearised(self, z: np.ndarray, u: np.ndarray, vref: np.ndarray):
         """One RK4 step from every node and its exact derivative by the chain rule through the four
