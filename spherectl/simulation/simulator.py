@@ -402,8 +402,24 @@ class Simulator:
         bytes (the state a step ends at is the next step's start: each state's values are computed once)."""
         key = x.tobytes()
         if key != self._g_at[0]:
-            self._g_at = (key, tuple(g(x) for _, g in self._events))
+            self._g_at = (key, self._all_event_values(x))
         return self._g_at[1]
+
+    def _all_event_values(self, x) -> tuple:
+        """``tuple(g(x) for _, g in self._events)`` in one pass, the arithmetic of :meth:`_event_functions`
+        (the lean and pendulum events share the shell's unit quaternion: made once)."""
+        o, out = self.options, []
+        if o.lean_limit_deg is not None or o.pendulum_limit_deg is not None:
+            q = x[self._quat:self._quat + 4]
+            w, a, b, c = (q / math.sqrt(q.dot(q))).tolist()  # _axle_z's and _pendulum_down's numbers
+            if o.lean_limit_deg is not None:
+                out.append(abs(2.0 * (b * c + w * a)) - math.sin(math.radians(o.lean_limit_deg)))
+            if o.pendulum_limit_deg is not None:
+                out.append(math.cos(math.radians(o.pendulum_limit_deg)) - self._pendulum_down(x, (w, a, b, c)))
+        if len(out) < len(self._events):  # the tilt stops
+            i = self._tilt
+            out += [x[i] - self.params.tilt_upper, self.params.tilt_lower - x[i]]
+        return tuple(out)
 
     def _locate(self, single, x, u, h, g) -> tuple[float, np.ndarray]:
         """Bisection for the first root of ``g`` in ``(0, h]`` along the trajectory from x."""
@@ -451,10 +467,11 @@ class Simulator:
             return f"the tilt reached its {side} end stop ({getattr(self.params, 'tilt_' + side):g} rad)"
         return f"the pendulum swung {self.options.pendulum_limit_deg:g} degrees from hanging"
 
-    def _pendulum_down(self, x) -> float:
-        """Cosine of the pendulum's swing from hanging straight down."""
+    def _pendulum_down(self, x, unit=None) -> float:
+        """Cosine of the pendulum's swing from hanging straight down (*unit*: the shell's unit quaternion
+        of *x*, if made already)."""
         q = x[self._quat:self._quat + 4]
-        w, a, b, c = (q / math.sqrt(q.dot(q))).tolist()  # np.linalg.norm's sqrt(q.q), the same numbers
+        w, a, b, c = (q / math.sqrt(q.dot(q))).tolist() if unit is None else unit  # np.linalg.norm's sqrt(q.q)
         alpha = float(x[self._drive] if self._drive is not None else self._drive_lock)
         beta = float(x[self._tilt] if self._tilt is not None else self._tilt_lock)
         r20, r21, r22 = 2 * (a * c - w * b), 2 * (b * c + w * a), 1 - 2 * (a * a + b * b)
