@@ -36,18 +36,23 @@ class Quiet:
 stage = {s.name: s for s in STAGES}[sys.argv[1]]
 t0, c0 = time.perf_counter(), time.process_time()
 stage.run(preset("thesis"), ReportSettings(), Quiet())
-print(json.dumps({"wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0}))
+import spherectl
+print(json.dumps({"wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0, "spherectl": spherectl.__file__}))
 """
 
 
 def run_once(tree: Path, stage: str) -> dict:
     before = os.getloadavg()
+    # run in the tree itself: ``python -c`` puts the working directory first on sys.path, before
+    # PYTHONPATH, so a baseline run from this checkout's root imported this checkout's spherectl
     proc = subprocess.run([sys.executable, "-c", CODE, stage], env=dict(os.environ, PYTHONPATH=str(tree)),
-                          capture_output=True, text=True)
+                          capture_output=True, text=True, cwd=str(tree))
     if proc.returncode != 0:
         raise SystemExit(f"stage {stage} from {tree} failed:\n{proc.stderr[-2000:]}")
-    return {**json.loads(proc.stdout.strip().splitlines()[-1]), "load_before": list(before),
-            "load_after": list(os.getloadavg())}
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    if not Path(result["spherectl"]).resolve().is_relative_to(tree.resolve()):
+        raise SystemExit(f"the run for {tree} imported {result['spherectl']}")
+    return {**result, "load_before": list(before), "load_after": list(os.getloadavg())}
 
 
 def main() -> None:
