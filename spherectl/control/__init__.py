@@ -6,12 +6,13 @@ import lazy_loader as _lazy
 
 __getattr__, __dir__, __all__ = _lazy.attach(
     __name__,
-    submodules=['lqr', 'lqr_config', 'lqr_design', 'lqr_step', 'output_feedback', 'schedule', 'scheduled_lqr', 'verification', 'mpc'],
+    submodules=['lqr', 'lqr_config', 'lqr_design', 'lqr_step', 'margins', 'output_feedback', 'schedule', 'scheduled_lqr', 'verification', 'mpc'],
     submod_attrs={
         'lqr': ['STATE_INDEX', 'BRYSON_SPAN', 'bryson_value', 'N_STATES', 'N_INPUTS', 'DESIGN_STATES', 'DESIGN_INPUTS', 'STATE_DEFINITIONS', 'INPUT_DEFINITIONS', 'LqrWeights', 'AugmentedModel', 'LqrDesign', 'augmented_model', 'zoh', 'continuous_lqr', 'discrete_lqr', 'design_lqr', 'discrete_gain', 'turn_trim_slopes'],
         'lqr_config': ['ANTI_WINDUP_MODES', 'LQR_DESIGN_SCHEMA', 'LqrConfig', 'load_lqr_config'],
         'lqr_design': ['LqrDesignRun', 'run_lqr_design', 'plot_eigenvalues'],
         'lqr_step': ['CompiledLqrLaw'],
+        'margins': ['loop_margins', 'resolvent_response', 'frd_margins', 'siso_disk_margins'],
         'output_feedback': ['OutputFeedbackReport', 'verify_output_feedback', 'consistency', 'monte_carlo_consistency', 'consistency_run', 'monte_carlo_summary', 'latency_sweep'],
         'schedule': ['ScheduleTable', 'FrozenCheck', 'GainSchedule', 'design_schedule', 'load_schedule'],
         'scheduled_lqr': ['Reference', 'ScheduledLqr', 'measure', 'state_indices', 'measure_state', 'wrap_angle'],

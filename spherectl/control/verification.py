@@ -64,7 +64,7 @@ from ..simulation.controller import Controller
 from ..simulation.initial import InitialCondition
 from ..simulation.simulator import SimulationOptions, Simulator
 from ..simulation.trajectory import Trajectory
-from .lqr import DESIGN_INPUTS
+from .margins import loop_margins
 from .mpc.prediction import previewed
 from .scheduled_lqr import Reference
 
@@ -516,53 +516,7 @@ def verify(controller: Controller, params: RobotParams, *, scenarios=SCENARIOS, 
     return VerificationReport(description or type(controller).__name__, outcomes, list(margins or []))
 
 
-# ---------------------------------------------------------------------- margins
-def loop_margins(schedule, *, omega=None) -> list[dict]:
-    """Margins per grid speed of a :class:`~spherectl.control.schedule.GainSchedule`, of the discrete loops
-    at the sample time, each input loop broken at the plant input with the other loop closed.
-
-    Per input: python-control's ``stability_margins`` evaluated on the frequency response over
-    *omega* (default: 1000 log-spaced frequencies from 1e-3 rad/s to just below the Nyquist
-    frequency; ``method="frd"`` of a ``control.frd``): gain margin (a factor; below 1 it is the
-    *downward* margin of a loop around an open-loop unstable plant) and in dB, phase margin
-    [deg], crossover frequencies [rad/s]; the least distance ``min |1 + L|`` over the same grid;
-    and the balanced disk margin of the loop (``control.disk_margins``, skew 0). The polynomial
-    method of ``stability_margins`` is not used: on these loops (integrators on the unit circle,
-    order 10) it gave results that disagree with the frequency response.
-    """
-    import control  # heavy (0.7 s with scipy.signal): only for the loop margins
-
-    ts = schedule.config.sample_time
-    if omega is None:
-        omega = np.logspace(-3, math.log10(0.999 * math.pi / ts), 1000)
-    out = []
-    for d in schedule.designs:
-        keep = d.active
-        ad, bd, k = d.Ad[np.ix_(keep, keep)], d.Bd[keep], d.K_discrete[:, keep]
-        entry = {"speed": d.speed}
-        for i, name in enumerate(DESIGN_INPUTS):
-            j = 1 - i
-            loop = control.ss(ad - bd[:, [j]] @ k[[j], :], bd[:, [i]], k[[i], :], 0.0, ts)
-            response = np.asarray(loop(np.exp(1j * omega * ts))).ravel()
-            gm, pm, _, wpc, wgc, _ = control.stability_margins(control.frd(response, omega))
-            dm, dgm, dpm = control.disk_margins(loop, omega)
-            entry[name] = {"gain_margin": _finite(gm), "gain_margin_db": _finite(20 * math.log10(gm)) if gm > 0 else None,
-                           "phase_margin_deg": _finite(pm), "phase_crossover_rad_s": _finite(wpc),
-                           "gain_crossover_rad_s": _finite(wgc),
-                           "min_distance_to_minus_one": float(np.min(np.abs(1.0 + response))),
-                           "disk_margin": _finite(dm), "disk_gain_margin_db": _finite(dgm),
-                           "disk_phase_margin_deg": _finite(dpm)}
-        out.append(entry)
-    return out
-
-
 # ---------------------------------------------------------------------- output helpers
-def _finite(value):
-    v = float(value)
-    return v if math.isfinite(v) else None
-
-
-
 def plot_outcome(outcome: ScenarioOutcome, path: Path | None = None, *, ax=None):
     """Time histories of one verification scenario (speed, heading, lean, torques), its criterion
     bands shaded; written to *path* (returned) when given, else the Figure. *ax*: four matplotlib
