@@ -140,11 +140,16 @@ def figure_or_file(fig, path: str | Path | None, *, dpi: int = 100, tight: bool 
     return fig if path is None else save_figure(fig, path, dpi=dpi, tight=tight)
 
 
-def figure_bytes(fig, *, fmt: str = "png", dpi: int = 100, tight: bool = True, palette: int | None = None) -> bytes:
+def figure_bytes(fig, *, fmt: str = "png", dpi: int = 100, tight: bool = True, palette: int | None = None,
+                 compress_level: int = 8) -> bytes:
     """*fig* encoded as *fmt* (for pages that embed their images).
 
     *palette*: for a PNG, quantise to at most that many colours (Pillow, a matplotlib dependency):
-    line plots look the same at about a third of the bytes (measured over the report's figures)."""
+    line plots look the same at about a third of the bytes (measured over the report's figures).
+    *compress_level*: zlib's level for the quantised PNG (the pixels are the same at every level):
+    8 writes the report's figures 2.3 % larger than 9 (Pillow's ``optimize=True``) in about 40 % of
+    the time (two 900 x 900 verification figures: 38-48 ms at 9, 16-20 ms at 8, 7-8 ms at 6 for 17 %
+    more bytes)."""
     if tight:
         fig.tight_layout()
     buf = io.BytesIO()
@@ -167,7 +172,7 @@ def figure_bytes(fig, *, fmt: str = "png", dpi: int = 100, tight: bool = True, p
         image = Image.open(buf)
     out = io.BytesIO()
     image.convert("RGB").quantize(colors=int(palette), method=Image.Quantize.MEDIANCUT).save(
-        out, format="PNG", optimize=True)
+        out, format="PNG", compress_level=int(compress_level))
     return out.getvalue()
 
 

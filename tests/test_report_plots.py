@@ -138,7 +138,14 @@ def test_page_png_is_the_quantised_png_bytes_from_the_rendered_pixels(size, dpi)
     buf.seek(0)
     out = io.BytesIO()
     image = Image.open(buf)
-    image.convert("RGB").quantize(colors=128, method=Image.Quantize.MEDIANCUT).save(out, format="PNG", optimize=True)
+    quantised = image.convert("RGB").quantize(colors=128, method=Image.Quantize.MEDIANCUT)
+    quantised.save(out, format="PNG", compress_level=8)
     ours = figure_bytes(figure(), dpi=dpi, palette=128)
     assert ours == out.getvalue()
     assert Image.open(io.BytesIO(ours)).size == image.size
+    # the zlib level changes the bytes, never the pixels: level 9 (optimize=True) decodes to the same image
+    best = io.BytesIO()
+    quantised.save(best, format="PNG", optimize=True)
+    assert np.array_equal(np.asarray(Image.open(io.BytesIO(ours)).convert("RGB")),
+                          np.asarray(Image.open(best).convert("RGB")))
+    assert len(best.getvalue()) <= len(ours) <= 1.1 * len(best.getvalue())
