@@ -122,3 +122,21 @@ def test_animation_writes_a_gif(trajectory, tmp_path):
         sc.animate(short, tmp_path / "a.png")
     with pytest.raises(sc.SimulationError, match="exceed max_frames"):
         sc.animate(short, tmp_path / "b.gif", fps=1000.0)
+
+
+def test_animation_hides_only_grid_lines_it_would_not_draw(trajectory, tmp_path, monkeypatch):
+    """The ground grid's lines out of the camera's view are skipped; the frames are those of drawing every line."""
+    import spherectl.simulation.animation as anim
+
+    hidden, cull = [], anim._hide_lines_out_of_view
+
+    def counting(ax, lines, ends, **kw):
+        cull(ax, lines, ends, **kw)
+        hidden.append(sum(not line.get_visible() for line in lines))
+
+    monkeypatch.setattr(anim, "_hide_lines_out_of_view", counting)
+    culled = anim.animate(trajectory, tmp_path / "culled.gif", fps=2.0, dpi=40)[0].read_bytes()
+    monkeypatch.setattr(anim, "_hide_lines_out_of_view", lambda ax, lines, ends, **kw: None)
+    every = anim.animate(trajectory, tmp_path / "every.gif", fps=2.0, dpi=40)[0].read_bytes()
+    assert len(hidden) >= 5 and max(hidden) > 10  # most of the grid is out of view
+    assert culled == every

@@ -54,6 +54,15 @@ def animate(trajectory: Trajectory, path, *, fps: float = 12.0, size: tuple[floa
         The files written.
     """
     from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter  # heavy (matplotlib): only for an animation
+    from mpl_toolkits.mplot3d.art3d import Line3D  # heavy (matplotlib): only for an animation
+
+    class _GridLine(Line3D):
+        """A line of the ground grid: no projection while hidden (out of view, :func:`_hide_lines_out_of_view`);
+        mplot3d's own line projects itself before it looks whether it is visible."""
+
+        def draw(self, renderer):
+            if self.get_visible():
+                super().draw(renderer)
 
     path = Path(path)
     if path.suffix != ".gif":
@@ -81,9 +90,12 @@ def animate(trajectory: Trajectory, path, *, fps: float = 12.0, size: tuple[floa
     grid = np.arange(lo, hi + r / 2, r)
     if len(grid) > 400:  # a long run: a coarser grid keeps the drawing cheap
         grid = grid[:: int(math.ceil(len(grid) / 400))]
+    grid_lines, grid_ends = [], []
     for g in grid:
-        ax.plot([g, g], [lo, hi], [0, 0], color="0.8", lw=0.4)
-        ax.plot([lo, hi], [g, g], [0, 0], color="0.8", lw=0.4)
+        for ends in (((g, lo, 0.0), (g, hi, 0.0)), ((lo, g, 0.0), (hi, g, 0.0))):
+            grid_lines.append(ax.add_line(_GridLine(*np.transpose(ends), color="0.8", lw=0.4)))
+            grid_ends.append(ends)
+    grid_ends = np.array(grid_ends, dtype=float)
     shell_lines = [ax.plot([], [], [], color="tab:red" if i == 0 else "tab:blue", alpha=0.8 if i == 0 else 0.35,
                            lw=1.4 if i == 0 else 0.8)[0] for i in range(len(curves))]
     axle, = ax.plot([], [], [], color="k", lw=2.2)
@@ -115,6 +127,7 @@ def animate(trajectory: Trajectory, path, *, fps: float = 12.0, size: tuple[floa
         ax.set_xlim(c[0] - half, c[0] + half)
         ax.set_ylim(c[1] - half, c[1] + half)
         ax.set_zlim(0, 1.2 * half)
+        _hide_lines_out_of_view(ax, grid_lines, grid_ends)
         label.set_text(f"elapsed time {times[k]:6.3f} s")
         return shell_lines + [axle, arrow, trace, label]
 
@@ -128,3 +141,24 @@ def animate(trajectory: Trajectory, path, *, fps: float = 12.0, size: tuple[floa
             anim.save(tmp, writer=FFMpegWriter(fps=fps))
         written.append(mp4)
     return written
+
+
+def _hide_lines_out_of_view(ax, lines, ends, margin_px: float = 4.0) -> None:
+    """Hide each straight 3D line of *lines* (its two ends in *ends*, ``(n, 2, 3)`` [m]) whose projection
+    lies wholly outside the axes' clip box (widened by *margin_px* for the line's width and antialiasing)
+    for the view the next draw uses; show the others. A hidden line would have drawn no pixel: the frame
+    is the same, drawn without the ground grid's lines the camera does not see (most of a long run's).
+    A line with an end behind the camera is always shown."""
+    m = ax.get_proj()  # the projection Axes3D.draw computes from the limits and view just set
+    flat = ends.reshape(-1, 3)
+    h = np.column_stack([flat, np.ones(len(flat))]) @ m.T
+    w = h[:, 3]
+    ahead = (w > 0).reshape(-1, 2).all(axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xy = ax.transData.transform(h[:, :2] / w[:, None]).reshape(-1, 2, 2)
+    box = ax.bbox
+    outside = ((xy[:, :, 0] < box.x0 - margin_px).all(axis=1) | (xy[:, :, 0] > box.x1 + margin_px).all(axis=1)
+               | (xy[:, :, 1] < box.y0 - margin_px).all(axis=1) | (xy[:, :, 1] > box.y1 + margin_px).all(axis=1))
+    for line, hide in zip(lines, ahead & outside):
+        line.set_visible(not hide)
+
