@@ -149,7 +149,16 @@ def figure_bytes(fig, *, fmt: str = "png", dpi: int = 100, tight: bool = True, p
     *compress_level*: zlib's level for the quantised PNG (the pixels are the same at every level):
     8 writes the report's figures 2.3 % larger than 9 (Pillow's ``optimize=True``) in about 40 % of
     the time (two 900 x 900 verification figures: 38-48 ms at 9, 16-20 ms at 8, 7-8 ms at 6 for 17 %
-    more bytes)."""
+    more bytes).
+
+    A figure without a canvas of its own (:func:`new_figure`'s) is given matplotlib's Agg canvas
+    first, so that the layout pass and the drawing share one renderer and its cache of text extents
+    (otherwise each makes its own; the pixels are the same)."""
+    from matplotlib.backend_bases import FigureCanvasBase  # heavy (matplotlib): only where a figure is encoded
+    from matplotlib.backends.backend_agg import FigureCanvasAgg  # heavy (matplotlib): as above
+
+    if type(fig.canvas) is FigureCanvasBase:
+        FigureCanvasAgg(fig)
     if tight:
         fig.tight_layout()
     buf = io.BytesIO()
