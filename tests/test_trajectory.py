@@ -124,19 +124,53 @@ def test_animation_writes_a_gif(trajectory, tmp_path):
         sc.animate(short, tmp_path / "b.gif", fps=1000.0)
 
 
-def test_animation_hides_only_grid_lines_it_would_not_draw(trajectory, tmp_path, monkeypatch):
-    """The ground grid's lines out of the camera's view are skipped; the frames are those of drawing every line."""
-    import spherectl.simulation.animation as anim
 
-    hidden, cull = [], anim._hide_lines_out_of_view
 
-    def counting(ax, lines, ends, **kw):
-        cull(ax, lines, ends, **kw)
-        hidden.append(sum(not line.get_visible() for line in lines))
+def test_ground_grid_is_one_line_of_the_grid_segments_and_draws_as_one_line_each():
+    """The GIF's ground grid is one polyline: every segment x = g and y = g from lo to hi, broken by NaN
+    rows (never a segment joining two grid lines), and it draws as one line per segment did."""
+    from mpl_toolkits.mplot3d.art3d import Line3D
 
-    monkeypatch.setattr(anim, "_hide_lines_out_of_view", counting)
-    culled = anim.animate(trajectory, tmp_path / "culled.gif", fps=2.0, dpi=40)[0].read_bytes()
-    monkeypatch.setattr(anim, "_hide_lines_out_of_view", lambda ax, lines, ends, **kw: None)
-    every = anim.animate(trajectory, tmp_path / "every.gif", fps=2.0, dpi=40)[0].read_bytes()
-    assert len(hidden) >= 5 and max(hidden) > 10  # most of the grid is out of view
-    assert culled == every
+    from spherectl.figures import new_figure
+    from spherectl.simulation.animation import ground_grid_points
+
+    grid = np.arange(-1.0, 2.01, 0.25)
+    pts = ground_grid_points(grid, -1.0, 2.0)
+    assert pts.shape == (6 * len(grid), 3)
+    breaks = np.isnan(pts).all(axis=1)
+    assert np.array_equal(breaks, np.tile([False, False, True], 2 * len(grid)))
+    segments = pts[~breaks].reshape(-1, 2, 3)
+    expected = {((g, -1.0), (g, 2.0)) for g in grid} | {((-1.0, g), (2.0, g)) for g in grid}
+    assert {tuple(map(tuple, s[:, :2])) for s in segments} == expected and len(segments) == len(expected)
+    assert np.all(segments[:, :, 2] == 0.0)
+
+    def frame(one_line):
+        fig, _ = new_figure(0, 0, figsize=(6.0, 4.8), dpi=70)
+        ax = fig.add_subplot(111, projection="3d")
+        ax.set_box_aspect((1, 1, 0.6))
+        ax.set_axis_off()
+        if one_line:
+            ax.add_line(Line3D(*pts.T, color="0.8", lw=0.4))
+        else:
+            for s in segments:
+                ax.plot(*s.T, color="0.8", lw=0.4)
+        ax.set_xlim(-0.5, 1.0), ax.set_ylim(-0.5, 1.0), ax.set_zlim(0, 0.9)
+        return np.asarray(_rgb(fig)).astype(int)
+
+    one, each = frame(True), frame(False)
+    drawn = (each < 250).any(axis=2)
+    differ = np.abs(one - each).max(axis=2) > 0
+    assert drawn.sum() > 3000  # the grid is there, in both (5350 pixels)
+    assert differ.sum() < 0.15 * drawn.sum()  # the same lines: only crossings' antialiasing differs (274)
+    assert abs(int((one < 250).any(axis=2).sum()) - int(drawn.sum())) < 0.05 * drawn.sum()
+
+
+def _rgb(fig):
+    import io
+
+    from PIL import Image
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    buf.seek(0)
+    return Image.open(buf).convert("RGB")

@@ -8,7 +8,7 @@ __getattr__, __dir__, __all__ = _lazy.attach(
     __name__,
     submodules=['animation', 'controller', 'initial', 'outputs', 'replay', 'scenarios', 'scene', 'simulator', 'thesis_checks', 'trajectory'],
     submod_attrs={
-        'animation': ['animate'],
+        'animation': ['animate', 'ground_grid_points'],
         'controller': ['Controller', 'SpeedHoldPD'],
         'initial': ['InitialCondition', 'MAX_INITIAL_LEAN_DEG', 'INITIAL_LIMITS'],
         'outputs': ['write_result'],

@@ -26,7 +26,7 @@ from ..fileio import atomic_path
 from .scene import frame_states, scene_frames, shell_curves
 from .trajectory import Trajectory
 
-__all__ = ["animate"]
+__all__ = ["animate", "ground_grid_points"]
 
 
 def animate(trajectory: Trajectory, path, *, fps: float = 12.0, size: tuple[float, float] = (6.0, 4.8),
@@ -56,14 +56,6 @@ def animate(trajectory: Trajectory, path, *, fps: float = 12.0, size: tuple[floa
     from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter  # heavy (matplotlib): only for an animation
     from mpl_toolkits.mplot3d.art3d import Line3D  # heavy (matplotlib): only for an animation
 
-    class _GridLine(Line3D):
-        """A line of the ground grid: no projection while hidden (out of view, :func:`_hide_lines_out_of_view`);
-        mplot3d's own line projects itself before it looks whether it is visible."""
-
-        def draw(self, renderer):
-            if self.get_visible():
-                super().draw(renderer)
-
     path = Path(path)
     if path.suffix != ".gif":
         raise SimulationError(f"animation path {str(path)!r} must end in .gif (an .mp4 is added with ffmpeg)")
@@ -90,12 +82,7 @@ def animate(trajectory: Trajectory, path, *, fps: float = 12.0, size: tuple[floa
     grid = np.arange(lo, hi + r / 2, r)
     if len(grid) > 400:  # a long run: a coarser grid keeps the drawing cheap
         grid = grid[:: int(math.ceil(len(grid) / 400))]
-    grid_lines, grid_ends = [], []
-    for g in grid:
-        for ends in (((g, lo, 0.0), (g, hi, 0.0)), ((lo, g, 0.0), (hi, g, 0.0))):
-            grid_lines.append(ax.add_line(_GridLine(*np.transpose(ends), color="0.8", lw=0.4)))
-            grid_ends.append(ends)
-    grid_ends = np.array(grid_ends, dtype=float)
+    ax.add_line(Line3D(*ground_grid_points(grid, lo, hi).T, color="0.8", lw=0.4))  # one line, NaN between segments
     shell_lines = [ax.plot([], [], [], color="tab:red" if i == 0 else "tab:blue", alpha=0.8 if i == 0 else 0.35,
                            lw=1.4 if i == 0 else 0.8)[0] for i in range(len(curves))]
     axle, = ax.plot([], [], [], color="k", lw=2.2)
@@ -127,7 +114,6 @@ def animate(trajectory: Trajectory, path, *, fps: float = 12.0, size: tuple[floa
         ax.set_xlim(c[0] - half, c[0] + half)
         ax.set_ylim(c[1] - half, c[1] + half)
         ax.set_zlim(0, 1.2 * half)
-        _hide_lines_out_of_view(ax, grid_lines, grid_ends)
         label.set_text(f"elapsed time {times[k]:6.3f} s")
         return shell_lines + [axle, arrow, trace, label]
 
@@ -143,22 +129,21 @@ def animate(trajectory: Trajectory, path, *, fps: float = 12.0, size: tuple[floa
     return written
 
 
-def _hide_lines_out_of_view(ax, lines, ends, margin_px: float = 4.0) -> None:
-    """Hide each straight 3D line of *lines* (its two ends in *ends*, ``(n, 2, 3)`` [m]) whose projection
-    lies wholly outside the axes' clip box (widened by *margin_px* for the line's width and antialiasing)
-    for the view the next draw uses; show the others. A hidden line would have drawn no pixel: the frame
-    is the same, drawn without the ground grid's lines the camera does not see (most of a long run's).
-    A line with an end behind the camera is always shown."""
-    m = ax.get_proj()  # the projection Axes3D.draw computes from the limits and view just set
-    flat = ends.reshape(-1, 3)
-    h = np.column_stack([flat, np.ones(len(flat))]) @ m.T
-    w = h[:, 3]
-    ahead = (w > 0).reshape(-1, 2).all(axis=1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        xy = ax.transData.transform(h[:, :2] / w[:, None]).reshape(-1, 2, 2)
-    box = ax.bbox
-    outside = ((xy[:, :, 0] < box.x0 - margin_px).all(axis=1) | (xy[:, :, 0] > box.x1 + margin_px).all(axis=1)
-               | (xy[:, :, 1] < box.y0 - margin_px).all(axis=1) | (xy[:, :, 1] > box.y1 + margin_px).all(axis=1))
-    for line, hide in zip(lines, ahead & outside):
-        line.set_visible(not hide)
 
+def ground_grid_points(grid, lo: float, hi: float) -> np.ndarray:
+    """The ground grid as one polyline ``(6 n, 3)`` [m]: for each *g* of *grid* the segment ``x = g`` and the
+    segment ``y = g`` from *lo* to *hi* on the ground, a NaN row after each (matplotlib breaks a line there).
+
+    One line instead of one per segment: mplot3d projects and draws each line on its own, and a long run's
+    grid has a hundred of them (the report's GIF: 116, 1.8 s of its 2.3 s CPU went to drawing them, 1.0 s
+    now). The frames differ only where two grid lines cross (one stroked path instead of two overlapping
+    ones: a few hundred to two thousand antialiased pixels of a 420 x 336 frame, alike to the eye)."""
+    g = np.asarray(grid, dtype=float)
+    n = len(g)
+    pts = np.full((n, 2, 3, 3), np.nan)  # per g: two segments of (start, end, break)
+    pts[:, :, :2, 2] = 0.0
+    pts[:, 0, :2, 0] = g[:, None]
+    pts[:, 0, 0, 1], pts[:, 0, 1, 1] = lo, hi
+    pts[:, 1, 0, 0], pts[:, 1, 1, 0] = lo, hi
+    pts[:, 1, :2, 1] = g[:, None]
+    return pts.reshape(-1, 3)
