@@ -26,7 +26,7 @@ from ..fileio import atomic_path
 from .scene import frame_states, scene_frames, shell_curves
 from .trajectory import Trajectory
 
-__all__ = ["animate"]
+__all__ = ["animate", "ground_grid_points"]
 
 
 def animate(trajectory: Trajectory, path, *, fps: float = 12.0, size: tuple[float, float] = (6.0, 4.8),
@@ -54,6 +54,7 @@ def animate(trajectory: Trajectory, path, *, fps: float = 12.0, size: tuple[floa
         The files written.
     """
     from matplotlib.animation import FFMpegWriter, FuncAnimation, PillowWriter  # heavy (matplotlib): only for an animation
+    from mpl_toolkits.mplot3d.art3d import Line3D  # heavy (matplotlib): only for an animation
 
     path = Path(path)
     if path.suffix != ".gif":
@@ -81,9 +82,7 @@ def animate(trajectory: Trajectory, path, *, fps: float = 12.0, size: tuple[floa
     grid = np.arange(lo, hi + r / 2, r)
     if len(grid) > 400:  # a long run: a coarser grid keeps the drawing cheap
         grid = grid[:: int(math.ceil(len(grid) / 400))]
-    for g in grid:
-        ax.plot([g, g], [lo, hi], [0, 0], color="0.8", lw=0.4)
-        ax.plot([lo, hi], [g, g], [0, 0], color="0.8", lw=0.4)
+    ax.add_line(Line3D(*ground_grid_points(grid, lo, hi).T, color="0.8", lw=0.4))  # one line, NaN between segments
     shell_lines = [ax.plot([], [], [], color="tab:red" if i == 0 else "tab:blue", alpha=0.8 if i == 0 else 0.35,
                            lw=1.4 if i == 0 else 0.8)[0] for i in range(len(curves))]
     axle, = ax.plot([], [], [], color="k", lw=2.2)
@@ -128,3 +127,23 @@ def animate(trajectory: Trajectory, path, *, fps: float = 12.0, size: tuple[floa
             anim.save(tmp, writer=FFMpegWriter(fps=fps))
         written.append(mp4)
     return written
+
+
+
+def ground_grid_points(grid, lo: float, hi: float) -> np.ndarray:
+    """The ground grid as one polyline ``(6 n, 3)`` [m]: for each *g* of *grid* the segment ``x = g`` and the
+    segment ``y = g`` from *lo* to *hi* on the ground, a NaN row after each (matplotlib breaks a line there).
+
+    One line instead of one per segment: mplot3d projects and draws each line on its own, and a long run's
+    grid has a hundred of them (the report's GIF: 116, 1.8 s of its 2.3 s CPU went to drawing them, 1.0 s
+    now). The frames differ only where two grid lines cross (one stroked path instead of two overlapping
+    ones: a few hundred to two thousand antialiased pixels of a 420 x 336 frame, alike to the eye)."""
+    g = np.asarray(grid, dtype=float)
+    n = len(g)
+    pts = np.full((n, 2, 3, 3), np.nan)  # per g: two segments of (start, end, break)
+    pts[:, :, :2, 2] = 0.0
+    pts[:, 0, :2, 0] = g[:, None]
+    pts[:, 0, 0, 1], pts[:, 0, 1, 1] = lo, hi
+    pts[:, 1, 0, 0], pts[:, 1, 1, 0] = lo, hi
+    pts[:, 1, :2, 1] = g[:, None]
+    return pts.reshape(-1, 3)
