@@ -331,12 +331,14 @@ class _StageJob:
     memo: str | None = None  # on the pool: the folder of the run's SharedMemo
 
 
-_EXPECTED_SECONDS = {"estimation": 94.0, "mpc": 42.7, "lqr": 23.5, "checks": 11.6, "sweep": 2.8, "scenarios": 2.4,
-                     "mobility": 0.9, "model": 0.05}
-"""Stage times of the full report [s] (one core, thesis parameters, quiet 2-core machine, main at c1eb8ba): the
-order the pool takes the stages in (longest first). Every stage of :data:`STAGES` must be here (a stage not
-here, as a test's, counts as the longest). The ``estimation`` stage, the longest, was once missing and so taken
-last: ``--workers 2`` then waited for it alone at the end (133.6 s on the quiet machine)."""
+_EXPECTED_SECONDS = {"estimation": 25.2, "mpc": 22.0, "lqr": 5.8, "checks": 4.8, "sweep": 2.2, "scenarios": 1.4,
+                     "mobility": 0.35, "model": 0.001}
+"""Stage times of the full report [s] (thesis parameters, the default pool of two workers on the quiet 2-core
+machine, issue 19's final main; the estimation stage's include the LQR stage's full-state runs, which it makes
+first and the LQR stage takes from the run's memo): the order the pool takes the stages in (longest first).
+Every stage of :data:`STAGES` must be here (a stage not here, as a test's, counts as the longest). The
+``estimation`` stage, the longest, was once missing and so taken last: ``--workers 2`` then waited for it alone
+at the end (133.6 s on the quiet machine)."""
 
 
 def _run_stage_job(job: _StageJob, progress: _Progress | None = None) -> StageRecord:
