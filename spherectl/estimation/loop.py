@@ -130,22 +130,28 @@ class EstimationLog:
 
     @property
     def estimate(self) -> list[np.ndarray]:
+        """The filter's estimate after each update (one array of ``nz`` per update)."""
         return list(self.arrays()["estimate"])
 
     @property
     def truth(self) -> list[np.ndarray]:
+        """The true estimator state at each update's sample, its angles on the estimate's branch (the
+        estimate minus the wrapped error)."""
         return list(self.arrays()["truth"])
 
     @property
     def sigma(self) -> list[np.ndarray]:
+        """The filter's one-sigma per estimator state after each update (NaN without a covariance)."""
         return list(self.arrays()["sigma"])
 
     @property
     def nees(self) -> list[float]:
+        """The NEES of each update over the plant and bias states (``EstimatorModel.nees_indices``)."""
         return self.arrays()["nees"].tolist()
 
     @property
     def nis(self) -> list[float]:
+        """The NIS of each update's innovation."""
         return self.arrays()["nis"].tolist()
 
 
