@@ -16,18 +16,16 @@ atomically, with the load average before and after each run.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
-import subprocess
 import sys
-import tarfile
 import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))  # this tree's spherectl for the atomic writer
 from spherectl.fileio import atomic_write_json  # noqa: E402
+from trees import export_commit, run_in_tree  # noqa: E402 -- benchmarks/trees.py, beside this script
 
 CODE = """
 import json, sys, time, timeit
@@ -65,15 +63,7 @@ FIGURES = ("cpu_s", "truth_us", "estimate_us", "record_us")
 
 
 def run_once(tree: Path, runs: int) -> dict:
-    before = os.getloadavg()
-    proc = subprocess.run([sys.executable, "-c", CODE, str(runs)], env=dict(os.environ, PYTHONPATH=str(tree)),
-                          capture_output=True, text=True, cwd=str(tree))
-    if proc.returncode != 0:
-        raise SystemExit(f"the EKF run from {tree} failed:\n{proc.stderr[-2000:]}")
-    result = json.loads(proc.stdout.strip().splitlines()[-1])
-    if not Path(result["spherectl"]).resolve().is_relative_to(tree.resolve()):
-        raise SystemExit(f"the run from {tree} imported {result['spherectl']}")
-    return {**result, "load_before": list(before), "load_after": list(os.getloadavg())}
+    return run_in_tree(tree, CODE, str(runs), what="the EKF run")
 
 
 def main() -> None:
@@ -84,12 +74,7 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "ekf_loop.json")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
-        base = Path(tmp) / "baseline"
-        base.mkdir()
-        archive = subprocess.run(["git", "-C", str(ROOT), "archive", args.baseline_ref], check=True, capture_output=True)
-        (Path(tmp) / "b.tar").write_bytes(archive.stdout)
-        with tarfile.open(Path(tmp) / "b.tar") as tar:
-            tar.extractall(base, filter="tar")
+        base = export_commit(args.baseline_ref, Path(tmp))
         runs: dict[str, list] = {"baseline": [], "this": []}
         for i in range(args.pairs):
             for name, tree in (("baseline", base), ("this", ROOT)):

@@ -13,18 +13,16 @@ Run:  python benchmarks/bench_mpc_overhead.py [--baseline-ref 9021317] [--repeat
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
-import subprocess
 import sys
-import tarfile
 import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 from spherectl.fileio import atomic_write_json  # noqa: E402
+from trees import export_commit, run_in_tree  # noqa: E402 -- benchmarks/trees.py, beside this script
 
 CODE = """
 import json, time
@@ -57,16 +55,7 @@ print(json.dumps({"linear_step_us": min(best), "nmpc_run_s": time.process_time()
 
 
 def run_once(tree: Path) -> dict:
-    before = os.getloadavg()
-    # in the tree's folder: python -c puts the working directory first on sys.path, before PYTHONPATH
-    proc = subprocess.run([sys.executable, "-c", CODE], env=dict(os.environ, PYTHONPATH=str(tree)), cwd=str(tree),
-                          capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise SystemExit(f"the run from {tree} failed:\n{proc.stderr[-2000:]}")
-    result = json.loads(proc.stdout.strip().splitlines()[-1])
-    if not Path(result["spherectl"]).resolve().is_relative_to(tree.resolve()):
-        raise SystemExit(f"the run for {tree} imported {result['spherectl']}")
-    return {**result, "load_before": list(before), "load_after": list(os.getloadavg())}
+    return run_in_tree(tree, CODE, what="the MPC run")
 
 
 def main() -> None:
@@ -77,12 +66,7 @@ def main() -> None:
     args = ap.parse_args()
     runs: dict[str, list] = {"baseline": [], "this": []}
     with tempfile.TemporaryDirectory() as tmp:
-        base = Path(tmp) / "baseline"
-        base.mkdir()
-        archive = subprocess.run(["git", "-C", str(ROOT), "archive", args.baseline_ref], check=True, capture_output=True)
-        (Path(tmp) / "b.tar").write_bytes(archive.stdout)
-        with tarfile.open(Path(tmp) / "b.tar") as tar:
-            tar.extractall(base, filter="tar")
+        base = export_commit(args.baseline_ref, Path(tmp))
         for i in range(args.repeat):
             for name, tree in (("baseline", base), ("this", ROOT)):
                 r = run_once(tree)

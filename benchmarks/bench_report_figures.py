@@ -35,37 +35,6 @@ sys.path.insert(0, str(ROOT))
 from spherectl.fileio import atomic_write_json  # noqa: E402
 
 
-def python_control_margins(schedule, omega):
-    """The route before: python-control per frequency (what spherectl.control.margins reproduces)."""
-    import control
-
-    from spherectl.control.lqr import DESIGN_INPUTS
-
-    def fin(v):
-        v = float(v)
-        return v if math.isfinite(v) else None
-
-    ts = schedule.config.sample_time
-    out = []
-    for d in schedule.designs:
-        keep = d.active
-        ad, bd, k = d.Ad[np.ix_(keep, keep)], d.Bd[keep], d.K_discrete[:, keep]
-        entry = {"speed": d.speed}
-        for i, name in enumerate(DESIGN_INPUTS):
-            j = 1 - i
-            loop = control.ss(ad - bd[:, [j]] @ k[[j], :], bd[:, [i]], k[[i], :], 0.0, ts)
-            response = np.asarray(loop(np.exp(1j * omega * ts))).ravel()
-            gm, pm, _, wpc, wgc, _ = control.stability_margins(control.frd(response, omega))
-            dm, dgm, dpm = control.disk_margins(loop, omega)
-            entry[name] = {"gain_margin": fin(gm), "gain_margin_db": fin(20 * math.log10(gm)) if gm > 0 else None,
-                           "phase_margin_deg": fin(pm), "phase_crossover_rad_s": fin(wpc),
-                           "gain_crossover_rad_s": fin(wgc),
-                           "min_distance_to_minus_one": float(np.min(np.abs(1.0 + response))),
-                           "disk_margin": fin(dm), "disk_gain_margin_db": fin(dgm), "disk_phase_margin_deg": fin(dpm)}
-        out.append(entry)
-    return out
-
-
 def best(fn, repeat):
     times = []
     for _ in range(repeat):
@@ -109,8 +78,8 @@ def main() -> None:
 
     ts = schedule.config.sample_time
     omega = np.logspace(-3, math.log10(0.999 * math.pi / ts), 1000)
-    assert loop_margins(schedule) == python_control_margins(schedule, omega), "margins differ from python-control's"
-    m = alternate({"python_control": lambda: python_control_margins(schedule, omega),
+    assert loop_margins(schedule) == loop_margins(schedule, omega=omega, route="python-control"), "margins differ from python-control's"
+    m = alternate({"python_control": lambda: loop_margins(schedule, omega=omega, route="python-control"),
                    "batched": lambda: loop_margins(schedule)}, args.repeat)
     result["loop_margins_cpu_s"] = m
     print(f"loop_margins ({len(schedule.designs)} speeds x 2 loops): python-control {m['python_control']:.3f} s, "

@@ -12,18 +12,16 @@ atomically, with the load average before and after each run.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
-import subprocess
 import sys
-import tarfile
 import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))  # this tree's spherectl for the atomic writer
 from spherectl.fileio import atomic_write_json  # noqa: E402
+from trees import export_commit, run_in_tree  # noqa: E402 -- benchmarks/trees.py, beside this script
 
 CODE = """
 import json, sys, time
@@ -42,17 +40,7 @@ print(json.dumps({"wall_s": time.perf_counter() - t0, "cpu_s": time.process_time
 
 
 def run_once(tree: Path, stage: str) -> dict:
-    before = os.getloadavg()
-    # run in the tree: ``python -c`` puts the working folder first on sys.path, ahead of PYTHONPATH (run from
-    # this checkout, the baseline's runs imported this tree's spherectl)
-    proc = subprocess.run([sys.executable, "-c", CODE, stage], env=dict(os.environ, PYTHONPATH=str(tree)),
-                          capture_output=True, text=True, cwd=str(tree))
-    if proc.returncode != 0:
-        raise SystemExit(f"stage {stage} from {tree} failed:\n{proc.stderr[-2000:]}")
-    result = json.loads(proc.stdout.strip().splitlines()[-1])
-    if not Path(result["spherectl"]).resolve().is_relative_to(tree.resolve()):
-        raise SystemExit(f"stage {stage} from {tree} imported {result['spherectl']}")
-    return {**result, "load_before": list(before), "load_after": list(os.getloadavg())}
+    return run_in_tree(tree, CODE, stage, what=f"stage {stage}")
 
 
 def main() -> None:
@@ -63,12 +51,7 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "report_stage.json")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
-        base = Path(tmp) / "baseline"
-        base.mkdir()
-        archive = subprocess.run(["git", "-C", str(ROOT), "archive", args.baseline_ref], check=True, capture_output=True)
-        (Path(tmp) / "b.tar").write_bytes(archive.stdout)
-        with tarfile.open(Path(tmp) / "b.tar") as tar:
-            tar.extractall(base, filter="tar")
+        base = export_commit(args.baseline_ref, Path(tmp))
         runs: dict[str, list] = {"baseline": [], "this": []}
         for i in range(args.repeat):
             for name, tree in (("baseline", base), ("this", ROOT)):

@@ -15,36 +15,6 @@ from spherectl.control.lqr import DESIGN_INPUTS
 from spherectl.control.margins import frd_margins, loop_margins, resolvent_response, siso_disk_margins
 
 
-def _finite(v):
-    v = float(v)
-    return v if math.isfinite(v) else None
-
-
-def python_control_margins(schedule, omega):
-    """The route loop_margins replaced: python-control per frequency (StateSpace.__call__,
-    stability_margins of control.frd, disk_margins)."""
-    ts = schedule.config.sample_time
-    out = []
-    for d in schedule.designs:
-        keep = d.active
-        ad, bd, k = d.Ad[np.ix_(keep, keep)], d.Bd[keep], d.K_discrete[:, keep]
-        entry = {"speed": d.speed}
-        for i, name in enumerate(DESIGN_INPUTS):
-            j = 1 - i
-            loop = control.ss(ad - bd[:, [j]] @ k[[j], :], bd[:, [i]], k[[i], :], 0.0, ts)
-            response = np.asarray(loop(np.exp(1j * omega * ts))).ravel()
-            gm, pm, _, wpc, wgc, _ = control.stability_margins(control.frd(response, omega))
-            dm, dgm, dpm = control.disk_margins(loop, omega)
-            entry[name] = {"gain_margin": _finite(gm), "gain_margin_db": _finite(20 * math.log10(gm)) if gm > 0 else None,
-                           "phase_margin_deg": _finite(pm), "phase_crossover_rad_s": _finite(wpc),
-                           "gain_crossover_rad_s": _finite(wgc),
-                           "min_distance_to_minus_one": float(np.min(np.abs(1.0 + response))),
-                           "disk_margin": _finite(dm), "disk_gain_margin_db": _finite(dgm),
-                           "disk_phase_margin_deg": _finite(dpm)}
-        out.append(entry)
-    return out
-
-
 @pytest.fixture(scope="module")
 def schedule():
     config = sc.load_lqr_config("controllers/lqr_cruise.toml")
@@ -55,7 +25,7 @@ def test_loop_margins_equal_python_control_bit_for_bit(schedule):
     ts = schedule.config.sample_time
     for omega in (np.logspace(-3, math.log10(0.999 * math.pi / ts), 1000), np.logspace(-2, 2.5, 157)):
         ours = loop_margins(schedule, omega=omega)
-        theirs = python_control_margins(schedule, omega)
+        theirs = loop_margins(schedule, omega=omega, route="python-control")  # python-control's own functions
         assert ours == theirs  # floats compared with ==: the same bits
     default = loop_margins(schedule)
     assert default == ours_default(schedule)
@@ -66,7 +36,12 @@ def test_loop_margins_equal_python_control_bit_for_bit(schedule):
 
 def ours_default(schedule):
     ts = schedule.config.sample_time
-    return python_control_margins(schedule, np.logspace(-3, math.log10(0.999 * math.pi / ts), 1000))
+    return loop_margins(schedule, omega=np.logspace(-3, math.log10(0.999 * math.pi / ts), 1000), route="python-control")
+
+
+def test_loop_margins_route_is_checked(schedule):
+    with pytest.raises(sc.ParameterError, match=r"route = 'slycot' is not allowed: one of batched, python-control"):
+        loop_margins(schedule, route="slycot")
 
 
 def test_resolvent_response_closed_form_and_pole():

@@ -12,7 +12,7 @@ __getattr__, __dir__, __all__ = _lazy.attach(
         'lqr_config': ['ANTI_WINDUP_MODES', 'LQR_DESIGN_SCHEMA', 'LqrConfig', 'load_lqr_config'],
         'lqr_design': ['LqrDesignRun', 'run_lqr_design', 'plot_eigenvalues'],
         'lqr_step': ['CompiledLqrLaw'],
-        'margins': ['loop_margins', 'resolvent_response', 'frd_margins', 'siso_disk_margins'],
+        'margins': ['MARGIN_ROUTES', 'loop_margins', 'resolvent_response', 'frd_margins', 'siso_disk_margins'],
         'output_feedback': ['OutputFeedbackReport', 'verify_output_feedback', 'consistency', 'monte_carlo_consistency', 'consistency_run', 'monte_carlo_summary', 'latency_sweep'],
         'schedule': ['ScheduleTable', 'FrozenCheck', 'GainSchedule', 'design_schedule', 'load_schedule'],
         'scheduled_lqr': ['Reference', 'ScheduledLqr', 'measure', 'state_indices', 'measure_state', 'wrap_angle'],

@@ -21,9 +21,10 @@ import math
 
 import numpy as np
 
+from ..exceptions import ParameterError
 from .lqr import DESIGN_INPUTS
 
-__all__ = ["loop_margins", "resolvent_response", "frd_margins", "siso_disk_margins"]
+__all__ = ["MARGIN_ROUTES", "loop_margins", "resolvent_response", "frd_margins", "siso_disk_margins"]
 
 
 def resolvent_response(a, b, c, d, z) -> np.ndarray:
@@ -189,7 +190,23 @@ def _loop_entry(control, loop, omega, z) -> dict:
             "disk_margin": _finite(dm), "disk_gain_margin_db": _finite(dgm), "disk_phase_margin_deg": _finite(dpm)}
 
 
-def loop_margins(schedule, *, omega=None) -> list[dict]:
+def _python_control_entry(control, loop, omega, z) -> dict:
+    """:func:`_loop_entry` by python-control's own route: ``StateSpace.__call__`` of the whole grid,
+    ``stability_margins`` of a ``control.frd``, ``disk_margins`` (the route the batched one replaced)."""
+    response = np.asarray(loop(z)).ravel()
+    gm, pm, _, wpc, wgc, _ = control.stability_margins(control.frd(response, omega))
+    dm, dgm, dpm = control.disk_margins(loop, omega)
+    return {"gain_margin": _finite(gm), "gain_margin_db": _finite(20 * math.log10(gm)) if gm > 0 else None,
+            "phase_margin_deg": _finite(pm), "phase_crossover_rad_s": _finite(wpc),
+            "gain_crossover_rad_s": _finite(wgc), "min_distance_to_minus_one": float(np.min(np.abs(1.0 + response))),
+            "disk_margin": _finite(dm), "disk_gain_margin_db": _finite(dgm), "disk_phase_margin_deg": _finite(dpm)}
+
+
+MARGIN_ROUTES = ("batched", "python-control")
+"""The routes of :func:`loop_margins`: the batched one (default) and python-control's own, which it equals."""
+
+
+def loop_margins(schedule, *, omega=None, route: str = "batched") -> list[dict]:
     """Margins per grid speed of a :class:`~spherectl.control.schedule.GainSchedule`, of the discrete loops
     at the sample time, each input loop broken at the plant input with the other loop closed.
 
@@ -201,8 +218,13 @@ def loop_margins(schedule, *, omega=None) -> list[dict]:
     and the balanced disk margin of the loop (``control.disk_margins``, skew 0). The polynomial
     method of ``stability_margins`` is not used: on these loops (integrators on the unit circle,
     order 10) it gave results that disagree with the frequency response. The numbers are
-    python-control's bit for bit (see the module docstring for how they are computed at once).
+    python-control's bit for bit (see the module docstring for how they are computed at once);
+    ``route="python-control"`` computes them with python-control's functions themselves (about 14 times
+    slower: the reference the tests and ``benchmarks/bench_report_figures.py`` compare with).
     """
+    if route not in MARGIN_ROUTES:
+        raise ParameterError(f"route = {route!r} is not allowed: one of {', '.join(MARGIN_ROUTES)}")
+    entry_of = _loop_entry if route == "batched" else _python_control_entry
     import control  # heavy (0.7 s with scipy.signal): only for the loop margins
 
     ts = schedule.config.sample_time
@@ -218,7 +240,7 @@ def loop_margins(schedule, *, omega=None) -> list[dict]:
         for i, name in enumerate(DESIGN_INPUTS):
             j = 1 - i
             loop = control.ss(ad - bd[:, [j]] @ k[[j], :], bd[:, [i]], k[[i], :], 0.0, ts)
-            entry[name] = _loop_entry(control, loop, omega, z)
+            entry[name] = entry_of(control, loop, omega, z)
         out.append(entry)
     return out
 
