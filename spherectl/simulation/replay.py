@@ -191,16 +191,21 @@ def _packed_plotly_js() -> str:
     so kept under :func:`~spherectl.model.codegen.cache_folder` by the SHA-256 of plotly.js (compressing
     it took 0.3 s of each report's page); computed again when the cached copy is missing or unreadable."""
     js = plotly_js().encode("utf-8")
-    path = cache_folder() / f"plotly_{hashlib.sha256(js).hexdigest()[:24]}.js.gz.b64"
     try:
-        return path.read_text(encoding="ascii")
-    except (OSError, UnicodeDecodeError):
-        pass
+        path = cache_folder() / f"plotly_{hashlib.sha256(js).hexdigest()[:24]}.js.gz.b64"
+    except OSError:  # no cache folder can be made there: packed afresh, the same page
+        path = None
+    if path is not None:
+        try:
+            return path.read_text(encoding="ascii")
+        except (OSError, UnicodeDecodeError):
+            pass
     packed = base64.b64encode(gzip.compress(js, compresslevel=9, mtime=0)).decode("ascii")
-    try:
-        atomic_write_bytes(path, packed.encode("ascii"))
-    except OSError:  # a read-only cache: the page is the same, only slower
-        pass
+    if path is not None:
+        try:
+            atomic_write_bytes(path, packed.encode("ascii"))
+        except OSError:  # a read-only cache: the page is the same, only slower
+            pass
     return packed
 
 
