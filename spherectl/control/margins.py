@@ -183,11 +183,7 @@ def _loop_entry(control, loop, omega, z) -> dict:
         disk = siso_disk_margins(np.abs(resolvent_response(st.A, st.B, st.C, st.D, z)))
     except np.linalg.LinAlgError:
         pass
-    dm, dgm, dpm = disk if disk is not None else control.disk_margins(loop, omega)
-    return {"gain_margin": _finite(gm), "gain_margin_db": _finite(20 * math.log10(gm)) if gm > 0 else None,
-            "phase_margin_deg": _finite(pm), "phase_crossover_rad_s": _finite(wpc),
-            "gain_crossover_rad_s": _finite(wgc), "min_distance_to_minus_one": float(np.min(np.abs(1.0 + response))),
-            "disk_margin": _finite(dm), "disk_gain_margin_db": _finite(dgm), "disk_phase_margin_deg": _finite(dpm)}
+    return _entry(response, (gm, pm, wpc, wgc), disk if disk is not None else control.disk_margins(loop, omega))
 
 
 def _python_control_entry(control, loop, omega, z) -> dict:
@@ -195,7 +191,14 @@ def _python_control_entry(control, loop, omega, z) -> dict:
     ``stability_margins`` of a ``control.frd``, ``disk_margins`` (the route the batched one replaced)."""
     response = np.asarray(loop(z)).ravel()
     gm, pm, _, wpc, wgc, _ = control.stability_margins(control.frd(response, omega))
-    dm, dgm, dpm = control.disk_margins(loop, omega)
+    return _entry(response, (gm, pm, wpc, wgc), control.disk_margins(loop, omega))
+
+
+def _entry(response, classical, disk) -> dict:
+    """One loop's entry of :func:`loop_margins` from its frequency response, ``(gm, pm, wpc, wgc)`` and
+    ``(dm, dgm, dpm)`` (infinite or NaN margins as None)."""
+    gm, pm, wpc, wgc = classical
+    dm, dgm, dpm = disk
     return {"gain_margin": _finite(gm), "gain_margin_db": _finite(20 * math.log10(gm)) if gm > 0 else None,
             "phase_margin_deg": _finite(pm), "phase_crossover_rad_s": _finite(wpc),
             "gain_crossover_rad_s": _finite(wgc), "min_distance_to_minus_one": float(np.min(np.abs(1.0 + response))),
