@@ -42,8 +42,7 @@ class SimulationToAnalysis:
     def __init__(self, plant: SphereModel, analysis: SphereModel, params: RobotParams):
         self.plant, self.analysis, self.params = plant, analysis, params
         self._reader = plant.physical_reader(params)
-        self.fused = (tuple(plant.state_names) == SIMULATION_STATES
-                      and tuple(analysis.state_names) == ANALYSIS_STATES)
+        self.fused = _fusable(plant, analysis)
         # Rz(psi) and Rx(phi) as np_rot_z and np_rot_x build them (C-ordered), refilled per call
         self._rz, self._rx = np.eye(3), np.eye(3)
 
@@ -80,8 +79,7 @@ class AnalysisToSimulation:
     def __init__(self, plant: SphereModel, analysis: SphereModel, params: RobotParams):
         self.plant, self.analysis, self.params = plant, analysis, params
         self._reader = analysis.physical_reader(params)
-        self.fused = (tuple(plant.state_names) == SIMULATION_STATES
-                      and tuple(analysis.state_names) == ANALYSIS_STATES)
+        self.fused = _fusable(plant, analysis)
         self.input = self._reader.load(np.zeros(analysis.nx))  # the bound analysis state (:meth:`convert`)
 
     def __call__(self, x) -> np.ndarray:
@@ -102,3 +100,9 @@ class AnalysisToSimulation:
         o0, o1, o2 = (rot.T @ omega.ravel()).tolist()
         return np.array([centre[0, 0], centre[1, 0], *q, float(alpha[0, 0]), float(beta[0, 0]),
                          o0, o1, o2, float(alpha_dot[0, 0]), float(beta_dot[0, 0])])
+
+
+def _fusable(plant: SphereModel, analysis: SphereModel) -> bool:
+    """Whether the fused conversions apply to *plant* and *analysis* (their states are
+    :data:`SIMULATION_STATES` and :data:`ANALYSIS_STATES`); else the generic chain runs."""
+    return tuple(plant.state_names) == SIMULATION_STATES and tuple(analysis.state_names) == ANALYSIS_STATES
