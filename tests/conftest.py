@@ -14,6 +14,21 @@ def thesis() -> sc.RobotParams:
     return sc.preset("thesis")
 
 
+@pytest.fixture
+def imu_design_variant(tmp_path):
+    """``write(old, new)``: ``controllers/lqr_cruise_imu.toml`` with *old* (which must be there) replaced by
+    *new*, written to ``tmp_path / "bad.toml"``; returns that path (the bad-field tests of its tables)."""
+    text = open("controllers/lqr_cruise_imu.toml").read()
+
+    def write(old: str, new: str):
+        assert old in text, old
+        path = tmp_path / "bad.toml"
+        path.write_text(text.replace(old, new))
+        return path
+
+    return write
+
+
 @pytest.fixture(scope="session")
 def model() -> sc.SphereModel:
     """The simulation-chart model with torque drive and tilt (what the controllers run on)."""

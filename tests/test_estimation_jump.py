@@ -2,7 +2,6 @@
 centre (spherectl.estimation.jump), against the simulation chart's push, a closed form, Kelvin's impulse theorem
 and the filter's ekf_jump Function; the [estimator] impulse_sigma field."""
 
-import dataclasses
 import math
 
 import numpy as np
@@ -204,16 +203,11 @@ def test_detection_without_a_jump_model_is_refused():
     ExtendedKalmanFilter(fns, P.to_vector(), Q, R)  # no detection: no jump model needed
 
 
-def test_impulse_sigma_is_an_estimator_field_checked_at_load(tmp_path):
-    text = open("controllers/lqr_cruise_imu.toml").read()
+def test_impulse_sigma_is_an_estimator_field_checked_at_load(imu_design_variant):
     assert sc.load_lqr_config("controllers/lqr_cruise_imu.toml").estimator.impulse_sigma == 10.0
-    bad = tmp_path / "bad.toml"
-    assert "impulse_sigma = 10.0" in text
-    bad.write_text(text.replace("impulse_sigma = 10.0", "impulse_sigma = -1.0"))
     with pytest.raises(ParameterError, match=r"bad.toml.*impulse_sigma.*-1"):
-        sc.load_lqr_config(bad)
-    bad.write_text(text.replace("impulse_sigma = 10.0", 'impulse_sigma = "big"'))
+        sc.load_lqr_config(imu_design_variant("impulse_sigma = 10.0", "impulse_sigma = -1.0"))
     with pytest.raises(ParameterError, match=r"impulse_sigma"):
-        sc.load_lqr_config(bad)
+        sc.load_lqr_config(imu_design_variant("impulse_sigma = 10.0", 'impulse_sigma = "big"'))
     with pytest.raises(ParameterError, match=r"impulse_sigma = 0"):
         EstimatorConfig(impulse_sigma=0.0)

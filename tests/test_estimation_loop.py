@@ -223,15 +223,11 @@ def test_design_files_with_and_without_an_estimator():
     assert load_mpc_config("controllers/mpc_cruise.toml").estimator is None
 
 
-def test_bad_estimator_tables_in_a_design_file_name_file_and_field(tmp_path):
-    text = open("controllers/lqr_cruise_imu.toml").read()
-    bad = tmp_path / "bad.toml"
-    bad.write_text(text.replace('imu_body = "pendulum"', 'imu_body = "hull"'))
+def test_bad_estimator_tables_in_a_design_file_name_file_and_field(imu_design_variant):
     with pytest.raises(ParameterError, match=r"bad.toml.*imu_body"):
-        sc.load_lqr_config(bad)
-    bad.write_text(text.replace("[estimator]", "[estimater]"))
+        sc.load_lqr_config(imu_design_variant('imu_body = "pendulum"', 'imu_body = "hull"'))
     with pytest.raises(ParameterError, match=r"unknown table \[estimater\].*estimator"):
-        sc.load_lqr_config(bad)
+        sc.load_lqr_config(imu_design_variant("[estimator]", "[estimater]"))
 
 
 def test_sensor_defaults_are_the_documented_hardware_figures():

@@ -151,10 +151,8 @@ def test_the_loop_logs_the_rounding_errors_truth_and_the_marginal_nees():
     assert abs(full - a["nees"][k]) > 1e-6  # the marginal, not the NEES of all 15 states
 
 
-def test_a_bad_quantisation_model_names_the_field(tmp_path):
-    text = open("controllers/lqr_cruise_imu.toml").read()
-    bad = tmp_path / "bad.toml"
-    bad.write_text(text.replace('encoder_quantisation = "markov"', 'encoder_quantisation = "pink"'))
+def test_a_bad_quantisation_model_names_the_field(imu_design_variant):
+    bad = imu_design_variant('encoder_quantisation = "markov"', 'encoder_quantisation = "pink"')
     with pytest.raises(ParameterError, match=r"bad.toml.*encoder_quantisation.*pink.*white, markov"):
         sc.load_lqr_config(bad)
     with pytest.raises(ParameterError, match=r"encoder_quantisation = 'gauss'"):

@@ -115,22 +115,35 @@ def test_c_ekf_equals_the_python_ekf_over_a_logged_cruise_run(exported, logged):
     assert np.max(np.abs(calls[-1][3] - calls[0][3])) > 1e-4
 
 
+def _first_update(logged):
+    """The logged run's first ``reset`` and ``update`` calls of its filter."""
+    calls = logged[0].filter.calls
+    return next(c for c in calls if c[0] == "reset"), next(c for c in calls if c[0] == "update")
+
+
+def _update_both(exported, logged, at, offset):
+    """The Python filter of the logged run and the exported C filter, both reset to the run's first prior and
+    updated with its first measurement, its entries *at* moved by *offset*: ``(result, python filter, C filter, (pushes, rejected)
+    of the Python filter before, the reset call, (y, u_prev))``."""
+    result, lib = exported
+    reset, update = _first_update(logged)
+    y, u_prev = update[1]
+    y = y.copy()
+    y[at] += offset
+    py = logged[0].filter.inner
+    counts = (py.inflations, py.rejected)
+    c = _c_filter(result, lib)
+    for flt in (py, c):
+        flt.reset(*reset[1])
+        flt.update(y, u_prev)
+    return result, py, c, counts, reset, (y, u_prev)
+
+
 def test_a_push_inflates_the_rates_in_c_as_in_python(exported, logged):
     # a measurement far off (every gyro axis 0.5 rad/s high): the NIS passes the 0.999 quantile and both filters
     # take it for a push -- the prior gets the unknown impulse's covariance P + B Sigma_J B' (the generated ekf_jump,
     # <prefix>_cs_jump in C) -- and redo the update
-    result, lib = exported
-    loop, _ = logged
-    reset = next(c for c in loop.filter.calls if c[0] == "reset")
-    update = next(c for c in loop.filter.calls if c[0] == "update")
-    y, u_prev = update[1]
-    y_push = y.copy()
-    y_push[:3] += 0.5
-    py = loop.filter.inner
-    before = py.inflations
-    for flt in (py, c := _c_filter(result, lib)):
-        flt.reset(*reset[1])
-        flt.update(y_push, u_prev)
+    result, py, c, (before, _), reset, (y_push, u_prev) = _update_both(exported, logged, slice(0, 3), 0.5)
     assert py.inflations == before + 1  # detected (the NIS reported is that of the redone update)
     assert np.max(np.abs(c.z - py.z)) < 1e-9 and np.max(np.abs(c.P - py.P)) < 1e-9
     assert abs(c.nis() - py.nis()) < 1e-9 * py.nis()
@@ -159,18 +172,8 @@ def test_a_push_inflates_the_rates_in_c_as_in_python(exported, logged):
 def test_a_detection_that_is_no_push_scales_the_rates_in_c_as_in_python(exported, logged):
     # the encoders 20 counts off: detected, but no impulse explains it (an impulse moves no angle in an instant), so
     # both filters reject the jump and redo the update with the rates' prior scaled by NIS/m
-    result, lib = exported
-    loop, _ = logged
-    reset = next(c for c in loop.filter.calls if c[0] == "reset")
-    update = next(c for c in loop.filter.calls if c[0] == "update")
-    y, u_prev = update[1]
-    y_bad = y.copy()
-    y_bad[6:8] += 20 * 2 * np.pi / 4096
-    py = loop.filter.inner
-    pushes, rejected = py.inflations, py.rejected
-    for flt in (py, c := _c_filter(result, lib)):
-        flt.reset(*reset[1])
-        flt.update(y_bad, u_prev)
+    result, py, c, (pushes, rejected), reset, (y_bad, u_prev) = _update_both(exported, logged, slice(6, 8),
+                                                                               20 * 2 * np.pi / 4096)
     assert (py.inflations, py.rejected) == (pushes, rejected + 1)
     assert np.max(np.abs(c.z - py.z)) < 1e-9 and np.max(np.abs(c.P - py.P)) < 1e-9
     assert abs(c.nis() - py.nis()) < 1e-9 * py.nis()
